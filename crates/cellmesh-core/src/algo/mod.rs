@@ -1,0 +1,6 @@
+//! Geometric and topological algorithms.
+
+pub mod bvh;
+pub mod intersection;
+pub mod quality;
+pub mod validate;

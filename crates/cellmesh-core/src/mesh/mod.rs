@@ -1,0 +1,12 @@
+//! Mesh data structures and their topology.
+
+pub mod markers;
+pub mod surface;
+pub mod tet;
+pub mod topology;
+pub mod weld;
+
+pub use markers::{Marker, MarkerTable};
+pub use surface::SurfaceMesh;
+pub use tet::TetMesh;
+pub use topology::{EdgeTable, VertexFaces};

@@ -1,0 +1,186 @@
+//! Adjacency built on demand: an edge table and vertex → face incidence.
+//!
+//! # Conventions
+//! cellmesh stores no adjacency inside [`SurfaceMesh`]; algorithms build what they need from the
+//! face array, which keeps every mesh (also non-manifold ones, soups and meshes with repeated
+//! indices) representable and the arrays the single source of truth.
+//!
+//! - Corner `i` of face `f` owns the *directed* edge `faces[f][i] → faces[f][(i + 1) % 3]`.
+//! - [`EdgeTable`] lists each undirected edge once as `[a, b]` with `a < b`, in ascending order, with
+//!   a compressed (CSR) list of the faces that use it. An edge used by one face is a boundary edge,
+//!   by two a manifold edge, by more a non-manifold edge. A corner whose two vertices are the same
+//!   id (a collapsed face) owns no edge: its entry is [`NO_EDGE`].
+//! - [`VertexFaces`] is the CSR list of faces around each vertex, in ascending face order.
+
+use rayon::prelude::*;
+
+use super::surface::SurfaceMesh;
+
+/// Marks a corner that owns no edge because both its vertices are the same id.
+pub const NO_EDGE: u32 = u32::MAX;
+
+/// Undirected edges of a face array and their incident faces.
+#[derive(Debug, Clone, Default)]
+pub struct EdgeTable {
+    /// Unique undirected edges `[a, b]`, `a < b`, sorted ascending.
+    pub edges: Vec<[u32; 2]>,
+    /// `face_edges[f][i]` is the edge owned by corner `i` of face `f`, or [`NO_EDGE`].
+    pub face_edges: Vec<[u32; 3]>,
+    /// CSR offsets into `edge_faces`: faces of edge `e` are `edge_faces[offsets[e]..offsets[e+1]]`.
+    pub offsets: Vec<u32>,
+    /// Incident faces of every edge, each listed once per corner that owns the edge.
+    pub edge_faces: Vec<u32>,
+}
+
+impl EdgeTable {
+    /// Build the edge table of `faces` (any triangle array, including non-manifold ones).
+    pub fn build(faces: &[[u32; 3]]) -> Self {
+        let mut keyed: Vec<(u64, u32)> = Vec::with_capacity(faces.len() * 3);
+        for (fi, f) in faces.iter().enumerate() {
+            for i in 0..3 {
+                let a = f[i];
+                let b = f[(i + 1) % 3];
+                if a == b {
+                    continue;
+                }
+                let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+                keyed.push((((lo as u64) << 32) | hi as u64, ((fi as u32) << 2) | i as u32));
+            }
+        }
+        keyed.par_sort_unstable();
+
+        let mut edges = Vec::new();
+        let mut offsets = Vec::new();
+        let mut edge_faces = Vec::with_capacity(keyed.len());
+        let mut face_edges = vec![[NO_EDGE; 3]; faces.len()];
+        let mut last = u64::MAX;
+        for &(key, corner) in &keyed {
+            if key != last {
+                offsets.push(edge_faces.len() as u32);
+                edges.push([(key >> 32) as u32, key as u32]);
+                last = key;
+            }
+            let e = (edges.len() - 1) as u32;
+            let f = (corner >> 2) as usize;
+            face_edges[f][(corner & 3) as usize] = e;
+            edge_faces.push(corner >> 2);
+        }
+        offsets.push(edge_faces.len() as u32);
+        EdgeTable {
+            edges,
+            face_edges,
+            offsets,
+            edge_faces,
+        }
+    }
+
+    /// Build the edge table of a mesh.
+    pub fn of(mesh: &SurfaceMesh) -> Self {
+        Self::build(&mesh.faces)
+    }
+
+    /// Number of unique undirected edges.
+    pub fn n_edges(&self) -> usize {
+        self.edges.len()
+    }
+
+    /// Faces using edge `e` (with multiplicity).
+    #[inline]
+    pub fn faces_of(&self, e: usize) -> &[u32] {
+        &self.edge_faces[self.offsets[e] as usize..self.offsets[e + 1] as usize]
+    }
+
+    /// Number of face corners using edge `e`.
+    #[inline]
+    pub fn valence(&self, e: usize) -> usize {
+        (self.offsets[e + 1] - self.offsets[e]) as usize
+    }
+
+    /// True when exactly one face uses edge `e`.
+    #[inline]
+    pub fn is_boundary(&self, e: usize) -> bool {
+        self.valence(e) == 1
+    }
+}
+
+/// Faces around each vertex (CSR).
+#[derive(Debug, Clone, Default)]
+pub struct VertexFaces {
+    /// Faces of vertex `v` are `faces[offsets[v]..offsets[v+1]]`.
+    pub offsets: Vec<u32>,
+    /// Incident faces, ascending per vertex; a face with a repeated vertex id is listed once.
+    pub faces: Vec<u32>,
+}
+
+impl VertexFaces {
+    /// Build vertex → face incidence for `n_vertices` vertices.
+    pub fn build(n_vertices: usize, faces: &[[u32; 3]]) -> Self {
+        let mut counts = vec![0u32; n_vertices + 1];
+        let corners = |f: &[u32; 3]| {
+            let mut out = [f[0], f[1], f[2]];
+            let mut n = 1;
+            if f[1] != f[0] {
+                out[n] = f[1];
+                n += 1;
+            }
+            if f[2] != f[0] && f[2] != f[1] {
+                out[n] = f[2];
+                n += 1;
+            }
+            (out, n)
+        };
+        for f in faces {
+            let (c, n) = corners(f);
+            for &v in &c[..n] {
+                counts[v as usize + 1] += 1;
+            }
+        }
+        for i in 0..n_vertices {
+            counts[i + 1] += counts[i];
+        }
+        let offsets = counts;
+        let mut cursor = offsets.clone();
+        let mut out = vec![0u32; offsets[n_vertices] as usize];
+        for (fi, f) in faces.iter().enumerate() {
+            let (c, n) = corners(f);
+            for &v in &c[..n] {
+                out[cursor[v as usize] as usize] = fi as u32;
+                cursor[v as usize] += 1;
+            }
+        }
+        VertexFaces {
+            offsets,
+            faces: out,
+        }
+    }
+
+    /// Faces around vertex `v`.
+    #[inline]
+    pub fn of(&self, v: usize) -> &[u32] {
+        &self.faces[self.offsets[v] as usize..self.offsets[v + 1] as usize]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::shapes;
+
+    #[test]
+    fn tetrahedron_edges() {
+        let m = shapes::tetrahedron();
+        let t = EdgeTable::of(&m);
+        assert_eq!(t.n_edges(), 6);
+        assert!((0..6).all(|e| t.valence(e) == 2));
+        let vf = VertexFaces::build(4, &m.faces);
+        assert!((0..4).all(|v| vf.of(v).len() == 3));
+    }
+
+    #[test]
+    fn collapsed_corner_owns_no_edge() {
+        let t = EdgeTable::build(&[[0, 0, 1]]);
+        assert_eq!(t.n_edges(), 1);
+        assert_eq!(t.face_edges[0][0], NO_EDGE);
+        assert_eq!(t.valence(0), 2);
+    }
+}
