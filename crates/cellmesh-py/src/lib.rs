@@ -1,1 +1,28 @@
+//! `cellmesh._core`: the native module behind the `cellmesh` Python package.
+//!
+//! A thin layer: numpy arrays in and out, the GIL released around every heavy call, and one
+//! typed mapping from the core's error enum to Python exceptions ([`error::to_py`]). Logic lives in
+//! `cellmesh-core`; users import `cellmesh`, never this module.
 
+mod algo;
+mod convert;
+mod error;
+mod mesh;
+
+use pyo3::prelude::*;
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_function(wrap_pyfunction!(mesh::read_surface, m)?)?;
+    m.add_function(wrap_pyfunction!(mesh::write_surface, m)?)?;
+    m.add_function(wrap_pyfunction!(mesh::weld_exact, m)?)?;
+    m.add_function(wrap_pyfunction!(mesh::icosphere, m)?)?;
+    m.add_function(wrap_pyfunction!(mesh::torus, m)?)?;
+    m.add_function(wrap_pyfunction!(algo::info, m)?)?;
+    m.add_function(wrap_pyfunction!(algo::face_angles, m)?)?;
+    m.add_function(wrap_pyfunction!(algo::face_radius_ratios, m)?)?;
+    m.add_function(wrap_pyfunction!(algo::self_intersecting_faces, m)?)?;
+    m.add_function(wrap_pyfunction!(algo::tet_metrics, m)?)?;
+    Ok(())
+}

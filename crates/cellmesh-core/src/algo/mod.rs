@@ -3,4 +3,5 @@
 pub mod bvh;
 pub mod intersection;
 pub mod quality;
+pub mod report;
 pub mod validate;

@@ -1,0 +1,163 @@
+//! Analysis and metrics, exposed to Python. Each function converts arrays, releases the GIL,
+//! calls one core function and converts the result back.
+
+use cellmesh_core::algo::{intersection, quality, report};
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::convert::{array1, array2, surface_from, tet_from};
+use crate::error::IntoPyResult;
+
+fn summary<'py>(py: Python<'py>, s: &quality::Summary) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("min", s.min)?;
+    d.set_item("max", s.max)?;
+    d.set_item("mean", s.mean)?;
+    d.set_item("std", s.std)?;
+    d.set_item("count", s.count)?;
+    Ok(d)
+}
+
+/// info(vertices, faces, markers, *, weld, self_intersections, histogram_bins) -> dict
+#[pyfunction]
+#[pyo3(signature = (vertices, faces, markers, *, weld=true, self_intersections=true, histogram_bins=18))]
+pub fn info<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, u32>,
+    markers: PyReadonlyArray1<'py, i32>,
+    weld: bool,
+    self_intersections: bool,
+    histogram_bins: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let options = report::InfoOptions {
+        weld,
+        self_intersections,
+        histogram_bins,
+    };
+    let r = py.detach(|| report::info(&mesh, &options)).into_py_result(py)?;
+    let a = &r.analysis;
+    let d = PyDict::new(py);
+    d.set_item("n_vertices", a.n_vertices)?;
+    d.set_item("n_vertices_before_weld", r.n_vertices_before_weld)?;
+    d.set_item("n_faces", a.n_faces)?;
+    d.set_item("n_edges", a.n_edges)?;
+    d.set_item("n_boundary_edges", a.n_boundary_edges)?;
+    d.set_item("n_boundary_loops", a.n_boundary_loops)?;
+    d.set_item("n_nonmanifold_edges", a.n_nonmanifold_edges)?;
+    d.set_item("n_nonmanifold_vertices", a.n_nonmanifold_vertices)?;
+    d.set_item("n_unreferenced_vertices", a.n_unreferenced_vertices)?;
+    d.set_item("n_nonfinite_vertices", a.n_nonfinite_vertices)?;
+    d.set_item("n_degenerate_faces", a.n_degenerate_faces)?;
+    d.set_item("n_zero_area_faces", a.n_zero_area_faces)?;
+    d.set_item("n_duplicate_faces", a.n_duplicate_faces)?;
+    d.set_item("n_inconsistently_oriented_edges", a.n_inconsistently_oriented_edges)?;
+    d.set_item("is_orientable", a.is_orientable)?;
+    d.set_item("is_closed_oriented_manifold", a.is_closed_oriented_manifold())?;
+    d.set_item("n_components", a.n_components)?;
+    d.set_item("n_closed_components", a.n_closed_components)?;
+    d.set_item("euler_characteristic", a.euler_characteristic)?;
+    match &a.betti {
+        Ok(b) => {
+            d.set_item("betti", b.to_vec())?;
+            d.set_item("betti_reason", py.None())?;
+        }
+        Err(why) => {
+            d.set_item("betti", py.None())?;
+            d.set_item("betti_reason", why.to_string())?;
+        }
+    }
+    d.set_item("area", a.area)?;
+    d.set_item("volume", a.volume())?;
+    d.set_item("component_volumes", a.component_volumes.clone())?;
+    match &r.self_intersecting_faces {
+        Some(f) => {
+            d.set_item("n_self_intersecting_faces", f.len())?;
+            d.set_item("self_intersecting_faces", array1(py, f.clone()))?;
+        }
+        None => {
+            d.set_item("n_self_intersecting_faces", py.None())?;
+            d.set_item("self_intersecting_faces", py.None())?;
+        }
+    }
+    d.set_item("angle_min_deg", r.angles.min_deg)?;
+    d.set_item("angle_max_deg", r.angles.max_deg)?;
+    d.set_item("angle_mean_deg", r.angles.mean_deg)?;
+    d.set_item("angle_std_deg", r.angles.std_deg)?;
+    d.set_item("angle_histogram", r.angles.histogram.clone())?;
+    d.set_item("radius_ratio_min", r.radius_ratio.min)?;
+    d.set_item("radius_ratio_mean", r.radius_ratio.mean)?;
+    d.set_item("edge_length", summary(py, &r.edge_length)?)?;
+    let markers = PyDict::new(py);
+    for (k, n) in &r.marker_counts {
+        markers.set_item(*k, *n)?;
+    }
+    d.set_item("markers", markers)?;
+    d.set_item("nonmanifold_vertices", array1(py, a.nonmanifold_vertices.clone()))?;
+    Ok(d)
+}
+
+/// face_angles(vertices, faces) -> (m, 3) float64 radians
+#[pyfunction]
+pub fn face_angles<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, u32>,
+    markers: PyReadonlyArray1<'py, i32>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    Ok(array2(py, py.detach(|| quality::face_angles(&mesh))))
+}
+
+/// face_radius_ratios(vertices, faces) -> (m,) float64
+#[pyfunction]
+pub fn face_radius_ratios<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, u32>,
+    markers: PyReadonlyArray1<'py, i32>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    Ok(array1(py, py.detach(|| quality::face_radius_ratios(&mesh))))
+}
+
+/// self_intersecting_faces(vertices, faces, markers) -> (k,) uint32
+#[pyfunction]
+pub fn self_intersecting_faces<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, u32>,
+    markers: PyReadonlyArray1<'py, i32>,
+) -> PyResult<Bound<'py, PyArray1<u32>>> {
+    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    Ok(array1(
+        py,
+        py.detach(|| intersection::self_intersecting_faces(&mesh)),
+    ))
+}
+
+type TetMetrics<'py> = (
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray2<f64>>,
+);
+
+/// tet_metrics(vertices, tets) -> (volumes, radius_ratios, dihedral_angles (n, 6) radians)
+#[pyfunction]
+pub fn tet_metrics<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    tets: PyReadonlyArray2<'py, u32>,
+) -> PyResult<TetMetrics<'py>> {
+    let mesh = tet_from(&vertices, &tets).into_py_result(py)?;
+    let (v, r, d) = py.detach(|| {
+        (
+            quality::tet_volumes(&mesh),
+            quality::tet_radius_ratios(&mesh),
+            quality::tet_dihedral_angles(&mesh),
+        )
+    });
+    Ok((array1(py, v), array1(py, r), array2(py, d)))
+}

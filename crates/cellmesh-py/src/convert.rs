@@ -1,0 +1,122 @@
+//! numpy ↔ core array conversions. Shapes and dtypes are checked by the Python layer; these
+//! functions check them again and fail with `InvalidMeshError` rather than panic.
+
+use cellmesh_core::{Error, MarkerTable, SurfaceMesh, TetMesh};
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::{PyList, PyTuple};
+
+fn rows<const N: usize, T: Copy + numpy::Element + Default>(
+    a: &PyReadonlyArray2<'_, T>,
+    what: &str,
+) -> Result<Vec<[T; N]>, Error> {
+    let view = a.as_array();
+    if view.ncols() != N {
+        return Err(Error::InvalidMesh(format!(
+            "{what} must have shape (n, {N}), got {:?}",
+            view.shape()
+        )));
+    }
+    let mut out = Vec::with_capacity(view.nrows());
+    if let Some(flat) = view.as_slice() {
+        for c in flat.chunks_exact(N) {
+            let mut r = [T::default(); N];
+            r.copy_from_slice(c);
+            out.push(r);
+        }
+    } else {
+        for row in view.rows() {
+            let mut r = [T::default(); N];
+            for (k, x) in row.iter().enumerate() {
+                r[k] = *x;
+            }
+            out.push(r);
+        }
+    }
+    Ok(out)
+}
+
+pub fn positions_from(a: &PyReadonlyArray2<'_, f64>) -> Result<Vec<[f64; 3]>, Error> {
+    rows::<3, f64>(a, "vertices")
+}
+
+pub fn faces_from(a: &PyReadonlyArray2<'_, u32>) -> Result<Vec<[u32; 3]>, Error> {
+    rows::<3, u32>(a, "faces")
+}
+
+pub fn tets_from(a: &PyReadonlyArray2<'_, u32>) -> Result<Vec<[u32; 4]>, Error> {
+    rows::<4, u32>(a, "tets")
+}
+
+pub fn markers_from(a: &PyReadonlyArray1<'_, i32>) -> Vec<i32> {
+    a.as_array().iter().copied().collect()
+}
+
+/// `[(id, name, rgba or None), ...]` → table.
+pub fn table_from(entries: &Bound<'_, PyList>) -> PyResult<MarkerTable> {
+    let mut t = MarkerTable::new();
+    for item in entries.iter() {
+        let (id, name, color): (i32, String, Option<(f32, f32, f32, f32)>) = item.extract()?;
+        t.insert(id, name, color.map(|c| [c.0, c.1, c.2, c.3]));
+    }
+    Ok(t)
+}
+
+pub fn table_to<'py>(py: Python<'py>, t: &MarkerTable) -> PyResult<Bound<'py, PyList>> {
+    let items: Vec<Bound<'py, PyTuple>> = t
+        .iter()
+        .map(|(id, m)| {
+            let color = m.color.map(|c| (c[0], c[1], c[2], c[3]));
+            (id, m.name.clone(), color).into_pyobject(py)
+        })
+        .collect::<PyResult<_>>()?;
+    PyList::new(py, items)
+}
+
+pub fn array2<'py, T: numpy::Element, const N: usize>(
+    py: Python<'py>,
+    v: Vec<[T; N]>,
+) -> Bound<'py, PyArray2<T>> {
+    let n = v.len();
+    let flat: Vec<T> = v.into_iter().flatten().collect();
+    Array2::from_shape_vec((n, N), flat)
+        .expect("length is n·N by construction")
+        .into_pyarray(py)
+}
+
+pub fn array1<'py, T: numpy::Element>(py: Python<'py>, v: Vec<T>) -> Bound<'py, PyArray1<T>> {
+    v.into_pyarray(py)
+}
+
+/// Build a core mesh from Python arrays.
+pub fn surface_from(
+    positions: &PyReadonlyArray2<'_, f64>,
+    faces: &PyReadonlyArray2<'_, u32>,
+    markers: &PyReadonlyArray1<'_, i32>,
+) -> Result<SurfaceMesh, Error> {
+    let mesh = SurfaceMesh {
+        positions: positions_from(positions)?,
+        faces: faces_from(faces)?,
+        markers: markers_from(markers),
+        marker_table: MarkerTable::new(),
+    };
+    mesh.check_indices()?;
+    Ok(mesh)
+}
+
+/// Build a core tet mesh from Python arrays (no boundary faces).
+pub fn tet_from(
+    positions: &PyReadonlyArray2<'_, f64>,
+    tets: &PyReadonlyArray2<'_, u32>,
+) -> Result<TetMesh, Error> {
+    let tets = tets_from(tets)?;
+    let mesh = TetMesh {
+        positions: positions_from(positions)?,
+        regions: vec![0; tets.len()],
+        tets,
+        ..Default::default()
+    };
+    mesh.check_indices()?;
+    Ok(mesh)
+}

@@ -1,0 +1,71 @@
+"""cellmesh: segmentation meshes of cells → watertight, well-shaped, boundary-marked FEM meshes.
+
+Quick tour::
+
+    import cellmesh
+    mesh = cellmesh.read("cell.obj")          # SurfaceMesh: vertices, faces, markers, marker_table
+    report = cellmesh.info(mesh)              # MeshInfo: counts, defects, Betti numbers, quality
+    print(report.betti, report.angle_min_deg, report.n_self_intersecting_faces)
+    cellmesh.write(mesh, "cell.ply")          # markers kept; atomic write
+
+The heavy lifting is in a Rust core (``cellmesh._core``, private); this package is the API.
+"""
+
+from __future__ import annotations
+
+from . import _core, datasets
+from .algorithms import (
+    MeshInfo,
+    TetQuality,
+    ValidationResult,
+    face_angles,
+    face_radius_ratios,
+    info,
+    self_intersecting_faces,
+    tet_quality,
+    validate,
+    weld,
+)
+from .exceptions import (
+    CellmeshError,
+    InvalidArgumentError,
+    InvalidMeshError,
+    MeshFileNotFoundError,
+    MeshIOError,
+    MeshParseError,
+    MissingDependencyError,
+    UnsupportedFormatError,
+)
+from .io import read, write
+from .mesh import Marker, MarkerTable, SurfaceMesh, TetMesh
+
+__version__: str = _core.__version__
+
+__all__ = [
+    "__version__",
+    "SurfaceMesh",
+    "TetMesh",
+    "Marker",
+    "MarkerTable",
+    "read",
+    "write",
+    "info",
+    "validate",
+    "weld",
+    "MeshInfo",
+    "ValidationResult",
+    "face_angles",
+    "face_radius_ratios",
+    "self_intersecting_faces",
+    "tet_quality",
+    "TetQuality",
+    "datasets",
+    "CellmeshError",
+    "MeshIOError",
+    "MeshFileNotFoundError",
+    "MeshParseError",
+    "UnsupportedFormatError",
+    "InvalidMeshError",
+    "InvalidArgumentError",
+    "MissingDependencyError",
+]

@@ -1,0 +1,61 @@
+"""The ``cellmesh`` command: ``cellmesh VERB IN OUT``.
+
+Each verb is a module with ``add_arguments(parser)``, ``run(args) -> int`` and ``main(argv=None)``,
+listed once in :data:`VERBS`. Errors cellmesh raises on purpose become one line on stderr and
+exit code 1; the library itself never prints or exits.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from ..exceptions import CellmeshError
+
+#: verb → (module, one-line help)
+VERBS: dict[str, tuple[str, str]] = {
+    "info": ("cellmesh.cli.info", "report counts, defects, topology and quality of a surface mesh"),
+    "convert": ("cellmesh.cli.convert", "convert a surface mesh between formats, keeping markers"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .. import __version__
+
+    p = argparse.ArgumentParser(
+        prog="cellmesh",
+        description="Turn segmentation meshes of cells into simulation-ready meshes.",
+    )
+    p.add_argument("--version", action="version", version=f"cellmesh {__version__}")
+    sub = p.add_subparsers(dest="verb", metavar="VERB")
+    sub.required = True
+    for verb, (modname, help_) in VERBS.items():
+        mod = importlib.import_module(modname)
+        sp = sub.add_parser(verb, help=help_, description=mod.__doc__.strip().splitlines()[0] if mod.__doc__ else help_)
+        mod.add_arguments(sp)
+        sp.set_defaults(_run=mod.run)
+    return p
+
+
+def run_guarded(func, args) -> int:
+    """Run a verb; turn cellmesh's own errors into one line on stderr and exit code 1."""
+    try:
+        return int(func(args) or 0)
+    except CellmeshError as e:
+        print(f"cellmesh {args.verb}: error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"cellmesh {args.verb}: interrupted", file=sys.stderr)
+        return 130
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    return run_guarded(args._run, args)
+
+
+def verb_main(verb: str, argv: list[str] | None) -> int:
+    """``main`` of one verb module: parse only that verb's arguments."""
+    return main([verb, *(sys.argv[1:] if argv is None else argv)])

@@ -1,0 +1,49 @@
+"""``make demo``: run the main job that exists on a mesh the project makes itself.
+
+For now the main job is ``cellmesh info`` and ``cellmesh convert`` on a noisy marching-cubes
+sphere (a stand-in for a raw segmentation mesh); later stages of the pipeline join as they land.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from . import datasets, info, write
+from .cli import main as cli_main
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m cellmesh.demo", description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="demo-output", help="output folder (default: %(default)s)")
+    args = p.parse_args(argv)
+    out = Path(args.out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+
+    raw = datasets.noisy_sphere(radius=1.0, voxel_size=0.08, noise=0.25, seed=0)
+    raw_path = out / "noisy_sphere.ply"
+    write(raw, raw_path)
+    print(f"== made a noisy marching-cubes sphere: {raw_path}\n")
+
+    print("$ cellmesh info", raw_path.name)
+    cli_main(["info", str(raw_path)])
+    json_path = out / "noisy_sphere.info.json"
+    json_path.write_text(json.dumps(info(raw).to_dict(), indent=1, allow_nan=False))
+
+    conv = []
+    for ext in ("obj", "off", "stl", "vtu"):
+        target = out / f"noisy_sphere.{ext}"
+        print(f"\n$ cellmesh convert {raw_path.name} {target.name}")
+        rc = cli_main(["convert", str(raw_path), str(target)])
+        if rc:
+            return rc
+        conv.append(target)
+    print("\n== outputs")
+    for p_ in [raw_path, json_path, *conv]:
+        print(f"   {p_}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

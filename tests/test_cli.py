@@ -1,0 +1,89 @@
+"""The command line: exit codes, one-line errors, --help on every verb, JSON keys."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import cellmesh
+from cellmesh.cli import VERBS, main
+
+REQUIRED_KEYS = {
+    "n_vertices", "n_faces", "n_edges", "n_boundary_edges", "n_nonmanifold_edges", "n_nonmanifold_vertices",
+    "n_components", "euler_characteristic", "betti", "n_self_intersecting_faces", "area", "volume",
+    "angle_min_deg", "angle_max_deg", "angle_std_deg", "radius_ratio_min", "radius_ratio_mean", "markers",
+}
+
+
+@pytest.fixture()
+def sphere_file(tmp_path):
+    m = cellmesh.datasets.icosphere(1.0, 2)
+    markers = np.where(m.vertices[m.faces].mean(axis=1)[:, 2] > 0.8, 11, 0)
+    p = tmp_path / "sphere.ply"
+    cellmesh.write(cellmesh.SurfaceMesh(m.vertices, m.faces, markers, {11: "PSD"}), p)
+    return p
+
+
+def test_info_json_has_the_documented_keys(sphere_file, capsys):
+    assert main(["info", "--json", str(sphere_file)]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert REQUIRED_KEYS <= d.keys()
+    assert d["betti"] == [1, 0, 1] and d["n_faces"] == 320
+    assert d["markers"]["11"] > 0 and d["markers"]["11"] + d["markers"]["0"] == 320
+    assert d["marker_names"] == {"11": "PSD"}
+
+
+def test_info_text_report_has_histogram(sphere_file, capsys):
+    assert main(["info", str(sphere_file)]) == 0
+    out = capsys.readouterr().out
+    assert "162 vertices, 320 faces" in out and "b0=1 b1=0 b2=1" in out
+    assert "50–  60°" in out and "PSD" in out
+
+
+@pytest.mark.parametrize("ext", ["obj", "off", "stl", "vtu", "msh", "ply"])
+def test_convert_keeps_markers(sphere_file, tmp_path, ext, capsys):
+    out = tmp_path / f"out.{ext}"
+    assert main(["convert", str(sphere_file), str(out)]) == 0
+    a, b = cellmesh.read(sphere_file), cellmesh.read(out)
+    assert b.n_faces == a.n_faces
+    if ext == "stl":  # STL welds on read and stores floats: compare per face
+        np.testing.assert_allclose(b.vertices[b.faces], a.vertices[a.faces], rtol=1e-6)
+    else:
+        np.testing.assert_allclose(b.vertices, a.vertices, rtol=1e-12)
+    assert np.array_equal(b.markers, a.markers)
+
+
+def test_bad_input_is_one_line_and_exit_1(tmp_path, capsys):
+    bad = tmp_path / "broken.off"
+    bad.write_text("OFF\n3 1 0\n0 0 0\n1 0 0\n")
+    assert main(["info", str(bad)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "broken.off" in err
+    assert main(["info", str(tmp_path / "missing.obj")]) == 1
+    assert "missing.obj" in capsys.readouterr().err
+    assert main(["convert", str(bad), str(tmp_path / "x.zzz")]) == 1
+    assert not (tmp_path / "x.zzz").exists()
+
+
+def test_convert_refuses_to_overwrite_its_input(sphere_file, capsys):
+    before = sphere_file.read_bytes()
+    assert main(["convert", str(sphere_file), str(sphere_file)]) == 1
+    assert sphere_file.read_bytes() == before
+
+
+@pytest.mark.parametrize("verb", sorted(VERBS))
+def test_every_verb_has_help(verb, capsys):
+    with pytest.raises(SystemExit) as e:
+        main([verb, "--help"])
+    assert e.value.code == 0
+    assert "usage: cellmesh " + verb in capsys.readouterr().out
+
+
+def test_console_script_runs(sphere_file):
+    r = subprocess.run([sys.executable, "-m", "cellmesh.cli", "info", "--json", str(sphere_file)],
+                       capture_output=True, text=True, check=True)
+    assert json.loads(r.stdout)["n_vertices"] == 162

@@ -1,0 +1,115 @@
+"""`cellmesh info --json` against independent oracles on every real surface mesh in ../shared/data.
+
+- numpy/scipy: exact welding with np.unique over coordinates, unique undirected edges, boundary
+  edges, vertex-connected components with scipy.sparse.csgraph, Euler characteristic;
+- pymeshlab: self-intersecting faces, run on cellmesh's own welded, triangulated arrays;
+- gudhi: Betti numbers of the closed orientable manifolds;
+- MANIFEST.tsv: the data provider's face and welded-vertex counts.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+import cellmesh
+from cellmesh.cli import main as cli_main
+
+from .conftest import SHARED_DATA, shared_params
+
+
+def oracle(vertices: np.ndarray, faces: np.ndarray) -> dict:
+    uniq, inverse = np.unique(vertices, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    f = inverse[faces.astype(np.int64)]
+    nv = len(uniq)
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    e = e[e[:, 0] != e[:, 1]]
+    e.sort(axis=1)
+    edges, counts = np.unique(e, axis=0, return_counts=True)
+    # vertex-connected components of the faces
+    rows = np.concatenate([f[:, 0], f[:, 1]])
+    cols = np.concatenate([f[:, 1], f[:, 2]])
+    g = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(nv, nv))
+    _, labels = connected_components(g, directed=False)
+    n_comp = len(np.unique(labels[np.unique(f)])) if len(f) else 0
+    return {
+        "n_vertices": nv,
+        "n_faces": len(f),
+        "n_edges": len(edges),
+        "n_boundary_edges": int((counts == 1).sum()),
+        "n_nonmanifold_edges": int((counts > 2).sum()),
+        "n_components": n_comp,
+        "euler_characteristic": nv - len(edges) + len(f),
+        "welded_faces": f,
+        "welded_vertices": uniq,
+    }
+
+
+def info_json(path, capsys) -> dict:
+    assert cli_main(["info", "--json", str(path)]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+@pytest.mark.parametrize("row", shared_params())
+def test_info_agrees_with_numpy_scipy_oracle(row, capsys):
+    path = SHARED_DATA / row["local_path"]
+    got = info_json(path, capsys)
+    mesh = cellmesh.read(path)
+    want = oracle(mesh.vertices, mesh.faces)
+    for key in ("n_vertices", "n_faces", "n_edges", "n_boundary_edges", "n_nonmanifold_edges",
+                "n_components", "euler_characteristic"):
+        assert got[key] == want[key], key
+    # the data provider's own counts (faces as triangles; welded vertices)
+    assert got["n_faces"] == int(row["faces"])
+    assert got["n_vertices"] == int(row["vertices_after_weld"])
+    assert got["n_boundary_edges"] == int(row["boundary_edges"])
+    assert got["euler_characteristic"] == int(row["euler"])
+
+
+@pytest.mark.parametrize("row", shared_params())
+def test_self_intersections_agree_with_pymeshlab(row, capsys):
+    pymeshlab = pytest.importorskip("pymeshlab")
+    path = SHARED_DATA / row["local_path"]
+    mesh = cellmesh.read(path)
+    welded = cellmesh.weld(mesh)
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(welded.vertices, welded.faces.astype(np.int32)))
+    ms.compute_selection_by_self_intersections_per_face()
+    theirs = np.flatnonzero(ms.current_mesh().face_selection_array())
+    ours = cellmesh.self_intersecting_faces(welded)
+    assert ours.tolist() == theirs.tolist()
+    assert info_json(path, capsys)["n_self_intersecting_faces"] == len(theirs)
+
+
+def gudhi_betti(faces: np.ndarray) -> list[int]:
+    import gudhi
+
+    st = gudhi.SimplexTree()
+    for tri in faces.tolist():
+        st.insert(tri)
+    st.compute_persistence(persistence_dim_max=True)
+    b = st.betti_numbers()
+    return (b + [0, 0, 0])[:3]
+
+
+@pytest.mark.parametrize("row", shared_params())
+def test_betti_numbers_agree_with_gudhi(row, capsys):
+    """Closed orientable manifolds (and manifolds with boundary) against gudhi; others say why not."""
+    pytest.importorskip("gudhi")
+    path = SHARED_DATA / row["local_path"]
+    got = info_json(path, capsys)
+    manifold = (got["n_nonmanifold_edges"] == 0 and got["n_nonmanifold_vertices"] == 0
+                and got["n_degenerate_faces"] == 0)
+    if manifold and got["is_orientable"]:
+        mesh = cellmesh.weld(cellmesh.read(path))
+        assert got["betti"] == gudhi_betti(mesh.faces)
+        if got["n_boundary_edges"] == 0:
+            assert got["betti"][0] == got["betti"][2] == got["n_components"]
+    else:
+        assert got["betti"] is None
+        assert got["betti_reason"].startswith("not defined: non-")  or "repeat a vertex" in got["betti_reason"]
