@@ -40,7 +40,8 @@ class MeshInfo:
     n_components : int
         Vertex-connected components of the faces.
     euler_characteristic : int
-        ``V - E + F``.
+        ``V - E + F`` of the surface the faces form (``V`` counts the vertices faces use; unused
+        vertices are in ``n_unreferenced_vertices``).
     betti : list[int] | None
         ``[b0, b1, b2]`` for an orientable 2-manifold (with or without boundary), else ``None`` and
         ``betti_reason`` says why.

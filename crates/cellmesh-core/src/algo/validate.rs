@@ -4,8 +4,9 @@
 //! # Conventions
 //! - Vertices are compared by id only; weld first ([`crate::mesh::weld`]) to compare positions.
 //! - Components are vertex-connected components of the faces (a vertex no face uses is in none).
-//! - The Euler characteristic is `V − E + F` with `V` every vertex of the array, `E` the unique
-//!   undirected edges between distinct vertex ids, `F` every face.
+//! - The Euler characteristic is `V − E + F` of the surface the faces form: `V` the vertices some
+//!   face uses (unreferenced vertices are counted apart), `E` the unique undirected edges between
+//!   distinct vertex ids, `F` every face.
 //! - Betti numbers (β0, β1, β2) are those of the surface the faces form. They are given only for a
 //!   mesh that is an orientable 2-manifold (possibly with boundary): every edge has one or two faces,
 //!   every vertex has one fan of faces, no face repeats a vertex id, and every component can be
@@ -300,7 +301,8 @@ pub fn analyze(mesh: &SurfaceMesh) -> crate::Result<Analysis> {
         .collect();
     let n_closed_components = component_volumes.len();
 
-    let euler_characteristic = nv as i64 - n_edges as i64 + nf as i64;
+    let euler_characteristic =
+        (nv - n_unreferenced_vertices) as i64 - n_edges as i64 + nf as i64;
 
     let betti = if !nonmanifold_edges.is_empty() {
         Err(BettiUndefined::NonManifoldEdges(nonmanifold_edges.len()))
@@ -311,8 +313,8 @@ pub fn analyze(mesh: &SurfaceMesh) -> crate::Result<Analysis> {
     } else if !is_orientable {
         Err(BettiUndefined::NonOrientable)
     } else {
-        // χ of the surface (without isolated vertices) = β0 − β1 + β2
-        let chi = euler_characteristic - n_unreferenced_vertices as i64;
+        // χ = β0 − β1 + β2
+        let chi = euler_characteristic;
         let b0 = nc as i64;
         let b2 = (0..nc).filter(|&c| comp_closed[c]).count() as i64;
         let b1 = b0 + b2 - chi;
