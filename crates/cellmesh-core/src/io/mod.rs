@@ -14,6 +14,9 @@ pub mod off;
 pub mod ply;
 pub mod stl;
 
+mod groups;
+mod text;
+
 use std::fs;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
