@@ -488,6 +488,14 @@ fn stl_neither_binary_nor_ascii_is_an_error() {
     let (loc, msg) = parse_error(&d, Format::Stl, "odd.stl");
     assert_eq!(loc, Location::File);
     assert!(msg.contains("announces 1 facets"), "{msg}");
+    let mut d = binary_stl(b"solid but binary", &[([[0.0; 3]; 3], 0); 2]);
+    d.truncate(d.len() - 3);
+    let (loc, msg) = parse_error(&d, Format::Stl, "cut.stl");
+    assert_eq!(loc, Location::Byte(80));
+    assert!(
+        msg.contains("binary data") && msg.contains("announces 2 facets"),
+        "{msg}"
+    );
     let (loc, msg) = parse_error(
         b"solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0\nendloop\n",
         Format::Stl,

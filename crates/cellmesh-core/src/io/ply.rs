@@ -317,7 +317,7 @@ fn array<const N: usize>(d: &[u8], o: usize) -> [u8; N] {
 }
 
 /// The scalar at `d[o..]` as `f64`; the caller has checked the bounds.
-#[inline]
+#[inline(always)]
 fn get_f64(d: &[u8], o: usize, t: Scalar, big: bool) -> f64 {
     macro_rules! rd {
         ($ty:ty) => {{
@@ -342,7 +342,7 @@ fn get_f64(d: &[u8], o: usize, t: Scalar, big: bool) -> f64 {
 }
 
 /// The integer at `d[o..]`; the caller has checked the bounds and that `t` is an integer type.
-#[inline]
+#[inline(always)]
 fn get_int(d: &[u8], o: usize, t: Scalar, big: bool) -> i64 {
     macro_rules! rd {
         ($ty:ty) => {{
@@ -613,7 +613,8 @@ fn read_binary(
             let cap = (el.count as usize).min((d.len() - pos) / min_face);
             sink.faces.reserve(cap);
             sink.markers.reserve(cap);
-            for fi in 0..el.count {
+            let done = triangles_fast(d, &mut pos, el.count, face_ops, big, sink);
+            for fi in done..el.count {
                 let mut marker = 0i32;
                 for op in face_ops {
                     match *op {
@@ -701,6 +702,77 @@ fn read_binary(
         }
     }
     Ok(())
+}
+
+/// The common case of binary faces: one index list of 4-byte integers among fixed-size
+/// scalars, every face a triangle. Reads faces at a fixed stride while that holds and every
+/// index is in range; returns how many it read, leaving the rest (and any error report) to the
+/// general loop.
+fn triangles_fast(
+    d: &[u8],
+    pos: &mut usize,
+    count: u64,
+    ops: &[Op],
+    big: bool,
+    sink: &mut Sink,
+) -> u64 {
+    let mut offset = 0usize;
+    let mut list = None;
+    let mut marker = None;
+    for op in ops {
+        match *op {
+            Op::Skip(n) => offset += n,
+            Op::Marker(t) => {
+                marker = Some((offset, t));
+                offset += t.size();
+            }
+            Op::Indices { count, item } if list.is_none() && item.size() == 4 => {
+                list = Some((offset, count));
+                offset += count.size() + 12;
+            }
+            _ => return 0,
+        }
+    }
+    let Some((list_at, count_type)) = list else {
+        return 0;
+    };
+    let stride = offset;
+    let cs = count_type.size();
+    let nv = sink.n_vertices;
+    let available = ((d.len() - *pos) / stride) as u64;
+    let records = &d[*pos..*pos + (available.min(count) as usize) * stride];
+    let index_at = |r: &[u8], o: usize| {
+        let a = array::<4>(r, o);
+        if big {
+            u32::from_be_bytes(a)
+        } else {
+            u32::from_le_bytes(a)
+        }
+    };
+    let mut done = 0u64;
+    for r in records.chunks_exact(stride) {
+        if get_int(r, list_at, count_type, big) != 3 {
+            break;
+        }
+        let o = list_at + cs;
+        let (a, b, c) = (index_at(r, o), index_at(r, o + 4), index_at(r, o + 8));
+        // Negative `int` indices read as huge `u32` and fail here too.
+        if a.max(b).max(c) as u64 >= nv {
+            break;
+        }
+        let m = match marker {
+            Some((mo, t)) => match i32::try_from(get_int(r, mo, t, big)) {
+                Ok(m) => m,
+                Err(_) => break,
+            },
+            None => 0,
+        };
+        sink.faces.push([a, b, c]);
+        sink.markers.push(m);
+        done += 1;
+    }
+    *pos += done as usize * stride;
+    done
 }
 
 /// Skip one skipping op in binary data; `None` when the data end first.

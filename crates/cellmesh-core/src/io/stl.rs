@@ -74,7 +74,24 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<SurfaceMesh> {
         .position(|&b| !b.is_ascii_whitespace())
         .unwrap_or(bytes.len());
     if bytes[start..].len() >= 5 && bytes[start..start + 5].eq_ignore_ascii_case(b"solid") {
-        return read_ascii(bytes, path);
+        // Text never holds NUL bytes; binary data behind a "solid" header with a wrong count do.
+        let looks_binary = bytes[..bytes.len().min(4096)].contains(&0);
+        match count {
+            Some(count) if looks_binary => {
+                return Err(Error::parse(
+                    path,
+                    Location::Byte(80),
+                    format!(
+                        "the file starts with 'solid' but holds binary data: as binary STL its \
+                         header announces {count} facets, which take {} bytes, but the file has \
+                         {} bytes (truncated or padded?)",
+                        84 + 50 * count,
+                        bytes.len()
+                    ),
+                ))
+            }
+            _ => return read_ascii(bytes, path),
+        }
     }
     let message = match count {
         Some(count) => format!(
