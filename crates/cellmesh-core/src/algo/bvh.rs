@@ -18,11 +18,10 @@
 //! - A box with a NaN coordinate overlaps nothing.
 //!
 //! # Layout
-//! Every node splits its items at the object median along the longest axis of their box
-//! centres: the tree is balanced, its shape depends only on the number of items, and both
-//! halves of a node are built in parallel into disjoint parts of one flat node array
-//! (depth-first order: the left child of an internal node is the next node, the right child's
-//! index is stored in the node).
+//! Items are sorted once (in parallel) along a Z-order (Morton) curve of their box centres and
+//! split where the highest differing bit of their codes changes, as in a linear BVH: the nodes
+//! follow octree cells. Nodes live in one flat array in depth-first order: the left child of an
+//! internal node is the next node, the right child's index is stored in the node.
 
 use rayon::prelude::*;
 
@@ -155,8 +154,6 @@ impl Aabb {
 
 /// Most items in one leaf.
 const LEAF_SIZE: usize = 4;
-/// Subtrees with more items than this are built on two threads.
-const PARALLEL_BUILD: usize = 1 << 12;
 /// Pair queries are cut into about this many independent tasks for the thread pool.
 const PARALLEL_TASKS: usize = 256;
 
@@ -200,33 +197,38 @@ pub struct Bvh {
     boxes: Vec<Aabb>,
 }
 
-/// Number of nodes of the tree built over `n` items (the tree shape depends on `n` only).
-fn node_count(n: usize, memo: &std::collections::HashMap<usize, usize>) -> usize {
-    if n <= LEAF_SIZE {
-        1
-    } else if let Some(&c) = memo.get(&n) {
-        c
-    } else {
-        1 + node_count(n / 2, memo) + node_count(n - n / 2, memo)
-    }
+/// Spread the low 21 bits of `x` to every third bit.
+#[inline]
+fn spread_bits(x: u64) -> u64 {
+    let mut x = x & 0x1f_ffff;
+    x = (x | x << 32) & 0x001f_0000_0000_ffff;
+    x = (x | x << 16) & 0x001f_0000_ff00_00ff;
+    x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
+    x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;
+    x = (x | x << 2) & 0x1249_2492_4924_9249;
+    x
 }
 
-/// Node counts of every subtree size that halving `n` produces (at most two sizes per level).
-fn node_counts(n: usize) -> std::collections::HashMap<usize, usize> {
-    fn fill(n: usize, memo: &mut std::collections::HashMap<usize, usize>) -> usize {
-        if n <= LEAF_SIZE {
-            return 1;
-        }
-        if let Some(&c) = memo.get(&n) {
-            return c;
-        }
-        let c = 1 + fill(n / 2, memo) + fill(n - n / 2, memo);
-        memo.insert(n, c);
-        c
+/// Morton (Z-order) code of `p` quantised to 21 bits per axis inside `bounds`.
+#[inline]
+fn morton_code(p: Vec3, bounds: &Aabb) -> u64 {
+    let mut code = 0;
+    for k in 0..3 {
+        let ext = bounds.max[k] - bounds.min[k];
+        let t = if ext > 0.0 {
+            (p[k] - bounds.min[k]) / ext
+        } else {
+            0.0
+        };
+        // NaN and out-of-range values clamp to the ends.
+        let q = if t >= 0.0 {
+            (t.min(1.0) * 2_097_151.0) as u64
+        } else {
+            0
+        };
+        code |= spread_bits(q) << k;
     }
-    let mut memo = std::collections::HashMap::new();
-    fill(n, &mut memo);
-    memo
+    code
 }
 
 impl Bvh {
@@ -239,28 +241,27 @@ impl Bvh {
         if boxes.is_empty() {
             return Bvh::default();
         }
+        // Sort the items along a Z-order curve of their box centres, then split every range
+        // where the codes' highest differing bit changes (a binary radix tree over the codes):
+        // nodes follow the cells of an octree, so their boxes stay compact.
+        let mut centers = Aabb::EMPTY;
+        for b in boxes {
+            let c = b.center();
+            if c.iter().all(|x| x.is_finite()) {
+                centers.grow(c);
+            }
+        }
         let mut prims: Vec<Prim> = boxes
             .par_iter()
             .enumerate()
-            .map(|(i, b)| {
-                let c = b.center();
-                Prim {
-                    // Single precision is plenty to choose splits and halves the data moved.
-                    center: [c[0] as f32, c[1] as f32, c[2] as f32],
-                    id: i as u32,
-                }
+            .map(|(i, b)| Prim {
+                code: morton_code(b.center(), &centers),
+                id: i as u32,
             })
             .collect();
-        let memo = node_counts(boxes.len());
-        let mut nodes = vec![
-            Node {
-                bounds: Aabb::EMPTY,
-                index: 0,
-                count: 0,
-            };
-            node_count(boxes.len(), &memo)
-        ];
-        build_node(boxes, &mut prims, 0, &mut nodes, 0, &memo);
+        prims.par_sort_unstable_by_key(|p| (p.code, p.id));
+        let mut nodes = Vec::with_capacity(2 * boxes.len() / LEAF_SIZE + 1);
+        build_node(boxes, &prims, 0, &mut nodes);
         let items: Vec<u32> = prims.iter().map(|p| p.id).collect();
         let leaf_boxes = items.iter().map(|&i| boxes[i as usize]).collect();
         Bvh {
@@ -625,7 +626,7 @@ impl Bvh {
 
 #[derive(Clone, Copy)]
 struct Prim {
-    center: [f32; 3],
+    code: u64,
     id: u32,
 }
 
@@ -642,71 +643,43 @@ fn extent(b: &Aabb) -> f64 {
     (b.max[0] - b.min[0]) + (b.max[1] - b.min[1]) + (b.max[2] - b.min[2])
 }
 
-/// Build the subtree over `prims` into `nodes` (exactly `node_count(prims.len())` slots, the
-/// first of which is node `offset` of the whole array); `first` is the position of `prims[0]`
-/// in the item order. Returns the subtree's box.
-fn build_node(
-    boxes: &[Aabb],
-    prims: &mut [Prim],
-    first: usize,
-    nodes: &mut [Node],
-    offset: usize,
-    memo: &std::collections::HashMap<usize, usize>,
-) -> Aabb {
+/// Append the subtree over `prims` (sorted by code) to `nodes` in depth-first order; `first`
+/// is the position of `prims[0]` in the item order. Returns the subtree's box.
+fn build_node(boxes: &[Aabb], prims: &[Prim], first: usize, nodes: &mut Vec<Node>) -> Aabb {
     let n = prims.len();
     if n <= LEAF_SIZE {
         let mut b = Aabb::EMPTY;
         for p in prims {
             b = b.union(&boxes[p.id as usize]);
         }
-        nodes[0] = Node {
+        nodes.push(Node {
             bounds: b,
             index: first as u32,
             count: n as u32,
-        };
+        });
         return b;
     }
-    // Split at the object median of the longest axis of the centres.
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for p in prims.iter() {
-        for k in 0..3 {
-            lo[k] = lo[k].min(p.center[k]);
-            hi[k] = hi[k].max(p.center[k]);
-        }
-    }
-    let ext = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
-    let mut axis = 0;
-    for k in 1..3 {
-        if ext[k] > ext[axis] {
-            axis = k;
-        }
-    }
-    let mid = n / 2;
-    prims.select_nth_unstable_by(mid, |a, b| {
-        a.center[axis]
-            .total_cmp(&b.center[axis])
-            .then(a.id.cmp(&b.id))
-    });
-    let (lp, rp) = prims.split_at_mut(mid);
-    let n_left = node_count(mid, memo);
-    let (head, rest) = nodes.split_at_mut(1);
-    let (ln, rn) = rest.split_at_mut(n_left);
-    let (bl, br) = if n > PARALLEL_BUILD {
-        rayon::join(
-            || build_node(boxes, lp, first, ln, offset + 1, memo),
-            || build_node(boxes, rp, first + mid, rn, offset + 1 + n_left, memo),
-        )
+    let (lo, hi) = (prims[0].code, prims[n - 1].code);
+    let mid = if lo == hi {
+        n / 2
     } else {
-        (
-            build_node(boxes, lp, first, ln, offset + 1, memo),
-            build_node(boxes, rp, first + mid, rn, offset + 1 + n_left, memo),
-        )
+        // Codes in the range agree above their highest differing bit; split where it turns on.
+        let bit = 63 - (lo ^ hi).leading_zeros();
+        prims.partition_point(|p| p.code & (1u64 << bit) == 0)
     };
+    let me = nodes.len();
+    nodes.push(Node {
+        bounds: Aabb::EMPTY,
+        index: 0,
+        count: 0,
+    });
+    let bl = build_node(boxes, &prims[..mid], first, nodes);
+    let right = nodes.len();
+    let br = build_node(boxes, &prims[mid..], first + mid, nodes);
     let b = bl.union(&br);
-    head[0] = Node {
+    nodes[me] = Node {
         bounds: b,
-        index: (offset + 1 + n_left) as u32,
+        index: right as u32,
         count: 0,
     };
     b
@@ -862,7 +835,6 @@ mod tests {
         for n in [1usize, 2, 4, 5, 7, 8, 9, 31, 100, 1000] {
             let boxes: Vec<Aabb> = (0..n).map(|i| unit(i as f64 * 0.7, 0.0, 0.0)).collect();
             let bvh = Bvh::build(&boxes);
-            assert_eq!(bvh.nodes.len(), node_count(n, &node_counts(n)));
             let mut seen = vec![false; n];
             for (i, node) in bvh.nodes.iter().enumerate() {
                 if node.is_leaf() {

@@ -36,10 +36,12 @@
 //! opposite `v` becomes one orientation determinant with coordinates `2c - v`, evaluated with
 //! a floating-point filter and an exact expansion fallback.
 //!
-//! MeshLab computes the same quantities in floating point and with three absolute tolerances
-//! (`1e-6` on a line–triangle determinant and on the barycentric coordinates of the probe hit),
-//! so on nearly degenerate configurations the two may disagree; cellmesh's answer is the exact
-//! one for the rules above.
+//! MeshLab evaluates these tests in floating point: faces sharing no vertex go through
+//! Möller's interval test (`NoDivTriTriIsect<double>`), and the probe through a line–triangle
+//! test with absolute tolerances of `1e-6` on its determinant and on the barycentric
+//! coordinates of the hit. On nearly degenerate configurations (slivers, vertices within about
+//! `1e-12` of another face's plane, probes passing within `1e-6` of an edge) the two may
+//! disagree; cellmesh's answer is the exact one for the rules above.
 //!
 //! **Degenerate faces** (repeated vertex ids, or three distinct collinear points) follow the
 //! same rules: a zero-area face intersects a face sharing no vertex with it whenever the two
