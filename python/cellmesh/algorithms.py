@@ -21,6 +21,7 @@ __all__ = [
     "face_angles",
     "face_radius_ratios",
     "self_intersecting_faces",
+    "self_intersecting_pairs",
     "TetQuality",
     "tet_quality",
     "weld",
@@ -196,10 +197,20 @@ def face_radius_ratios(mesh: SurfaceMesh) -> np.ndarray:
 def self_intersecting_faces(mesh: SurfaceMesh) -> np.ndarray:
     """Ids of faces that intersect a non-adjacent face, ascending, shape (k,) uint32.
 
-    Two faces sharing an edge never count; faces sharing one vertex count when they also cross
-    elsewhere; faces with the same three vertices count. Exact predicates decide every case.
+    The rules are MeshLab's (so counts agree with pymeshlab's selection), decided with exact
+    predicates: two faces sharing an edge never count; faces sharing one vertex count when the
+    mid-segment of one passes through the interior of the other; faces with the same three vertices
+    count; faces sharing no vertex count when the closed triangles meet. Only faces whose bounding
+    boxes overlap in their interiors are compared. Weld first (:func:`weld`) so that shared corners
+    are recognised.
     """
     return _core.self_intersecting_faces(mesh.vertices, mesh.faces, mesh.markers)
+
+
+def self_intersecting_pairs(mesh: SurfaceMesh) -> np.ndarray:
+    """The intersecting face pairs behind :func:`self_intersecting_faces`, shape (k, 2) uint32,
+    each row ``i < j``, rows sorted."""
+    return _core.self_intersecting_pairs(mesh.vertices, mesh.faces, mesh.markers)
 
 
 @dataclass(frozen=True)

@@ -138,6 +138,21 @@ pub fn self_intersecting_faces<'py>(
     ))
 }
 
+/// self_intersecting_pairs(vertices, faces, markers) -> (k, 2) uint32, i < j, sorted
+#[pyfunction]
+pub fn self_intersecting_pairs<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, u32>,
+    markers: PyReadonlyArray1<'py, i32>,
+) -> PyResult<Bound<'py, PyArray2<u32>>> {
+    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    Ok(array2(
+        py,
+        py.detach(|| intersection::self_intersecting_pairs(&mesh)),
+    ))
+}
+
 type TetMetrics<'py> = (
     Bound<'py, PyArray1<f64>>,
     Bound<'py, PyArray1<f64>>,

@@ -23,6 +23,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(algo::face_angles, m)?)?;
     m.add_function(wrap_pyfunction!(algo::face_radius_ratios, m)?)?;
     m.add_function(wrap_pyfunction!(algo::self_intersecting_faces, m)?)?;
+    m.add_function(wrap_pyfunction!(algo::self_intersecting_pairs, m)?)?;
     m.add_function(wrap_pyfunction!(algo::tet_metrics, m)?)?;
     Ok(())
 }

@@ -18,7 +18,7 @@ from ..exceptions import MeshFileNotFoundError, MeshParseError
 from ..mesh import MarkerTable, SurfaceMesh
 from .atomic import atomic_path
 
-MARKER_KEYS = ("marker", "cell_tags", "gmsh:physical", "medit:ref", "CellEntityIds")
+MARKER_KEYS = ("marker", "cell_tags", "gmsh:physical", "gmsh:geometrical", "medit:ref", "CellEntityIds")
 
 
 def _meshio():
@@ -79,7 +79,7 @@ def write(mesh: SurfaceMesh, path: Path, *, format: str, **_ignored) -> None:
         if format == "xdmf":
             meshio.xdmf.write(str(tmp), out, data_format="XML")
         elif format == "gmsh":
-            meshio.write(str(tmp), out, file_format="gmsh", binary=False)
+            meshio.write(str(tmp), out, file_format="gmsh22", binary=False)
         else:
             meshio.write(str(tmp), out, file_format=_meshio_name(format))
 
