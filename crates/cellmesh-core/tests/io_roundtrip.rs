@@ -239,6 +239,39 @@ fn obj_errors_name_face_vertex_count_and_line() {
 }
 
 #[test]
+fn obj_and_stl_keep_awkward_marker_names_through_the_table() {
+    let mut mesh = SurfaceMesh::with_markers(
+        vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+        vec![[0, 1, 2]; 5],
+        vec![1, 2, 3, 4, 0],
+    )
+    .unwrap();
+    for (id, name) in [
+        (1, "a #b"),
+        (2, "two  spaces"),
+        (3, "  "),
+        (4, "line\nbreak"),
+    ] {
+        mesh.marker_table.insert(id, name, None);
+    }
+    let back = ok(
+        &bytes_of(&mesh, Format::Obj, WriteOptions::default()),
+        Format::Obj,
+        "n.obj",
+    );
+    assert_eq!(back.markers, mesh.markers);
+    assert_eq!(back.marker_table.name_of(1), Some("a #b"));
+    assert_eq!(back.marker_table.name_of(2), Some("two  spaces"));
+    assert_eq!(back.marker_table.name_of(4), Some("line break"));
+    let back = ok(
+        &bytes_of(&mesh, Format::Stl, stl(StlEncoding::Ascii)),
+        Format::Stl,
+        "n.stl",
+    );
+    assert_eq!(back.markers, mesh.markers);
+}
+
+#[test]
 fn obj_faces_may_use_vertices_defined_later() {
     let m = ok(
         b"f 1 2 3\nv 0 0 0\nv 1 0 0\nv 0 1 0\n",

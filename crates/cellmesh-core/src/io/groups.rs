@@ -117,12 +117,13 @@ pub(crate) fn marker_spelling(name: &[u8]) -> Option<i32> {
 }
 
 /// The group name a writer uses for marker `id`: the table's name when it survives a round trip
-/// through a group statement unchanged, else `marker_<id>`.
+/// through a group statement unchanged (non-empty, single spaces, no control characters, no `#`
+/// that a reader could take for a comment), else `marker_<id>`.
 pub(crate) fn group_name(table: &MarkerTable, id: i32) -> String {
     match table.name_of(id) {
         Some(name)
             if !name.is_empty()
-                && !name.starts_with('#')
+                && !name.contains('#')
                 && !name.chars().any(|c| c.is_control())
                 && super::text::normalize_words(name.as_bytes()) == name.as_bytes() =>
         {
