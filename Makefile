@@ -41,9 +41,10 @@ venv: $(STAMP)
 
 # Cargo decides what to rebuild; maturin installs the module into .venv in editable mode.
 build: $(STAMP)
-	@echo "== building cellmesh (maturin develop --release)"
+	@echo "== building cellmesh (maturin develop --release; log in $(VENV)/maturin.log)"
 	@VIRTUAL_ENV=$(abspath $(VENV)) PATH=$(abspath $(VENV))/bin:$$PATH \
-	  $(VENV)/bin/maturin develop --release --quiet
+	  $(VENV)/bin/maturin develop --release > $(VENV)/maturin.log 2>&1 \
+	  || { cat $(VENV)/maturin.log; echo "maturin develop failed (see above)" >&2; exit 1; }
 	@$(PY) -c "import cellmesh; print('== cellmesh', cellmesh.__version__, 'ready in $(VENV)')"
 
 demo: build

@@ -65,8 +65,9 @@ pub fn info(mesh: &SurfaceMesh, options: &InfoOptions) -> crate::Result<InfoRepo
     } else {
         mesh
     };
+    let edges = EdgeTable::of(m);
     let (analysis, self_intersecting_faces) = rayon::join(
-        || validate::analyze(m),
+        || validate::analyze_with_edges(m, &edges),
         || {
             options
                 .self_intersections
@@ -76,7 +77,6 @@ pub fn info(mesh: &SurfaceMesh, options: &InfoOptions) -> crate::Result<InfoRepo
     let analysis = analysis?;
     let angles = quality::angle_stats(&quality::face_angles(m), options.histogram_bins);
     let radius_ratio = quality::summarize(&quality::face_radius_ratios(m));
-    let edges = EdgeTable::of(m);
     let edge_length = quality::summarize(&quality::edge_lengths(m, &edges));
     let mut marker_counts = BTreeMap::new();
     for &k in &m.markers {

@@ -148,10 +148,23 @@ impl UnionFind {
 /// [`crate::Error::IndexOutOfRange`] / [`crate::Error::InvalidMesh`] from `check_indices`.
 pub fn analyze(mesh: &SurfaceMesh) -> crate::Result<Analysis> {
     mesh.check_indices()?;
+    analyze_with_edges(mesh, &EdgeTable::of(mesh))
+}
+
+/// [`analyze`] with an edge table the caller already built for `mesh`.
+///
+/// # Errors
+/// As [`analyze`]; also [`crate::Error::InvalidArgument`] when `edges` is not of `mesh`.
+pub fn analyze_with_edges(mesh: &SurfaceMesh, edges: &EdgeTable) -> crate::Result<Analysis> {
+    mesh.check_indices()?;
+    if edges.face_edges.len() != mesh.n_faces() {
+        return Err(crate::Error::InvalidArgument(
+            "the edge table was built for another mesh".into(),
+        ));
+    }
     let nv = mesh.n_vertices();
     let nf = mesh.n_faces();
     let faces = &mesh.faces;
-    let edges = EdgeTable::of(mesh);
     let vf = VertexFaces::build(nv, faces);
 
     let n_nonfinite_vertices = mesh
@@ -172,16 +185,7 @@ pub fn analyze(mesh: &SurfaceMesh) -> crate::Result<Analysis> {
         .count();
     let area: f64 = areas.iter().filter(|a| a.is_finite()).sum();
 
-    let mut sorted: Vec<[u32; 3]> = faces
-        .par_iter()
-        .map(|f| {
-            let mut s = *f;
-            s.sort_unstable();
-            s
-        })
-        .collect();
-    sorted.par_sort_unstable();
-    let n_duplicate_faces = sorted.windows(2).filter(|w| w[0] == w[1]).count();
+    let n_duplicate_faces = count_duplicate_faces(faces, &edges);
 
     // edges
     let n_edges = edges.n_edges();
@@ -350,6 +354,39 @@ pub fn analyze(mesh: &SurfaceMesh) -> crate::Result<Analysis> {
     })
 }
 
+/// Faces beyond the first with the same vertex set. Two such faces share every edge, so only
+/// the faces on one edge of each face need comparing; faces with no edge at all (`[a, a, a]`) are
+/// compared among themselves.
+fn count_duplicate_faces(faces: &[[u32; 3]], edges: &EdgeTable) -> usize {
+    let key = |f: &[u32; 3]| {
+        let mut k = *f;
+        k.sort_unstable();
+        k
+    };
+    let on_edges: usize = (0..faces.len())
+        .into_par_iter()
+        .filter(|&f| {
+            let Some(&e) = edges.face_edges[f].iter().find(|&&e| e != NO_EDGE) else {
+                return false;
+            };
+            let kf = key(&faces[f]);
+            edges
+                .faces_of(e as usize)
+                .iter()
+                .any(|&g| (g as usize) < f && key(&faces[g as usize]) == kf)
+        })
+        .count();
+    let mut points: Vec<u32> = faces
+        .iter()
+        .filter(|f| f[0] == f[1] && f[1] == f[2])
+        .map(|f| f[0])
+        .collect();
+    let n_points = points.len();
+    points.sort_unstable();
+    points.dedup();
+    on_edges + (n_points - points.len())
+}
+
 /// Number of fans of faces around `v`: groups of its faces connected through edges at `v` that
 /// have exactly two faces.
 fn fan_count(v: u32, faces: &[[u32; 3]], edges: &EdgeTable, vf: &VertexFaces) -> usize {
@@ -501,6 +538,22 @@ mod tests {
         assert_eq!(b.n_closed_components, 1);
         let one = analyze(&shapes::tetrahedron()).unwrap().volume().unwrap();
         assert!((b.volume().unwrap() - 2.0 * one).abs() < 1e-12);
+    }
+
+    #[test]
+    fn duplicate_faces_are_counted_once_per_extra_copy() {
+        let mut m = shapes::icosphere(1.0, 1);
+        let f0 = m.faces[0];
+        m.faces.push([f0[1], f0[2], f0[0]]); // same triangle, rotated
+        m.faces.push([f0[2], f0[1], f0[0]]); // same triangle, flipped
+        m.faces.push([3, 3, 5]);
+        m.faces.push([3, 5, 3]);
+        m.faces.push([7, 7, 7]);
+        m.faces.push([7, 7, 7]);
+        m.markers.resize(m.faces.len(), 0);
+        let a = analyze(&m).unwrap();
+        assert_eq!(a.n_duplicate_faces, 2 + 1 + 1);
+        assert_eq!(a.n_degenerate_faces, 4);
     }
 
     #[test]

@@ -34,36 +34,72 @@ pub struct EdgeTable {
 
 impl EdgeTable {
     /// Build the edge table of `faces` (any triangle array, including non-manifold ones).
+    ///
+    /// Linear time: corners are bucketed by their lower vertex id (counting sort), and each
+    /// bucket, a handful of corners, is sorted by the upper id, which yields the edges in
+    /// ascending `(a, b)` order without a global sort.
     pub fn build(faces: &[[u32; 3]]) -> Self {
-        let mut keyed: Vec<(u64, u32)> = Vec::with_capacity(faces.len() * 3);
-        for (fi, f) in faces.iter().enumerate() {
+        let n_vertices = faces
+            .iter()
+            .flat_map(|f| f.iter())
+            .max()
+            .map_or(0, |&m| m as usize + 1);
+        // bucket corners by lower vertex
+        let mut start = vec![0u32; n_vertices + 1];
+        for f in faces {
             for i in 0..3 {
-                let a = f[i];
-                let b = f[(i + 1) % 3];
-                if a == b {
-                    continue;
+                let (a, b) = (f[i], f[(i + 1) % 3]);
+                if a != b {
+                    start[a.min(b) as usize + 1] += 1;
                 }
-                let (lo, hi) = if a < b { (a, b) } else { (b, a) };
-                keyed.push((((lo as u64) << 32) | hi as u64, ((fi as u32) << 2) | i as u32));
             }
         }
-        keyed.par_sort_unstable();
-
-        let mut edges = Vec::new();
-        let mut offsets = Vec::new();
-        let mut edge_faces = Vec::with_capacity(keyed.len());
-        let mut face_edges = vec![[NO_EDGE; 3]; faces.len()];
-        let mut last = u64::MAX;
-        for &(key, corner) in &keyed {
-            if key != last {
-                offsets.push(edge_faces.len() as u32);
-                edges.push([(key >> 32) as u32, key as u32]);
-                last = key;
+        for v in 0..n_vertices {
+            start[v + 1] += start[v];
+        }
+        let n_corners = start[n_vertices] as usize;
+        let mut cursor = start.clone();
+        // (upper vertex, corner = face << 2 | i)
+        let mut bucket: Vec<(u32, u32)> = vec![(0, 0); n_corners];
+        for (fi, f) in faces.iter().enumerate() {
+            for i in 0..3 {
+                let (a, b) = (f[i], f[(i + 1) % 3]);
+                if a != b {
+                    let lo = a.min(b) as usize;
+                    bucket[cursor[lo] as usize] = (a.max(b), ((fi as u32) << 2) | i as u32);
+                    cursor[lo] += 1;
+                }
             }
-            let e = (edges.len() - 1) as u32;
-            let f = (corner >> 2) as usize;
-            face_edges[f][(corner & 3) as usize] = e;
-            edge_faces.push(corner >> 2);
+        }
+        drop(cursor);
+        // sort each bucket by (upper, corner): buckets are tiny, so insertion sort
+        {
+            let mut rest: &mut [(u32, u32)] = &mut bucket;
+            let mut chunks = Vec::with_capacity(n_vertices);
+            for v in 0..n_vertices {
+                let len = (start[v + 1] - start[v]) as usize;
+                let (head, tail) = rest.split_at_mut(len);
+                chunks.push(head);
+                rest = tail;
+            }
+            chunks.par_iter_mut().for_each(|c| c.sort_unstable());
+        }
+        let mut edges = Vec::with_capacity(n_corners / 2 + 1);
+        let mut offsets = Vec::with_capacity(n_corners / 2 + 2);
+        let mut edge_faces = Vec::with_capacity(n_corners);
+        let mut face_edges = vec![[NO_EDGE; 3]; faces.len()];
+        for lo in 0..n_vertices {
+            let mut last = u32::MAX;
+            for &(hi, corner) in &bucket[start[lo] as usize..start[lo + 1] as usize] {
+                if hi != last {
+                    offsets.push(edge_faces.len() as u32);
+                    edges.push([lo as u32, hi]);
+                    last = hi;
+                }
+                let e = (edges.len() - 1) as u32;
+                face_edges[(corner >> 2) as usize][(corner & 3) as usize] = e;
+                edge_faces.push(corner >> 2);
+            }
         }
         offsets.push(edge_faces.len() as u32);
         EdgeTable {

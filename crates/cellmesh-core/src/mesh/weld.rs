@@ -15,30 +15,30 @@ use rayon::prelude::*;
 /// assert_eq!(map, vec![0, 1, 0]);
 /// ```
 pub fn weld_exact(positions: &[[f64; 3]]) -> (Vec<[f64; 3]>, Vec<u32>) {
-    let key = |p: &[f64; 3]| {
-        let k = |x: f64| if x == 0.0 { 0u64 } else { x.to_bits() };
-        (k(p[0]), k(p[1]), k(p[2]))
-    };
-    let mut order: Vec<u32> = (0..positions.len() as u32).collect();
-    order.par_sort_unstable_by(|&a, &b| {
-        key(&positions[a as usize])
-            .cmp(&key(&positions[b as usize]))
-            .then(a.cmp(&b))
-    });
-    // representative (smallest original index) of each class
+    let bits = |x: f64| if x == 0.0 { 0u64 } else { x.to_bits() };
+    // keys computed once; NaN coordinates get a unique tie-breaker so they never weld
+    let mut keyed: Vec<([u64; 3], u32, u32)> = positions
+        .par_iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let nan = p.iter().any(|x| x.is_nan());
+            ([bits(p[0]), bits(p[1]), bits(p[2])], if nan { i as u32 } else { 0 }, i as u32)
+        })
+        .collect();
+    keyed.par_sort_unstable();
+    // representative of each class: its smallest original index (first after sorting)
     let mut rep = vec![0u32; positions.len()];
     let mut i = 0;
-    while i < order.len() {
-        let first = order[i];
-        let kf = key(&positions[first as usize]);
-        let nan = positions[first as usize].iter().any(|x| x.is_nan());
+    while i < keyed.len() {
+        let (k, tie, first) = keyed[i];
         let mut j = i;
-        while j < order.len() && key(&positions[order[j] as usize]) == kf {
-            rep[order[j] as usize] = if nan { order[j] } else { first };
+        while j < keyed.len() && keyed[j].0 == k && keyed[j].1 == tie {
+            rep[keyed[j].2 as usize] = first;
             j += 1;
         }
         i = j;
     }
+    drop(keyed);
     let mut new_id = vec![u32::MAX; positions.len()];
     let mut out = Vec::new();
     let mut map = vec![0u32; positions.len()];
