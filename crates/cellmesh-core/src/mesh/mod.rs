@@ -1,5 +1,6 @@
 //! Mesh data structures and their topology.
 
+pub mod halfedge;
 pub mod markers;
 pub mod surface;
 pub mod tet;

@@ -1,0 +1,36 @@
+"""Type stubs of the private native module (crates/cellmesh-py). Use the `cellmesh` API instead."""
+
+import numpy as np
+from numpy.typing import NDArray
+
+__version__: str
+
+MarkerEntry = tuple[int, str, tuple[float, float, float, float] | None]
+
+def read_surface(path: str) -> tuple[NDArray[np.float64], NDArray[np.uint32], NDArray[np.int32], list[MarkerEntry]]: ...
+def write_surface(
+    path: str,
+    vertices: NDArray[np.float64],
+    faces: NDArray[np.uint32],
+    markers: NDArray[np.int32],
+    marker_table: list[MarkerEntry],
+    ply_encoding: str,
+    stl_encoding: str,
+) -> None: ...
+def weld_exact(vertices: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.uint32]]: ...
+def icosphere(radius: float, subdivisions: int) -> tuple[NDArray[np.float64], NDArray[np.uint32]]: ...
+def torus(major: float, minor: float, n_major: int, n_minor: int) -> tuple[NDArray[np.float64], NDArray[np.uint32]]: ...
+def info(
+    vertices: NDArray[np.float64],
+    faces: NDArray[np.uint32],
+    markers: NDArray[np.int32],
+    *,
+    weld: bool = True,
+    self_intersections: bool = True,
+    histogram_bins: int = 18,
+) -> dict: ...
+def face_angles(vertices: NDArray[np.float64], faces: NDArray[np.uint32], markers: NDArray[np.int32]) -> NDArray[np.float64]: ...
+def face_radius_ratios(vertices: NDArray[np.float64], faces: NDArray[np.uint32], markers: NDArray[np.int32]) -> NDArray[np.float64]: ...
+def self_intersecting_faces(vertices: NDArray[np.float64], faces: NDArray[np.uint32], markers: NDArray[np.int32]) -> NDArray[np.uint32]: ...
+def self_intersecting_pairs(vertices: NDArray[np.float64], faces: NDArray[np.uint32], markers: NDArray[np.int32]) -> NDArray[np.uint32]: ...
+def tet_metrics(vertices: NDArray[np.float64], tets: NDArray[np.uint32]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
