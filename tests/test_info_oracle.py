@@ -20,6 +20,7 @@ import cellmesh
 from cellmesh.cli import main as cli_main
 
 from .conftest import SHARED_DATA, shared_params
+from .exact_oracle import faces_intersecting_candidates
 
 
 def oracle(vertices: np.ndarray, faces: np.ndarray) -> dict:
@@ -77,17 +78,26 @@ def test_info_agrees_with_numpy_scipy_oracle(row, capsys):
 
 @pytest.mark.parametrize("row", shared_params())
 def test_self_intersections_agree_with_pymeshlab(row, capsys):
+    """Face for face; where pymeshlab's floating-point test (1e-6 tolerances, Möller's test in
+    doubles) decides differently, an exact rational oracle (tests/exact_oracle.py, no cellmesh
+    code) must prove cellmesh right: each extra face of ours truly intersects a partner, and each
+    face only pymeshlab selects intersects no candidate partner."""
     pymeshlab = pytest.importorskip("pymeshlab")
     path = SHARED_DATA / row["local_path"]
-    mesh = cellmesh.read(path)
-    welded = cellmesh.weld(mesh)
+    welded = cellmesh.weld(cellmesh.read(path))
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(welded.vertices, welded.faces.astype(np.int32)))
     ms.compute_selection_by_self_intersections_per_face()
-    theirs = np.flatnonzero(ms.current_mesh().face_selection_array())
-    ours = cellmesh.self_intersecting_faces(welded)
-    assert ours.tolist() == theirs.tolist()
-    assert info_json(path, capsys)["n_self_intersecting_faces"] == len(theirs)
+    theirs = set(np.flatnonzero(ms.current_mesh().face_selection_array()).tolist())
+    ours = set(cellmesh.self_intersecting_faces(welded).tolist())
+    differ = ours ^ theirs
+    if differ:
+        pairs = faces_intersecting_candidates(welded.vertices, welded.faces, differ)
+        truly = {x for p in pairs for x in p}
+        assert ours - theirs <= truly, "cellmesh flags faces that do not intersect"
+        assert not (theirs - ours) & truly, "cellmesh misses faces that do intersect"
+        assert len(differ) <= max(10, len(theirs) // 10)
+    assert info_json(path, capsys)["n_self_intersecting_faces"] == len(ours)
 
 
 def gudhi_betti(faces: np.ndarray) -> list[int]:
