@@ -87,3 +87,18 @@ def test_console_script_runs(sphere_file):
     r = subprocess.run([sys.executable, "-m", "cellmesh.cli", "info", "--json", str(sphere_file)],
                        capture_output=True, text=True, check=True)
     assert json.loads(r.stdout)["n_vertices"] == 162
+
+
+def test_demo_writes_every_output_and_keeps_markers(tmp_path, capsys):
+    from cellmesh import demo
+
+    assert demo.main(["--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    for name in ("noisy_sphere.ply", "noisy_sphere.info.json", "noisy_sphere.obj", "noisy_sphere.off",
+                 "noisy_sphere.stl", "noisy_sphere.vtu"):
+        assert (tmp_path / name).exists() and str(tmp_path / name) in out
+    src = cellmesh.read(tmp_path / "noisy_sphere.ply")
+    for ext in ("obj", "off", "stl", "vtu"):
+        m = cellmesh.read(tmp_path / f"noisy_sphere.{ext}")
+        assert np.array_equal(np.bincount(m.markers), np.bincount(src.markers))
+    assert json.loads((tmp_path / "noisy_sphere.info.json").read_text())["markers"]["11"] > 0

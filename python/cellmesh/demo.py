@@ -10,7 +10,10 @@ import argparse
 import json
 from pathlib import Path
 
+import numpy as np
+
 from . import datasets, info, write
+from .mesh import SurfaceMesh
 from .cli import main as cli_main
 
 
@@ -22,9 +25,12 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
 
     raw = datasets.noisy_sphere(radius=1.0, voxel_size=0.08, noise=0.25, seed=0)
+    # a "PSD" cap on top, so that the outputs show markers travelling through every format
+    cap = raw.vertices[raw.faces].mean(axis=1)[:, 2] > 0.75
+    raw = SurfaceMesh(raw.vertices, raw.faces, np.where(cap, 11, 0), {11: "PSD"})
     raw_path = out / "noisy_sphere.ply"
     write(raw, raw_path)
-    print(f"== made a noisy marching-cubes sphere: {raw_path}\n")
+    print(f"== made a noisy marching-cubes sphere with a PSD cap (marker 11): {raw_path}\n")
 
     print("$ cellmesh info", raw_path.name)
     cli_main(["info", str(raw_path)])
@@ -39,6 +45,8 @@ def main(argv: list[str] | None = None) -> int:
         if rc:
             return rc
         conv.append(target)
+    print(f"\n$ cellmesh info {conv[0].name}   # the markers survived the conversion")
+    cli_main(["info", str(conv[0])])
     print("\n== outputs")
     for p_ in [raw_path, json_path, *conv]:
         print(f"   {p_}")
