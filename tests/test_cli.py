@@ -102,3 +102,10 @@ def test_demo_writes_every_output_and_keeps_markers(tmp_path, capsys):
         m = cellmesh.read(tmp_path / f"noisy_sphere.{ext}")
         assert np.array_equal(np.bincount(m.markers), np.bincount(src.markers))
     assert json.loads((tmp_path / "noisy_sphere.info.json").read_text())["markers"]["11"] > 0
+
+
+def test_unwritable_output_is_one_line(sphere_file, tmp_path, capsys):
+    target = tmp_path / "no" / "such" / "dir" / "out.vtu"
+    assert main(["convert", str(sphere_file), str(target)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "error" in err[0]

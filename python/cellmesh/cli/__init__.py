@@ -45,6 +45,10 @@ def run_guarded(func, args) -> int:
     except CellmeshError as e:
         print(f"cellmesh {args.verb}: error: {e}", file=sys.stderr)
         return 1
+    except OSError as e:  # e.g. an output folder that cannot be written
+        where = f"{e.filename}: " if getattr(e, "filename", None) else ""
+        print(f"cellmesh {args.verb}: error: {where}{e.strerror or e}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"cellmesh {args.verb}: interrupted", file=sys.stderr)
         return 130
