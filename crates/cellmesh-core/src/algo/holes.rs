@@ -1,1 +1,905 @@
-//! (in progress)
+//! Hole filling: boundary loops are triangulated, refined to the density of the surrounding
+//! surface and faired so the patch blends in.
+//!
+//! # Conventions
+//! - A *hole* is a closed loop of boundary edges (edges with exactly one face). Loops are traced in
+//!   the direction opposite to the faces' own traversal of their boundary edges, so every patch
+//!   triangle traverses the rim edge opposite to the surface face there: the patch is oriented
+//!   like the surface (counter-clockwise seen from outside).
+//! - Which boundary edge follows an incoming one at a vertex `v` is decided by walking around `v`
+//!   through its fan of faces (across manifold, consistently oriented edges) to the fan's other
+//!   boundary edge. At a non-manifold boundary vertex, where several fans (and so several boundary
+//!   edge pairs) meet, every fan thus pairs its own two boundary edges and the loops are split
+//!   cleanly there. Where the walk fails (non-manifold edge, inconsistent orientation) the first
+//!   unused boundary edge leaving `v` (in edge-table order) is taken. A loop that still visits a
+//!   vertex twice (a hole pinched at a vertex, "figure eight") is split there into simple loops, each
+//!   filled on its own. A chain of boundary edges that does not close is reported, not filled.
+//! - Holes are numbered in the order of their first boundary edge in the edge table; new vertices
+//!   and faces are appended after the existing ones in hole order. The existing arrays are not
+//!   changed, so `faces[n_faces_before..]` are the patches.
+//! - The marker of new faces is given by [`FillMarker`]; the marker table is kept.
+//!
+//! # Method
+//! 1. Triangulation: the dynamic programme of Liepa over the loop's polygon, minimising
+//!    lexicographically (largest dihedral angle between neighbouring triangles — including the
+//!    surface faces on the rim —, total area). A diagonal that is already an edge of the mesh is
+//!    never used (it would make a non-manifold edge); the programme takes the best triangulation
+//!    without such diagonals, and the hole is skipped when there is none. O(n³) time and O(n²)
+//!    memory in the loop size `n`; loops longer than [`MAX_TRIANGULATION_EDGES`] are skipped.
+//! 2. Refinement (Liepa): every rim vertex gets the scale σ = mean length of its edges in the
+//!    surface; a patch triangle is split at its centroid `c` (σ_c the mean of its corners) when
+//!    `√2·|c − vᵢ| > max(σ_c, σ(vᵢ))` for all three corners, and patch edges are relaxed by flips
+//!    (flip when the two opposite angles sum to more than π, the new edge does not exist yet and
+//!    the flip folds nothing), until no triangle is split.
+//! 3. Fairing: the positions of the new interior vertices solve the bi-Laplace equation
+//!    `(L²x)ᵢ = 0` with the combinatorial graph Laplacian `L` of the mesh and everything outside
+//!    the patch interior fixed. This is the discrete thin-plate condition: the patch meets the
+//!    surface with continuous tangent planes. `(L²)` restricted to the interior is symmetric
+//!    positive definite, and the system is solved by conjugate gradients (three right-hand sides
+//!    at once, matrix-free). Patch edges are relaxed once more afterwards.
+//!
+//! # References
+//! - P. Liepa, "Filling holes in meshes", Eurographics Symposium on Geometry Processing, 2003
+//!   (weights and refinement).
+//! - L. Kobbelt, S. Campagna, J. Vorsatz, H.-P. Seidel, "Interactive multi-resolution modeling on
+//!   arbitrary meshes", SIGGRAPH 1998 (fairing by the discrete bi-Laplacian).
+
+use std::collections::{HashMap, HashSet};
+
+use crate::algo::quality::angle_between;
+use crate::error::{Error, Result};
+use crate::geometry::{add, cross, dist, dot, norm, scale, sub, triangle_area, Vec3};
+use crate::mesh::{EdgeTable, SurfaceMesh};
+
+/// Loops with more edges than this are not triangulated (the dynamic programme is cubic).
+pub const MAX_TRIANGULATION_EDGES: usize = 1500;
+
+/// Marker of the faces that fill a hole.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FillMarker {
+    /// This marker for every patch.
+    Fixed(i32),
+    /// The most common marker of the faces on the hole's rim (ties: the smallest id).
+    FromNeighbours,
+}
+
+impl Default for FillMarker {
+    fn default() -> Self {
+        FillMarker::Fixed(0)
+    }
+}
+
+/// How far a patch is processed after triangulating the hole.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PatchShape {
+    /// The minimum-dihedral triangulation of the rim only (no new vertices).
+    Triangulation,
+    /// Triangulated, then refined to the surrounding edge length, vertices left on the
+    /// triangulation.
+    Refined,
+    /// Triangulated, refined and faired (bi-Laplacian): the patch blends in. The default.
+    #[default]
+    Faired,
+}
+
+/// Options of [`fill_holes`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct FillHolesOptions {
+    /// Fill only holes with at most this many boundary edges. Default `None`: no limit.
+    pub max_loop_edges: Option<usize>,
+    /// Fill only holes whose diameter (largest distance between two rim vertices) is at most this.
+    /// Default `None`: no limit.
+    pub max_hole_diameter: Option<f64>,
+    /// Marker of the new faces. Default `Fixed(0)`.
+    pub marker: FillMarker,
+    /// Default [`PatchShape::Faired`].
+    pub patch: PatchShape,
+}
+
+impl Default for FillHolesOptions {
+    fn default() -> Self {
+        FillHolesOptions {
+            max_loop_edges: None,
+            max_hole_diameter: None,
+            marker: FillMarker::default(),
+            patch: PatchShape::default(),
+        }
+    }
+}
+
+/// Why a hole was left open.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SkipReason {
+    /// More boundary edges than `max_loop_edges`.
+    TooManyEdges { limit: usize },
+    /// Wider than `max_hole_diameter`.
+    TooWide { limit: f64 },
+    /// More edges than [`MAX_TRIANGULATION_EDGES`].
+    TooLargeToTriangulate { limit: usize },
+    /// Every triangulation would use a diagonal that is already an edge of the mesh.
+    NoManifoldTriangulation,
+    /// The boundary edges form a chain that does not close (e.g. inconsistent orientation).
+    OpenChain,
+}
+
+/// A hole that was not filled.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SkippedHole {
+    /// Rim vertices in loop order.
+    pub vertices: Vec<u32>,
+    pub n_edges: usize,
+    /// Largest distance between two rim vertices.
+    pub diameter: f64,
+    pub reason: SkipReason,
+}
+
+/// What [`fill_holes`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FillHolesReport {
+    /// Loops found (after splitting at pinched vertices), open chains included.
+    pub holes_found: usize,
+    pub holes_filled: usize,
+    pub holes_skipped: Vec<SkippedHole>,
+    pub faces_added: usize,
+    pub vertices_added: usize,
+}
+
+/// Fill the holes of a surface mesh (see the module documentation).
+///
+/// # Errors
+/// - [`Error::InvalidArgument`] when `max_hole_diameter` is NaN or negative.
+/// - [`Error::InvalidMesh`] / [`Error::IndexOutOfRange`] from [`SurfaceMesh::check_indices`].
+///
+/// # Examples
+/// ```
+/// use cellmesh_core::algo::holes::{fill_holes, FillHolesOptions};
+/// let cone = cellmesh_core::shapes::open_cone(1.0, 1.0, 12);
+/// let (closed, report) = fill_holes(&cone, &FillHolesOptions::default()).unwrap();
+/// assert_eq!(report.holes_filled, 1);
+/// let a = cellmesh_core::algo::validate::analyze(&closed).unwrap();
+/// assert_eq!(a.n_boundary_edges, 0);
+/// assert_eq!(a.betti, Ok([1, 0, 1]));
+/// ```
+pub fn fill_holes(
+    mesh: &SurfaceMesh,
+    options: &FillHolesOptions,
+) -> Result<(SurfaceMesh, FillHolesReport)> {
+    mesh.check_indices()?;
+    if let Some(d) = options.max_hole_diameter {
+        if d.is_nan() || d < 0.0 {
+            return Err(Error::InvalidArgument(format!(
+                "max_hole_diameter must be a non-negative number, got {d}"
+            )));
+        }
+    }
+    let edges = EdgeTable::of(mesh);
+    let loops = trace_loops(mesh, &edges);
+
+    let mut out = mesh.clone();
+    let mut edge_set: HashSet<u64> = edges.edges.iter().map(|&[a, b]| key(a, b)).collect();
+    let adjacency = Adjacency::build(mesh.n_vertices(), &edges);
+    let sigma_rim = rim_scale(mesh, &edges);
+    let mut report = FillHolesReport {
+        holes_found: loops.len(),
+        holes_filled: 0,
+        holes_skipped: Vec::new(),
+        faces_added: 0,
+        vertices_added: 0,
+    };
+    for hole in loops {
+        let diameter = loop_diameter(&mesh.positions, &hole.vertices);
+        let n_edges = hole.vertices.len();
+        let skip = |reason| SkippedHole {
+            vertices: hole.vertices.clone(),
+            n_edges,
+            diameter,
+            reason,
+        };
+        if !hole.closed {
+            report.holes_skipped.push(skip(SkipReason::OpenChain));
+            continue;
+        }
+        if let Some(limit) = options.max_loop_edges {
+            if n_edges > limit {
+                report.holes_skipped.push(skip(SkipReason::TooManyEdges { limit }));
+                continue;
+            }
+        }
+        if let Some(limit) = options.max_hole_diameter {
+            if diameter > limit {
+                report.holes_skipped.push(skip(SkipReason::TooWide { limit }));
+                continue;
+            }
+        }
+        if n_edges > MAX_TRIANGULATION_EDGES {
+            report.holes_skipped.push(skip(SkipReason::TooLargeToTriangulate {
+                limit: MAX_TRIANGULATION_EDGES,
+            }));
+            continue;
+        }
+        let Some(triangles) = triangulate(mesh, &hole, &edge_set) else {
+            report.holes_skipped.push(skip(SkipReason::NoManifoldTriangulation));
+            continue;
+        };
+        let mut patch = Patch::default();
+        for t in triangles {
+            for i in 0..3 {
+                edge_set.insert(key(t[i], t[(i + 1) % 3]));
+            }
+            patch.push(t);
+        }
+        let first_new_vertex = out.positions.len();
+        if options.patch != PatchShape::Triangulation {
+            let mut sigma: HashMap<u32, f64> = hole
+                .vertices
+                .iter()
+                .map(|&v| (v, sigma_rim[v as usize]))
+                .collect();
+            refine_patch(&mut patch, &mut out.positions, &mut sigma, &mut edge_set);
+            if options.patch == PatchShape::Faired && out.positions.len() > first_new_vertex {
+                fair_patch(&patch, &mut out.positions, first_new_vertex, &adjacency);
+                relax(&mut patch, &out.positions, &mut edge_set);
+            }
+        }
+        let marker = match options.marker {
+            FillMarker::Fixed(m) => m,
+            FillMarker::FromNeighbours => majority(hole.rim_faces.iter().map(|&f| mesh.markers[f as usize])),
+        };
+        report.holes_filled += 1;
+        report.faces_added += patch.faces.len();
+        out.markers.extend(std::iter::repeat(marker).take(patch.faces.len()));
+        out.faces.extend_from_slice(&patch.faces);
+    }
+    report.vertices_added = out.positions.len() - mesh.positions.len();
+    Ok((out, report))
+}
+
+#[inline]
+fn key(a: u32, b: u32) -> u64 {
+    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+    ((lo as u64) << 32) | hi as u64
+}
+
+fn majority(markers: impl Iterator<Item = i32>) -> i32 {
+    let mut all: Vec<i32> = markers.collect();
+    all.sort_unstable();
+    let mut best = (0usize, 0i32);
+    let mut i = 0;
+    while i < all.len() {
+        let j = all[i..].iter().position(|&m| m != all[i]).map_or(all.len(), |k| i + k);
+        if j - i > best.0 {
+            best = (j - i, all[i]);
+        }
+        i = j;
+    }
+    best.1
+}
+
+fn loop_diameter(positions: &[Vec3], vertices: &[u32]) -> f64 {
+    let mut d: f64 = 0.0;
+    for (i, &a) in vertices.iter().enumerate() {
+        for &b in &vertices[i + 1..] {
+            d = d.max(dist(positions[a as usize], positions[b as usize]));
+        }
+    }
+    d
+}
+
+/// Mean length of the edges at every vertex (0 for a vertex without edges).
+fn rim_scale(mesh: &SurfaceMesh, edges: &EdgeTable) -> Vec<f64> {
+    let mut sum = vec![0.0; mesh.n_vertices()];
+    let mut count = vec![0usize; mesh.n_vertices()];
+    for &[a, b] in &edges.edges {
+        let l = dist(mesh.positions[a as usize], mesh.positions[b as usize]);
+        for v in [a, b] {
+            sum[v as usize] += l;
+            count[v as usize] += 1;
+        }
+    }
+    sum.iter()
+        .zip(&count)
+        .map(|(s, &c)| if c == 0 { 0.0 } else { s / c as f64 })
+        .collect()
+}
+
+/// Vertex neighbours of the input mesh (CSR).
+struct Adjacency {
+    offsets: Vec<usize>,
+    neighbours: Vec<u32>,
+}
+
+impl Adjacency {
+    fn build(n: usize, edges: &EdgeTable) -> Self {
+        let mut offsets = vec![0usize; n + 1];
+        for &[a, b] in &edges.edges {
+            offsets[a as usize + 1] += 1;
+            offsets[b as usize + 1] += 1;
+        }
+        for i in 0..n {
+            offsets[i + 1] += offsets[i];
+        }
+        let mut cursor = offsets.clone();
+        let mut neighbours = vec![0u32; offsets[n]];
+        for &[a, b] in &edges.edges {
+            neighbours[cursor[a as usize]] = b;
+            cursor[a as usize] += 1;
+            neighbours[cursor[b as usize]] = a;
+            cursor[b as usize] += 1;
+        }
+        Adjacency {
+            offsets,
+            neighbours,
+        }
+    }
+
+    fn of(&self, v: u32) -> &[u32] {
+        let v = v as usize;
+        if v + 1 >= self.offsets.len() {
+            return &[];
+        }
+        &self.neighbours[self.offsets[v]..self.offsets[v + 1]]
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Loops
+
+/// One hole: rim vertices in hole order (`vertices[i] → vertices[i+1]` is the direction patch
+/// triangles traverse the rim), and the surface face on each rim edge.
+struct Hole {
+    vertices: Vec<u32>,
+    rim_faces: Vec<u32>,
+    closed: bool,
+}
+
+/// A boundary edge seen from the hole: `from → to`, the reverse of the surface face's traversal.
+#[derive(Clone, Copy)]
+struct HoleEdge {
+    from: u32,
+    to: u32,
+    face: u32,
+}
+
+fn find_edge(edges: &EdgeTable, a: u32, b: u32) -> Option<usize> {
+    let k = [a.min(b), a.max(b)];
+    edges.edges.binary_search(&k).ok()
+}
+
+fn trace_loops(mesh: &SurfaceMesh, edges: &EdgeTable) -> Vec<Hole> {
+    let mut hole_edges: Vec<HoleEdge> = Vec::new();
+    let mut hole_of_edge: HashMap<usize, usize> = HashMap::new();
+    for e in 0..edges.n_edges() {
+        if !edges.is_boundary(e) {
+            continue;
+        }
+        let f = edges.faces_of(e)[0];
+        let Some(c) = edges.face_edges[f as usize].iter().position(|&x| x as usize == e) else {
+            continue;
+        };
+        let t = mesh.faces[f as usize];
+        hole_of_edge.insert(e, hole_edges.len());
+        hole_edges.push(HoleEdge {
+            from: t[(c + 1) % 3],
+            to: t[c],
+            face: f,
+        });
+    }
+    // hole edges leaving each vertex, in edge-table order
+    let mut leaving: Vec<(u32, usize)> = hole_edges
+        .iter()
+        .enumerate()
+        .map(|(i, h)| (h.from, i))
+        .collect();
+    leaving.sort_unstable();
+    let leaving_of = |v: u32| {
+        let lo = leaving.partition_point(|&(x, _)| x < v);
+        let hi = leaving.partition_point(|&(x, _)| x <= v);
+        &leaving[lo..hi]
+    };
+
+    // the boundary edge that follows `h` in the fan of faces at h.to
+    let fan_next = |h: &HoleEdge| -> Option<usize> {
+        let v = h.to;
+        let mut f = h.face as usize;
+        let mut entered = h.from; // the face f has the directed edge v → entered
+        for _ in 0..1024 {
+            let t = mesh.faces[f];
+            let j = (0..3).find(|&j| t[j] == v && t[(j + 1) % 3] == entered)?;
+            let w = t[(j + 2) % 3];
+            let e = find_edge(edges, w, v)?;
+            match edges.valence(e) {
+                1 => return hole_of_edge.get(&e).copied(),
+                2 => {
+                    let inc = edges.faces_of(e);
+                    let g = if inc[0] as usize == f { inc[1] } else { inc[0] } as usize;
+                    if g == f {
+                        return None;
+                    }
+                    f = g;
+                    entered = w;
+                }
+                _ => return None,
+            }
+        }
+        None
+    };
+
+    let mut used = vec![false; hole_edges.len()];
+    let mut holes = Vec::new();
+    for start in 0..hole_edges.len() {
+        if used[start] {
+            continue;
+        }
+        let mut chain = Vec::new();
+        let mut cur = start;
+        let closed = loop {
+            used[cur] = true;
+            chain.push(cur);
+            let h = hole_edges[cur];
+            let next = fan_next(&h)
+                .filter(|&n| n == start || !used[n])
+                .filter(|&n| hole_edges[n].from == h.to)
+                .or_else(|| (hole_edges[start].from == h.to).then_some(start))
+                .or_else(|| {
+                    leaving_of(h.to)
+                        .iter()
+                        .map(|&(_, i)| i)
+                        .find(|&i| !used[i])
+                });
+            match next {
+                Some(n) if n == start => break true,
+                Some(n) => cur = n,
+                None => break false,
+            }
+        };
+        if !closed {
+            holes.push(Hole {
+                vertices: chain.iter().map(|&i| hole_edges[i].from).collect(),
+                rim_faces: chain.iter().map(|&i| hole_edges[i].face).collect(),
+                closed: false,
+            });
+            continue;
+        }
+        // split at vertices visited twice
+        let mut stack: Vec<usize> = Vec::new();
+        let mut position: HashMap<u32, usize> = HashMap::new();
+        let emit = |part: &[usize], holes: &mut Vec<Hole>| {
+            holes.push(Hole {
+                vertices: part.iter().map(|&i| hole_edges[i].from).collect(),
+                rim_faces: part.iter().map(|&i| hole_edges[i].face).collect(),
+                closed: true,
+            });
+        };
+        for &h in &chain {
+            let v = hole_edges[h].from;
+            if let Some(&p) = position.get(&v) {
+                let part: Vec<usize> = stack.drain(p..).collect();
+                for &i in &part {
+                    position.remove(&hole_edges[i].from);
+                }
+                emit(&part, &mut holes);
+            }
+            position.insert(v, stack.len());
+            stack.push(h);
+        }
+        emit(&stack, &mut holes);
+    }
+    holes
+}
+
+// ---------------------------------------------------------------------------------------------
+// Triangulation
+
+fn unit_normal(a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
+    let n = cross(sub(b, a), sub(c, a));
+    let l = norm(n);
+    if l > 0.0 && l.is_finite() {
+        scale(n, 1.0 / l)
+    } else {
+        [0.0; 3]
+    }
+}
+
+/// Angle between two unit normals; π when either is undefined.
+fn normal_angle(n: Vec3, m: Vec3) -> f64 {
+    if n == [0.0; 3] || m == [0.0; 3] {
+        return std::f64::consts::PI;
+    }
+    let a = angle_between(n, m);
+    if a.is_nan() {
+        std::f64::consts::PI
+    } else {
+        a
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Weight {
+    dihedral: f64,
+    area: f64,
+}
+
+impl Weight {
+    const INFINITE: Weight = Weight {
+        dihedral: f64::INFINITY,
+        area: f64::INFINITY,
+    };
+    fn is_finite(&self) -> bool {
+        self.dihedral.is_finite()
+    }
+    fn better_than(&self, o: &Weight) -> bool {
+        let tol = 1e-9 * (1.0 + self.dihedral.abs().max(o.dihedral.abs()).min(10.0));
+        if (self.dihedral - o.dihedral).abs() > tol {
+            self.dihedral < o.dihedral
+        } else {
+            self.area < o.area
+        }
+    }
+}
+
+/// Liepa's minimum-weight triangulation of the hole, or `None` when every triangulation would
+/// reuse an existing edge.
+fn triangulate(mesh: &SurfaceMesh, hole: &Hole, edge_set: &HashSet<u64>) -> Option<Vec<[u32; 3]>> {
+    let v = &hole.vertices;
+    let n = v.len();
+    if n < 3 {
+        return None;
+    }
+    let p: Vec<Vec3> = v.iter().map(|&i| mesh.positions[i as usize]).collect();
+    // normal of the surface face on rim edge i (v[i] → v[i+1])
+    let rim_normal: Vec<Vec3> = hole
+        .rim_faces
+        .iter()
+        .map(|&f| {
+            let [a, b, c] = mesh.triangle(f as usize);
+            unit_normal(a, b, c)
+        })
+        .collect();
+    let idx = |i: usize, k: usize| i * n + k;
+    let mut weight = vec![Weight::INFINITE; n * n];
+    let mut choice = vec![u32::MAX; n * n];
+    let mut normal = vec![[0.0; 3]; n * n];
+    for i in 0..n - 1 {
+        weight[idx(i, i + 1)] = Weight {
+            dihedral: 0.0,
+            area: 0.0,
+        };
+    }
+    for len in 2..n {
+        for i in 0..n - len {
+            let k = i + len;
+            let top = i == 0 && k == n - 1;
+            if !top && edge_set.contains(&key(v[i], v[k])) {
+                continue;
+            }
+            let mut best = Weight::INFINITE;
+            let mut best_m = u32::MAX;
+            let mut best_n = [0.0; 3];
+            for m in i + 1..k {
+                let (wl, wr) = (weight[idx(i, m)], weight[idx(m, k)]);
+                if !wl.is_finite() || !wr.is_finite() {
+                    continue;
+                }
+                let nt = unit_normal(p[i], p[m], p[k]);
+                let nl = if m == i + 1 { rim_normal[i] } else { normal[idx(i, m)] };
+                let nr = if k == m + 1 { rim_normal[m] } else { normal[idx(m, k)] };
+                let mut d = wl
+                    .dihedral
+                    .max(wr.dihedral)
+                    .max(normal_angle(nt, nl))
+                    .max(normal_angle(nt, nr));
+                if top {
+                    d = d.max(normal_angle(nt, rim_normal[n - 1]));
+                }
+                let w = Weight {
+                    dihedral: d,
+                    area: wl.area + wr.area + triangle_area(p[i], p[m], p[k]),
+                };
+                if best_m == u32::MAX || w.better_than(&best) {
+                    best = w;
+                    best_m = m as u32;
+                    best_n = nt;
+                }
+            }
+            weight[idx(i, k)] = best;
+            choice[idx(i, k)] = best_m;
+            normal[idx(i, k)] = best_n;
+        }
+    }
+    if choice[idx(0, n - 1)] == u32::MAX {
+        return None;
+    }
+    let mut out = Vec::with_capacity(n - 2);
+    let mut todo = vec![(0usize, n - 1)];
+    while let Some((i, k)) = todo.pop() {
+        if k <= i + 1 {
+            continue;
+        }
+        let m = choice[idx(i, k)] as usize;
+        out.push([v[i], v[m], v[k]]);
+        todo.push((m, k));
+        todo.push((i, m));
+    }
+    Some(out)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Refinement and relaxation of a patch
+
+/// The faces of one patch with a directed-edge index.
+#[derive(Default)]
+struct Patch {
+    faces: Vec<[u32; 3]>,
+    half: HashMap<(u32, u32), usize>,
+}
+
+impl Patch {
+    fn push(&mut self, t: [u32; 3]) {
+        let f = self.faces.len();
+        self.faces.push(t);
+        for i in 0..3 {
+            self.half.insert((t[i], t[(i + 1) % 3]), f);
+        }
+    }
+
+    fn set(&mut self, f: usize, t: [u32; 3]) {
+        let old = self.faces[f];
+        for i in 0..3 {
+            if self.half.get(&(old[i], old[(i + 1) % 3])) == Some(&f) {
+                self.half.remove(&(old[i], old[(i + 1) % 3]));
+            }
+        }
+        self.faces[f] = t;
+        for i in 0..3 {
+            self.half.insert((t[i], t[(i + 1) % 3]), f);
+        }
+    }
+}
+
+fn third(t: [u32; 3], a: u32, b: u32) -> u32 {
+    t.into_iter().find(|&x| x != a && x != b).unwrap_or(a)
+}
+
+/// Flip patch edges until every interior patch edge is locally Delaunay (opposite angles sum to at
+/// most π), skipping flips that would create an existing edge or fold the surface.
+fn relax(patch: &mut Patch, positions: &[Vec3], edge_set: &mut HashSet<u64>) -> usize {
+    let mut total = 0;
+    for _ in 0..100 {
+        let mut flips = 0;
+        for f1 in 0..patch.faces.len() {
+            for i in 0..3 {
+                let t1 = patch.faces[f1];
+                let (a, b) = (t1[i], t1[(i + 1) % 3]);
+                let Some(&f2) = patch.half.get(&(b, a)) else {
+                    continue;
+                };
+                if f2 == f1 {
+                    continue;
+                }
+                let t2 = patch.faces[f2];
+                let c = third(t1, a, b);
+                let d = third(t2, a, b);
+                if c == d || edge_set.contains(&key(c, d)) {
+                    continue;
+                }
+                let p = |x: u32| positions[x as usize];
+                let angle_c = angle_between(sub(p(a), p(c)), sub(p(b), p(c)));
+                let angle_d = angle_between(sub(p(a), p(d)), sub(p(b), p(d)));
+                if !(angle_c + angle_d > std::f64::consts::PI + 1e-9) {
+                    continue;
+                }
+                let n_old = add(
+                    unit_normal(p(a), p(b), p(c)),
+                    unit_normal(p(b), p(a), p(d)),
+                );
+                let n1 = unit_normal(p(a), p(d), p(c));
+                let n2 = unit_normal(p(d), p(b), p(c));
+                if dot(n1, n2) <= 0.0 || dot(n1, n_old) <= 0.0 || dot(n2, n_old) <= 0.0 {
+                    continue;
+                }
+                patch.set(f1, [a, d, c]);
+                patch.set(f2, [d, b, c]);
+                edge_set.remove(&key(a, b));
+                edge_set.insert(key(c, d));
+                flips += 1;
+            }
+        }
+        total += flips;
+        if flips == 0 {
+            break;
+        }
+    }
+    total
+}
+
+/// Liepa's refinement: centroid splits until the patch density matches the rim's, with relaxation.
+fn refine_patch(
+    patch: &mut Patch,
+    positions: &mut Vec<Vec3>,
+    sigma: &mut HashMap<u32, f64>,
+    edge_set: &mut HashSet<u64>,
+) {
+    let alpha = std::f64::consts::SQRT_2;
+    relax(patch, positions, edge_set);
+    for _ in 0..64 {
+        let mut split = 0;
+        let n_faces = patch.faces.len();
+        for f in 0..n_faces {
+            let t = patch.faces[f];
+            let q = [positions[t[0] as usize], positions[t[1] as usize], positions[t[2] as usize]];
+            let s = [sigma[&t[0]], sigma[&t[1]], sigma[&t[2]]];
+            let centre = scale(add(add(q[0], q[1]), q[2]), 1.0 / 3.0);
+            let s_c = (s[0] + s[1] + s[2]) / 3.0;
+            let dense_enough =
+                (0..3).any(|m| !(alpha * dist(centre, q[m]) > s_c.max(s[m])));
+            if dense_enough {
+                continue;
+            }
+            let x = positions.len() as u32;
+            positions.push(centre);
+            sigma.insert(x, s_c);
+            patch.set(f, [t[0], t[1], x]);
+            patch.push([t[1], t[2], x]);
+            patch.push([t[2], t[0], x]);
+            for &v in &t {
+                edge_set.insert(key(v, x));
+            }
+            split += 1;
+        }
+        if split == 0 {
+            break;
+        }
+        relax(patch, positions, edge_set);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Fairing
+
+/// Solve `(L²x)ᵢ = 0` for the patch's new vertices (ids ≥ `first_new`), everything else fixed.
+fn fair_patch(patch: &Patch, positions: &mut [Vec3], first_new: usize, adjacency: &Adjacency) {
+    // local numbering: interior vertices first, then every other vertex met
+    let mut local: HashMap<u32, usize> = HashMap::new();
+    let mut ids: Vec<u32> = Vec::new();
+    let mut interior: Vec<u32> = patch
+        .faces
+        .iter()
+        .flatten()
+        .copied()
+        .filter(|&v| v as usize >= first_new)
+        .collect();
+    interior.sort_unstable();
+    interior.dedup();
+    for &v in &interior {
+        local.insert(v, ids.len());
+        ids.push(v);
+    }
+    let ni = interior.len();
+    // patch neighbours of every vertex in the patch
+    let mut patch_nbrs: HashMap<u32, Vec<u32>> = HashMap::new();
+    for t in &patch.faces {
+        for i in 0..3 {
+            let (a, b) = (t[i], t[(i + 1) % 3]);
+            patch_nbrs.entry(a).or_default().push(b);
+            patch_nbrs.entry(b).or_default().push(a);
+        }
+    }
+    for list in patch_nbrs.values_mut() {
+        list.sort_unstable();
+        list.dedup();
+    }
+    let mut intern = |v: u32, ids: &mut Vec<u32>| -> usize {
+        *local.entry(v).or_insert_with(|| {
+            ids.push(v);
+            ids.len() - 1
+        })
+    };
+    // neighbour lists (local) of interior vertices and of their fixed neighbours (the rim)
+    let mut nbrs: Vec<Vec<usize>> = Vec::new();
+    for k in 0..ni {
+        let v = ids[k];
+        let list: Vec<usize> = patch_nbrs[&v].iter().map(|&u| intern(u, &mut ids)).collect();
+        nbrs.push(list);
+    }
+    let n_ring = ids.len();
+    for k in ni..n_ring {
+        let v = ids[k];
+        let mut all: Vec<u32> = adjacency.of(v).to_vec();
+        if let Some(p) = patch_nbrs.get(&v) {
+            all.extend_from_slice(p);
+        }
+        all.sort_unstable();
+        all.dedup();
+        let list: Vec<usize> = all.iter().map(|&u| intern(u, &mut ids)).collect();
+        nbrs.push(list);
+    }
+    let n_all = ids.len();
+    // L applied to values on all local vertices, evaluated at interior and ring vertices
+    let laplace = |x: &[Vec3], out: &mut [Vec3]| {
+        for k in 0..n_ring {
+            let mut s = scale(x[k], nbrs[k].len() as f64);
+            for &j in &nbrs[k] {
+                s = sub(s, x[j]);
+            }
+            out[k] = s;
+        }
+    };
+    let bilaplace_interior = |x: &[Vec3], work: &mut Vec<Vec3>, out: &mut [Vec3]| {
+        work.resize(n_all, [0.0; 3]);
+        laplace(x, work);
+        for w in work.iter_mut().skip(n_ring) {
+            *w = [0.0; 3];
+        }
+        for k in 0..ni {
+            let mut s = scale(work[k], nbrs[k].len() as f64);
+            for &j in &nbrs[k] {
+                s = sub(s, work[j]);
+            }
+            out[k] = s;
+        }
+    };
+    // right-hand side: b = −(L² x_fixed) on the interior
+    let mut x_fixed: Vec<Vec3> = ids.iter().map(|&v| positions[v as usize]).collect();
+    for x in x_fixed.iter_mut().take(ni) {
+        *x = [0.0; 3];
+    }
+    let mut work = Vec::new();
+    let mut b = vec![[0.0; 3]; ni];
+    bilaplace_interior(&x_fixed, &mut work, &mut b);
+    for v in b.iter_mut() {
+        *v = scale(*v, -1.0);
+    }
+    // conjugate gradients, one per coordinate, sharing the operator
+    let mut x: Vec<Vec3> = interior.iter().map(|&v| positions[v as usize]).collect();
+    let apply = |y: &[Vec3], work: &mut Vec<Vec3>, out: &mut [Vec3]| {
+        let mut ext = vec![[0.0; 3]; n_all];
+        ext[..ni].copy_from_slice(y);
+        bilaplace_interior(&ext, work, out);
+    };
+    let mut ax = vec![[0.0; 3]; ni];
+    apply(&x, &mut work, &mut ax);
+    let mut r: Vec<Vec3> = b.iter().zip(&ax).map(|(bi, ai)| sub(*bi, *ai)).collect();
+    let mut d = r.clone();
+    let dot3 = |u: &[Vec3], w: &[Vec3]| -> Vec3 {
+        let mut s = [0.0; 3];
+        for (a, c) in u.iter().zip(w) {
+            for k in 0..3 {
+                s[k] += a[k] * c[k];
+            }
+        }
+        s
+    };
+    let mut rr = dot3(&r, &r);
+    let bb = dot3(&b, &b);
+    let mut ad = vec![[0.0; 3]; ni];
+    for _ in 0..(10 * ni + 100).min(5000) {
+        if (0..3).all(|k| rr[k] <= 1e-20 * bb[k].max(1e-300)) {
+            break;
+        }
+        apply(&d, &mut work, &mut ad);
+        let dad = dot3(&d, &ad);
+        let mut alpha = [0.0; 3];
+        for k in 0..3 {
+            alpha[k] = if dad[k] > 0.0 { rr[k] / dad[k] } else { 0.0 };
+        }
+        for i in 0..ni {
+            for k in 0..3 {
+                x[i][k] += alpha[k] * d[i][k];
+                r[i][k] -= alpha[k] * ad[i][k];
+            }
+        }
+        let rr_new = dot3(&r, &r);
+        for i in 0..ni {
+            for k in 0..3 {
+                let beta = if rr[k] > 0.0 { rr_new[k] / rr[k] } else { 0.0 };
+                d[i][k] = r[i][k] + beta * d[i][k];
+            }
+        }
+        rr = rr_new;
+    }
+    if x.iter().all(|p| p.iter().all(|c| c.is_finite())) {
+        for (k, &v) in interior.iter().enumerate() {
+            positions[v as usize] = x[k];
+        }
+    }
+}

@@ -1,0 +1,321 @@
+//! Hole filling: patches close the surface with the right topology and orientation, blend in
+//! (volume of a sphere recovered), respect the limits, and fill the holes of real meshes.
+
+use std::path::PathBuf;
+
+use cellmesh_core::algo::holes::{fill_holes, FillHolesOptions, FillMarker, PatchShape, SkipReason};
+use cellmesh_core::algo::intersection::self_intersecting_faces;
+use cellmesh_core::algo::quality::{angle_stats, face_angles};
+use cellmesh_core::algo::validate::{analyze, Analysis};
+use cellmesh_core::{shapes, Error, SurfaceMesh};
+
+/// Remove the faces listed, keeping vertices (unreferenced ones are harmless).
+fn without_faces(m: &SurfaceMesh, remove: &[usize]) -> SurfaceMesh {
+    let mut out = m.clone();
+    let keep: Vec<usize> = (0..m.n_faces()).filter(|f| !remove.contains(f)).collect();
+    out.faces = keep.iter().map(|&f| m.faces[f]).collect();
+    out.markers = keep.iter().map(|&f| m.markers[f]).collect();
+    out
+}
+
+/// Faces within `rings` rings of faces around vertex `v`.
+fn faces_around(m: &SurfaceMesh, v: u32, rings: usize) -> Vec<usize> {
+    let mut verts = vec![v];
+    let mut faces = Vec::new();
+    for _ in 0..rings {
+        faces = (0..m.n_faces())
+            .filter(|&f| m.faces[f].iter().any(|x| verts.contains(x)))
+            .collect();
+        verts = faces.iter().flat_map(|&f| m.faces[f]).collect();
+        verts.sort_unstable();
+        verts.dedup();
+    }
+    faces
+}
+
+fn patch_min_angle(m: &SurfaceMesh, first_patch_face: usize) -> f64 {
+    let patch = SurfaceMesh {
+        positions: m.positions.clone(),
+        faces: m.faces[first_patch_face..].to_vec(),
+        markers: m.markers[first_patch_face..].to_vec(),
+        marker_table: Default::default(),
+    };
+    angle_stats(&face_angles(&patch), 18).min_deg
+}
+
+fn assert_closed_oriented(a: &Analysis) {
+    assert_eq!(a.n_boundary_edges, 0);
+    assert_eq!(a.n_nonmanifold_edges, 0);
+    assert_eq!(a.n_nonmanifold_vertices, 0);
+    assert_eq!(a.n_inconsistently_oriented_edges, 0);
+    assert!(a.is_orientable);
+}
+
+#[test]
+fn one_ring_hole_in_icosphere_is_filled_like_a_sphere() {
+    let sphere = shapes::icosphere(1.0, 3);
+    let v_full = analyze(&sphere).unwrap().volume().unwrap();
+    for rings in [1, 2, 3] {
+        let removed = faces_around(&sphere, 0, rings);
+        let holed = without_faces(&sphere, &removed);
+        let before = analyze(&holed).unwrap();
+        assert_eq!(before.n_boundary_loops, 1);
+        assert_eq!(before.betti, Ok([1, 0, 0]));
+        let (filled, rep) = fill_holes(&holed, &FillHolesOptions::default()).unwrap();
+        assert_eq!(rep.holes_found, 1);
+        assert_eq!(rep.holes_filled, 1);
+        assert!(rep.holes_skipped.is_empty());
+        assert_eq!(filled.n_faces(), holed.n_faces() + rep.faces_added);
+        let a = analyze(&filled).unwrap();
+        assert_closed_oriented(&a);
+        assert_eq!(a.euler_characteristic, 2);
+        assert_eq!(a.betti, Ok([1, 0, 1]));
+        let vol = a.volume().unwrap();
+        let min_angle = patch_min_angle(&filled, holed.n_faces());
+        eprintln!(
+            "icosphere(3) minus {} faces ({rings} rings): +{} faces, +{} vertices, volume error {:.2e}, patch min angle {:.1}°",
+            removed.len(),
+            rep.faces_added,
+            rep.vertices_added,
+            (vol - v_full).abs() / v_full,
+            min_angle
+        );
+        assert!((vol - v_full).abs() / v_full < 2e-3, "volume {vol} vs {v_full}");
+        assert!(min_angle > 15.0);
+        assert!(self_intersecting_faces(&filled).is_empty());
+        if rings >= 2 {
+            assert!(rep.vertices_added > 0, "a wide hole gets interior vertices");
+        }
+    }
+}
+
+#[test]
+fn fairing_beats_the_flat_triangulation() {
+    let sphere = shapes::icosphere(1.0, 3);
+    let v_full = analyze(&sphere).unwrap().volume().unwrap();
+    let holed = without_faces(&sphere, &faces_around(&sphere, 0, 3));
+    let err = |shape| {
+        let (m, _) = fill_holes(
+            &holed,
+            &FillHolesOptions {
+                patch: shape,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let a = analyze(&m).unwrap();
+        assert_closed_oriented(&a);
+        (a.volume().unwrap() - v_full).abs()
+    };
+    let flat = err(PatchShape::Triangulation);
+    let refined = err(PatchShape::Refined);
+    let faired = err(PatchShape::Faired);
+    eprintln!("volume error: triangulation {flat:.2e}, refined {refined:.2e}, faired {faired:.2e}");
+    assert!(faired < flat / 3.0);
+}
+
+#[test]
+fn two_separate_holes_and_markers() {
+    let mut sphere = shapes::icosphere(1.0, 2);
+    for (f, m) in sphere.markers.iter_mut().enumerate() {
+        *m = if f % 2 == 0 { 5 } else { 5 + (f % 7 == 1) as i32 };
+    }
+    sphere.marker_table.insert(5, "membrane", None);
+    let north = faces_around(&sphere, 0, 1);
+    // vertex 3 is far from vertex 0 in the icosahedron
+    let south = faces_around(&sphere, 3, 1);
+    assert!(north.iter().all(|f| !south.contains(f)));
+    let removed: Vec<usize> = north.iter().chain(&south).copied().collect();
+    let holed = without_faces(&sphere, &removed);
+    assert_eq!(analyze(&holed).unwrap().n_boundary_loops, 2);
+    for marker in [FillMarker::Fixed(9), FillMarker::FromNeighbours] {
+        let (filled, rep) = fill_holes(
+            &holed,
+            &FillHolesOptions {
+                marker,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert_eq!((rep.holes_found, rep.holes_filled), (2, 2));
+        let a = analyze(&filled).unwrap();
+        assert_closed_oriented(&a);
+        assert_eq!(a.betti, Ok([1, 0, 1]));
+        assert_eq!(filled.marker_table, sphere.marker_table);
+        let expected = match marker {
+            FillMarker::Fixed(m) => m,
+            FillMarker::FromNeighbours => 5,
+        };
+        assert!(filled.markers[holed.n_faces()..].iter().all(|&m| m == expected));
+        assert_eq!(&filled.markers[..holed.n_faces()], &holed.markers[..]);
+    }
+}
+
+#[test]
+fn limits_leave_holes_and_report_them() {
+    let sphere = shapes::icosphere(1.0, 2);
+    let small = faces_around(&sphere, 0, 1); // 5 faces: loop of 5 edges
+    let large = faces_around(&sphere, 3, 2); // a wider loop
+    let removed: Vec<usize> = small.iter().chain(&large).copied().collect();
+    let holed = without_faces(&sphere, &removed);
+    let (m, rep) = fill_holes(
+        &holed,
+        &FillHolesOptions {
+            max_loop_edges: Some(5),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!((rep.holes_found, rep.holes_filled), (2, 1));
+    assert_eq!(rep.holes_skipped.len(), 1);
+    assert!(rep.holes_skipped[0].n_edges > 5);
+    assert_eq!(rep.holes_skipped[0].reason, SkipReason::TooManyEdges { limit: 5 });
+    let a = analyze(&m).unwrap();
+    assert_eq!(a.n_boundary_loops, 1);
+
+    let d_small = rep.holes_skipped[0].diameter;
+    let (_, rep) = fill_holes(
+        &holed,
+        &FillHolesOptions {
+            max_hole_diameter: Some(d_small * 0.99),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(rep.holes_filled, 1);
+    assert!(matches!(rep.holes_skipped[0].reason, SkipReason::TooWide { .. }));
+
+    let bad = FillHolesOptions {
+        max_hole_diameter: Some(f64::NAN),
+        ..Default::default()
+    };
+    assert!(matches!(fill_holes(&holed, &bad), Err(Error::InvalidArgument(_))));
+}
+
+#[test]
+fn closed_mesh_is_unchanged() {
+    let t = shapes::torus(2.0, 0.5, 16, 8);
+    let (m, rep) = fill_holes(&t, &FillHolesOptions::default()).unwrap();
+    assert_eq!(m, t);
+    assert_eq!(rep.holes_found, 0);
+}
+
+#[test]
+fn open_cone_and_torus_holes() {
+    let cone = shapes::open_cone(1.0, 1.0, 24);
+    let (m, rep) = fill_holes(&cone, &FillHolesOptions::default()).unwrap();
+    assert_eq!(rep.holes_filled, 1);
+    let a = analyze(&m).unwrap();
+    assert_closed_oriented(&a);
+    assert_eq!(a.betti, Ok([1, 0, 1]));
+    // the base is a crease: the faired patch bulges a little but stays near z = 0 and does not
+    // cut the cone
+    let z: Vec<f64> = m.positions[cone.n_vertices()..].iter().map(|p| p[2]).collect();
+    let (zmin, zmax) = z.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+    eprintln!("cone base patch: z in [{zmin:.3}, {zmax:.3}]");
+    assert!(zmin > -0.5 && zmax < 0.5);
+    assert!(self_intersecting_faces(&m).is_empty());
+    eprintln!("cone base: patch min angle {:.1}°", patch_min_angle(&m, cone.n_faces()));
+
+    let torus = shapes::torus(2.0, 0.7, 32, 16);
+    let holed = without_faces(&torus, &[0, 1, 2, 3, 40, 41]);
+    let (m, _) = fill_holes(&holed, &FillHolesOptions::default()).unwrap();
+    let a = analyze(&m).unwrap();
+    assert_closed_oriented(&a);
+    assert_eq!(a.betti, Ok([1, 2, 1]));
+}
+
+#[test]
+fn hole_pinched_at_a_vertex_is_split_into_two_loops() {
+    // remove two faces of the icosahedron that share only vertex 0
+    let m = shapes::icosphere(1.0, 1);
+    let around: Vec<usize> = (0..m.n_faces()).filter(|&f| m.faces[f].contains(&0)).collect();
+    // pick two faces at 0 sharing no edge
+    let f0 = around[0];
+    let f1 = *around
+        .iter()
+        .find(|&&g| {
+            g != f0 && m.faces[g].iter().filter(|v| m.faces[f0].contains(v)).count() == 1
+        })
+        .unwrap();
+    let holed = without_faces(&m, &[f0, f1]);
+    let before = analyze(&holed).unwrap();
+    assert_eq!(before.n_boundary_edges, 6);
+    let (filled, rep) = fill_holes(&holed, &FillHolesOptions::default()).unwrap();
+    assert_eq!((rep.holes_found, rep.holes_filled), (2, 2));
+    let a = analyze(&filled).unwrap();
+    assert_closed_oriented(&a);
+    assert_eq!(a.betti, Ok([1, 0, 1]));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Real meshes
+
+fn data(rel: &str) -> Option<SurfaceMesh> {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data").join(rel);
+    if !p.exists() {
+        eprintln!("skipping: {} not found", p.display());
+        return None;
+    }
+    Some(cellmesh_core::io::read(&p).unwrap())
+}
+
+fn report_real(name: &str, m: &SurfaceMesh) -> (Analysis, Analysis, SurfaceMesh) {
+    let before = analyze(m).unwrap();
+    let t = std::time::Instant::now();
+    let (filled, rep) = fill_holes(m, &FillHolesOptions::default()).unwrap();
+    let dt = t.elapsed();
+    let after = analyze(&filled).unwrap();
+    eprintln!(
+        "{name}: {} boundary edges, {} loops, betti {:?} → holes found {}, filled {}, skipped {:?}; +{} faces, +{} vertices; after: {} boundary edges, betti {:?}, {} components, patch min angle {:.1}°, {:.2?}",
+        before.n_boundary_edges,
+        before.n_boundary_loops,
+        before.betti,
+        rep.holes_found,
+        rep.holes_filled,
+        rep.holes_skipped.iter().map(|h| (h.n_edges, h.reason.clone())).collect::<Vec<_>>(),
+        rep.faces_added,
+        rep.vertices_added,
+        after.n_boundary_edges,
+        after.betti,
+        after.n_components,
+        patch_min_angle(&filled, m.n_faces()),
+        dt,
+    );
+    (before, after, filled)
+}
+
+#[test]
+fn real_hole_capsule() {
+    let Some(m) = data("pmp-library/hole_capsule.off") else {
+        return;
+    };
+    let (before, after, filled) = report_real("hole_capsule", &m);
+    assert_eq!(before.n_boundary_edges, 28);
+    assert_closed_oriented(&after);
+    assert_eq!(after.betti, Ok([1, 0, 1]));
+    assert!(self_intersecting_faces(&filled).is_empty());
+}
+
+#[test]
+fn real_stanford_bunny() {
+    let Some(m) = data("common-3d-test-models/stanford-bunny.obj") else {
+        return;
+    };
+    let (before, after, _) = report_real("stanford-bunny", &m);
+    assert!(before.n_boundary_loops > 0);
+    assert_eq!(after.n_boundary_edges, 0);
+    assert_eq!(after.n_components, 1);
+    assert_eq!(after.n_inconsistently_oriented_edges, 0);
+}
+
+#[test]
+fn real_nmj() {
+    let Some(m) = data("mcellteam_mesh_tools/nmj_opt.obj") else {
+        return;
+    };
+    let (before, after, _) = report_real("nmj_opt", &m);
+    assert_eq!(before.n_boundary_edges, 628);
+    assert_eq!(after.n_boundary_edges, 0);
+    assert_eq!(after.n_inconsistently_oriented_edges, before.n_inconsistently_oriented_edges);
+}
