@@ -27,6 +27,7 @@ from .algorithms import (
     validate,
     weld,
 )
+from .conditioning import Conditioned, fill_holes, flip_edges, refine
 from .exceptions import (
     CellmeshError,
     InvalidArgumentError,
@@ -62,6 +63,10 @@ __all__ = [
     "tet_quality",
     "TetQuality",
     "datasets",
+    "Conditioned",
+    "refine",
+    "fill_holes",
+    "flip_edges",
     "CellmeshError",
     "MeshIOError",
     "MeshFileNotFoundError",

@@ -5,6 +5,7 @@
 //! `cellmesh-core`; users import `cellmesh`, never this module.
 
 mod algo;
+mod conditioning;
 mod convert;
 mod error;
 mod mesh;
@@ -25,5 +26,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(algo::self_intersecting_faces, m)?)?;
     m.add_function(wrap_pyfunction!(algo::self_intersecting_pairs, m)?)?;
     m.add_function(wrap_pyfunction!(algo::tet_metrics, m)?)?;
+    m.add_function(wrap_pyfunction!(conditioning::refine, m)?)?;
+    m.add_function(wrap_pyfunction!(conditioning::fill_holes, m)?)?;
+    m.add_function(wrap_pyfunction!(conditioning::flip_edges, m)?)?;
     Ok(())
 }

@@ -1,0 +1,178 @@
+//! Conditioning operations (GAMer's algorithms and hole filling), exposed to Python.
+//!
+//! Each function takes the mesh arrays and keyword options, releases the GIL around one core
+//! call, and returns `(vertices, faces, markers, report)` with the report as a dict of the core
+//! report's fields (the Python layer turns it into a typed dataclass).
+
+use cellmesh_core::algo::{flips, holes, refinement};
+use cellmesh_core::{Error, SurfaceMesh};
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::convert::{array1, array2, surface_from};
+use crate::error::IntoPyResult;
+
+pub type MeshOut<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<u32>>,
+    Bound<'py, PyArray1<i32>>,
+    Bound<'py, PyDict>,
+);
+
+pub fn mesh_out<'py>(
+    py: Python<'py>,
+    m: SurfaceMesh,
+    report: Bound<'py, PyDict>,
+) -> MeshOut<'py> {
+    (array2(py, m.positions), array2(py, m.faces), array1(py, m.markers), report)
+}
+
+pub fn mask(m: Option<PyReadonlyArray1<'_, bool>>) -> Option<Vec<bool>> {
+    m.map(|a| a.as_array().iter().copied().collect())
+}
+
+fn bad(msg: String) -> Error {
+    Error::InvalidArgument(msg)
+}
+
+/// refine(vertices, faces, markers, *, faces_mask, max_edge_length, max_rounds, placement, two_split)
+#[pyfunction]
+#[pyo3(signature = (vertices, faces, markers, *, faces_mask=None, max_edge_length=None, max_rounds=16, placement="butterfly", two_split="best_diagonal"))]
+#[allow(clippy::too_many_arguments)]
+pub fn refine<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, u32>,
+    markers: PyReadonlyArray1<'py, i32>,
+    faces_mask: Option<PyReadonlyArray1<'py, bool>>,
+    max_edge_length: Option<f64>,
+    max_rounds: usize,
+    placement: &str,
+    two_split: &str,
+) -> PyResult<MeshOut<'py>> {
+    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let placement = match placement {
+        "butterfly" => Ok(refinement::Placement::Butterfly),
+        "midpoint" => Ok(refinement::Placement::Midpoint),
+        o => Err(bad(format!("placement must be 'butterfly' or 'midpoint', not {o:?}"))),
+    }
+    .into_py_result(py)?;
+    let two_split = match two_split {
+        "best_diagonal" => Ok(refinement::TwoSplitRule::BestDiagonal),
+        "promote" => Ok(refinement::TwoSplitRule::Promote),
+        o => Err(bad(format!("two_split must be 'best_diagonal' or 'promote', not {o:?}"))),
+    }
+    .into_py_result(py)?;
+    let options = refinement::RefineOptions {
+        faces: mask(faces_mask),
+        max_edge_length,
+        max_rounds,
+        placement,
+        two_split,
+    };
+    let (out, r) = py
+        .detach(|| refinement::refine(&mesh, &options))
+        .into_py_result(py)?;
+    let d = PyDict::new(py);
+    d.set_item("faces_before", r.faces_before)?;
+    d.set_item("faces_after", r.faces_after)?;
+    d.set_item("vertices_added", r.vertices_added)?;
+    d.set_item("rounds", r.rounds)?;
+    d.set_item("longest_edge", r.longest_edge)?;
+    Ok(mesh_out(py, out, d))
+}
+
+/// fill_holes(vertices, faces, markers, *, max_loop_edges, max_hole_diameter, marker, patch)
+///
+/// `marker` is an int, or None for "the most common marker of the rim".
+#[pyfunction]
+#[pyo3(signature = (vertices, faces, markers, *, max_loop_edges=None, max_hole_diameter=None, marker=Some(0), patch="faired"))]
+#[allow(clippy::too_many_arguments)]
+pub fn fill_holes<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, u32>,
+    markers: PyReadonlyArray1<'py, i32>,
+    max_loop_edges: Option<usize>,
+    max_hole_diameter: Option<f64>,
+    marker: Option<i32>,
+    patch: &str,
+) -> PyResult<MeshOut<'py>> {
+    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let patch = match patch {
+        "faired" => Ok(holes::PatchShape::Faired),
+        "refined" => Ok(holes::PatchShape::Refined),
+        "triangulation" => Ok(holes::PatchShape::Triangulation),
+        o => Err(bad(format!(
+            "patch must be 'faired', 'refined' or 'triangulation', not {o:?}"
+        ))),
+    }
+    .into_py_result(py)?;
+    let options = holes::FillHolesOptions {
+        max_loop_edges,
+        max_hole_diameter,
+        marker: marker.map_or(holes::FillMarker::FromNeighbours, holes::FillMarker::Fixed),
+        patch,
+    };
+    let (out, r) = py
+        .detach(|| holes::fill_holes(&mesh, &options))
+        .into_py_result(py)?;
+    let d = PyDict::new(py);
+    d.set_item("holes_found", r.holes_found)?;
+    d.set_item("holes_filled", r.holes_filled)?;
+    d.set_item("faces_added", r.faces_added)?;
+    d.set_item("vertices_added", r.vertices_added)?;
+    let skipped: Vec<(usize, f64, String)> = r
+        .holes_skipped
+        .iter()
+        .map(|s| (s.n_edges, s.diameter, format!("{:?}", s.reason)))
+        .collect();
+    d.set_item("holes_skipped", skipped)?;
+    Ok(mesh_out(py, out, d))
+}
+
+/// flip_edges(vertices, faces, markers, *, criterion, max_sweeps, feature_angle_deg, max_normal_change_deg, vertex_mask)
+#[pyfunction]
+#[pyo3(signature = (vertices, faces, markers, *, criterion="max_min_angle", max_sweeps=10, feature_angle_deg=Some(60.0), max_normal_change_deg=30.0, vertex_mask=None))]
+#[allow(clippy::too_many_arguments)]
+pub fn flip_edges<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, u32>,
+    markers: PyReadonlyArray1<'py, i32>,
+    criterion: &str,
+    max_sweeps: usize,
+    feature_angle_deg: Option<f64>,
+    max_normal_change_deg: f64,
+    vertex_mask: Option<PyReadonlyArray1<'py, bool>>,
+) -> PyResult<MeshOut<'py>> {
+    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let criterion = match criterion {
+        "max_min_angle" => Ok(flips::FlipCriterion::MaxMinAngle),
+        "delaunay" => Ok(flips::FlipCriterion::Delaunay),
+        o => Err(bad(format!(
+            "criterion must be 'max_min_angle' or 'delaunay', not {o:?}"
+        ))),
+    }
+    .into_py_result(py)?;
+    let options = flips::FlipOptions {
+        criterion,
+        max_sweeps,
+        feature_angle_deg,
+        max_normal_change_deg,
+        vertex_mask: mask(vertex_mask),
+    };
+    let (out, r) = py
+        .detach(|| flips::flip_edges(&mesh, &options))
+        .into_py_result(py)?;
+    let d = PyDict::new(py);
+    d.set_item("flips", r.flips)?;
+    d.set_item("sweeps", r.sweeps)?;
+    d.set_item("skipped_boundary", r.skipped_boundary)?;
+    d.set_item("skipped_marker_boundary", r.skipped_marker_boundary)?;
+    d.set_item("skipped_feature", r.skipped_feature)?;
+    d.set_item("skipped_nonmanifold", r.skipped_nonmanifold)?;
+    d.set_item("skipped_fold_or_degenerate", r.skipped_fold_or_degenerate)?;
+    Ok(mesh_out(py, out, d))
+}

@@ -1,0 +1,171 @@
+"""Mesh conditioning: GAMer 2's algorithms (smoothing, normal smoothing, decimation, refinement)
+and hole filling, each acting on the whole mesh unless a mask restricts it.
+
+Every function takes a :class:`~cellmesh.SurfaceMesh` and keyword-only options and returns a
+:class:`Conditioned` ``(mesh, report)`` pair: a new mesh (the input is never modified; markers and
+the marker table are kept) and a typed report of what was done, including the local steps that
+were skipped because they would have broken the mesh (a non-manifold edge, a folded or degenerate
+face) and why. Results are deterministic: the same input and options give the same output for any
+number of threads.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from . import _core
+from .exceptions import InvalidArgumentError
+from .mesh import SurfaceMesh
+
+__all__ = [
+    "Conditioned",
+    "RefineReport",
+    "FillHolesReport",
+    "FlipReport",
+    "refine",
+    "fill_holes",
+    "flip_edges",
+]
+
+
+class Conditioned(NamedTuple):
+    """``(mesh, report)``: unpack it or use the attributes."""
+
+    mesh: SurfaceMesh
+    report: Any
+
+
+def _report(cls, d: dict):
+    names = {f.name for f in fields(cls)}
+    return cls(**{k: v for k, v in d.items() if k in names})
+
+
+def _wrap(mesh: SurfaceMesh, out, cls) -> Conditioned:
+    v, f, m, d = out
+    return Conditioned(SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy()), _report(cls, d))
+
+
+def _mask(mask, n: int, what: str):
+    if mask is None:
+        return None
+    a = np.asarray(mask)
+    if a.dtype != bool:
+        idx = a.astype(np.int64).ravel()
+        if idx.size and (idx.min() < 0 or idx.max() >= n):
+            raise InvalidArgumentError(f"{what}: indices must lie in 0..{n - 1}")
+        b = np.zeros(n, dtype=bool)
+        b[idx] = True
+        return b
+    if a.shape != (n,):
+        raise InvalidArgumentError(f"{what} must be a boolean array of shape ({n},) or a list of indices, got shape {a.shape}")
+    return np.ascontiguousarray(a)
+
+
+@dataclass(frozen=True)
+class RefineReport:
+    """What :func:`refine` did."""
+
+    faces_before: int
+    faces_after: int
+    vertices_added: int
+    rounds: int
+    longest_edge: float
+
+
+def refine(
+    mesh: SurfaceMesh,
+    *,
+    faces=None,
+    max_edge_length: float | None = None,
+    max_rounds: int = 16,
+    placement: str = "butterfly",
+    two_split: str = "best_diagonal",
+) -> Conditioned:
+    """Split faces 1→4 (a face mask or index list), or every edge longer than ``max_edge_length``.
+
+    Neighbouring faces are closed conformingly (red–green), so a closed mesh stays closed. New
+    vertices go on a smooth interpolating surface (``placement="butterfly"``, modified butterfly;
+    boundary and marker-boundary edges use the 4-point curve rule) or at edge midpoints
+    (``"midpoint"``, which keeps areas and volume exactly). New faces inherit their parent's marker.
+    With neither ``faces`` nor ``max_edge_length``, every face is split.
+    """
+    out = _core.refine(
+        mesh.vertices, mesh.faces, mesh.markers,
+        faces_mask=_mask(faces, mesh.n_faces, "faces"),
+        max_edge_length=max_edge_length, max_rounds=max_rounds,
+        placement=placement, two_split=two_split,
+    )
+    return _wrap(mesh, out, RefineReport)
+
+
+@dataclass(frozen=True)
+class FillHolesReport:
+    """What :func:`fill_holes` did. ``holes_skipped`` lists ``(n_edges, diameter, reason)``."""
+
+    holes_found: int
+    holes_filled: int
+    faces_added: int
+    vertices_added: int
+    holes_skipped: list
+
+
+def fill_holes(
+    mesh: SurfaceMesh,
+    *,
+    max_loop_edges: int | None = None,
+    max_hole_diameter: float | None = None,
+    marker: int | None = 0,
+    patch: str = "faired",
+) -> Conditioned:
+    """Close boundary loops with patches that blend into the surface.
+
+    Each loop is triangulated (minimum dihedral angle, never duplicating an existing edge), refined
+    to the surrounding edge length and faired (``patch="faired"``; or ``"refined"``,
+    ``"triangulation"``). New faces get ``marker`` (``None``: the most common marker of the rim).
+    Holes larger than ``max_loop_edges`` edges or ``max_hole_diameter`` are left and reported.
+    """
+    out = _core.fill_holes(
+        mesh.vertices, mesh.faces, mesh.markers,
+        max_loop_edges=max_loop_edges, max_hole_diameter=max_hole_diameter, marker=marker, patch=patch,
+    )
+    return _wrap(mesh, out, FillHolesReport)
+
+
+@dataclass(frozen=True)
+class FlipReport:
+    """What :func:`flip_edges` did; ``skipped_*`` count distinct edges refused for each reason."""
+
+    flips: int
+    sweeps: int
+    skipped_boundary: int
+    skipped_marker_boundary: int
+    skipped_feature: int
+    skipped_nonmanifold: int
+    skipped_fold_or_degenerate: int
+
+
+def flip_edges(
+    mesh: SurfaceMesh,
+    *,
+    criterion: str = "max_min_angle",
+    max_sweeps: int = 10,
+    feature_angle_deg: float | None = 60.0,
+    max_normal_change_deg: float = 30.0,
+    vertex_mask=None,
+) -> Conditioned:
+    """Flip edges to improve angles (``"max_min_angle"`` or ``"delaunay"``).
+
+    Boundary edges, marker boundaries and feature edges (dihedral above ``feature_angle_deg``) are
+    never flipped; flips that would duplicate an edge, fold or degenerate a face are refused and
+    counted. Needs an oriented 2-manifold (run repair first otherwise).
+    """
+    out = _core.flip_edges(
+        mesh.vertices, mesh.faces, mesh.markers,
+        criterion=criterion, max_sweeps=max_sweeps, feature_angle_deg=feature_angle_deg,
+        max_normal_change_deg=max_normal_change_deg,
+        vertex_mask=_mask(vertex_mask, mesh.n_vertices, "vertex_mask"),
+    )
+    return _wrap(mesh, out, FlipReport)
