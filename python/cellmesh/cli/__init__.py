@@ -17,6 +17,8 @@ from ..exceptions import CellmeshError
 VERBS: dict[str, tuple[str, str]] = {
     "info": ("cellmesh.cli.info", "report counts, defects, topology and quality of a surface mesh"),
     "convert": ("cellmesh.cli.convert", "convert a surface mesh between formats, keeping markers"),
+    "refine": ("cellmesh.cli.refine", "split faces 1→4 or long edges, new vertices on a smooth surface"),
+    "fill-holes": ("cellmesh.cli.fill_holes", "close boundary loops with faired patches"),
 }
 
 

@@ -1,0 +1,47 @@
+"""Shared plumbing of the verbs that read one mesh, transform it and write another."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+
+def add_in_out(p: argparse.ArgumentParser) -> None:
+    p.add_argument("input", metavar="IN", help="input surface mesh (.off .obj .ply .stl or a meshio format)")
+    p.add_argument("output", metavar="OUT", help="output surface mesh; its extension picks the format")
+    p.add_argument("--report", metavar="JSON", help="also write the operation's report as JSON to this file")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+
+
+def report_dict(report) -> dict:
+    if dataclasses.is_dataclass(report):
+        return dataclasses.asdict(report)
+    return dict(report)
+
+
+def format_report(report) -> str:
+    d = report_dict(report)
+    return ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in d.items() if not isinstance(v, (list, dict)) or v)
+
+
+def run_transform(args: argparse.Namespace, operation, **options) -> int:
+    """Read IN, apply ``operation(mesh, **options) -> (mesh, report)``, write OUT atomically."""
+    from .. import read, write
+    from ..exceptions import InvalidArgumentError
+    from ..io.atomic import atomic_path
+
+    if os.path.abspath(args.input) == os.path.abspath(args.output):
+        raise InvalidArgumentError(f"{args.output}: output is the input; give another OUT so the input is kept")
+    mesh = read(args.input)
+    out, report = operation(mesh, **options)
+    write(out, args.output)
+    if args.report:
+        with atomic_path(Path(args.report)) as tmp:
+            tmp.write_text(json.dumps(report_dict(report), indent=1, default=str))
+    if not args.quiet:
+        print(f"wrote {args.output}: {out.n_vertices} vertices, {out.n_faces} faces ({mesh.n_faces} before)")
+        print(f"  {format_report(report)}")
+    return 0

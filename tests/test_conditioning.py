@@ -1,0 +1,94 @@
+"""Conditioning operations from Python and the CLI: properties, markers, determinism."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import cellmesh
+from cellmesh import SurfaceMesh, datasets
+from cellmesh.cli import main
+
+from .conftest import shared_path
+
+
+def capped_sphere(k=3):
+    m = datasets.icosphere(1.0, k)
+    cap = m.vertices[m.faces].mean(axis=1)[:, 2] > 0.7
+    return SurfaceMesh(m.vertices, m.faces, np.where(cap, 11, 0), {11: "PSD"})
+
+
+def marker_area(mesh, k):
+    p = mesh.vertices[mesh.faces[mesh.markers == k]]
+    return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1).sum()
+
+
+def test_refine_everywhere_quadruples_and_keeps_topology_and_markers():
+    m = capped_sphere(2)
+    out, rep = cellmesh.refine(m)
+    assert out.n_faces == 4 * m.n_faces == rep.faces_after
+    i = cellmesh.info(out)
+    assert i.betti == [1, 0, 1] and i.is_closed_oriented_manifold
+    assert np.bincount(out.markers)[11] == 4 * np.bincount(m.markers)[11]
+    assert out.marker_table.name_of(11) == "PSD"
+    r = np.linalg.norm(out.vertices, axis=1)
+    assert np.abs(r - 1).max() < 0.02  # butterfly stays near the sphere
+
+
+def test_refine_midpoint_keeps_marker_areas_exactly():
+    m = capped_sphere(2)
+    out, _ = cellmesh.refine(m, max_edge_length=0.1, placement="midpoint")
+    for k in (0, 11):
+        assert abs(marker_area(out, k) - marker_area(m, k)) < 1e-9
+    assert cellmesh.info(out).edge_length["max"] <= 0.1
+
+
+def test_refine_rejects_a_bad_mask():
+    with pytest.raises(cellmesh.InvalidArgumentError):
+        cellmesh.refine(capped_sphere(1), faces=np.ones(3, dtype=bool))
+
+
+def test_fill_holes_closes_a_cut_sphere():
+    m = datasets.icosphere(1.0, 3)
+    keep = m.vertices[m.faces].mean(axis=1)[:, 2] < 0.8
+    cut = SurfaceMesh(m.vertices, m.faces[keep])
+    out, rep = cellmesh.fill_holes(cut)
+    assert rep.holes_found == rep.holes_filled == 1
+    i = cellmesh.info(out)
+    assert i.n_boundary_edges == 0 and i.betti == [1, 0, 1] and i.n_inconsistently_oriented_edges == 0
+    full = cellmesh.info(m).volume
+    assert abs(i.volume - full) / full < 0.02
+
+
+def test_fill_holes_on_real_capsule():
+    m = cellmesh.read(shared_path("pmp-library/hole_capsule.off"))
+    out, rep = cellmesh.fill_holes(m, marker=7)
+    i = cellmesh.info(out)
+    assert rep.holes_filled == 3 and i.betti == [1, 0, 1] and i.n_self_intersecting_faces == 0
+    assert (out.markers == 7).sum() == rep.faces_added
+
+
+def test_flips_keep_topology_and_markers_and_are_deterministic():
+    m = capped_sphere(3)
+    rng = np.random.default_rng(1)
+    jittered = SurfaceMesh(m.vertices + rng.normal(scale=0.04, size=m.vertices.shape), m.faces, m.markers,
+                           m.marker_table)
+    a, rep = cellmesh.flip_edges(jittered)
+    b, _ = cellmesh.flip_edges(jittered)
+    assert a == b
+    assert rep.flips > 0
+    assert cellmesh.info(a).betti == [1, 0, 1]
+    assert np.array_equal(np.bincount(a.markers), np.bincount(m.markers))
+    assert cellmesh.info(a).angle_min_deg >= cellmesh.info(jittered).angle_min_deg
+
+
+def test_cli_fill_holes_and_refine(tmp_path, capsys):
+    src = shared_path("pmp-library/hole_capsule.off")
+    closed = tmp_path / "closed.ply"
+    assert main(["fill-holes", str(src), str(closed), "--marker", "rim", "--report", str(tmp_path / "r.json")]) == 0
+    assert (tmp_path / "r.json").exists()
+    fine = tmp_path / "fine.obj"
+    assert main(["refine", str(closed), str(fine), "--max-edge-length", "0.2"]) == 0
+    assert cellmesh.info(cellmesh.read(fine)).betti == [1, 0, 1]
+    assert main(["fill-holes", str(src), str(tmp_path / "x.ply"), "--marker", "abc"]) == 1
+    assert "--marker" in capsys.readouterr().err
