@@ -1,1 +1,1208 @@
-//! (in progress)
+//! Feature-preserving smoothing: angle-weighted vertex smoothing with local-structure-tensor
+//! damping, and anisotropic normal-based smoothing.
+//!
+//! # Conventions
+//! - **Jacobi updates.** Every iteration computes all new positions from the positions at the
+//!   start of the iteration, in parallel; results are identical bit for bit for any number of
+//!   threads.
+//! - **Guards.** After an iteration's positions are proposed, every face whose normal would turn
+//!   by more than 90° (`n_old · n_new ≤ 0`, an orientation reversal) or that would become
+//!   degenerate (`2·area < 10⁻⁶ · longest edge²` and worse than before) has its moved vertices
+//!   put back to where they were; this repeats until no face is bad. The reverted vertices are
+//!   counted in [`SmoothReport::skipped_fold`] / [`SmoothReport::skipped_degenerate`]. The mesh
+//!   is never left with a fold or a new degenerate face created by smoothing.
+//! - **Curves.** An edge is a *curve edge* when it is on an open boundary (one face), between two
+//!   faces of different markers (a marker boundary), or — when
+//!   [`SmoothOptions::feature_angle_deg`] is set — when the angle between its two face normals
+//!   exceeds the feature angle. A vertex with exactly two curve edges slides along its curve: its
+//!   update is projected onto the direction between its two curve neighbours and the result is
+//!   put back onto the curve's original polyline, so the curve keeps its shape over any number
+//!   of iterations; where the curve turns by more than [`CURVE_CORNER_DEG`] the vertex stays, so
+//!   corners are not cut and a curve's length is kept. A
+//!   vertex with one or more than two curve edges (a corner) does not move.
+//!   [`BoundaryMode::Fixed`] pins every vertex on an open or marker boundary instead.
+//! - Vertices that do not move at all: those not used by any face, on a non-manifold edge or
+//!   vertex, on a face with a repeated vertex id, with a non-finite coordinate, or masked out by
+//!   `vertex_mask`. Faces and markers are never changed by smoothing itself (edge flips change
+//!   faces, never the marker set).
+//!
+//! # References
+//! C. T. Lee et al., "3D mesh processing using GAMer 2 to enable reaction-diffusion simulations
+//! in realistic cellular geometries", PLoS Comput. Biol. 16(4) (2020), Methods, "Feature
+//! preserving mesh smoothing" (angle-weighted smoothing and LST damping) and "Feature preserving
+//! anisotropic normal-based smoothing"; Z. Yu, M. Holst, J. A. McCammon, "High-fidelity
+//! geometric modeling for biomedical applications", Finite Elem. Anal. Des. 44 (2008);
+//! T. Zhou, K. Shimada, "An angle-based approach to two-dimensional mesh smoothing" (2000).
+
+use rayon::prelude::*;
+
+use super::lst::{
+    add_outer, face_area_normals, normalize_or_zero, rings_of, vertex_normals_from, RingScratch,
+    Sym3,
+};
+use crate::error::{Error, Result};
+use crate::geometry::{add, cross, dot, norm, scale, sub, Vec3};
+use crate::mesh::{EdgeTable, SurfaceMesh, VertexFaces};
+
+/// What vertices on open boundaries and marker boundaries may do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BoundaryMode {
+    /// They do not move.
+    Fixed,
+    /// They move along their boundary curve only (the default).
+    #[default]
+    Slide,
+}
+
+/// Options of [`smooth`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SmoothOptions {
+    /// Smoothing iterations (Jacobi sweeps). Default 10.
+    pub iterations: usize,
+    /// Size of the neighbourhood of the local structure tensor, in rings. Default 2.
+    pub rings: usize,
+    /// Damp each update with the local structure tensor, `x̂ = x + Σ_k (1 + λ_k)⁻¹ ((x̄ − x)·E_k) E_k`,
+    /// which keeps vertices from moving across curved features. Default true.
+    pub lst_damping: bool,
+    /// Angle-improving edge flips between iterations. Default true.
+    pub flips: bool,
+    /// Edges whose two faces' normals differ by more than this angle (degrees) are feature edges
+    /// that vertices only slide along. Default `None`: no dihedral features (LST damping already
+    /// keeps sharp features).
+    pub feature_angle_deg: Option<f64>,
+    /// Open and marker boundaries: slide along them (default) or stay fixed.
+    pub boundary: BoundaryMode,
+    /// When given, one entry per vertex: only vertices marked `true` may move.
+    pub vertex_mask: Option<Vec<bool>>,
+}
+
+impl Default for SmoothOptions {
+    fn default() -> Self {
+        SmoothOptions {
+            iterations: 10,
+            rings: 2,
+            lst_damping: true,
+            flips: true,
+            feature_angle_deg: None,
+            boundary: BoundaryMode::Slide,
+            vertex_mask: None,
+        }
+    }
+}
+
+/// Options of [`smooth_normals`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct NormalSmoothOptions {
+    /// Iterations (Jacobi sweeps). Default 1.
+    pub iterations: usize,
+    /// Anisotropy `K > 0` of the weights `exp(K n_i · n_ij)`: larger keeps sharper features.
+    /// Default 1.0.
+    pub k: f64,
+    /// Open and marker boundaries: slide along them (default) or stay fixed.
+    pub boundary: BoundaryMode,
+    /// When given, one entry per vertex: only vertices marked `true` may move.
+    pub vertex_mask: Option<Vec<bool>>,
+}
+
+impl Default for NormalSmoothOptions {
+    fn default() -> Self {
+        NormalSmoothOptions {
+            iterations: 1,
+            k: 1.0,
+            boundary: BoundaryMode::Slide,
+            vertex_mask: None,
+        }
+    }
+}
+
+/// What a smoothing call did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SmoothReport {
+    /// Iterations run.
+    pub iterations: usize,
+    /// Edge flips made between iterations.
+    pub flips: usize,
+    /// Largest distance between a vertex's final and original position.
+    pub max_displacement: f64,
+    /// Vertices whose final position differs from the original one.
+    pub vertices_moved: usize,
+    /// Vertex updates undone because a face would have reversed its orientation (summed over
+    /// iterations).
+    pub skipped_fold: usize,
+    /// Vertex updates undone because a face would have become degenerate (summed over
+    /// iterations).
+    pub skipped_degenerate: usize,
+    /// Vertices that never move (corners, pinned boundaries, non-manifold, masked out, unused),
+    /// as classified at the start.
+    pub fixed_vertices: usize,
+    /// Vertices that slide along a boundary, marker or feature curve, as classified at the start.
+    pub curve_vertices: usize,
+}
+
+/// How a vertex may move during one pass.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    /// Anywhere; its ring is a closed cycle.
+    Free,
+    /// Along the polyline `a – v – b`; `closed` tells whether its ring is a cycle or a fan.
+    Curve { a: u32, b: u32, closed: bool },
+    /// Not at all. Its ring lists its neighbours in no particular order.
+    Fixed,
+}
+
+/// Per-pass topology: ordered one-rings (CSR) and what each vertex may do.
+///
+/// A closed ring `r_0 … r_{N−1}` lists the neighbours counter-clockwise seen from outside
+/// (`[v, r_i, r_{i+1}]` is a face); an open fan `r_0 … r_N` runs from one boundary edge to the
+/// other.
+struct Frame {
+    offsets: Vec<u32>,
+    ring: Vec<u32>,
+    kind: Vec<Kind>,
+}
+
+impl Frame {
+    #[inline]
+    fn ring(&self, v: usize) -> &[u32] {
+        &self.ring[self.offsets[v] as usize..self.offsets[v + 1] as usize]
+    }
+}
+
+/// Classification rules shared by both smoothers.
+struct Rules<'a> {
+    boundary: BoundaryMode,
+    /// cos of the feature angle; an edge with `n1 · n2 < feature_cos` is a feature edge.
+    feature_cos: Option<f64>,
+    mask: Option<&'a [bool]>,
+}
+
+#[derive(Default)]
+struct FrameScratch {
+    wedges: Vec<(u32, u32, u32)>,
+    chain_faces: Vec<u32>,
+}
+
+/// Ordered ring of `v` into `out` and its kind.
+#[allow(clippy::too_many_arguments)]
+fn vertex_frame(
+    v: u32,
+    mesh: &SurfaceMesh,
+    vf: &VertexFaces,
+    unit_normals: &[Vec3],
+    rules: &Rules,
+    scratch: &mut FrameScratch,
+    out: &mut Vec<u32>,
+) -> Kind {
+    let start_len = out.len();
+    let fs = vf.of(v as usize);
+    let wedges = &mut scratch.wedges;
+    wedges.clear();
+    let mut bad = fs.is_empty() || mesh.positions[v as usize].iter().any(|x| !x.is_finite());
+    for &f in fs {
+        let face = mesh.faces[f as usize];
+        if face[0] == face[1] || face[1] == face[2] || face[0] == face[2] {
+            bad = true;
+            continue;
+        }
+        let k = face.iter().position(|&w| w == v).unwrap_or(0);
+        wedges.push((face[(k + 1) % 3], face[(k + 2) % 3], f));
+    }
+    let fixed_with_neighbours = |wedges: &Vec<(u32, u32, u32)>, out: &mut Vec<u32>| {
+        out.truncate(start_len);
+        for &(a, b, _) in wedges.iter() {
+            out.push(a);
+            out.push(b);
+        }
+        out[start_len..].sort_unstable();
+        let mut n = start_len;
+        for i in start_len..out.len() {
+            if i == start_len || out[i] != out[n - 1] {
+                out[n] = out[i];
+                n += 1;
+            }
+        }
+        out.truncate(n);
+        Kind::Fixed
+    };
+    if bad {
+        return fixed_with_neighbours(wedges, out);
+    }
+    // a manifold, consistently oriented fan: every neighbour starts at most one wedge and ends
+    // at most one wedge
+    let n = wedges.len();
+    for i in 0..n {
+        for j in i + 1..n {
+            if wedges[i].0 == wedges[j].0 || wedges[i].1 == wedges[j].1 {
+                return fixed_with_neighbours(wedges, out);
+            }
+        }
+    }
+    let start = (0..n)
+        .find(|&i| !wedges.iter().any(|w| w.1 == wedges[i].0))
+        .unwrap_or(0);
+    let closed = (0..n).all(|i| wedges.iter().any(|w| w.1 == wedges[i].0));
+    let chain = &mut scratch.chain_faces;
+    chain.clear();
+    let mut cur = start;
+    loop {
+        out.push(wedges[cur].0);
+        chain.push(wedges[cur].2);
+        let next_b = wedges[cur].1;
+        match wedges.iter().position(|w| w.0 == next_b) {
+            Some(j) if j == start => break,
+            Some(j) => {
+                if chain.len() >= n {
+                    break;
+                }
+                cur = j;
+            }
+            None => {
+                out.push(next_b);
+                break;
+            }
+        }
+    }
+    if chain.len() != n {
+        // more than one fan around the vertex
+        return fixed_with_neighbours(wedges, out);
+    }
+    // curve edges around the vertex
+    let ring = &out[start_len..];
+    let mut n_boundary = 0usize;
+    let mut n_feature = 0usize;
+    let mut ends = [u32::MAX; 2];
+    let mut n_ends = 0usize;
+    let mut note = |w: u32, ends: &mut [u32; 2]| {
+        if n_ends < 2 {
+            ends[n_ends] = w;
+        }
+        n_ends += 1;
+    };
+    for i in 0..ring.len() {
+        // faces on either side of edge (v, ring[i]): chain[i−1] and chain[i]
+        let (f0, f1) = if closed {
+            (chain[(i + n - 1) % n], chain[i])
+        } else if i == 0 || i == n {
+            n_boundary += 1;
+            note(ring[i], &mut ends);
+            continue;
+        } else {
+            (chain[i - 1], chain[i])
+        };
+        if mesh.markers[f0 as usize] != mesh.markers[f1 as usize] {
+            n_boundary += 1;
+            note(ring[i], &mut ends);
+        } else if let Some(c) = rules.feature_cos {
+            if dot(unit_normals[f0 as usize], unit_normals[f1 as usize]) < c {
+                n_feature += 1;
+                note(ring[i], &mut ends);
+            }
+        }
+    }
+    if let Some(mask) = rules.mask {
+        if !mask.get(v as usize).copied().unwrap_or(false) {
+            return Kind::Fixed;
+        }
+    }
+    if rules.boundary == BoundaryMode::Fixed && n_boundary > 0 {
+        return Kind::Fixed;
+    }
+    match n_boundary + n_feature {
+        0 if closed => Kind::Free,
+        2 => Kind::Curve {
+            a: ends[0],
+            b: ends[1],
+            closed,
+        },
+        _ => Kind::Fixed,
+    }
+}
+
+/// Build the frame of every vertex, in parallel blocks concatenated in order.
+fn build_frame(mesh: &SurfaceMesh, vf: &VertexFaces, area_normals: &[Vec3], rules: &Rules) -> Frame {
+    let unit: Vec<Vec3> = if rules.feature_cos.is_some() {
+        area_normals.par_iter().map(|&n| normalize_or_zero(n)).collect()
+    } else {
+        Vec::new()
+    };
+    const BLOCK: usize = 4096;
+    let nv = mesh.n_vertices();
+    let blocks: Vec<(Vec<u32>, Vec<u32>, Vec<Kind>)> = (0..nv.div_ceil(BLOCK))
+        .into_par_iter()
+        .map(|b| {
+            let lo = b * BLOCK;
+            let hi = (lo + BLOCK).min(nv);
+            let mut scratch = FrameScratch::default();
+            let mut ring = Vec::with_capacity((hi - lo) * 7);
+            let mut lens = Vec::with_capacity(hi - lo);
+            let mut kinds = Vec::with_capacity(hi - lo);
+            for v in lo..hi {
+                let before = ring.len();
+                kinds.push(vertex_frame(
+                    v as u32,
+                    mesh,
+                    vf,
+                    &unit,
+                    rules,
+                    &mut scratch,
+                    &mut ring,
+                ));
+                lens.push((ring.len() - before) as u32);
+            }
+            (ring, lens, kinds)
+        })
+        .collect();
+    let mut offsets = Vec::with_capacity(nv + 1);
+    offsets.push(0u32);
+    let total: usize = blocks.iter().map(|b| b.0.len()).sum();
+    let mut ring = Vec::with_capacity(total);
+    let mut kind = Vec::with_capacity(nv);
+    for (r, lens, kinds) in blocks {
+        ring.extend_from_slice(&r);
+        for l in lens {
+            let last = *offsets.last().unwrap();
+            offsets.push(last + l);
+        }
+        kind.extend_from_slice(&kinds);
+    }
+    Frame {
+        offsets,
+        ring,
+        kind,
+    }
+}
+
+/// Angle-weighted target `x̄` of a vertex at `x` with ordered ring `ring` (closed cycle, or an
+/// open fan whose end vertices have no angle of their own).
+///
+/// For each ring vertex `v_i` with ring neighbours `v_{i−1}`, `v_{i+1}`, the plane `Π_i` goes
+/// through `v_i`, contains the bisector `ê_{i−1} + ê_{i+1}` of the angle `∠(v_{i−1}, v_i,
+/// v_{i+1})` and is perpendicular to that angle's plane; its normal is therefore
+/// `ê_{i+1} − ê_{i−1}` (unit edge vectors from `v_i`). Projecting `x` onto `Π_i` makes the two
+/// angles at `v_i` in the faces `(x, v_{i−1}, v_i)` and `(x, v_i, v_{i+1})` equal, the torsion
+/// spring of Zhou and Shimada. The projections are averaged with weights `α_i + 1`,
+/// `α_i = ê_{i−1} · ê_{i+1}` (the angle's cosine, so small angles weigh more).
+#[inline]
+fn angle_weighted_target(x: Vec3, ring: &[u32], closed: bool, positions: &[Vec3]) -> Option<Vec3> {
+    let n = ring.len();
+    let (first, last) = if closed { (0, n) } else { (1, n.saturating_sub(1)) };
+    if n < 3 && closed {
+        return None;
+    }
+    let mut acc = [0.0; 3];
+    let mut sum_w = 0.0;
+    for i in first..last {
+        let cur = positions[ring[i] as usize];
+        let prev = positions[ring[(i + n - 1) % n] as usize];
+        let next = positions[ring[(i + 1) % n] as usize];
+        let e0 = sub(prev, cur);
+        let e1 = sub(next, cur);
+        let (l0, l1) = (norm(e0), norm(e1));
+        if !(l0 > 0.0 && l1 > 0.0) {
+            continue;
+        }
+        let u0 = scale(e0, 1.0 / l0);
+        let u1 = scale(e1, 1.0 / l1);
+        let alpha = dot(u0, u1);
+        let m = sub(u1, u0);
+        let lm = norm(m);
+        if !(lm > 1e-12) {
+            continue;
+        }
+        let m = scale(m, 1.0 / lm);
+        let xi = sub(x, scale(m, dot(sub(x, cur), m)));
+        let w = alpha + 1.0;
+        acc = add(acc, scale(xi, w));
+        sum_w += w;
+    }
+    if sum_w > 0.0 && sum_w.is_finite() {
+        Some(scale(acc, 1.0 / sum_w))
+    } else {
+        None
+    }
+}
+
+/// Solve `(I + T) y = d` for symmetric positive semi-definite `T` (Cramer's rule; `I + T` has
+/// eigenvalues ≥ 1). This is the LST damping `Σ_k (1 + λ_k)⁻¹ (d · E_k) E_k` without an
+/// eigen-decomposition.
+#[inline]
+fn damp(t: &Sym3, d: Vec3) -> Vec3 {
+    let (a, b, c) = (1.0 + t[0], 1.0 + t[1], 1.0 + t[2]);
+    let (xy, xz, yz) = (t[3], t[4], t[5]);
+    let c00 = b * c - yz * yz;
+    let c01 = xz * yz - xy * c;
+    let c02 = xy * yz - b * xz;
+    let c11 = a * c - xz * xz;
+    let c12 = xy * xz - a * yz;
+    let c22 = a * b - xy * xy;
+    let det = a * c00 + xy * c01 + xz * c02;
+    if !(det > 0.0) || !det.is_finite() {
+        return d;
+    }
+    let inv = 1.0 / det;
+    [
+        (c00 * d[0] + c01 * d[1] + c02 * d[2]) * inv,
+        (c01 * d[0] + c11 * d[1] + c12 * d[2]) * inv,
+        (c02 * d[0] + c12 * d[1] + c22 * d[2]) * inv,
+    ]
+}
+
+/// Closest point to `p` on segment `[s, e]`.
+#[inline]
+fn closest_on_segment(p: Vec3, s: Vec3, e: Vec3) -> Vec3 {
+    let d = sub(e, s);
+    let l2 = dot(d, d);
+    if !(l2 > 0.0) {
+        return s;
+    }
+    let t = (dot(sub(p, s), d) / l2).clamp(0.0, 1.0);
+    add(s, scale(d, t))
+}
+
+/// The curves (boundary, marker and feature polylines) as they were before smoothing: curve
+/// vertices slide on these original polylines, so a curve keeps its shape over any number of
+/// iterations (Jacobi updates of neighbouring curve vertices would otherwise drift off it).
+struct Curves {
+    /// Original curve neighbours of every curve vertex (`[u32::MAX; 2]` for the others).
+    neighbours: Vec<[u32; 2]>,
+    /// Original positions.
+    origin: Vec<Vec3>,
+    /// The original curve segment each curve vertex lies on.
+    segment: Vec<[u32; 2]>,
+}
+
+/// A curve vertex where the curve turns by more than this angle (degrees) does not slide.
+pub const CURVE_CORNER_DEG: f64 = 30.0;
+/// `cos(CURVE_CORNER_DEG)`.
+const CURVE_CORNER_COS: f64 = 0.866_025_403_784_438_6;
+
+/// How many original segments away from its current one a curve vertex may land in one step.
+const CURVE_REACH: usize = 3;
+
+impl Curves {
+    fn new(frame: &Frame, positions: &[Vec3]) -> Self {
+        let mut neighbours = vec![[u32::MAX; 2]; positions.len()];
+        let mut segment = vec![[u32::MAX; 2]; positions.len()];
+        for (v, k) in frame.kind.iter().enumerate() {
+            if let Kind::Curve { a, b, .. } = *k {
+                neighbours[v] = [a, b];
+                segment[v] = [v as u32, a];
+            }
+        }
+        Curves {
+            neighbours,
+            origin: positions.to_vec(),
+            segment,
+        }
+    }
+
+    /// The vertex after `to` when walking the original curve from `from`.
+    #[inline]
+    fn step(&self, from: u32, to: u32) -> Option<u32> {
+        let [a, b] = *self.neighbours.get(to as usize)?;
+        if a == u32::MAX {
+            None
+        } else if a == from {
+            Some(b)
+        } else if b == from {
+            Some(a)
+        } else {
+            None
+        }
+    }
+
+    /// Record the segment of every curve vertex that moved.
+    fn update(&mut self, old: &[Vec3], new: &[Vec3]) {
+        let moved: Vec<(usize, [u32; 2])> = (0..new.len())
+            .into_par_iter()
+            .filter(|&v| self.neighbours[v][0] != u32::MAX && new[v] != old[v])
+            .map(|v| (v, self.project(v, new[v]).1))
+            .collect();
+        for (v, seg) in moved {
+            self.segment[v] = seg;
+        }
+    }
+
+    /// Closest point to `p` on the original polyline within [`CURVE_REACH`] segments of the
+    /// segment `v` lies on, and that segment.
+    fn project(&self, v: usize, p: Vec3) -> (Vec3, [u32; 2]) {
+        let [s0, e0] = self.segment[v];
+        let mut best_seg = [s0, e0];
+        let mut best = closest_on_segment(p, self.origin[s0 as usize], self.origin[e0 as usize]);
+        let mut best_d = dot(sub(p, best), sub(p, best));
+        for (from, to) in [(s0, e0), (e0, s0)] {
+            let (mut from, mut to) = (from, to);
+            for _ in 0..CURVE_REACH {
+                let Some(next) = self.step(from, to) else { break };
+                if next == s0 || next == e0 {
+                    break;
+                }
+                let q = closest_on_segment(p, self.origin[to as usize], self.origin[next as usize]);
+                let d = dot(sub(p, q), sub(p, q));
+                if d < best_d {
+                    best_d = d;
+                    best = q;
+                    best_seg = [to, next];
+                }
+                from = to;
+                to = next;
+            }
+        }
+        (best, best_seg)
+    }
+}
+
+/// Restrict the update `x → x + d` of a curve vertex to its curve `a – x – b`: keep the part of
+/// `d` along `b − a`, then put the point back onto the original polyline near it.
+///
+/// Where the curve turns by more than [`CURVE_CORNER_DEG`] at `x` the vertex stays: sliding
+/// away from a corner would cut it and shorten (and reshape) the curve, which matters for
+/// jagged segmentation boundaries whose staircase is their measured length.
+#[inline]
+fn slide_on_curve(
+    v: usize,
+    x: Vec3,
+    d: Vec3,
+    pa: Vec3,
+    pb: Vec3,
+    curves: &Curves,
+) -> Vec3 {
+    let (ua, ub) = (normalize_or_zero(sub(x, pa)), normalize_or_zero(sub(pb, x)));
+    if dot(ua, ub) < CURVE_CORNER_COS {
+        return x;
+    }
+    let t = normalize_or_zero(sub(pb, pa));
+    curves.project(v, add(x, scale(t, dot(d, t)))).0
+}
+
+/// Relative size below which a face counts as degenerate: `2·area < DEGENERATE · longest edge²`.
+const DEGENERATE: f64 = 1e-6;
+
+/// `2·area / longest edge²` of a triangle, from its area normal.
+#[inline]
+fn shape_ratio(n: Vec3, p: [Vec3; 3]) -> f64 {
+    let l = [sub(p[1], p[0]), sub(p[2], p[1]), sub(p[0], p[2])];
+    let lmax = l.iter().map(|e| dot(*e, *e)).fold(0.0, f64::max);
+    if lmax > 0.0 {
+        norm(n) / lmax
+    } else {
+        0.0
+    }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Bad {
+    Fold,
+    Degenerate,
+}
+
+/// Check face `f` after a step: `old_normal` is its area normal before.
+#[inline]
+fn check_face(
+    face: [u32; 3],
+    old_normal: Vec3,
+    old: &[Vec3],
+    new: &[Vec3],
+) -> Option<Bad> {
+    if face[0] == face[1] || face[1] == face[2] || face[0] == face[2] {
+        return None;
+    }
+    let p = [new[face[0] as usize], new[face[1] as usize], new[face[2] as usize]];
+    let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
+    let ratio = shape_ratio(n, p);
+    if !ratio.is_finite() {
+        return Some(Bad::Degenerate);
+    }
+    if dot(n, old_normal) <= 0.0 && norm(old_normal) > 0.0 {
+        return Some(Bad::Fold);
+    }
+    if ratio < DEGENERATE {
+        let q = [old[face[0] as usize], old[face[1] as usize], old[face[2] as usize]];
+        if ratio < shape_ratio(old_normal, q) {
+            return Some(Bad::Degenerate);
+        }
+    }
+    None
+}
+
+/// Undo the updates that would fold or degenerate a face, until no face is bad.
+/// Returns `(skipped_fold, skipped_degenerate)` vertex counts.
+fn guard(
+    faces: &[[u32; 3]],
+    vf: &VertexFaces,
+    old_normals: &[Vec3],
+    old: &[Vec3],
+    new: &mut [Vec3],
+) -> (usize, usize) {
+    let moved = |v: u32, new: &[Vec3]| new[v as usize] != old[v as usize];
+    let mut bad: Vec<(u32, Bad)> = faces
+        .par_iter()
+        .enumerate()
+        .filter_map(|(f, face)| {
+            let any = face.iter().any(|&v| moved(v, new));
+            if !any {
+                return None;
+            }
+            check_face(*face, old_normals[f], old, new).map(|b| (f as u32, b))
+        })
+        .collect();
+    let (mut folds, mut degenerate) = (0, 0);
+    while !bad.is_empty() {
+        let mut reverted = Vec::new();
+        for &(f, why) in &bad {
+            for &v in &faces[f as usize] {
+                if moved(v, new) {
+                    new[v as usize] = old[v as usize];
+                    reverted.push(v);
+                    match why {
+                        Bad::Fold => folds += 1,
+                        Bad::Degenerate => degenerate += 1,
+                    }
+                }
+            }
+        }
+        let mut check: Vec<u32> = reverted
+            .iter()
+            .flat_map(|&v| vf.of(v as usize).iter().copied())
+            .collect();
+        check.sort_unstable();
+        check.dedup();
+        bad = check
+            .into_iter()
+            .filter_map(|f| {
+                let face = faces[f as usize];
+                if !face.iter().any(|&v| moved(v, new)) {
+                    return None;
+                }
+                check_face(face, old_normals[f as usize], old, new).map(|b| (f, b))
+            })
+            .collect();
+    }
+    (folds, degenerate)
+}
+
+fn check_mask(mask: &Option<Vec<bool>>, n: usize) -> Result<()> {
+    if let Some(m) = mask {
+        if m.len() != n {
+            return Err(Error::InvalidArgument(format!(
+                "vertex_mask has {} entries for {} vertices",
+                m.len(),
+                n
+            )));
+        }
+    }
+    Ok(())
+}
+
+fn finish_report(report: &mut SmoothReport, before: &[Vec3], after: &[Vec3]) {
+    let (moved, max_d) = before
+        .par_iter()
+        .zip(after.par_iter())
+        .map(|(a, b)| {
+            if a == b {
+                (0usize, 0.0f64)
+            } else {
+                (1, norm(sub(*a, *b)))
+            }
+        })
+        .reduce(|| (0, 0.0), |x, y| (x.0 + y.0, x.1.max(y.1)));
+    report.vertices_moved = moved;
+    report.max_displacement = max_d;
+}
+
+fn count_kinds(frame: &Frame, report: &mut SmoothReport) {
+    report.fixed_vertices = frame.kind.iter().filter(|k| matches!(k, Kind::Fixed)).count();
+    report.curve_vertices = frame
+        .kind
+        .iter()
+        .filter(|k| matches!(k, Kind::Curve { .. }))
+        .count();
+}
+
+/// One angle-weighted Jacobi step over all vertices; returns the proposed positions.
+fn propose_angle_weighted(
+    positions: &[Vec3],
+    frame: &Frame,
+    normals: Option<&[Vec3]>,
+    rings: usize,
+    curves: &Curves,
+) -> Vec<Vec3> {
+    (0..positions.len())
+        .into_par_iter()
+        .map_init(RingScratch::default, |scratch, v| {
+            let x = positions[v];
+            let closed = match frame.kind[v] {
+                Kind::Fixed => return x,
+                Kind::Free => true,
+                Kind::Curve { closed, .. } => closed,
+            };
+            let Some(target) = angle_weighted_target(x, frame.ring(v), closed, positions) else {
+                return x;
+            };
+            let mut d = sub(target, x);
+            if let Some(normals) = normals {
+                rings_of(v as u32, rings, |u| frame.ring(u as usize), scratch);
+                let mut t = [0.0; 6];
+                for &w in &scratch.set {
+                    add_outer(&mut t, normals[w as usize]);
+                }
+                d = damp(&t, d);
+            }
+            let out = match frame.kind[v] {
+                Kind::Curve { a, b, .. } => {
+                    slide_on_curve(v, x, d, positions[a as usize], positions[b as usize], curves)
+                }
+                _ => add(x, d),
+            };
+            if out.iter().all(|c| c.is_finite()) {
+                out
+            } else {
+                x
+            }
+        })
+        .collect()
+}
+
+/// Edge flips between smoothing iterations; returns the number of flips made.
+///
+/// FLIPS CALL SITE: `crate::algo::flips::flip_edges` is being written in parallel; until it
+/// lands this makes no flips and `SmoothReport::flips` stays 0.
+fn flip_between_iterations(_mesh: &mut SurfaceMesh) -> Result<usize> {
+    Ok(0)
+}
+
+/// The engine behind [`smooth`] and [`smooth_vertices_in_place`]: smooths `mesh` in place.
+fn smooth_mesh(mesh: &mut SurfaceMesh, options: &SmoothOptions, flips: bool) -> Result<SmoothReport> {
+    let rules = Rules {
+        boundary: options.boundary,
+        feature_cos: options
+            .feature_angle_deg
+            .map(|a| a.clamp(0.0, 180.0).to_radians().cos()),
+        mask: options.vertex_mask.as_deref(),
+    };
+    let original = mesh.positions.clone();
+    let mut report = SmoothReport::default();
+    let mut vf = VertexFaces::build(mesh.n_vertices(), &mesh.faces);
+    let mut area_normals = face_area_normals(&mesh.positions, &mesh.faces);
+    let mut frame = build_frame(mesh, &vf, &area_normals, &rules);
+    count_kinds(&frame, &mut report);
+    let mut curves = Curves::new(&frame, &mesh.positions);
+    for it in 0..options.iterations {
+        if it > 0 && flips {
+            let n = flip_between_iterations(mesh)?;
+            report.flips += n;
+            if n > 0 {
+                vf = VertexFaces::build(mesh.n_vertices(), &mesh.faces);
+                area_normals = face_area_normals(&mesh.positions, &mesh.faces);
+                frame = build_frame(mesh, &vf, &area_normals, &rules);
+            }
+        }
+        let normals = options
+            .lst_damping
+            .then(|| vertex_normals_from(&area_normals, &vf));
+        let mut new = propose_angle_weighted(
+            &mesh.positions,
+            &frame,
+            normals.as_deref(),
+            options.rings,
+            &curves,
+        );
+        let (folds, degenerate) = guard(&mesh.faces, &vf, &area_normals, &mesh.positions, &mut new);
+        curves.update(&mesh.positions, &new);
+        report.skipped_fold += folds;
+        report.skipped_degenerate += degenerate;
+        mesh.positions = new;
+        area_normals = face_area_normals(&mesh.positions, &mesh.faces);
+        report.iterations += 1;
+    }
+    finish_report(&mut report, &original, &mesh.positions);
+    Ok(report)
+}
+
+/// Angle-weighted, feature-preserving smoothing with optional LST damping and edge flips.
+///
+/// Each iteration moves every free vertex `x` to `x̄ = Σ (α_i + 1) x_i / Σ (α_i + 1)`, where
+/// `x_i` is the projection of `x` onto the plane that perpendicularly bisects the angle
+/// `∠(v_{i−1}, v_i, v_{i+1})` at the ring vertex `v_i` (see the module docs and
+/// [`SmoothOptions`]), then, with `lst_damping`, damps the move by the local structure tensor
+/// `T` of the vertex's `rings`-ring: `x̂ = x + (I + T)⁻¹ (x̄ − x)`, which equals the paper's
+/// `x + Σ_k (1 + λ_k)⁻¹ ((x̄ − x)·E_k) E_k`. Between iterations, angle-improving edge flips
+/// (when `flips`).
+///
+/// The input is not changed. Faces, markers and the marker table are kept (flips change faces
+/// but never a marker boundary).
+///
+/// # Errors
+/// [`Error::IndexOutOfRange`] / [`Error::InvalidMesh`] for a mesh that fails
+/// [`SurfaceMesh::check_indices`]; [`Error::InvalidArgument`] for a `vertex_mask` of the wrong
+/// length or a negative or NaN feature angle.
+///
+/// # References
+/// GAMer 2 (Lee et al. 2020), Methods, "Feature preserving mesh smoothing", equations for
+/// `x̄` and `x̂`.
+///
+/// # Examples
+/// ```
+/// use cellmesh_core::algo::smoothing::{smooth, SmoothOptions};
+/// use cellmesh_core::shapes;
+/// let mesh = shapes::icosphere(1.0, 2);
+/// let (smoothed, report) = smooth(&mesh, &SmoothOptions::default()).unwrap();
+/// assert_eq!(smoothed.n_faces(), mesh.n_faces());
+/// assert_eq!(report.iterations, 10);
+/// ```
+pub fn smooth(mesh: &SurfaceMesh, options: &SmoothOptions) -> Result<(SurfaceMesh, SmoothReport)> {
+    mesh.check_indices()?;
+    check_mask(&options.vertex_mask, mesh.n_vertices())?;
+    if let Some(a) = options.feature_angle_deg {
+        if !(a >= 0.0) {
+            return Err(Error::InvalidArgument(format!(
+                "feature_angle_deg must be a non-negative angle in degrees, got {a}"
+            )));
+        }
+    }
+    let mut out = mesh.clone();
+    let report = smooth_mesh(&mut out, options, options.flips)?;
+    Ok((out, report))
+}
+
+/// Smooth only `vertices` of `mesh`, in place, without edge flips (for local clean-up after
+/// decimation or hole filling).
+///
+/// The smoothing is [`smooth`]'s, restricted to a region: the faces within `options.rings + 1`
+/// rings of `vertices` are copied out, smoothed with every other vertex held fixed, and the
+/// positions written back, so every listed vertex sees exactly the neighbourhood (and LST) it
+/// has in the whole mesh. `options.flips` is ignored; `options.vertex_mask`, when given, further
+/// restricts which of the listed vertices move. Ids out of range and duplicates are ignored.
+///
+/// Costs one `O(V + F)` pass to find the region plus work proportional to the region: call it
+/// once for a batch of vertices rather than once per vertex.
+pub fn smooth_vertices_in_place(
+    mesh: &mut SurfaceMesh,
+    vertices: &[u32],
+    options: &SmoothOptions,
+) -> SmoothReport {
+    let nv = mesh.n_vertices();
+    if mesh.check_indices().is_err() || vertices.is_empty() {
+        return SmoothReport::default();
+    }
+    let mask_ok = |v: usize| {
+        options
+            .vertex_mask
+            .as_ref()
+            .map_or(true, |m| m.get(v).copied().unwrap_or(false))
+    };
+    let vf = VertexFaces::build(nv, &mesh.faces);
+    // region: vertices within `rings` rings of the seeds, then every face touching them
+    let mut in_region = vec![false; nv];
+    let mut frontier: Vec<u32> = vertices
+        .iter()
+        .copied()
+        .filter(|&v| (v as usize) < nv)
+        .collect();
+    frontier.sort_unstable();
+    frontier.dedup();
+    let seeds = frontier.clone();
+    for &v in &frontier {
+        in_region[v as usize] = true;
+    }
+    for _ in 0..options.rings.max(1) {
+        let mut next = Vec::new();
+        for &v in &frontier {
+            for &f in vf.of(v as usize) {
+                for &w in &mesh.faces[f as usize] {
+                    if !in_region[w as usize] {
+                        in_region[w as usize] = true;
+                        next.push(w);
+                    }
+                }
+            }
+        }
+        next.sort_unstable();
+        frontier = next;
+    }
+    let mut region_faces: Vec<u32> = (0..nv as u32)
+        .filter(|&v| in_region[v as usize])
+        .flat_map(|v| vf.of(v as usize).iter().copied())
+        .collect();
+    region_faces.sort_unstable();
+    region_faces.dedup();
+    // compact sub-mesh
+    let mut local = vec![u32::MAX; nv];
+    let mut global = Vec::new();
+    let mut faces = Vec::with_capacity(region_faces.len());
+    let mut markers = Vec::with_capacity(region_faces.len());
+    for &f in &region_faces {
+        let face = mesh.faces[f as usize];
+        let mut lf = [0u32; 3];
+        for k in 0..3 {
+            let w = face[k] as usize;
+            if local[w] == u32::MAX {
+                local[w] = global.len() as u32;
+                global.push(face[k]);
+            }
+            lf[k] = local[w];
+        }
+        faces.push(lf);
+        markers.push(mesh.markers[f as usize]);
+    }
+    for &s in &seeds {
+        // a seed no face uses
+        if local[s as usize] == u32::MAX {
+            local[s as usize] = global.len() as u32;
+            global.push(s);
+        }
+    }
+    let mut sub_mesh = SurfaceMesh {
+        positions: global.iter().map(|&g| mesh.positions[g as usize]).collect(),
+        faces,
+        markers,
+        marker_table: Default::default(),
+    };
+    let mut mask = vec![false; global.len()];
+    for &s in &seeds {
+        mask[local[s as usize] as usize] = mask_ok(s as usize);
+    }
+    // the sub-mesh's rim is an open boundary that is not the mesh's: its vertices are masked
+    // out, and a seed never touches it (its whole neighbourhood is inside)
+    let sub_options = SmoothOptions {
+        vertex_mask: Some(mask),
+        flips: false,
+        ..options.clone()
+    };
+    let report = match smooth_mesh(&mut sub_mesh, &sub_options, false) {
+        Ok(r) => r,
+        Err(_) => return SmoothReport::default(),
+    };
+    for (l, &g) in global.iter().enumerate() {
+        mesh.positions[g as usize] = sub_mesh.positions[l];
+    }
+    report
+}
+
+/// Face neighbours across each edge (`u32::MAX` on boundary and non-manifold edges).
+fn face_neighbours(faces: &[[u32; 3]]) -> Vec<[u32; 3]> {
+    let edges = EdgeTable::build(faces);
+    (0..faces.len())
+        .into_par_iter()
+        .map(|f| {
+            let mut out = [u32::MAX; 3];
+            for (k, o) in out.iter_mut().enumerate() {
+                let e = edges.face_edges[f][k];
+                if e == crate::mesh::topology::NO_EDGE {
+                    continue;
+                }
+                let fs = edges.faces_of(e as usize);
+                if fs.len() == 2 {
+                    *o = if fs[0] as usize == f { fs[1] } else { fs[0] };
+                }
+            }
+            out
+        })
+        .collect()
+}
+
+/// Rotate `p` about the axis through `a` with unit direction `u` by `theta` (right hand).
+#[inline]
+fn rotate_about(p: Vec3, a: Vec3, u: Vec3, theta: f64) -> Vec3 {
+    let r = sub(p, a);
+    let (s, c) = theta.sin_cos();
+    let along = scale(u, dot(u, r) * (1.0 - c));
+    add(a, add(add(scale(r, c), scale(cross(u, r), s)), along))
+}
+
+/// Anisotropic normal-based smoothing: faces are turned towards the weighted mean normal of
+/// their neighbours, which removes bumps while keeping sharp features.
+///
+/// For a vertex `x` and each incident face `i = (x, a, b)` with unit normal `n_i`, the
+/// anisotropic mean normal of the (up to three) faces `j` sharing an edge with face `i` is
+/// `n̄_i = Σ_j e^{K n_i·n_ij} n_ij / Σ_j e^{K n_i·n_ij}`. `x` is rotated about the opposite
+/// edge `ab` by the angle that takes `n_i` onto `n̄_i` (onto its component perpendicular to
+/// `ab`, the only part a rotation about `ab` can reach), giving `R(x; e_i, θ_i)`; the new
+/// position is the area-weighted mean `Σ a_i R(x; e_i, θ_i) / Σ a_i`. Boundaries, masks,
+/// Jacobi updates and the fold/degenerate guards are those of [`smooth`].
+///
+/// # Errors
+/// As [`smooth`]; also [`Error::InvalidArgument`] for `k` negative or not finite.
+///
+/// # References
+/// GAMer 2 (Lee et al. 2020), Methods, "Feature preserving anisotropic normal-based smoothing";
+/// Yu, Holst, McCammon (2008); P. Perona, J. Malik (1990) for the exponential weights.
+pub fn smooth_normals(
+    mesh: &SurfaceMesh,
+    options: &NormalSmoothOptions,
+) -> Result<(SurfaceMesh, SmoothReport)> {
+    mesh.check_indices()?;
+    check_mask(&options.vertex_mask, mesh.n_vertices())?;
+    if !(options.k >= 0.0) || !options.k.is_finite() {
+        return Err(Error::InvalidArgument(format!(
+            "k must be a finite non-negative number, got {}",
+            options.k
+        )));
+    }
+    let rules = Rules {
+        boundary: options.boundary,
+        feature_cos: None,
+        mask: options.vertex_mask.as_deref(),
+    };
+    let mut out = mesh.clone();
+    let mut report = SmoothReport::default();
+    let vf = VertexFaces::build(out.n_vertices(), &out.faces);
+    let neighbours = face_neighbours(&out.faces);
+    let mut area_normals = face_area_normals(&out.positions, &out.faces);
+    let frame = build_frame(&out, &vf, &area_normals, &rules);
+    count_kinds(&frame, &mut report);
+    let mut curves = Curves::new(&frame, &out.positions);
+    let k = options.k;
+    for _ in 0..options.iterations {
+        let unit: Vec<Vec3> = area_normals.par_iter().map(|&n| normalize_or_zero(n)).collect();
+        // anisotropic mean normal of every face's neighbours
+        let mean: Vec<Vec3> = (0..out.n_faces())
+            .into_par_iter()
+            .map(|f| {
+                let ni = unit[f];
+                let mut acc = [0.0; 3];
+                let mut sw = 0.0;
+                for &j in &neighbours[f] {
+                    if j == u32::MAX {
+                        continue;
+                    }
+                    let nj = unit[j as usize];
+                    if nj == [0.0; 3] {
+                        continue;
+                    }
+                    // e^{K(n_i·n_j − 1)}: the common factor e^{−K} cancels and nothing overflows
+                    let w = (k * (dot(ni, nj) - 1.0)).exp();
+                    acc = add(acc, scale(nj, w));
+                    sw += w;
+                }
+                if sw > 0.0 {
+                    normalize_or_zero(acc)
+                } else {
+                    ni
+                }
+            })
+            .collect();
+        let positions = &out.positions;
+        let faces = &out.faces;
+        let mut new: Vec<Vec3> = (0..positions.len())
+            .into_par_iter()
+            .map(|v| {
+                let x = positions[v];
+                if matches!(frame.kind[v], Kind::Fixed) {
+                    return x;
+                }
+                let mut acc = [0.0; 3];
+                let mut sw = 0.0;
+                for &f in vf.of(v) {
+                    let face = faces[f as usize];
+                    let c = face.iter().position(|&w| w as usize == v).unwrap_or(0);
+                    let pa = positions[face[(c + 1) % 3] as usize];
+                    let pb = positions[face[(c + 2) % 3] as usize];
+                    let area = 0.5 * norm(area_normals[f as usize]);
+                    let ni = unit[f as usize];
+                    let u = normalize_or_zero(sub(pb, pa));
+                    if !(area > 0.0) || u == [0.0; 3] {
+                        continue;
+                    }
+                    let target = mean[f as usize];
+                    let tp = sub(target, scale(u, dot(target, u)));
+                    let theta = dot(u, cross(ni, tp)).atan2(dot(ni, tp));
+                    let r = if theta.is_finite() {
+                        rotate_about(x, pa, u, theta)
+                    } else {
+                        x
+                    };
+                    acc = add(acc, scale(r, area));
+                    sw += area;
+                }
+                if !(sw > 0.0) {
+                    return x;
+                }
+                let d = sub(scale(acc, 1.0 / sw), x);
+                let p = match frame.kind[v] {
+                    Kind::Curve { a, b, .. } => {
+                        slide_on_curve(v, x, d, positions[a as usize], positions[b as usize], &curves)
+                    }
+                    _ => add(x, d),
+                };
+                if p.iter().all(|c| c.is_finite()) {
+                    p
+                } else {
+                    x
+                }
+            })
+            .collect();
+        let (folds, degenerate) = guard(faces, &vf, &area_normals, positions, &mut new);
+        curves.update(positions, &new);
+        report.skipped_fold += folds;
+        report.skipped_degenerate += degenerate;
+        out.positions = new;
+        area_normals = face_area_normals(&out.positions, &out.faces);
+        report.iterations += 1;
+    }
+    finish_report(&mut report, &mesh.positions, &out.positions);
+    Ok((out, report))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::shapes;
+
+    #[test]
+    fn damping_matches_eigen_form() {
+        let t: Sym3 = [2.0, 0.5, 0.1, 0.3, -0.2, 0.05];
+        let d = [0.3, -0.7, 0.2];
+        let lst = super::super::lst::eigen_symmetric(&t);
+        let mut expect = [0.0; 3];
+        for k in 0..3 {
+            let e = lst.eigenvectors[k];
+            expect = add(expect, scale(e, dot(d, e) / (1.0 + lst.eigenvalues[k])));
+        }
+        let got = damp(&t, d);
+        for c in 0..3 {
+            assert!((got[c] - expect[c]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn one_ring_frame() {
+        let m = shapes::one_ring(6);
+        let vf = VertexFaces::build(m.n_vertices(), &m.faces);
+        let an = face_area_normals(&m.positions, &m.faces);
+        let rules = Rules {
+            boundary: BoundaryMode::Slide,
+            feature_cos: None,
+            mask: None,
+        };
+        let f = build_frame(&m, &vf, &an, &rules);
+        assert_eq!(f.kind[0], Kind::Free);
+        assert_eq!(f.ring(0), &[1, 2, 3, 4, 5, 6]);
+        // rim vertex 1: fan 2 → 0 → 6, curve ends 2 and 6
+        assert_eq!(f.ring(1), &[2, 0, 6]);
+        assert_eq!(
+            f.kind[1],
+            Kind::Curve {
+                a: 2,
+                b: 6,
+                closed: false
+            }
+        );
+    }
+
+    #[test]
+    fn regular_one_ring_centre_stays() {
+        let m = shapes::one_ring(6);
+        let vf = VertexFaces::build(m.n_vertices(), &m.faces);
+        let an = face_area_normals(&m.positions, &m.faces);
+        let rules = Rules {
+            boundary: BoundaryMode::Fixed,
+            feature_cos: None,
+            mask: None,
+        };
+        let f = build_frame(&m, &vf, &an, &rules);
+        let t = angle_weighted_target([0.1, 0.05, 0.0], f.ring(0), true, &m.positions).unwrap();
+        // the regular hexagon's balanced point is its centre: the target moves towards it
+        assert!(norm(t) < norm([0.1, 0.05, 0.0]));
+    }
+}

@@ -1,0 +1,613 @@
+//! Smoothing: topology kept, angles improved, geometry kept, boundaries and markers respected,
+//! deterministic, and safe on real segmentation meshes.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use cellmesh_core::algo::intersection::self_intersecting_faces;
+use cellmesh_core::algo::quality::{angle_stats, face_angles, AngleStats};
+use cellmesh_core::algo::smoothing::{
+    smooth, smooth_normals, smooth_vertices_in_place, BoundaryMode, NormalSmoothOptions,
+    SmoothOptions,
+};
+use cellmesh_core::algo::validate::analyze;
+use cellmesh_core::geometry::{dist, dot, norm, sub, Vec3};
+use cellmesh_core::mesh::EdgeTable;
+use cellmesh_core::{io, shapes, SurfaceMesh};
+
+/// splitmix64: a deterministic stream of uniform numbers in [-1, 1).
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
+}
+
+/// Move every vertex by up to `amount` in each coordinate.
+fn jitter(mesh: &mut SurfaceMesh, amount: f64, seed: u64) {
+    let mut rng = Rng(seed);
+    for p in &mut mesh.positions {
+        for c in p.iter_mut() {
+            *c += amount * rng.next();
+        }
+    }
+}
+
+fn stats(mesh: &SurfaceMesh) -> AngleStats {
+    angle_stats(&face_angles(mesh), 18)
+}
+
+fn no_flips() -> SmoothOptions {
+    SmoothOptions {
+        flips: false,
+        ..Default::default()
+    }
+}
+
+fn jittered_sphere(k: u32, amount: f64) -> SurfaceMesh {
+    let mut m = shapes::icosphere(1.0, k);
+    jitter(&mut m, amount, 7);
+    m
+}
+
+#[test]
+fn topology_and_face_count_are_kept() {
+    let mut torus = shapes::torus(2.0, 0.6, 40, 20);
+    jitter(&mut torus, 0.02, 3);
+    for m in [jittered_sphere(3, 0.02), torus, shapes::open_cone(1.0, 1.0, 12)] {
+        let before = analyze(&m).unwrap();
+        let (s, _) = smooth(&m, &no_flips()).unwrap();
+        let after = analyze(&s).unwrap();
+        assert_eq!(s.n_faces(), m.n_faces());
+        assert_eq!(s.faces, m.faces);
+        assert_eq!(s.markers, m.markers);
+        assert_eq!(after.euler_characteristic, before.euler_characteristic);
+        assert_eq!(after.betti, before.betti);
+        assert_eq!(after.n_inconsistently_oriented_edges, 0);
+    }
+}
+
+#[test]
+fn jittered_sphere_angles_improve_and_shape_is_kept() {
+    let m = jittered_sphere(4, 0.015);
+    let (s, report) = smooth(&m, &no_flips()).unwrap();
+    let (b, a) = (stats(&m), stats(&s));
+    assert!(a.min_deg > b.min_deg + 5.0, "min {} → {}", b.min_deg, a.min_deg);
+    assert!(a.std_deg < 0.8 * b.std_deg, "std {} → {}", b.std_deg, a.std_deg);
+    let mean_dev = s.positions.iter().map(|p| (norm(*p) - 1.0).abs()).sum::<f64>()
+        / s.n_vertices() as f64;
+    assert!(mean_dev < 0.01, "mean |r − 1| = {mean_dev}");
+    let (v0, v1) = (
+        analyze(&m).unwrap().volume().unwrap(),
+        analyze(&s).unwrap().volume().unwrap(),
+    );
+    assert!(((v1 - v0) / v0).abs() < 0.02, "volume {v0} → {v1}");
+    assert_eq!(report.iterations, 10);
+    assert_eq!(report.flips, 0);
+    assert!(report.vertices_moved > m.n_vertices() / 2);
+    assert!(report.max_displacement > 0.0 && report.max_displacement < 0.1);
+    assert_eq!(report.fixed_vertices, 0);
+    assert_eq!(report.curve_vertices, 0);
+}
+
+#[test]
+fn lst_damping_keeps_the_surface_closer() {
+    let m = jittered_sphere(4, 0.015);
+    let dev = |s: &SurfaceMesh| {
+        s.positions.iter().map(|p| (norm(*p) - 1.0).abs()).sum::<f64>() / s.n_vertices() as f64
+    };
+    let opts = |lst_damping| SmoothOptions {
+        iterations: 30,
+        lst_damping,
+        ..no_flips()
+    };
+    let (damped, _) = smooth(&m, &opts(true)).unwrap();
+    let (plain, _) = smooth(&m, &opts(false)).unwrap();
+    let vol = |s: &SurfaceMesh| analyze(s).unwrap().volume().unwrap();
+    let v0 = vol(&m);
+    assert!(
+        (vol(&damped) - v0).abs() < (vol(&plain) - v0).abs(),
+        "damped {} plain {} original {v0}",
+        vol(&damped),
+        vol(&plain)
+    );
+    assert!(dev(&damped) < 0.01);
+}
+
+#[test]
+fn smoothing_a_smooth_regular_mesh_barely_moves_it() {
+    let m = shapes::icosphere(1.0, 3);
+    let (s, r) = smooth(&m, &no_flips()).unwrap();
+    assert!(r.max_displacement < 0.02, "{}", r.max_displacement);
+    let b = stats(&m);
+    let a = stats(&s);
+    assert!(a.min_deg >= b.min_deg - 1e-9);
+}
+
+/// Distance from `p` to the closed polygon through `loop_points`.
+fn distance_to_polygon(p: Vec3, loop_points: &[Vec3]) -> f64 {
+    let n = loop_points.len();
+    (0..n)
+        .map(|i| {
+            let (s, e) = (loop_points[i], loop_points[(i + 1) % n]);
+            let d = sub(e, s);
+            let t = (dot(sub(p, s), d) / dot(d, d)).clamp(0.0, 1.0);
+            dist(p, [s[0] + t * d[0], s[1] + t * d[1], s[2] + t * d[2]])
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Vertices on boundary edges.
+fn boundary_vertices(m: &SurfaceMesh) -> Vec<u32> {
+    let e = EdgeTable::of(m);
+    let mut out: Vec<u32> = (0..e.n_edges())
+        .filter(|&i| e.is_boundary(i))
+        .flat_map(|i| e.edges[i])
+        .collect();
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
+/// A jittered sphere with its top cap (z > 0.5) cut away: an open surface, one boundary loop.
+fn open_sphere() -> (SurfaceMesh, Vec<u32>) {
+    let mut m = shapes::icosphere(1.0, 4);
+    let keep: Vec<[u32; 3]> = m
+        .faces
+        .iter()
+        .copied()
+        .filter(|f| f.iter().map(|&v| m.positions[v as usize][2]).sum::<f64>() / 3.0 < 0.5)
+        .collect();
+    m.markers = vec![0; keep.len()];
+    m.faces = keep;
+    jitter(&mut m, 0.01, 11);
+    // the boundary loop in order
+    let e = EdgeTable::of(&m);
+    let bedges: Vec<[u32; 2]> = (0..e.n_edges())
+        .filter(|&i| e.is_boundary(i))
+        .map(|i| e.edges[i])
+        .collect();
+    let mut order = vec![bedges[0][0]];
+    let mut prev = u32::MAX;
+    loop {
+        let cur = *order.last().unwrap();
+        let next = bedges
+            .iter()
+            .find_map(|&[a, b]| {
+                if a == cur && b != prev {
+                    Some(b)
+                } else if b == cur && a != prev {
+                    Some(a)
+                } else {
+                    None
+                }
+            })
+            .unwrap();
+        if next == order[0] {
+            break;
+        }
+        prev = cur;
+        order.push(next);
+    }
+    assert_eq!(order.len(), boundary_vertices(&m).len());
+    (m, order)
+}
+
+#[test]
+fn open_boundary_fixed_does_not_move() {
+    for (m, _) in [open_sphere()] {
+        let opts = SmoothOptions {
+            boundary: BoundaryMode::Fixed,
+            ..no_flips()
+        };
+        let (s, r) = smooth(&m, &opts).unwrap();
+        for v in boundary_vertices(&m) {
+            assert_eq!(s.positions[v as usize], m.positions[v as usize]);
+        }
+        assert!(r.fixed_vertices >= boundary_vertices(&m).len());
+        assert!(stats(&s).min_deg > stats(&m).min_deg);
+    }
+    let cone = shapes::open_cone(1.0, 1.0, 16);
+    let (s, _) = smooth(
+        &cone,
+        &SmoothOptions {
+            boundary: BoundaryMode::Fixed,
+            ..no_flips()
+        },
+    )
+    .unwrap();
+    assert_eq!(s.positions[1..], cone.positions[1..]);
+}
+
+#[test]
+fn open_boundary_slides_along_its_polyline() {
+    let (m, order) = open_sphere();
+    let loop_points: Vec<Vec3> = order.iter().map(|&v| m.positions[v as usize]).collect();
+    let (s, r) = smooth(&m, &no_flips()).unwrap();
+    assert_eq!(r.curve_vertices, order.len());
+    for &v in &order {
+        let p = s.positions[v as usize];
+        assert!(distance_to_polygon(p, &loop_points) < 1e-9);
+    }
+    // boundary length shrinks only a little (corners cut on a jagged loop)
+    let len = |mesh: &SurfaceMesh| {
+        (0..order.len())
+            .map(|i| {
+                dist(
+                    mesh.positions[order[i] as usize],
+                    mesh.positions[order[(i + 1) % order.len()] as usize],
+                )
+            })
+            .sum::<f64>()
+    };
+    assert!((len(&s) - len(&m)).abs() / len(&m) < 0.02);
+    assert!(stats(&s).min_deg > stats(&m).min_deg);
+
+    // an unevenly sampled cone rim: the rim vertices even out along the rim polygon
+    let n = 64;
+    let mut cone = shapes::open_cone(1.0, 0.5, n);
+    let mut rng = Rng(99);
+    for i in 0..n as usize {
+        let a = (i as f64 + 0.35 * rng.next()) * std::f64::consts::TAU / n as f64;
+        cone.positions[1 + i] = [a.cos(), a.sin(), 0.0];
+    }
+    let rim: Vec<Vec3> = cone.positions[1..].to_vec();
+    let (s, r) = smooth(&cone, &no_flips()).unwrap();
+    assert_eq!(r.curve_vertices, n as usize);
+    let mut slid = 0;
+    for (p, q) in s.positions[1..].iter().zip(&rim) {
+        assert!(distance_to_polygon(*p, &rim) < 1e-12);
+        slid += (p != q) as usize;
+    }
+    assert!(slid > n as usize / 2, "{slid} rim vertices slid");
+    assert!(stats(&s).min_deg > stats(&cone).min_deg + 1.0);
+    let perimeter = |pts: &[Vec3]| {
+        (0..pts.len()).map(|i| dist(pts[i], pts[(i + 1) % pts.len()])).sum::<f64>()
+    };
+    let (l0, l1) = (perimeter(&rim), perimeter(&s.positions[1..]));
+    assert!((l1 - l0).abs() / l0 < 0.002, "rim {l0} → {l1}");
+}
+
+fn marker_boundary_length(m: &SurfaceMesh) -> f64 {
+    let e = EdgeTable::of(m);
+    (0..e.n_edges())
+        .filter(|&i| {
+            let fs = e.faces_of(i);
+            fs.len() == 2 && m.markers[fs[0] as usize] != m.markers[fs[1] as usize]
+        })
+        .map(|i| {
+            let [a, b] = e.edges[i];
+            dist(m.positions[a as usize], m.positions[b as usize])
+        })
+        .sum()
+}
+
+fn marker_counts(m: &SurfaceMesh) -> BTreeMap<i32, usize> {
+    let mut c = BTreeMap::new();
+    for &k in &m.markers {
+        *c.entry(k).or_insert(0) += 1;
+    }
+    c
+}
+
+#[test]
+fn marker_boundary_survives_and_keeps_its_length() {
+    let mut m = jittered_sphere(4, 0.01);
+    m.markers = m
+        .faces
+        .iter()
+        .map(|f| {
+            let z = f.iter().map(|&v| m.positions[v as usize][2]).sum::<f64>() / 3.0;
+            if z > 0.6 {
+                2
+            } else {
+                1
+            }
+        })
+        .collect();
+    m.marker_table.insert(2, "PSD", None);
+    let (s, r) = smooth(&m, &SmoothOptions::default()).unwrap();
+    assert!(r.curve_vertices > 0);
+    let (before, after) = (marker_counts(&m), marker_counts(&s));
+    assert_eq!(before.keys().collect::<Vec<_>>(), after.keys().collect::<Vec<_>>());
+    assert_eq!(s.marker_table, m.marker_table);
+    let (l0, l1) = (marker_boundary_length(&m), marker_boundary_length(&s));
+    assert!((l1 - l0).abs() / l0 < 0.02, "marker boundary {l0} → {l1}");
+    assert!(stats(&s).min_deg > stats(&m).min_deg);
+    // Fixed: the marker boundary does not move at all
+    let (f, _) = smooth(
+        &m,
+        &SmoothOptions {
+            boundary: BoundaryMode::Fixed,
+            ..no_flips()
+        },
+    )
+    .unwrap();
+    assert_eq!(marker_boundary_length(&f), l0);
+}
+
+#[test]
+fn feature_angle_pins_cube_edges() {
+    // a subdivided cube: its 12 edges are features, its 8 corners fixed
+    let mut p = Vec::new();
+    let mut faces = Vec::new();
+    let n = 6u32;
+    let mut index = BTreeMap::new();
+    let mut id = |q: [i64; 3], p: &mut Vec<Vec3>| {
+        *index.entry(q).or_insert_with(|| {
+            p.push([q[0] as f64 / n as f64, q[1] as f64 / n as f64, q[2] as f64 / n as f64]);
+            (p.len() - 1) as u32
+        })
+    };
+    let n = n as i64;
+    for axis in 0..3 {
+        for side in [0, n] {
+            for i in 0..n {
+                for j in 0..n {
+                    let at = |a: i64, b: i64| {
+                        let mut q = [0i64; 3];
+                        q[axis] = side;
+                        q[(axis + 1) % 3] = a;
+                        q[(axis + 2) % 3] = b;
+                        q
+                    };
+                    let (q0, q1, q2, q3) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+                    let (a, b, c, d) = (id(q0, &mut p), id(q1, &mut p), id(q2, &mut p), id(q3, &mut p));
+                    if side == n {
+                        faces.push([a, b, c]);
+                        faces.push([a, c, d]);
+                    } else {
+                        faces.push([a, c, b]);
+                        faces.push([a, d, c]);
+                    }
+                }
+            }
+        }
+    }
+    let mut cube = SurfaceMesh::new(p, faces).unwrap();
+    let on_edge: Vec<bool> = cube
+        .positions
+        .iter()
+        .map(|q| q.iter().filter(|&&c| c == 0.0 || c == 1.0).count() >= 2)
+        .collect();
+    jitter(&mut cube, 0.0, 1);
+    let (s, r) = smooth(
+        &cube,
+        &SmoothOptions {
+            feature_angle_deg: Some(45.0),
+            lst_damping: false,
+            ..no_flips()
+        },
+    )
+    .unwrap();
+    assert!(r.fixed_vertices >= 8);
+    for (v, q) in s.positions.iter().enumerate() {
+        if on_edge[v] {
+            // stays on its cube edge: two coordinates still 0 or 1
+            let k = q.iter().filter(|&&c| c.abs() < 1e-12 || (c - 1.0).abs() < 1e-12).count();
+            assert!(k >= 2, "vertex {v} left its edge: {q:?}");
+        }
+    }
+}
+
+#[test]
+fn vertex_mask_pins_vertices() {
+    let m = jittered_sphere(3, 0.02);
+    let mask: Vec<bool> = (0..m.n_vertices()).map(|v| v % 2 == 0).collect();
+    let opts = SmoothOptions {
+        vertex_mask: Some(mask.clone()),
+        ..no_flips()
+    };
+    let (s, _) = smooth(&m, &opts).unwrap();
+    for v in 0..m.n_vertices() {
+        if !mask[v] {
+            assert_eq!(s.positions[v], m.positions[v]);
+        }
+    }
+    let bad = SmoothOptions {
+        vertex_mask: Some(vec![true; 3]),
+        ..no_flips()
+    };
+    assert!(smooth(&m, &bad).is_err());
+}
+
+#[test]
+fn folds_are_never_created() {
+    // a violent jitter: the guard must keep every face's orientation
+    let m = jittered_sphere(3, 0.08);
+    let before_normals: Vec<Vec3> = (0..m.n_faces()).map(|f| tri_normal(&m, f)).collect();
+    let (s, r) = smooth(&m, &no_flips()).unwrap();
+    let _ = r;
+    let mut reversed = 0;
+    let mut s_step = m.clone();
+    for _ in 0..10 {
+        let prev = s_step.clone();
+        s_step = smooth(&prev, &SmoothOptions { iterations: 1, ..no_flips() }).unwrap().0;
+        for f in 0..m.n_faces() {
+            if dot(tri_normal(&prev, f), tri_normal(&s_step, f)) <= 0.0 {
+                reversed += 1;
+            }
+        }
+    }
+    assert_eq!(reversed, 0);
+    assert_eq!(s.positions, s_step.positions);
+    let _ = before_normals;
+}
+
+fn tri_normal(m: &SurfaceMesh, f: usize) -> Vec3 {
+    let [a, b, c] = m.triangle(f);
+    cellmesh_core::geometry::cross(sub(b, a), sub(c, a))
+}
+
+#[test]
+fn deterministic_across_thread_counts() {
+    let mut m = shapes::torus(2.0, 0.6, 60, 30);
+    jitter(&mut m, 0.03, 5);
+    m.markers = (0..m.n_faces()).map(|f| (f % 7 == 0) as i32).collect();
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                let a = smooth(&m, &SmoothOptions::default()).unwrap().0;
+                let b = smooth_normals(
+                    &m,
+                    &NormalSmoothOptions {
+                        iterations: 3,
+                        ..Default::default()
+                    },
+                )
+                .unwrap()
+                .0;
+                (a, b)
+            })
+    };
+    let (a1, b1) = run(1);
+    let (a2, b2) = run(2);
+    let (a4, b4) = run(4);
+    let bits = |m: &SurfaceMesh| {
+        m.positions
+            .iter()
+            .flat_map(|p| p.iter().map(|c| c.to_bits()))
+            .collect::<Vec<u64>>()
+    };
+    assert_eq!(bits(&a1), bits(&a2));
+    assert_eq!(bits(&a1), bits(&a4));
+    assert_eq!(bits(&b1), bits(&b2));
+    assert_eq!(bits(&b1), bits(&b4));
+    assert_eq!(a1.faces, a2.faces);
+}
+
+#[test]
+fn in_place_matches_masked_smoothing() {
+    let m = jittered_sphere(4, 0.015);
+    let vertices: Vec<u32> = (0..m.n_vertices() as u32).filter(|v| v % 5 == 0).collect();
+    let mut local = m.clone();
+    let r = smooth_vertices_in_place(&mut local, &vertices, &SmoothOptions::default());
+    let mut mask = vec![false; m.n_vertices()];
+    for &v in &vertices {
+        mask[v as usize] = true;
+    }
+    let (global, _) = smooth(
+        &m,
+        &SmoothOptions {
+            vertex_mask: Some(mask.clone()),
+            ..no_flips()
+        },
+    )
+    .unwrap();
+    assert!(r.vertices_moved > 0);
+    for v in 0..m.n_vertices() {
+        if !mask[v] {
+            assert_eq!(local.positions[v], m.positions[v]);
+        }
+        assert!(dist(local.positions[v], global.positions[v]) < 1e-12);
+    }
+    assert_eq!(local.faces, m.faces);
+}
+
+#[test]
+fn normal_smoothing_flattens_bumps_and_keeps_shape() {
+    let m = jittered_sphere(4, 0.01);
+    let roughness = |s: &SurfaceMesh| {
+        // mean angle between neighbouring face normals
+        let e = EdgeTable::of(s);
+        let mut sum = 0.0;
+        let mut n = 0;
+        for i in 0..e.n_edges() {
+            let fs = e.faces_of(i);
+            if fs.len() == 2 {
+                let (a, b) = (tri_normal(s, fs[0] as usize), tri_normal(s, fs[1] as usize));
+                sum += (dot(a, b) / (norm(a) * norm(b))).clamp(-1.0, 1.0).acos();
+                n += 1;
+            }
+        }
+        sum / n as f64
+    };
+    let (s, r) = smooth_normals(
+        &m,
+        &NormalSmoothOptions {
+            iterations: 5,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(r.iterations, 5);
+    assert!(roughness(&s) < 0.7 * roughness(&m), "{} → {}", roughness(&m), roughness(&s));
+    let v0 = analyze(&m).unwrap().volume().unwrap();
+    let v1 = analyze(&s).unwrap().volume().unwrap();
+    assert!(((v1 - v0) / v0).abs() < 0.02);
+    let a = analyze(&s).unwrap();
+    assert_eq!(a.betti, analyze(&m).unwrap().betti);
+    assert!(smooth_normals(&m, &NormalSmoothOptions { k: f64::NAN, ..Default::default() }).is_err());
+}
+
+fn data_dir() -> Option<PathBuf> {
+    let d = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
+    if d.is_dir() {
+        Some(d)
+    } else {
+        eprintln!("skipping: {} is absent", d.display());
+        None
+    }
+}
+
+fn check_real(rel: &str) {
+    let Some(dir) = data_dir() else { return };
+    let path = dir.join(rel);
+    if !path.is_file() {
+        eprintln!("skipping: {} is absent", path.display());
+        return;
+    }
+    let m = io::read(&path).unwrap();
+    let opts = SmoothOptions {
+        iterations: 15,
+        ..Default::default()
+    };
+    let t = std::time::Instant::now();
+    let (s, r) = smooth(&m, &opts).unwrap();
+    let elapsed = t.elapsed();
+    let (a0, a1) = (analyze(&m).unwrap(), analyze(&s).unwrap());
+    assert_eq!(a0.betti, a1.betti, "{rel}");
+    assert_eq!(a0.euler_characteristic, a1.euler_characteristic, "{rel}");
+    let (x0, x1) = (self_intersecting_faces(&m).len(), self_intersecting_faces(&s).len());
+    assert!(x1 <= x0, "{rel}: self-intersecting faces {x0} → {x1}");
+    let (b, a) = (stats(&m), stats(&s));
+    eprintln!(
+        "{rel}: V={} F={} angles min {:.2}° → {:.2}°, std {:.2}° → {:.2}°, mean {:.2}° → {:.2}°; \
+         {r:?}; {elapsed:?}",
+        m.n_vertices(),
+        m.n_faces(),
+        b.min_deg,
+        a.min_deg,
+        b.std_deg,
+        a.std_deg,
+        b.mean_deg,
+        a.mean_deg
+    );
+    assert!(a.min_deg > b.min_deg, "{rel}: min angle {} → {}", b.min_deg, a.min_deg);
+    if let (Some(v0), Some(v1)) = (a0.volume(), a1.volume()) {
+        assert!(((v1 - v0) / v0).abs() < 0.02, "{rel}: volume {v0} → {v1}");
+    }
+}
+
+#[test]
+fn real_mushroom_spine() {
+    check_real("rangamani_StochasticSpineSimulations/mushroom_PM_idealized.stl");
+}
+
+#[test]
+fn real_1cid_molecular_surface() {
+    check_real("mcellteam_gamer-v1/1CID_molecular_surface.off");
+}
+
+#[test]
+fn real_fertility() {
+    check_real("libigl-tutorial-data/fertility.off");
+}
