@@ -48,8 +48,13 @@ use std::collections::{HashMap, HashSet};
 
 use crate::algo::quality::angle_between;
 use crate::error::{Error, Result};
-use crate::geometry::{add, cross, dist, dot, norm, scale, sub, triangle_area, Vec3};
+use rayon::prelude::*;
+
+use crate::geometry::{add, cross, dist, dot, norm, scale, sub, Vec3};
 use crate::mesh::{EdgeTable, SurfaceMesh};
+
+/// Rounds of tangential smoothing and relaxation after fairing.
+const TANGENTIAL_ITERATIONS: usize = 5;
 
 /// Loops with more edges than this are not triangulated (the dynamic programme is cubic).
 pub const MAX_TRIANGULATION_EDGES: usize = 1500;
@@ -239,6 +244,10 @@ pub fn fill_holes(
             if options.patch == PatchShape::Faired && out.positions.len() > first_new_vertex {
                 fair_patch(&patch, &mut out.positions, first_new_vertex, &adjacency);
                 relax(&mut patch, &out.positions, &mut edge_set);
+                for _ in 0..TANGENTIAL_ITERATIONS {
+                    smooth_tangentially(&patch, &mut out.positions, first_new_vertex);
+                    relax(&mut patch, &out.positions, &mut edge_set);
+                }
             }
         }
         let marker = match options.marker {
@@ -500,17 +509,14 @@ fn unit_normal(a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
     }
 }
 
-/// Angle between two unit normals; π when either is undefined.
-fn normal_angle(n: Vec3, m: Vec3) -> f64 {
+/// Bending between two unit normals, `1 − cos θ` (monotone in the dihedral angle θ, in [0, 2]);
+/// 3, worse than any angle, when either normal is undefined.
+#[inline]
+fn bend(n: Vec3, m: Vec3) -> f64 {
     if n == [0.0; 3] || m == [0.0; 3] {
-        return std::f64::consts::PI;
+        return 3.0;
     }
-    let a = angle_between(n, m);
-    if a.is_nan() {
-        std::f64::consts::PI
-    } else {
-        a
-    }
+    1.0 - dot(n, m)
 }
 
 #[derive(Clone, Copy)]
@@ -566,11 +572,12 @@ fn triangulate(mesh: &SurfaceMesh, hole: &Hole, edge_set: &HashSet<u64>) -> Opti
         };
     }
     for len in 2..n {
-        for i in 0..n - len {
+        // cells of one diagonal depend only on shorter ones: computed in parallel, written after
+        let cell = |i: usize| -> (Weight, u32, Vec3) {
             let k = i + len;
             let top = i == 0 && k == n - 1;
             if !top && edge_set.contains(&key(v[i], v[k])) {
-                continue;
+                return (Weight::INFINITE, u32::MAX, [0.0; 3]);
             }
             let mut best = Weight::INFINITE;
             let mut best_m = u32::MAX;
@@ -580,20 +587,22 @@ fn triangulate(mesh: &SurfaceMesh, hole: &Hole, edge_set: &HashSet<u64>) -> Opti
                 if !wl.is_finite() || !wr.is_finite() {
                     continue;
                 }
-                let nt = unit_normal(p[i], p[m], p[k]);
+                let c = cross(sub(p[m], p[i]), sub(p[k], p[i]));
+                let l = norm(c);
+                let nt = if l > 0.0 && l.is_finite() { scale(c, 1.0 / l) } else { [0.0; 3] };
                 let nl = if m == i + 1 { rim_normal[i] } else { normal[idx(i, m)] };
                 let nr = if k == m + 1 { rim_normal[m] } else { normal[idx(m, k)] };
                 let mut d = wl
                     .dihedral
                     .max(wr.dihedral)
-                    .max(normal_angle(nt, nl))
-                    .max(normal_angle(nt, nr));
+                    .max(bend(nt, nl))
+                    .max(bend(nt, nr));
                 if top {
-                    d = d.max(normal_angle(nt, rim_normal[n - 1]));
+                    d = d.max(bend(nt, rim_normal[n - 1]));
                 }
                 let w = Weight {
                     dihedral: d,
-                    area: wl.area + wr.area + triangle_area(p[i], p[m], p[k]),
+                    area: wl.area + wr.area + 0.5 * l,
                 };
                 if best_m == u32::MAX || w.better_than(&best) {
                     best = w;
@@ -601,9 +610,17 @@ fn triangulate(mesh: &SurfaceMesh, hole: &Hole, edge_set: &HashSet<u64>) -> Opti
                     best_n = nt;
                 }
             }
-            weight[idx(i, k)] = best;
-            choice[idx(i, k)] = best_m;
-            normal[idx(i, k)] = best_n;
+            (best, best_m, best_n)
+        };
+        let cells: Vec<(Weight, u32, Vec3)> = if n - len > 64 {
+            (0..n - len).into_par_iter().map(cell).collect()
+        } else {
+            (0..n - len).map(cell).collect()
+        };
+        for (i, (w, m, nt)) in cells.into_iter().enumerate() {
+            weight[idx(i, i + len)] = w;
+            choice[idx(i, i + len)] = m;
+            normal[idx(i, i + len)] = nt;
         }
     }
     if choice[idx(0, n - 1)] == u32::MAX {
@@ -900,6 +917,52 @@ fn fair_patch(patch: &Patch, positions: &mut [Vec3], first_new: usize, adjacency
     if x.iter().all(|p| p.iter().all(|c| c.is_finite())) {
         for (k, &v) in interior.iter().enumerate() {
             positions[v as usize] = x[k];
+        }
+    }
+}
+
+/// Move every new patch vertex towards the centroid of its neighbours within its tangent plane
+/// (Gauss–Seidel, in vertex order): evens out the triangles the fairing left, without moving the
+/// vertices off the faired surface to first order.
+fn smooth_tangentially(patch: &Patch, positions: &mut [Vec3], first_new: usize) {
+    let mut around: HashMap<u32, Vec<usize>> = HashMap::new();
+    for (f, t) in patch.faces.iter().enumerate() {
+        for &v in t {
+            if v as usize >= first_new {
+                around.entry(v).or_default().push(f);
+            }
+        }
+    }
+    let mut vertices: Vec<u32> = around.keys().copied().collect();
+    vertices.sort_unstable();
+    for v in vertices {
+        let faces = &around[&v];
+        let x = positions[v as usize];
+        let mut centroid = [0.0; 3];
+        let mut normal = [0.0; 3];
+        let mut count = 0.0;
+        for &f in faces {
+            let t = patch.faces[f];
+            let [a, b, c] = [positions[t[0] as usize], positions[t[1] as usize], positions[t[2] as usize]];
+            normal = add(normal, cross(sub(b, a), sub(c, a)));
+            // each neighbour appears in two faces around an interior vertex: weight 1/2 each
+            for &u in &t {
+                if u != v {
+                    centroid = add(centroid, positions[u as usize]);
+                    count += 1.0;
+                }
+            }
+        }
+        let l = norm(normal);
+        if count == 0.0 || !(l > 0.0) {
+            continue;
+        }
+        let n = scale(normal, 1.0 / l);
+        let step = sub(scale(centroid, 1.0 / count), x);
+        let tangential = sub(step, scale(n, dot(step, n)));
+        let moved = add(x, tangential);
+        if moved.iter().all(|c| c.is_finite()) {
+            positions[v as usize] = moved;
         }
     }
 }
