@@ -40,6 +40,7 @@ use super::lst::{
     add_outer, face_area_normals, normalize_or_zero, rings_of, vertex_normals_from, RingScratch,
     Sym3,
 };
+use super::flips::{flip_edges, FlipOptions};
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dot, norm, scale, sub, Vec3};
 use crate::mesh::{EdgeTable, SurfaceMesh, VertexFaces};
@@ -763,12 +764,22 @@ fn propose_angle_weighted(
         .collect()
 }
 
-/// Edge flips between smoothing iterations; returns the number of flips made.
-///
-/// FLIPS CALL SITE: `crate::algo::flips::flip_edges` is being written in parallel; until it
-/// lands this makes no flips and `SmoothReport::flips` stays 0.
-fn flip_between_iterations(_mesh: &mut SurfaceMesh) -> Result<usize> {
-    Ok(0)
+/// Angle-improving edge flips between smoothing iterations ([`crate::algo::flips`], max-min
+/// angle criterion); returns the number of flips made. Edges on open boundaries, marker
+/// boundaries and features are never flipped (features: `feature_angle_deg` when set, else the
+/// flips' default of 60°); with a `vertex_mask`, only edges between movable vertices flip.
+fn flip_between_iterations(mesh: &mut SurfaceMesh, options: &SmoothOptions) -> Result<usize> {
+    let defaults = FlipOptions::default();
+    let flip_options = FlipOptions {
+        feature_angle_deg: options.feature_angle_deg.or(defaults.feature_angle_deg),
+        vertex_mask: options.vertex_mask.clone(),
+        ..defaults
+    };
+    let (flipped, report) = flip_edges(mesh, &flip_options)?;
+    if report.flips > 0 {
+        *mesh = flipped;
+    }
+    Ok(report.flips)
 }
 
 /// The engine behind [`smooth`] and [`smooth_vertices_in_place`]: smooths `mesh` in place.
@@ -789,7 +800,7 @@ fn smooth_mesh(mesh: &mut SurfaceMesh, options: &SmoothOptions, flips: bool) -> 
     let mut curves = Curves::new(&frame, &mesh.positions);
     for it in 0..options.iterations {
         if it > 0 && flips {
-            let n = flip_between_iterations(mesh)?;
+            let n = flip_between_iterations(mesh, options)?;
             report.flips += n;
             if n > 0 {
                 vf = VertexFaces::build(mesh.n_vertices(), &mesh.faces);
