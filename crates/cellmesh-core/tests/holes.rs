@@ -248,6 +248,48 @@ fn hole_pinched_at_a_vertex_is_split_into_two_loops() {
     assert_eq!(a.betti, Ok([1, 0, 1]));
 }
 
+#[test]
+fn existing_edge_is_never_used_as_a_diagonal() {
+    // a square triangulated along a–c, facing down: its one hole is the square again, and the
+    // only manifold fill uses the other diagonal b–d
+    let p = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]];
+    let m = SurfaceMesh::new(p, vec![[2, 1, 0], [0, 3, 2]]).unwrap();
+    for patch in [PatchShape::Triangulation, PatchShape::Faired] {
+        let (filled, rep) = fill_holes(
+            &m,
+            &FillHolesOptions {
+                patch,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(rep.holes_filled, 1);
+        let a = analyze(&filled).unwrap();
+        assert_eq!(a.n_nonmanifold_edges, 0);
+        assert_eq!(a.n_duplicate_faces, 0);
+        assert_closed_oriented(&a);
+        assert_eq!(a.betti, Ok([1, 0, 1]));
+        let has = |x: u32, y: u32| {
+            filled.faces[2..].iter().any(|f| f.contains(&x) && f.contains(&y))
+        };
+        assert!(has(1, 3) && !has(0, 2));
+    }
+}
+
+#[test]
+fn long_loop_uses_valence_balanced_triangulation() {
+    let n = cellmesh_core::algo::holes::MAX_DP_EDGES as u32 + 200;
+    let cone = shapes::open_cone(1.0, 1.0, n);
+    let (m, rep) = fill_holes(&cone, &FillHolesOptions::default()).unwrap();
+    assert_eq!(rep.holes_filled, 1);
+    let a = analyze(&m).unwrap();
+    assert_closed_oriented(&a);
+    assert_eq!(a.betti, Ok([1, 0, 1]));
+    let exact = std::f64::consts::PI / 3.0;
+    eprintln!("cone with {n} rim edges: volume {:.4} (cone {exact:.4}), +{} vertices", a.volume().unwrap(), rep.vertices_added);
+    assert!(a.volume().unwrap() > 0.9 * exact);
+}
+
 // ---------------------------------------------------------------------------------------------
 // Real meshes
 
@@ -302,8 +344,10 @@ fn real_stanford_bunny() {
     let Some(m) = data("common-3d-test-models/stanford-bunny.obj") else {
         return;
     };
-    let (before, after, _) = report_real("stanford-bunny", &m);
+    let (before, after, filled) = report_real("stanford-bunny", &m);
     assert!(before.n_boundary_loops > 0);
+    assert!(self_intersecting_faces(&filled).is_empty());
+    assert_eq!(after.betti, Ok([1, 0, 1]));
     assert_eq!(after.n_boundary_edges, 0);
     assert_eq!(after.n_components, 1);
     assert_eq!(after.n_inconsistently_oriented_edges, 0);

@@ -25,7 +25,11 @@
 //!    surface faces on the rim —, total area). A diagonal that is already an edge of the mesh is
 //!    never used (it would make a non-manifold edge); the programme takes the best triangulation
 //!    without such diagonals, and the hole is skipped when there is none. O(n³) time and O(n²)
-//!    memory in the loop size `n`; loops longer than [`MAX_TRIANGULATION_EDGES`] are skipped.
+//!    memory in the loop size `n`. Loops longer than [`MAX_DP_EDGES`] are triangulated like
+//!    GAMer's vertex-removal holes instead: recursively connect the loop vertex of lowest valence
+//!    (edges in the mesh plus diagonals made so far) to the admissible vertex of lowest valence
+//!    (not a loop neighbour, no existing edge; ties: the nearer one), splitting the loop in two,
+//!    until triangles remain. Either way the refinement and fairing below shape the patch.
 //! 2. Refinement (Liepa): every rim vertex gets the scale σ = mean length of its edges in the
 //!    surface; a patch triangle is split at its centroid `c` (σ_c the mean of its corners) when
 //!    `√2·|c − vᵢ| > max(σ_c, σ(vᵢ))` for all three corners, and patch edges are relaxed by flips
@@ -56,8 +60,9 @@ use crate::mesh::{EdgeTable, SurfaceMesh};
 /// Rounds of tangential smoothing and relaxation after fairing.
 const TANGENTIAL_ITERATIONS: usize = 5;
 
-/// Loops with more edges than this are not triangulated (the dynamic programme is cubic).
-pub const MAX_TRIANGULATION_EDGES: usize = 1500;
+/// Loops with more edges than this are triangulated by valence balancing instead of the
+/// (cubic-time, quadratic-memory) dynamic programme.
+pub const MAX_DP_EDGES: usize = 1000;
 
 /// Marker of the faces that fill a hole.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -119,8 +124,6 @@ pub enum SkipReason {
     TooManyEdges { limit: usize },
     /// Wider than `max_hole_diameter`.
     TooWide { limit: f64 },
-    /// More edges than [`MAX_TRIANGULATION_EDGES`].
-    TooLargeToTriangulate { limit: usize },
     /// Every triangulation would use a diagonal that is already an edge of the mesh.
     NoManifoldTriangulation,
     /// The boundary edges form a chain that does not close (e.g. inconsistent orientation).
@@ -216,13 +219,12 @@ pub fn fill_holes(
                 continue;
             }
         }
-        if n_edges > MAX_TRIANGULATION_EDGES {
-            report.holes_skipped.push(skip(SkipReason::TooLargeToTriangulate {
-                limit: MAX_TRIANGULATION_EDGES,
-            }));
-            continue;
-        }
-        let Some(triangles) = triangulate(mesh, &hole, &edge_set) else {
+        let triangles = if n_edges <= MAX_DP_EDGES {
+            triangulate(mesh, &hole, &edge_set)
+        } else {
+            triangulate_by_valence(mesh, &hole, &edge_set, &adjacency)
+        };
+        let Some(triangles) = triangles else {
             report.holes_skipped.push(skip(SkipReason::NoManifoldTriangulation));
             continue;
         };
@@ -565,11 +567,17 @@ fn triangulate(mesh: &SurfaceMesh, hole: &Hole, edge_set: &HashSet<u64>) -> Opti
     let mut weight = vec![Weight::INFINITE; n * n];
     let mut choice = vec![u32::MAX; n * n];
     let mut normal = vec![[0.0; 3]; n * n];
+    // column copies (`[k * n + m]` holds cell (m, k)), so the inner loop reads both operands
+    // contiguously
+    let mut weight_t = vec![Weight::INFINITE; n * n];
+    let mut normal_t = vec![[0.0; 3]; n * n];
+    let zero = Weight {
+        dihedral: 0.0,
+        area: 0.0,
+    };
     for i in 0..n - 1 {
-        weight[idx(i, i + 1)] = Weight {
-            dihedral: 0.0,
-            area: 0.0,
-        };
+        weight[idx(i, i + 1)] = zero;
+        weight_t[idx(i + 1, i)] = zero;
     }
     for len in 2..n {
         // cells of one diagonal depend only on shorter ones: computed in parallel, written after
@@ -583,7 +591,7 @@ fn triangulate(mesh: &SurfaceMesh, hole: &Hole, edge_set: &HashSet<u64>) -> Opti
             let mut best_m = u32::MAX;
             let mut best_n = [0.0; 3];
             for m in i + 1..k {
-                let (wl, wr) = (weight[idx(i, m)], weight[idx(m, k)]);
+                let (wl, wr) = (weight[idx(i, m)], weight_t[idx(k, m)]);
                 if !wl.is_finite() || !wr.is_finite() {
                     continue;
                 }
@@ -591,7 +599,7 @@ fn triangulate(mesh: &SurfaceMesh, hole: &Hole, edge_set: &HashSet<u64>) -> Opti
                 let l = norm(c);
                 let nt = if l > 0.0 && l.is_finite() { scale(c, 1.0 / l) } else { [0.0; 3] };
                 let nl = if m == i + 1 { rim_normal[i] } else { normal[idx(i, m)] };
-                let nr = if k == m + 1 { rim_normal[m] } else { normal[idx(m, k)] };
+                let nr = if k == m + 1 { rim_normal[m] } else { normal_t[idx(k, m)] };
                 let mut d = wl
                     .dihedral
                     .max(wr.dihedral)
@@ -618,9 +626,12 @@ fn triangulate(mesh: &SurfaceMesh, hole: &Hole, edge_set: &HashSet<u64>) -> Opti
             (0..n - len).map(cell).collect()
         };
         for (i, (w, m, nt)) in cells.into_iter().enumerate() {
-            weight[idx(i, i + len)] = w;
-            choice[idx(i, i + len)] = m;
-            normal[idx(i, i + len)] = nt;
+            let k = i + len;
+            weight[idx(i, k)] = w;
+            weight_t[idx(k, i)] = w;
+            choice[idx(i, k)] = m;
+            normal[idx(i, k)] = nt;
+            normal_t[idx(k, i)] = nt;
         }
     }
     if choice[idx(0, n - 1)] == u32::MAX {
@@ -636,6 +647,69 @@ fn triangulate(mesh: &SurfaceMesh, hole: &Hole, edge_set: &HashSet<u64>) -> Opti
         out.push([v[i], v[m], v[k]]);
         todo.push((m, k));
         todo.push((i, m));
+    }
+    Some(out)
+}
+
+/// GAMer-like valence-balanced triangulation (see the module documentation), or `None` when some
+/// sub-loop admits no new diagonal.
+fn triangulate_by_valence(
+    mesh: &SurfaceMesh,
+    hole: &Hole,
+    edge_set: &HashSet<u64>,
+    adjacency: &Adjacency,
+) -> Option<Vec<[u32; 3]>> {
+    let mut valence: HashMap<u32, usize> = hole
+        .vertices
+        .iter()
+        .map(|&v| (v, adjacency.of(v).len()))
+        .collect();
+    let mut made: HashSet<u64> = HashSet::new();
+    let mut out = Vec::with_capacity(hole.vertices.len());
+    let mut todo = vec![hole.vertices.clone()];
+    while let Some(lp) = todo.pop() {
+        let m = lp.len();
+        if m < 3 {
+            continue;
+        }
+        if m == 3 {
+            out.push([lp[0], lp[1], lp[2]]);
+            continue;
+        }
+        let mut order: Vec<usize> = (0..m).collect();
+        order.sort_by_key(|&i| (valence[&lp[i]], i));
+        let mut split = None;
+        for &i in &order {
+            let pi = mesh.positions[lp[i] as usize];
+            let best = (0..m)
+                .filter(|&j| {
+                    let d = (i + m - j) % m;
+                    d > 1 && d < m - 1 && {
+                        let k = key(lp[i], lp[j]);
+                        !edge_set.contains(&k) && !made.contains(&k)
+                    }
+                })
+                .min_by(|&a, &b| {
+                    let da = dist(pi, mesh.positions[lp[a] as usize]);
+                    let db = dist(pi, mesh.positions[lp[b] as usize]);
+                    valence[&lp[a]]
+                        .cmp(&valence[&lp[b]])
+                        .then(da.total_cmp(&db))
+                        .then(a.cmp(&b))
+                });
+            if let Some(j) = best {
+                split = Some((i.min(j), i.max(j)));
+                break;
+            }
+        }
+        let (i, j) = split?;
+        made.insert(key(lp[i], lp[j]));
+        *valence.get_mut(&lp[i])? += 1;
+        *valence.get_mut(&lp[j])? += 1;
+        let first: Vec<u32> = lp[i..=j].to_vec();
+        let second: Vec<u32> = lp[j..].iter().chain(&lp[..=i]).copied().collect();
+        todo.push(second);
+        todo.push(first);
     }
     Some(out)
 }
