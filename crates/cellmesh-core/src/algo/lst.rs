@@ -17,7 +17,8 @@
 //! - Eigenvectors are unit length, mutually orthogonal, and their sign is fixed so that the
 //!   component of largest magnitude is positive (first such component on ties).
 //! - Results do not depend on the number of threads: every sum runs in a fixed order (faces
-//!   ascending around a vertex, neighbourhood vertices ascending).
+//!   ascending around a vertex, neighbourhood vertices in breadth-first order over the
+//!   ascending adjacency lists).
 //!
 //! # References
 //! C. T. Lee et al., "3D mesh processing using GAMer 2 to enable reaction-diffusion simulations
@@ -223,42 +224,73 @@ impl Adjacency {
 /// Scratch buffers for [`rings_of`].
 #[derive(Default)]
 pub(crate) struct RingScratch {
+    /// The neighbourhood found by the last [`rings_of`] call.
     pub set: Vec<u32>,
-    frontier: Vec<u32>,
-    candidates: Vec<u32>,
 }
 
-/// The `rings`-ring neighbourhood of `v` (including `v`), ascending, into `scratch.set`.
-/// `neighbours(u)` gives the 1-ring of `u`.
-pub(crate) fn rings_of<'a, F>(v: u32, rings: usize, neighbours: F, scratch: &mut RingScratch)
-where
+thread_local! {
+    /// Per-thread visit stamps (one per vertex) and the current generation: a vertex is in the
+    /// neighbourhood being built when its stamp equals the generation. Rayon's worker threads
+    /// live as long as the pool, so the array is allocated once per thread and mesh size.
+    static STAMPS: std::cell::RefCell<(Vec<u32>, u32)> = const { std::cell::RefCell::new((Vec::new(), 0)) };
+}
+
+/// The `rings`-ring neighbourhood of `v` (including `v`) into `scratch.set`, in breadth-first
+/// order: `v`, then its ring in the order `neighbours(v)` lists it, then each next ring in
+/// discovery order. The order depends only on the connectivity, never on threads.
+/// `neighbours(u)` gives the 1-ring of `u`; ids must be below `n_vertices`.
+pub(crate) fn rings_of<'a, F>(
+    v: u32,
+    rings: usize,
+    n_vertices: usize,
+    neighbours: F,
+    scratch: &mut RingScratch,
+) where
     F: Fn(u32) -> &'a [u32],
 {
-    let RingScratch {
-        set,
-        frontier,
-        candidates,
-    } = scratch;
+    let set = &mut scratch.set;
     set.clear();
-    frontier.clear();
     set.push(v);
-    frontier.push(v);
-    for _ in 0..rings {
-        candidates.clear();
-        for &u in frontier.iter() {
-            candidates.extend_from_slice(neighbours(u));
-        }
-        candidates.sort_unstable();
-        candidates.dedup();
-        candidates.retain(|w| set.binary_search(w).is_err());
-        if candidates.is_empty() {
-            break;
-        }
-        frontier.clear();
-        frontier.extend_from_slice(candidates);
-        set.extend_from_slice(candidates);
-        set.sort_unstable();
+    if rings == 0 {
+        return;
     }
+    if rings == 1 {
+        set.extend(neighbours(v).iter().copied().filter(|&w| w != v));
+        return;
+    }
+    STAMPS.with(|cell| {
+        let mut guard = cell.borrow_mut();
+        let (stamps, generation) = &mut *guard;
+        if stamps.len() < n_vertices {
+            stamps.clear();
+            stamps.resize(n_vertices, 0);
+            *generation = 0;
+        }
+        if *generation == u32::MAX {
+            stamps.iter_mut().for_each(|s| *s = 0);
+            *generation = 0;
+        }
+        *generation += 1;
+        let g = *generation;
+        stamps[v as usize] = g;
+        let mut layer_start = 0;
+        for _ in 0..rings {
+            let layer_end = set.len();
+            for i in layer_start..layer_end {
+                for &w in neighbours(set[i]) {
+                    let s = &mut stamps[w as usize];
+                    if *s != g {
+                        *s = g;
+                        set.push(w);
+                    }
+                }
+            }
+            if set.len() == layer_end {
+                break;
+            }
+            layer_start = layer_end;
+        }
+    });
 }
 
 /// Local structure tensor `Σ n_i ⊗ n_i` of every vertex over its `rings`-ring neighbourhood
@@ -282,7 +314,7 @@ pub fn local_structure_tensors(mesh: &SurfaceMesh, rings: usize) -> Vec<Lst> {
     (0..mesh.n_vertices() as u32)
         .into_par_iter()
         .map_init(RingScratch::default, |scratch, v| {
-            rings_of(v, rings, |u| adjacency.of(u as usize), scratch);
+            rings_of(v, rings, normals.len(), |u| adjacency.of(u as usize), scratch);
             let mut t = [0.0; 6];
             for &w in &scratch.set {
                 add_outer(&mut t, normals[w as usize]);

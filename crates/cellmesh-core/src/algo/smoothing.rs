@@ -742,7 +742,7 @@ fn propose_angle_weighted(
             };
             let mut d = sub(target, x);
             if let Some(normals) = normals {
-                rings_of(v as u32, rings, |u| frame.ring(u as usize), scratch);
+                rings_of(v as u32, rings, positions.len(), |u| frame.ring(u as usize), scratch);
                 let mut t = [0.0; 6];
                 for &w in &scratch.set {
                     add_outer(&mut t, normals[w as usize]);
