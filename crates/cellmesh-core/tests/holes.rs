@@ -248,6 +248,23 @@ fn hole_pinched_at_a_vertex_is_split_into_two_loops() {
     assert_eq!(a.betti, Ok([1, 0, 1]));
 }
 
+/// Regression: removing the three corner triangles of a subdivided triangle leaves its middle
+/// triangle touching the rest only at its corners. Pairing boundary edges within each fan filled
+/// the middle triangle's back and left a pillow hanging at three non-manifold vertices; pairing
+/// across fans refills the three sectors and the sphere is manifold again.
+#[test]
+fn hole_around_a_floating_triangle_is_filled_by_sectors() {
+    let s = shapes::icosphere(1.0, 2);
+    let holed = without_faces(&s, &[97, 111, 102]);
+    let before = analyze(&holed).unwrap();
+    assert_eq!(before.n_nonmanifold_vertices, 3);
+    let (r, rep) = fill_holes(&holed, &FillHolesOptions::default()).unwrap();
+    assert_eq!((rep.holes_found, rep.holes_filled), (3, 3));
+    let a = analyze(&r).unwrap();
+    assert_closed_oriented(&a);
+    assert_eq!(a.betti, Ok([1, 0, 1]));
+}
+
 #[test]
 fn existing_edge_is_never_used_as_a_diagonal() {
     // a square triangulated along a–c, facing down: its one hole is the square again, and the
@@ -362,4 +379,54 @@ fn real_nmj() {
     assert_eq!(before.n_boundary_edges, 628);
     assert_eq!(after.n_boundary_edges, 0);
     assert_eq!(after.n_inconsistently_oriented_edges, before.n_inconsistently_oriented_edges);
+}
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(128))]
+
+        /// Arbitrary triangle soups (repeated ids, non-manifold edges, inconsistent orientation)
+        /// never make fill_holes panic, and the input faces are kept in front.
+        #[test]
+        fn soups_do_not_panic(faces in proptest::collection::vec([0u32..10, 0u32..10, 0u32..10], 1..30),
+                              from_neighbours in any::<bool>()) {
+            let positions: Vec<[f64; 3]> = (0..10).map(|i| {
+                let t = i as f64;
+                [t.cos(), (1.3 * t).sin(), 0.2 * t]
+            }).collect();
+            let m = SurfaceMesh::new(positions, faces).unwrap();
+            let opts = FillHolesOptions {
+                marker: if from_neighbours { FillMarker::FromNeighbours } else { FillMarker::Fixed(3) },
+                ..Default::default()
+            };
+            let (r, rep) = fill_holes(&m, &opts).unwrap();
+            prop_assert!(r.check_indices().is_ok());
+            prop_assert_eq!(&r.faces[..m.n_faces()], &m.faces[..]);
+            prop_assert_eq!(r.n_faces(), m.n_faces() + rep.faces_added);
+            prop_assert_eq!(rep.holes_found, rep.holes_filled + rep.holes_skipped.len());
+            prop_assert!(r.positions.iter().flatten().all(|x| x.is_finite()));
+        }
+
+        /// Removing random faces from a sphere and filling never makes an edge non-manifold, and
+        /// the patches are oriented like the surface.
+        #[test]
+        fn random_holes_in_a_sphere(remove in proptest::collection::vec(0usize..320, 1..40)) {
+            let s = shapes::icosphere(1.0, 2);
+            let holed = without_faces(&s, &remove);
+            let before = analyze(&holed).unwrap();
+            let (r, rep) = fill_holes(&holed, &FillHolesOptions::default()).unwrap();
+            let a = analyze(&r).unwrap();
+            prop_assert_eq!(a.n_nonmanifold_edges, 0);
+            prop_assert_eq!(a.n_inconsistently_oriented_edges, 0);
+            if rep.holes_skipped.is_empty() {
+                prop_assert_eq!(a.n_boundary_edges, 0);
+                prop_assert_eq!(a.n_nonmanifold_vertices, 0);
+                // every hole filled by a disc: χ rises by one per hole
+                prop_assert_eq!(a.euler_characteristic, before.euler_characteristic + rep.holes_filled as i64);
+            }
+        }
+    }
 }

@@ -238,3 +238,54 @@ fn single_face_mask_splits_neighbours_green() {
     assert_eq!(rep.vertices_added, 3);
     assert_closed_sphere(&r);
 }
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+
+        /// On a closed manifold every split edge adds one vertex and, through its two faces, two
+        /// faces; the result stays a closed oriented sphere or torus.
+        #[test]
+        fn random_masks_are_conforming(seed in proptest::collection::vec(any::<bool>(), 320),
+                                        torus in any::<bool>(),
+                                        promote in any::<bool>()) {
+            let m = if torus { shapes::torus(2.0, 0.6, 16, 10) } else { shapes::icosphere(1.0, 2) };
+            let mask: Vec<bool> = (0..m.n_faces()).map(|f| seed[f % seed.len()]).collect();
+            let opts = RefineOptions {
+                faces: Some(mask),
+                two_split: if promote { TwoSplitRule::Promote } else { TwoSplitRule::BestDiagonal },
+                ..Default::default()
+            };
+            let (r, rep) = refine(&m, &opts).unwrap();
+            prop_assert_eq!(rep.faces_after - rep.faces_before, 2 * rep.vertices_added);
+            let a = analyze(&r).unwrap();
+            prop_assert_eq!(a.n_boundary_edges, 0);
+            prop_assert_eq!(a.n_inconsistently_oriented_edges, 0);
+            prop_assert_eq!(a.euler_characteristic, if torus { 0 } else { 2 });
+            if promote {
+                // no face is left with exactly two split edges: every face gives 1, 2 or 4
+                prop_assert!(r.n_faces() >= m.n_faces());
+            }
+        }
+
+        /// Arbitrary triangle soups (repeated ids, non-manifold edges) never make refine panic.
+        #[test]
+        fn soups_do_not_panic(faces in proptest::collection::vec([0u32..8, 0u32..8, 0u32..8], 1..24),
+                              limit in 0.05f64..2.0) {
+            let positions: Vec<[f64; 3]> = (0..8).map(|i| {
+                let t = i as f64;
+                [t.cos(), (1.7 * t).sin(), 0.3 * t]
+            }).collect();
+            let m = SurfaceMesh::new(positions, faces).unwrap();
+            for placement in [Placement::Midpoint, Placement::Butterfly] {
+                let (r, _) = refine(&m, &RefineOptions { placement, ..Default::default() }).unwrap();
+                prop_assert!(r.check_indices().is_ok());
+                let (r, _) = refine(&m, &RefineOptions { placement, max_edge_length: Some(limit), max_rounds: 3, ..Default::default() }).unwrap();
+                prop_assert!(r.positions.iter().flatten().all(|x| x.is_finite()));
+            }
+        }
+    }
+}

@@ -6,14 +6,17 @@
 //!   the direction opposite to the faces' own traversal of their boundary edges, so every patch
 //!   triangle traverses the rim edge opposite to the surface face there: the patch is oriented
 //!   like the surface (counter-clockwise seen from outside).
-//! - Which boundary edge follows an incoming one at a vertex `v` is decided by walking around `v`
-//!   through its fan of faces (across manifold, consistently oriented edges) to the fan's other
-//!   boundary edge. At a non-manifold boundary vertex, where several fans (and so several boundary
-//!   edge pairs) meet, every fan thus pairs its own two boundary edges and the loops are split
-//!   cleanly there. Where the walk fails (non-manifold edge, inconsistent orientation) the first
-//!   unused boundary edge leaving `v` (in edge-table order) is taken. A loop that still visits a
-//!   vertex twice (a hole pinched at a vertex, "figure eight") is split there into simple loops, each
-//!   filled on its own. A chain of boundary edges that does not close is reported, not filled.
+//! - Which boundary edge follows an incoming one at a vertex `v`: at a manifold boundary vertex
+//!   the other boundary edge of the vertex's one fan of faces. At a non-manifold boundary vertex,
+//!   where several fans of faces meet (found by walking around `v` across manifold, consistently
+//!   oriented edges), the loop continues into a *different* fan: around `v` fans and hole sectors
+//!   alternate, and a sector is bounded by the edges of two different fans. With two fans the
+//!   choice is unique; with more, the outgoing edge making the smallest angle with the incoming one
+//!   (the tightest sector) is taken. Each loop thus bounds one sector at `v`, and once every sector
+//!   is filled `v` has a single fan: the loops are split cleanly at pinched vertices and the
+//!   result is manifold there. A loop that still visits a vertex twice is split there into simple
+//!   loops, each filled on its own. A chain of boundary edges that does not close (inconsistent
+//!   orientation) is reported, not filled.
 //! - Holes are numbered in the order of their first boundary edge in the edge table; new vertices
 //!   and faces are appended after the existing ones in hole order. The existing arrays are not
 //!   changed, so `faces[n_faces_before..]` are the patches.
@@ -447,16 +450,24 @@ fn trace_loops(mesh: &SurfaceMesh, edges: &EdgeTable) -> Vec<Hole> {
             used[cur] = true;
             chain.push(cur);
             let h = hole_edges[cur];
-            let next = fan_next(&h)
-                .filter(|&n| n == start || !used[n])
-                .filter(|&n| hole_edges[n].from == h.to)
-                .or_else(|| (hole_edges[start].from == h.to).then_some(start))
-                .or_else(|| {
-                    leaving_of(h.to)
-                        .iter()
-                        .map(|&(_, i)| i)
-                        .find(|&i| !used[i])
-                });
+            let same_fan = fan_next(&h).filter(|&n| hole_edges[n].from == h.to);
+            let available = |i: usize| i == start || !used[i];
+            // at a vertex with several fans, continue into another fan: the loop then bounds one
+            // sector of the hole around the vertex (the tightest one when there is a choice)
+            let pv = mesh.positions[h.to as usize];
+            let incoming = sub(mesh.positions[h.from as usize], pv);
+            let other_fan = leaving_of(h.to)
+                .iter()
+                .map(|&(_, i)| i)
+                .filter(|&i| available(i) && Some(i) != same_fan)
+                .map(|i| {
+                    let out = sub(mesh.positions[hole_edges[i].to as usize], pv);
+                    let a = angle_between(incoming, out);
+                    (if a.is_nan() { 4.0 } else { a }, i)
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
+                .map(|(_, i)| i);
+            let next = other_fan.or(same_fan.filter(|&n| available(n)));
             match next {
                 Some(n) if n == start => break true,
                 Some(n) => cur = n,
