@@ -289,3 +289,47 @@ mod properties {
         }
     }
 }
+
+#[test]
+fn marker_interface_is_refined_as_a_curve() {
+    // torus columns i < 16 marked 1, others 2: the interfaces are the meridian circles at
+    // u = 0 (plane y = 0, x > 0) and u = π (plane y = 0, x < 0)
+    let (n_major, n_minor) = (32u32, 12u32);
+    let mut m = shapes::torus(2.0, 0.7, n_major, n_minor);
+    for f in 0..m.n_faces() {
+        let column = (f as u32 / 2) / n_minor;
+        m.markers[f] = if column < n_major / 2 { 1 } else { 2 };
+    }
+    let interface_edges = |mesh: &SurfaceMesh| {
+        let e = EdgeTable::of(mesh);
+        (0..e.n_edges())
+            .filter(|&i| {
+                let f = e.faces_of(i);
+                f.len() == 2 && mesh.markers[f[0] as usize] != mesh.markers[f[1] as usize]
+            })
+            .map(|i| e.edges[i])
+            .collect::<Vec<_>>()
+    };
+    let before = interface_edges(&m);
+    assert_eq!(before.len(), 2 * n_minor as usize);
+    let (r, _) = refine(&m, &RefineOptions::default()).unwrap();
+    let after = interface_edges(&r);
+    assert_eq!(after.len(), 2 * before.len());
+    let mut worst_plane: f64 = 0.0;
+    let mut worst_circle: f64 = 0.0;
+    for &[a, b] in &after {
+        for v in [a, b] {
+            if (v as usize) < m.n_vertices() {
+                continue;
+            }
+            let p = r.positions[v as usize];
+            worst_plane = worst_plane.max(p[1].abs());
+            let tube = ((p[0].abs() - 2.0).powi(2) + p[2] * p[2]).sqrt();
+            worst_circle = worst_circle.max((tube - 0.7).abs());
+        }
+    }
+    let chord = 0.7 * (1.0 - (std::f64::consts::PI / n_minor as f64).cos());
+    eprintln!("interface: off-plane {worst_plane:.1e}, off-circle {worst_circle:.2e} (chord sag {chord:.2e})");
+    assert!(worst_plane < 1e-12, "new interface vertices leave the meridian plane: {worst_plane}");
+    assert!(worst_circle < chord / 4.0);
+}
