@@ -611,3 +611,66 @@ fn real_1cid_molecular_surface() {
 fn real_fertility() {
     check_real("libigl-tutorial-data/fertility.off");
 }
+
+#[test]
+fn non_manifold_vertex_stays_and_nothing_breaks() {
+    let mut m = shapes::bowtie_tetrahedra();
+    jitter(&mut m, 0.01, 17);
+    let (s, r) = smooth(&m, &SmoothOptions::default()).unwrap();
+    assert_eq!(s.positions[0], m.positions[0], "the shared vertex must not move");
+    assert!(r.fixed_vertices >= 1);
+    assert!(r.flips_skipped_nonmanifold);
+    let (n, _) = smooth_normals(&m, &NormalSmoothOptions::default()).unwrap();
+    assert_eq!(n.positions[0], m.positions[0]);
+    // empty and unreferenced-vertex meshes
+    let empty = SurfaceMesh::default();
+    assert_eq!(smooth(&empty, &SmoothOptions::default()).unwrap().0, empty);
+    let mut lonely = shapes::icosphere(1.0, 1);
+    lonely.positions.push([9.0, 9.0, 9.0]);
+    let (s, _) = smooth(&lonely, &SmoothOptions::default()).unwrap();
+    assert_eq!(s.positions.last(), Some(&[9.0, 9.0, 9.0]));
+}
+
+#[test]
+fn invalid_input_is_an_error_not_a_panic() {
+    let mut m = shapes::icosphere(1.0, 1);
+    m.faces.push([0, 1, 999]);
+    m.markers.push(0);
+    assert!(smooth(&m, &SmoothOptions::default()).is_err());
+    assert!(smooth_normals(&m, &NormalSmoothOptions::default()).is_err());
+    let good = shapes::icosphere(1.0, 1);
+    let bad_angle = SmoothOptions {
+        feature_angle_deg: Some(f64::NAN),
+        ..Default::default()
+    };
+    assert!(smooth(&good, &bad_angle).is_err());
+    // the in-place variant ignores what it cannot use
+    let mut g = good.clone();
+    let r = smooth_vertices_in_place(&mut g, &[5_000, 3, 3], &SmoothOptions::default());
+    assert!(r.iterations <= 10);
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+    /// Any jitter: no face turns over in any single iteration, topology is kept.
+    #[test]
+    fn no_iteration_reverses_a_face(seed in 0u64..10_000, amount in 0.0f64..0.12) {
+        let mut m = shapes::icosphere(1.0, 2);
+        jitter(&mut m, amount, seed);
+        let betti = analyze(&m).unwrap().betti;
+        let mut cur = m.clone();
+        for _ in 0..4 {
+            let (next, _) = smooth(&cur, &SmoothOptions { iterations: 1, ..no_flips() }).unwrap();
+            for f in 0..cur.n_faces() {
+                let (a, b) = (tri_normal(&cur, f), tri_normal(&next, f));
+                if norm(a) > 0.0 {
+                    proptest::prop_assert!(dot(a, b) > 0.0);
+                }
+            }
+            cur = next;
+        }
+        proptest::prop_assert_eq!(analyze(&cur).unwrap().betti, betti.clone());
+        let (n, _) = smooth_normals(&m, &NormalSmoothOptions { iterations: 2, ..Default::default() }).unwrap();
+        proptest::prop_assert_eq!(analyze(&n).unwrap().betti, betti);
+    }
+}

@@ -138,6 +138,9 @@ pub struct SmoothReport {
     pub fixed_vertices: usize,
     /// Vertices that slide along a boundary, marker or feature curve, as classified at the start.
     pub curve_vertices: usize,
+    /// Flips were asked for but not made because the mesh is not manifold (edge flips need a
+    /// halfedge mesh); the smoothing itself ran. Repair the mesh first to get them.
+    pub flips_skipped_nonmanifold: bool,
 }
 
 /// How a vertex may move during one pass.
@@ -798,9 +801,18 @@ fn smooth_mesh(mesh: &mut SurfaceMesh, options: &SmoothOptions, flips: bool) -> 
     let mut frame = build_frame(mesh, &vf, &area_normals, &rules);
     count_kinds(&frame, &mut report);
     let mut curves = Curves::new(&frame, &mesh.positions);
+    let mut flips = flips;
     for it in 0..options.iterations {
         if it > 0 && flips {
-            let n = flip_between_iterations(mesh, options)?;
+            let n = match flip_between_iterations(mesh, options) {
+                Ok(n) => n,
+                Err(Error::InvalidMesh(_)) => {
+                    flips = false;
+                    report.flips_skipped_nonmanifold = true;
+                    0
+                }
+                Err(e) => return Err(e),
+            };
             report.flips += n;
             if n > 0 {
                 vf = VertexFaces::build(mesh.n_vertices(), &mesh.faces);
