@@ -92,3 +92,46 @@ def test_cli_fill_holes_and_refine(tmp_path, capsys):
     assert cellmesh.info(cellmesh.read(fine)).betti == [1, 0, 1]
     assert main(["fill-holes", str(src), str(tmp_path / "x.ply"), "--marker", "abc"]) == 1
     assert "--marker" in capsys.readouterr().err
+
+
+def test_smooth_improves_angles_keeps_topology_markers_and_volume():
+    m = capped_sphere(3)
+    rng = np.random.default_rng(2)
+    noisy = SurfaceMesh(m.vertices + rng.normal(scale=0.01, size=m.vertices.shape), m.faces, m.markers,
+                        m.marker_table)
+    out, rep = cellmesh.smooth(noisy, iterations=10)
+    a, b = cellmesh.info(noisy), cellmesh.info(out)
+    assert b.betti == a.betti == [1, 0, 1]
+    assert b.angle_min_deg > a.angle_min_deg and b.angle_std_deg < a.angle_std_deg
+    assert abs(b.volume - a.volume) / a.volume < 0.02
+    assert set(np.unique(out.markers)) == {0, 11} and rep.curve_vertices > 0
+    assert rep.iterations == 10 and rep.max_displacement > 0
+
+
+def test_smooth_fixed_boundary_does_not_move_marker_boundary():
+    m = capped_sphere(3)
+    out, _ = cellmesh.smooth(m, iterations=5, boundary="fixed", flips=False)
+    on_boundary = np.zeros(m.n_vertices, bool)
+    for k in (0, 11):
+        on_boundary[np.unique(m.faces[m.markers == k])] ^= True
+    # vertices touching both markers are exactly the marker-boundary vertices
+    both = np.zeros(m.n_vertices, bool)
+    both[np.intersect1d(np.unique(m.faces[m.markers == 0]), np.unique(m.faces[m.markers == 11]))] = True
+    assert both.any()
+    assert np.array_equal(out.vertices[both], m.vertices[both])
+
+
+def test_smooth_normals_keeps_closed_surface():
+    m = datasets.noisy_sphere(voxel_size=0.15)
+    fixed, _ = cellmesh.flip_edges(m) if cellmesh.info(m).n_nonmanifold_edges == 0 else (m, None)
+    out, rep = cellmesh.smooth_normals(fixed, iterations=2, k=1.0)
+    assert rep.iterations == 2
+    assert cellmesh.info(out).n_boundary_edges == 0
+
+
+def test_cli_smooth(tmp_path, capsys):
+    src = shared_path("libigl-tutorial-data/fertility.off")
+    out = tmp_path / "s.ply"
+    assert main(["smooth", str(src), str(out), "--iterations", "3"]) == 0
+    assert cellmesh.info(cellmesh.read(out)).betti == cellmesh.info(cellmesh.read(src)).betti
+    assert main(["smooth-normals", str(out), str(tmp_path / "n.ply"), "-K", "2"]) == 0

@@ -27,7 +27,7 @@ from .algorithms import (
     validate,
     weld,
 )
-from .conditioning import Conditioned, fill_holes, flip_edges, refine
+from .conditioning import Conditioned, fill_holes, flip_edges, refine, smooth, smooth_normals
 from .exceptions import (
     CellmeshError,
     InvalidArgumentError,
@@ -67,6 +67,8 @@ __all__ = [
     "refine",
     "fill_holes",
     "flip_edges",
+    "smooth",
+    "smooth_normals",
     "CellmeshError",
     "MeshIOError",
     "MeshFileNotFoundError",

@@ -25,9 +25,12 @@ __all__ = [
     "RefineReport",
     "FillHolesReport",
     "FlipReport",
+    "SmoothReport",
     "refine",
     "fill_holes",
     "flip_edges",
+    "smooth",
+    "smooth_normals",
 ]
 
 
@@ -169,3 +172,77 @@ def flip_edges(
         vertex_mask=_mask(vertex_mask, mesh.n_vertices, "vertex_mask"),
     )
     return _wrap(mesh, out, FlipReport)
+
+
+@dataclass(frozen=True)
+class SmoothReport:
+    """What :func:`smooth` or :func:`smooth_normals` did.
+
+    ``skipped_fold`` / ``skipped_degenerate`` count vertex updates undone because a face would have
+    reversed or collapsed; ``curve_vertices`` slid along boundaries, marker boundaries or feature
+    curves; ``fixed_vertices`` never moved. ``flips_skipped_nonmanifold`` is true when flips were
+    asked for but the mesh is not a manifold (repair it first).
+    """
+
+    iterations: int
+    flips: int
+    max_displacement: float
+    vertices_moved: int
+    skipped_fold: int
+    skipped_degenerate: int
+    fixed_vertices: int
+    curve_vertices: int
+    flips_skipped_nonmanifold: bool
+
+
+def smooth(
+    mesh: SurfaceMesh,
+    *,
+    iterations: int = 10,
+    rings: int = 2,
+    lst_damping: bool = True,
+    flips: bool = True,
+    feature_angle_deg: float | None = None,
+    boundary: str = "slide",
+    vertex_mask=None,
+) -> Conditioned:
+    """GAMer 2's angle-weighted smoothing with local-structure-tensor damping and edge flips.
+
+    Each iteration moves every vertex towards the weighted mean of its projections onto the planes
+    that bisect the angles of its one-ring (Zhou–Shimada extended to 3D), damps the move along
+    each eigenvector of the ``rings``-ring local structure tensor by ``1/(1+λ)`` (when
+    ``lst_damping``), then flips edges to improve angles (when ``flips``). Vertices on open
+    boundaries and marker boundaries, and on feature edges sharper than ``feature_angle_deg``, slide
+    along their curve (``boundary="slide"``) or stay put (``"fixed"``). ``vertex_mask`` (booleans or
+    indices) restricts which vertices move.
+    """
+    out = _core.smooth(
+        mesh.vertices, mesh.faces, mesh.markers,
+        iterations=iterations, rings=rings, lst_damping=lst_damping, flips=flips,
+        feature_angle_deg=feature_angle_deg, boundary=boundary,
+        vertex_mask=_mask(vertex_mask, mesh.n_vertices, "vertex_mask"),
+    )
+    return _wrap(mesh, out, SmoothReport)
+
+
+def smooth_normals(
+    mesh: SurfaceMesh,
+    *,
+    iterations: int = 1,
+    k: float = 1.0,
+    boundary: str = "slide",
+    vertex_mask=None,
+) -> Conditioned:
+    """GAMer 2's feature-preserving anisotropic normal smoothing with parameter ``K`` (``k``).
+
+    Each vertex is rotated about the edges opposite it so that each incident face normal aligns
+    with the anisotropic mean ``Σ exp(K n·n_j) n_j / Σ exp(K n·n_j)`` of its neighbouring faces'
+    normals; the new position is the area-weighted mean of those rotations. Larger ``k`` keeps
+    sharper features.
+    """
+    out = _core.smooth_normals(
+        mesh.vertices, mesh.faces, mesh.markers,
+        iterations=iterations, k=k, boundary=boundary,
+        vertex_mask=_mask(vertex_mask, mesh.n_vertices, "vertex_mask"),
+    )
+    return _wrap(mesh, out, SmoothReport)

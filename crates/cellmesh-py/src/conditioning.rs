@@ -4,7 +4,7 @@
 //! call, and returns `(vertices, faces, markers, report)` with the report as a dict of the core
 //! report's fields (the Python layer turns it into a typed dataclass).
 
-use cellmesh_core::algo::{flips, holes, refinement};
+use cellmesh_core::algo::{flips, holes, refinement, smoothing};
 use cellmesh_core::{Error, SurfaceMesh};
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
@@ -174,5 +174,89 @@ pub fn flip_edges<'py>(
     d.set_item("skipped_feature", r.skipped_feature)?;
     d.set_item("skipped_nonmanifold", r.skipped_nonmanifold)?;
     d.set_item("skipped_fold_or_degenerate", r.skipped_fold_or_degenerate)?;
+    Ok(mesh_out(py, out, d))
+}
+
+fn boundary_mode(s: &str) -> Result<smoothing::BoundaryMode, Error> {
+    match s {
+        "slide" => Ok(smoothing::BoundaryMode::Slide),
+        "fixed" => Ok(smoothing::BoundaryMode::Fixed),
+        o => Err(bad(format!("boundary must be 'slide' or 'fixed', not {o:?}"))),
+    }
+}
+
+fn smooth_report<'py>(py: Python<'py>, r: &smoothing::SmoothReport) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("iterations", r.iterations)?;
+    d.set_item("flips", r.flips)?;
+    d.set_item("max_displacement", r.max_displacement)?;
+    d.set_item("vertices_moved", r.vertices_moved)?;
+    d.set_item("skipped_fold", r.skipped_fold)?;
+    d.set_item("skipped_degenerate", r.skipped_degenerate)?;
+    d.set_item("fixed_vertices", r.fixed_vertices)?;
+    d.set_item("curve_vertices", r.curve_vertices)?;
+    d.set_item("flips_skipped_nonmanifold", r.flips_skipped_nonmanifold)?;
+    Ok(d)
+}
+
+/// smooth(vertices, faces, markers, *, iterations, rings, lst_damping, flips, feature_angle_deg, boundary, vertex_mask)
+#[pyfunction]
+#[pyo3(signature = (vertices, faces, markers, *, iterations=10, rings=2, lst_damping=true, flips=true, feature_angle_deg=None, boundary="slide", vertex_mask=None))]
+#[allow(clippy::too_many_arguments)]
+pub fn smooth<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, u32>,
+    markers: PyReadonlyArray1<'py, i32>,
+    iterations: usize,
+    rings: usize,
+    lst_damping: bool,
+    flips: bool,
+    feature_angle_deg: Option<f64>,
+    boundary: &str,
+    vertex_mask: Option<PyReadonlyArray1<'py, bool>>,
+) -> PyResult<MeshOut<'py>> {
+    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let options = smoothing::SmoothOptions {
+        iterations,
+        rings,
+        lst_damping,
+        flips,
+        feature_angle_deg,
+        boundary: boundary_mode(boundary).into_py_result(py)?,
+        vertex_mask: mask(vertex_mask),
+    };
+    let (out, r) = py
+        .detach(|| smoothing::smooth(&mesh, &options))
+        .into_py_result(py)?;
+    let d = smooth_report(py, &r)?;
+    Ok(mesh_out(py, out, d))
+}
+
+/// smooth_normals(vertices, faces, markers, *, iterations, k, boundary, vertex_mask)
+#[pyfunction]
+#[pyo3(signature = (vertices, faces, markers, *, iterations=1, k=1.0, boundary="slide", vertex_mask=None))]
+#[allow(clippy::too_many_arguments)]
+pub fn smooth_normals<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, u32>,
+    markers: PyReadonlyArray1<'py, i32>,
+    iterations: usize,
+    k: f64,
+    boundary: &str,
+    vertex_mask: Option<PyReadonlyArray1<'py, bool>>,
+) -> PyResult<MeshOut<'py>> {
+    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let options = smoothing::NormalSmoothOptions {
+        iterations,
+        k,
+        boundary: boundary_mode(boundary).into_py_result(py)?,
+        vertex_mask: mask(vertex_mask),
+    };
+    let (out, r) = py
+        .detach(|| smoothing::smooth_normals(&mesh, &options))
+        .into_py_result(py)?;
+    let d = smooth_report(py, &r)?;
     Ok(mesh_out(py, out, d))
 }

@@ -29,5 +29,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(conditioning::refine, m)?)?;
     m.add_function(wrap_pyfunction!(conditioning::fill_holes, m)?)?;
     m.add_function(wrap_pyfunction!(conditioning::flip_edges, m)?)?;
+    m.add_function(wrap_pyfunction!(conditioning::smooth, m)?)?;
+    m.add_function(wrap_pyfunction!(conditioning::smooth_normals, m)?)?;
     Ok(())
 }

@@ -17,6 +17,8 @@ from ..exceptions import CellmeshError
 VERBS: dict[str, tuple[str, str]] = {
     "info": ("cellmesh.cli.info", "report counts, defects, topology and quality of a surface mesh"),
     "convert": ("cellmesh.cli.convert", "convert a surface mesh between formats, keeping markers"),
+    "smooth": ("cellmesh.cli.smooth", "angle-weighted smoothing with LST damping and edge flips (GAMer 2)"),
+    "smooth-normals": ("cellmesh.cli.smooth_normals", "anisotropic normal smoothing with parameter K (GAMer 2)"),
     "refine": ("cellmesh.cli.refine", "split faces 1→4 or long edges, new vertices on a smooth surface"),
     "fill-holes": ("cellmesh.cli.fill_holes", "close boundary loops with faired patches"),
 }

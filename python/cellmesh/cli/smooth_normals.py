@@ -1,0 +1,29 @@
+"""Smooth normals with GAMer 2's feature-preserving anisotropic normal smoothing (parameter K).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from ._common import add_in_out, run_transform
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_in_out(p)
+    p.add_argument("--iterations", type=int, default=1, help="iterations (default: %(default)s)")
+    p.add_argument("-K", "--k", type=float, default=1.0, dest="k",
+                   help="anisotropy: larger keeps sharper features (default: %(default)s)")
+    p.add_argument("--boundary", choices=["slide", "fixed"], default="slide",
+                   help="open and marker boundaries slide along their curve or stay fixed (default: %(default)s)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..conditioning import smooth_normals
+
+    return run_transform(args, smooth_normals, iterations=args.iterations, k=args.k, boundary=args.boundary)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from . import verb_main
+
+    return verb_main("smooth-normals", argv)
