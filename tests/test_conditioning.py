@@ -135,3 +135,45 @@ def test_cli_smooth(tmp_path, capsys):
     assert main(["smooth", str(src), str(out), "--iterations", "3"]) == 0
     assert cellmesh.info(cellmesh.read(out)).betti == cellmesh.info(cellmesh.read(src)).betti
     assert main(["smooth-normals", str(out), str(tmp_path / "n.ply"), "-K", "2"]) == 0
+
+
+def test_decimate_keeps_topology_markers_and_manifoldness():
+    m = capped_sphere(4)
+    out, rep = cellmesh.decimate(m, edge_length_ratio=1.5, iterations=3)
+    i = cellmesh.info(out)
+    assert rep.vertices_after < 0.6 * rep.vertices_before == 0.6 * m.n_vertices
+    assert i.betti == [1, 0, 1] and i.is_closed_oriented_manifold
+    assert set(np.unique(out.markers)) == {0, 11} and out.marker_table.name_of(11) == "PSD"
+    # marker-boundary vertices are never removed: the interface keeps its length
+    def interface_length(mesh):
+        e = np.concatenate([mesh.faces[:, [0, 1]], mesh.faces[:, [1, 2]], mesh.faces[:, [2, 0]]])
+        fm = np.tile(mesh.markers, 3)
+        key = np.sort(e, axis=1)
+        order = np.lexsort((key[:, 1], key[:, 0]))
+        k, f = key[order], fm[order]
+        same = (k[::2] == k[1::2]).all(axis=1)
+        assert same.all()
+        cut = f[::2] != f[1::2]
+        return np.linalg.norm(mesh.vertices[k[::2][cut, 0]] - mesh.vertices[k[::2][cut, 1]], axis=1).sum()
+    assert abs(interface_length(out) - interface_length(m)) / interface_length(m) < 0.02
+
+
+def test_decimate_to_a_target_and_determinism():
+    m = datasets.torus(2.0, 0.6, 60, 20)
+    a, rep = cellmesh.decimate(m, target_ratio=0.5, iterations=10, edge_length_ratio=10.0)
+    b, _ = cellmesh.decimate(m, target_ratio=0.5, iterations=10, edge_length_ratio=10.0)
+    assert a == b
+    assert rep.vertices_after <= 0.5 * m.n_vertices + 1
+    assert cellmesh.info(a).betti == [1, 2, 1]
+
+
+def test_gamer_recipe_on_mushroom_spine_beats_pygamer_figures(tmp_path, capsys):
+    """PyGAMer's BlendGAMer recipe gives min angle 25.8°, angle std 14.5° on this mesh."""
+    src = shared_path("rangamani_StochasticSpineSimulations/mushroom_PM_idealized.stl")
+    out = tmp_path / "c.ply"
+    assert main(["condition", "--recipe", "gamer", str(src), str(out), "--report", str(tmp_path / "r.json")]) == 0
+    before, after = cellmesh.info(cellmesh.read(src)), cellmesh.info(cellmesh.read(out))
+    assert after.angle_min_deg >= 25.8 and after.angle_std_deg <= 14.5
+    assert after.betti == before.betti and after.n_self_intersecting_faces == 0
+    assert main(["condition", str(src), str(tmp_path / "d.ply")]) == 1
+    assert "--recipe gamer" in capsys.readouterr().err

@@ -27,7 +27,7 @@ from .algorithms import (
     validate,
     weld,
 )
-from .conditioning import Conditioned, fill_holes, flip_edges, refine, smooth, smooth_normals
+from .conditioning import Conditioned, condition, decimate, fill_holes, flip_edges, refine, smooth, smooth_normals
 from .exceptions import (
     CellmeshError,
     InvalidArgumentError,
@@ -69,6 +69,8 @@ __all__ = [
     "flip_edges",
     "smooth",
     "smooth_normals",
+    "decimate",
+    "condition",
     "CellmeshError",
     "MeshIOError",
     "MeshFileNotFoundError",

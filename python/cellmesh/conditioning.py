@@ -31,6 +31,9 @@ __all__ = [
     "flip_edges",
     "smooth",
     "smooth_normals",
+    "DecimateReport",
+    "decimate",
+    "condition",
 ]
 
 
@@ -246,3 +249,69 @@ def smooth_normals(
         vertex_mask=_mask(vertex_mask, mesh.n_vertices, "vertex_mask"),
     )
     return _wrap(mesh, out, SmoothReport)
+
+
+@dataclass(frozen=True)
+class DecimateReport:
+    """What :func:`decimate` did. ``skipped`` counts, per reason, selected vertices that were kept
+    (``boundary``, ``marker_boundary``, ``topology``, ``nonmanifold``, ``fold_or_degenerate``)."""
+
+    iterations: int
+    vertices_removed: int
+    vertices_before: int
+    vertices_after: int
+    faces_before: int
+    faces_after: int
+    flips: int
+    vertices_smoothed: int
+    skipped: dict
+
+
+def decimate(
+    mesh: SurfaceMesh,
+    *,
+    flatness: float | None = None,
+    edge_length_ratio: float | None = None,
+    selection: str = "all",
+    rings: int = 2,
+    target_ratio: float | None = None,
+    target_faces: int | None = None,
+    iterations: int = 1,
+    max_normal_deviation_deg: float = 90.0,
+    smooth_after: bool = True,
+) -> Conditioned:
+    """GAMer 2's decimation by vertex removal.
+
+    Vertices are selected by local-structure-tensor flatness (``λ2/λ1 < flatness``) and/or by edge
+    length (longest incident edge / mean edge length ``< edge_length_ratio``), combined with
+    ``selection="all"`` or ``"any"``. Each iteration removes an independent set of them and
+    re-triangulates each hole by connecting its lowest-valence vertices first, then re-conditions
+    the neighbourhood (``smooth_after``). Boundary and marker-boundary vertices are never removed,
+    so markers and topology are kept; a removal that would create a non-manifold edge or a folded
+    face is skipped and counted. Stops after ``iterations`` passes or at ``target_ratio`` (fraction
+    of vertices kept) / ``target_faces``. Needs an oriented 2-manifold.
+    """
+    out = _core.decimate(
+        mesh.vertices, mesh.faces, mesh.markers,
+        flatness=flatness, edge_length_ratio=edge_length_ratio, selection=selection, rings=rings,
+        target_ratio=target_ratio, target_faces=target_faces, iterations=iterations,
+        max_normal_deviation_deg=max_normal_deviation_deg, smooth_after=smooth_after,
+    )
+    return _wrap(mesh, out, DecimateReport)
+
+
+def condition(mesh: SurfaceMesh, *, recipe: str | None = None, on_step=None) -> Conditioned:
+    """Condition a mesh in one call.
+
+    ``recipe="gamer"`` runs BlendGAMer's recipe (see :mod:`cellmesh.recipes`) and returns a
+    :class:`~cellmesh.recipes.ConditionReport` with every step's report and time. The default
+    pipeline (repair → remesh → verify, ``recipe=None``) is not available in this version yet.
+    """
+    from .recipes import run_recipe
+
+    if recipe is None:
+        raise InvalidArgumentError(
+            "the default pipeline (repair → remesh → verify) is not available in this version yet; "
+            "pass recipe='gamer' (CLI: --recipe gamer)"
+        )
+    return run_recipe(mesh, recipe, on_step=on_step)

@@ -4,7 +4,7 @@
 //! call, and returns `(vertices, faces, markers, report)` with the report as a dict of the core
 //! report's fields (the Python layer turns it into a typed dataclass).
 
-use cellmesh_core::algo::{flips, holes, refinement, smoothing};
+use cellmesh_core::algo::{decimation, flips, holes, refinement, smoothing};
 use cellmesh_core::{Error, SurfaceMesh};
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
@@ -258,5 +258,72 @@ pub fn smooth_normals<'py>(
         .detach(|| smoothing::smooth_normals(&mesh, &options))
         .into_py_result(py)?;
     let d = smooth_report(py, &r)?;
+    Ok(mesh_out(py, out, d))
+}
+
+/// decimate(vertices, faces, markers, *, flatness, edge_length_ratio, selection, rings,
+///          target_ratio, target_faces, iterations, max_normal_deviation_deg, smooth_after)
+#[pyfunction]
+#[pyo3(signature = (vertices, faces, markers, *, flatness=None, edge_length_ratio=None, selection="all", rings=2, target_ratio=None, target_faces=None, iterations=1, max_normal_deviation_deg=90.0, smooth_after=true))]
+#[allow(clippy::too_many_arguments)]
+pub fn decimate<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, u32>,
+    markers: PyReadonlyArray1<'py, i32>,
+    flatness: Option<f64>,
+    edge_length_ratio: Option<f64>,
+    selection: &str,
+    rings: usize,
+    target_ratio: Option<f64>,
+    target_faces: Option<usize>,
+    iterations: usize,
+    max_normal_deviation_deg: f64,
+    smooth_after: bool,
+) -> PyResult<MeshOut<'py>> {
+    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let selection = match selection {
+        "all" => Ok(decimation::Selection::All),
+        "any" => Ok(decimation::Selection::Any),
+        o => Err(bad(format!("selection must be 'all' or 'any', not {o:?}"))),
+    }
+    .into_py_result(py)?;
+    let target = match (target_ratio, target_faces) {
+        (Some(_), Some(_)) => {
+            Err(bad("give target_ratio or target_faces, not both".into())).into_py_result(py)?
+        }
+        (Some(r), None) => Some(decimation::Target::Ratio(r)),
+        (None, Some(n)) => Some(decimation::Target::Faces(n)),
+        (None, None) => None,
+    };
+    let options = decimation::DecimateOptions {
+        flatness,
+        edge_length_ratio,
+        selection,
+        rings,
+        target,
+        iterations,
+        max_normal_deviation_deg,
+        smooth_after,
+    };
+    let (out, r) = py
+        .detach(|| decimation::decimate(&mesh, &options))
+        .into_py_result(py)?;
+    let d = PyDict::new(py);
+    d.set_item("iterations", r.iterations)?;
+    d.set_item("vertices_removed", r.vertices_removed)?;
+    d.set_item("vertices_before", r.vertices_before)?;
+    d.set_item("vertices_after", r.vertices_after)?;
+    d.set_item("faces_before", r.faces_before)?;
+    d.set_item("faces_after", r.faces_after)?;
+    d.set_item("flips", r.flips)?;
+    d.set_item("vertices_smoothed", r.vertices_smoothed)?;
+    let s = PyDict::new(py);
+    s.set_item("boundary", r.skipped.boundary)?;
+    s.set_item("marker_boundary", r.skipped.marker_boundary)?;
+    s.set_item("topology", r.skipped.topology)?;
+    s.set_item("nonmanifold", r.skipped.nonmanifold)?;
+    s.set_item("fold_or_degenerate", r.skipped.fold_or_degenerate)?;
+    d.set_item("skipped", s)?;
     Ok(mesh_out(py, out, d))
 }

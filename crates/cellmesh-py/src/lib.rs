@@ -31,5 +31,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(conditioning::flip_edges, m)?)?;
     m.add_function(wrap_pyfunction!(conditioning::smooth, m)?)?;
     m.add_function(wrap_pyfunction!(conditioning::smooth_normals, m)?)?;
+    m.add_function(wrap_pyfunction!(conditioning::decimate, m)?)?;
     Ok(())
 }
