@@ -331,12 +331,11 @@ fn marker_boundary_survives_and_keeps_its_length() {
     assert_eq!(marker_boundary_length(&f), l0);
 }
 
-#[test]
-fn feature_angle_pins_cube_edges() {
-    // a subdivided cube: its 12 edges are features, its 8 corners fixed
+/// The unit cube with every face split into an `n × n` grid of squares, two triangles each,
+/// oriented outward.
+fn subdivided_cube(n: u32) -> SurfaceMesh {
     let mut p = Vec::new();
     let mut faces = Vec::new();
-    let n = 6u32;
     let mut index = BTreeMap::new();
     let mut id = |q: [i64; 3], p: &mut Vec<Vec3>| {
         *index.entry(q).or_insert_with(|| {
@@ -369,7 +368,13 @@ fn feature_angle_pins_cube_edges() {
             }
         }
     }
-    let mut cube = SurfaceMesh::new(p, faces).unwrap();
+    SurfaceMesh::new(p, faces).unwrap()
+}
+
+#[test]
+fn feature_angle_pins_cube_edges() {
+    // its 12 edges are features, its 8 corners fixed
+    let mut cube = subdivided_cube(6);
     let on_edge: Vec<bool> = cube
         .positions
         .iter()
@@ -673,4 +678,26 @@ proptest::proptest! {
         let (n, _) = smooth_normals(&m, &NormalSmoothOptions { iterations: 2, ..Default::default() }).unwrap();
         proptest::prop_assert_eq!(analyze(&n).unwrap().betti, betti);
     }
+}
+
+#[test]
+fn anisotropic_normal_smoothing_keeps_sharp_edges() {
+    let cube = subdivided_cube(6);
+    let volume = |m: &SurfaceMesh| analyze(m).unwrap().volume().unwrap();
+    let run = |k: f64| {
+        smooth_normals(
+            &cube,
+            &NormalSmoothOptions {
+                iterations: 5,
+                k,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+        .0
+    };
+    let (sharp, round) = (run(20.0), run(0.0));
+    let loss = |m: &SurfaceMesh| (volume(&cube) - volume(m)).abs() / volume(&cube);
+    assert!(loss(&sharp) < 1e-3, "K = 20 lost {}", loss(&sharp));
+    assert!(loss(&round) > 10.0 * loss(&sharp), "K = 0 lost {}", loss(&round));
 }

@@ -26,6 +26,10 @@
 //! Tensor". The eigen-decomposition is the cyclic Jacobi method (Golub & Van Loan, "Matrix
 //! Computations", §8.5).
 
+// `!(x > 0.0)` is meant: it is true for NaN, which must take the degenerate branch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+#![allow(clippy::needless_range_loop)]
+
 use rayon::prelude::*;
 
 use crate::geometry::{cross, norm, scale, sub, Vec3};

@@ -34,6 +34,9 @@
 //! geometric modeling for biomedical applications", Finite Elem. Anal. Des. 44 (2008);
 //! T. Zhou, K. Shimada, "An angle-based approach to two-dimensional mesh smoothing" (2000).
 
+// `!(x > 0.0)` is meant: it is true for NaN, which must take the degenerate branch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use rayon::prelude::*;
 
 use super::lst::{
@@ -1050,6 +1053,17 @@ fn rotate_about(p: Vec3, a: Vec3, u: Vec3, theta: f64) -> Vec3 {
 /// # References
 /// GAMer 2 (Lee et al. 2020), Methods, "Feature preserving anisotropic normal-based smoothing";
 /// Yu, Holst, McCammon (2008); P. Perona, J. Malik (1990) for the exponential weights.
+///
+/// # Examples
+/// ```
+/// use cellmesh_core::algo::smoothing::{smooth_normals, NormalSmoothOptions};
+/// use cellmesh_core::shapes;
+/// let mesh = shapes::icosphere(1.0, 3);
+/// let options = NormalSmoothOptions { iterations: 2, k: 2.0, ..Default::default() };
+/// let (smoothed, report) = smooth_normals(&mesh, &options).unwrap();
+/// assert_eq!(smoothed.faces, mesh.faces);
+/// assert!(report.max_displacement < 0.01); // a sphere is already smooth
+/// ```
 pub fn smooth_normals(
     mesh: &SurfaceMesh,
     options: &NormalSmoothOptions,
