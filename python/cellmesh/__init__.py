@@ -27,7 +27,7 @@ from .algorithms import (
     validate,
     weld,
 )
-from .conditioning import Conditioned, condition, decimate, fill_holes, flip_edges, refine, smooth, smooth_normals
+from .conditioning import Conditioned, condition, decimate, orient, fill_holes, flip_edges, refine, smooth, smooth_normals
 from .exceptions import (
     CellmeshError,
     InvalidArgumentError,
@@ -71,6 +71,7 @@ __all__ = [
     "smooth_normals",
     "decimate",
     "condition",
+    "orient",
     "CellmeshError",
     "MeshIOError",
     "MeshFileNotFoundError",

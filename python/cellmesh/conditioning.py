@@ -34,6 +34,8 @@ __all__ = [
     "DecimateReport",
     "decimate",
     "condition",
+    "OrientReport",
+    "orient",
 ]
 
 
@@ -298,6 +300,25 @@ def decimate(
         max_normal_deviation_deg=max_normal_deviation_deg, smooth_after=smooth_after,
     )
     return _wrap(mesh, out, DecimateReport)
+
+
+@dataclass(frozen=True)
+class OrientReport:
+    """What :func:`orient` did."""
+
+    faces_flipped: int
+    pieces: int
+    non_orientable_pieces: int
+
+
+def orient(mesh: SurfaceMesh, *, outward: bool = True) -> Conditioned:
+    """Make the orientation of every edge-connected piece consistent; closed pieces outward.
+
+    Open pieces keep the orientation most of their faces had; non-orientable pieces are left as
+    they are and counted in the report.
+    """
+    out = _core.orient(mesh.vertices, mesh.faces, mesh.markers, outward=outward)
+    return _wrap(mesh, out, OrientReport)
 
 
 def condition(mesh: SurfaceMesh, *, recipe: str | None = None, on_step=None) -> Conditioned:

@@ -2,7 +2,9 @@
 
 ``gamer`` is BlendGAMer's usual recipe (as the GAMer 2 tutorials run it): smooth 15 iterations;
 decimate by edge length (rate 1.5, 5 iterations); smooth 15; decimate by edge length (rate 1.0,
-5 iterations); smooth 20; normal smoothing with K = 1.
+5 iterations); smooth 20; normal smoothing with K = 1. cellmesh first orients the faces
+consistently (outward), which GAMer leaves to the user; on a consistently oriented outward mesh
+that step changes nothing.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ class Step:
 
 RECIPES: dict[str, tuple[Step, ...]] = {
     "gamer": (
+        Step("orient", {}),
         Step("smooth", {"iterations": 15}),
         Step("decimate", {"edge_length_ratio": 1.5, "iterations": 5}),
         Step("smooth", {"iterations": 15}),

@@ -4,7 +4,7 @@
 //! call, and returns `(vertices, faces, markers, report)` with the report as a dict of the core
 //! report's fields (the Python layer turns it into a typed dataclass).
 
-use cellmesh_core::algo::{decimation, flips, holes, refinement, smoothing};
+use cellmesh_core::algo::{decimation, flips, holes, refinement, repair, smoothing};
 use cellmesh_core::{Error, SurfaceMesh};
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
@@ -325,5 +325,27 @@ pub fn decimate<'py>(
     s.set_item("nonmanifold", r.skipped.nonmanifold)?;
     s.set_item("fold_or_degenerate", r.skipped.fold_or_degenerate)?;
     d.set_item("skipped", s)?;
+    Ok(mesh_out(py, out, d))
+}
+
+/// orient(vertices, faces, markers, *, outward) -> (vertices, faces, markers, report)
+#[pyfunction]
+#[pyo3(signature = (vertices, faces, markers, *, outward=true))]
+pub fn orient<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, u32>,
+    markers: PyReadonlyArray1<'py, i32>,
+    outward: bool,
+) -> PyResult<MeshOut<'py>> {
+    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let options = repair::OrientOptions { outward };
+    let (out, r) = py
+        .detach(|| repair::orient(&mesh, &options))
+        .into_py_result(py)?;
+    let d = PyDict::new(py);
+    d.set_item("faces_flipped", r.faces_flipped)?;
+    d.set_item("pieces", r.pieces)?;
+    d.set_item("non_orientable_pieces", r.non_orientable_pieces)?;
     Ok(mesh_out(py, out, d))
 }

@@ -8,6 +8,7 @@ pub mod intersection;
 pub mod lst;
 pub mod quality;
 pub mod refinement;
+pub mod repair;
 pub mod report;
 pub mod smoothing;
 pub mod validate;
