@@ -177,3 +177,31 @@ def test_gamer_recipe_on_mushroom_spine_beats_pygamer_figures(tmp_path, capsys):
     assert after.betti == before.betti and after.n_self_intersecting_faces == 0
     assert main(["condition", str(src), str(tmp_path / "d.ply")]) == 1
     assert "--recipe gamer" in capsys.readouterr().err
+
+
+def test_recipe_output_is_byte_identical_for_1_and_2_threads(tmp_path):
+    """Determinism: same input and options → the same bytes for any thread count."""
+    import os
+    import subprocess
+    import sys
+
+    src = shared_path("libigl-tutorial-data/3holes.off")
+    outs = []
+    for n in (1, 2):
+        out = tmp_path / f"t{n}.ply"
+        env = dict(os.environ, RAYON_NUM_THREADS=str(n))
+        subprocess.run([sys.executable, "-m", "cellmesh.cli", "condition", "--recipe", "gamer", "--quiet",
+                        str(src), str(out)], check=True, env=env)
+        outs.append(out.read_bytes())
+    assert outs[0] == outs[1]
+
+
+def test_smoothing_and_flips_keep_betti_on_closed_shared_meshes():
+    for rel in ("libigl-tutorial-data/fertility.off", "rangamani_spatial_mito_model/mito5_IMM_OMM.obj",
+                "mcellteam_gamer-v1/1CID_molecular_surface.off"):
+        m = cellmesh.read(shared_path(rel))
+        before = cellmesh.info(m, self_intersections=False)
+        out, rep = cellmesh.smooth(m, iterations=5)
+        after = cellmesh.info(out, self_intersections=False)
+        assert after.betti == before.betti and after.euler_characteristic == before.euler_characteristic, rel
+        assert not rep.flips_skipped_nonmanifold
