@@ -726,17 +726,65 @@ fn count_kinds(frame: &Frame, report: &mut SmoothReport) {
         .count();
 }
 
+/// The `rings`-ring neighbourhood (CSR) of every vertex that may move, for the LST; empty for
+/// fixed vertices. Built once per topology, so iterations without flips only read it.
+struct Neighbourhoods {
+    offsets: Vec<u32>,
+    vertices: Vec<u32>,
+}
+
+impl Neighbourhoods {
+    fn build(frame: &Frame, rings: usize) -> Self {
+        const BLOCK: usize = 4096;
+        let nv = frame.kind.len();
+        let blocks: Vec<(Vec<u32>, Vec<u32>)> = (0..nv.div_ceil(BLOCK))
+            .into_par_iter()
+            .map(|b| {
+                let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(nv));
+                let mut scratch = RingScratch::default();
+                let mut out = Vec::with_capacity((hi - lo) * 19);
+                let mut lens = Vec::with_capacity(hi - lo);
+                for v in lo..hi {
+                    if matches!(frame.kind[v], Kind::Fixed) {
+                        lens.push(0);
+                        continue;
+                    }
+                    rings_of(v as u32, rings, nv, |u| frame.ring(u as usize), &mut scratch);
+                    out.extend_from_slice(&scratch.set);
+                    lens.push(scratch.set.len() as u32);
+                }
+                (out, lens)
+            })
+            .collect();
+        let mut offsets = Vec::with_capacity(nv + 1);
+        offsets.push(0u32);
+        let mut vertices = Vec::with_capacity(blocks.iter().map(|b| b.0.len()).sum());
+        for (out, lens) in blocks {
+            vertices.extend_from_slice(&out);
+            for l in lens {
+                let last = *offsets.last().unwrap();
+                offsets.push(last + l);
+            }
+        }
+        Neighbourhoods { offsets, vertices }
+    }
+
+    #[inline]
+    fn of(&self, v: usize) -> &[u32] {
+        &self.vertices[self.offsets[v] as usize..self.offsets[v + 1] as usize]
+    }
+}
+
 /// One angle-weighted Jacobi step over all vertices; returns the proposed positions.
 fn propose_angle_weighted(
     positions: &[Vec3],
     frame: &Frame,
-    normals: Option<&[Vec3]>,
-    rings: usize,
+    lst: Option<(&[Vec3], &Neighbourhoods)>,
     curves: &Curves,
 ) -> Vec<Vec3> {
     (0..positions.len())
         .into_par_iter()
-        .map_init(RingScratch::default, |scratch, v| {
+        .map(|v| {
             let x = positions[v];
             let closed = match frame.kind[v] {
                 Kind::Fixed => return x,
@@ -747,10 +795,9 @@ fn propose_angle_weighted(
                 return x;
             };
             let mut d = sub(target, x);
-            if let Some(normals) = normals {
-                rings_of(v as u32, rings, positions.len(), |u| frame.ring(u as usize), scratch);
+            if let Some((normals, neighbourhoods)) = lst {
                 let mut t = [0.0; 6];
-                for &w in &scratch.set {
+                for &w in neighbourhoods.of(v) {
                     add_outer(&mut t, normals[w as usize]);
                 }
                 d = damp(&t, d);
@@ -804,6 +851,12 @@ fn smooth_mesh(mesh: &mut SurfaceMesh, options: &SmoothOptions, flips: bool) -> 
     let mut frame = build_frame(mesh, &vf, &area_normals, &rules);
     count_kinds(&frame, &mut report);
     let mut curves = Curves::new(&frame, &mesh.positions);
+    let neighbourhoods = |frame: &Frame| {
+        options
+            .lst_damping
+            .then(|| Neighbourhoods::build(frame, options.rings))
+    };
+    let mut nbhd = neighbourhoods(&frame);
     let mut flips = flips;
     for it in 0..options.iterations {
         if it > 0 && flips {
@@ -821,18 +874,14 @@ fn smooth_mesh(mesh: &mut SurfaceMesh, options: &SmoothOptions, flips: bool) -> 
                 vf = VertexFaces::build(mesh.n_vertices(), &mesh.faces);
                 area_normals = face_area_normals(&mesh.positions, &mesh.faces);
                 frame = build_frame(mesh, &vf, &area_normals, &rules);
+                nbhd = neighbourhoods(&frame);
             }
         }
         let normals = options
             .lst_damping
             .then(|| vertex_normals_from(&area_normals, &vf));
-        let mut new = propose_angle_weighted(
-            &mesh.positions,
-            &frame,
-            normals.as_deref(),
-            options.rings,
-            &curves,
-        );
+        let lst = normals.as_deref().zip(nbhd.as_ref());
+        let mut new = propose_angle_weighted(&mesh.positions, &frame, lst, &curves);
         let (folds, degenerate) = guard(&mesh.faces, &vf, &area_normals, &mesh.positions, &mut new);
         curves.update(&mesh.positions, &new);
         report.skipped_fold += folds;
@@ -1027,11 +1076,11 @@ fn face_neighbours(faces: &[[u32; 3]]) -> Vec<[u32; 3]> {
         .collect()
 }
 
-/// Rotate `p` about the axis through `a` with unit direction `u` by `theta` (right hand).
+/// Rotate `p` about the axis through `a` with unit direction `u` by the angle whose cosine and
+/// sine are `c`, `s` (right hand; Rodrigues' formula).
 #[inline]
-fn rotate_about(p: Vec3, a: Vec3, u: Vec3, theta: f64) -> Vec3 {
+fn rotate_about(p: Vec3, a: Vec3, u: Vec3, c: f64, s: f64) -> Vec3 {
     let r = sub(p, a);
-    let (s, c) = theta.sin_cos();
     let along = scale(u, dot(u, r) * (1.0 - c));
     add(a, add(add(scale(r, c), scale(cross(u, r), s)), along))
 }
@@ -1141,13 +1190,14 @@ pub fn smooth_normals(
                     if !(area > 0.0) || u == [0.0; 3] {
                         continue;
                     }
+                    // the rotation about u taking n_i onto the part of n̄_i perpendicular to
+                    // u: cos θ = n_i · t, sin θ = u · (n_i × t), t that part normalised
                     let target = mean[f as usize];
-                    let tp = sub(target, scale(u, dot(target, u)));
-                    let theta = dot(u, cross(ni, tp)).atan2(dot(ni, tp));
-                    let r = if theta.is_finite() {
-                        rotate_about(x, pa, u, theta)
-                    } else {
+                    let t = normalize_or_zero(sub(target, scale(u, dot(target, u))));
+                    let r = if t == [0.0; 3] {
                         x
+                    } else {
+                        rotate_about(x, pa, u, dot(ni, t), dot(u, cross(ni, t)))
                     };
                     acc = add(acc, scale(r, area));
                     sw += area;
