@@ -701,3 +701,23 @@ fn anisotropic_normal_smoothing_keeps_sharp_edges() {
     assert!(loss(&sharp) < 1e-3, "K = 20 lost {}", loss(&sharp));
     assert!(loss(&round) > 10.0 * loss(&sharp), "K = 0 lost {}", loss(&round));
 }
+
+#[test]
+fn zero_iterations_change_nothing_and_flips_keep_topology() {
+    let m = jittered_sphere(2, 0.02);
+    let (s, r) = smooth(&m, &SmoothOptions { iterations: 0, ..Default::default() }).unwrap();
+    assert_eq!(s, m);
+    assert_eq!((r.iterations, r.vertices_moved, r.max_displacement), (0, 0, 0.0));
+    let mut torus = shapes::torus(2.0, 0.6, 40, 12);
+    jitter(&mut torus, 0.03, 21);
+    let before = analyze(&torus).unwrap();
+    let (s, r) = smooth(&torus, &SmoothOptions::default()).unwrap();
+    let after = analyze(&s).unwrap();
+    assert!(r.flips > 0);
+    assert_eq!(s.n_faces(), torus.n_faces());
+    assert_eq!(after.betti, before.betti);
+    assert_eq!(after.betti, Ok([1, 2, 1]));
+    assert!(after.is_closed_oriented_manifold());
+    assert!(self_intersecting_faces(&s).is_empty());
+    assert!(stats(&s).min_deg > stats(&torus).min_deg);
+}
