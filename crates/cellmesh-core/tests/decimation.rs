@@ -304,3 +304,16 @@ fn real_meshes_keep_their_analysis() {
         assert!(r.vertices_removed > 0);
     }
 }
+
+/// Timing on a 1.3M-face icosphere (run with `--ignored --nocapture`; timings are not asserted).
+#[test]
+#[ignore]
+fn large_mesh_timing() {
+    let m = shapes::icosphere(1.0, 8);
+    let t = std::time::Instant::now();
+    let (out, r) = decimate(&m, &DecimateOptions { target: Some(Target::Faces(m.n_faces() / 2)), iterations: 10, ..Default::default() }).unwrap();
+    eprintln!("decimate {} → {} faces in {:.3} s ({} passes)", m.n_faces(), out.n_faces(), t.elapsed().as_secs_f64(), r.iterations);
+    let t = std::time::Instant::now();
+    let (_, fr) = cellmesh_core::algo::flips::flip_edges(&out, &Default::default()).unwrap();
+    eprintln!("flip_edges: {} flips in {} sweeps, {:.3} s", fr.flips, fr.sweeps, t.elapsed().as_secs_f64());
+}

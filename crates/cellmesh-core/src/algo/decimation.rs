@@ -4,8 +4,10 @@
 //! criterion, picks an independent set of them (no two removed vertices adjacent), removes each
 //! one with its fan of faces and re-triangulates the hole with the recursive valence-balancing
 //! scheme: join the two loop vertices with the fewest incident edges, which splits the loop in
-//! two, and recurse; a loop of three becomes a face. Optionally the vertices around the removed
-//! ones are then re-smoothed.
+//! two, and recurse; a loop of three becomes a face. Optionally the neighbourhood of the removed
+//! vertices is then re-conditioned: angle-improving edge flips, then a few rounds of GAMer's
+//! angle-weighted vertex update, moved only within the tangent plane and only when the smallest
+//! angle around the vertex grows (so quality never drops locally and no face turns over).
 //!
 //! # Conventions
 //! - Selection (paper eqs. for `R1`, `R2`): with eigenvalues `λ1 ≥ λ2 ≥ λ3` of the local structure
@@ -37,7 +39,8 @@
 
 use rayon::prelude::*;
 
-use crate::algo::lst::local_structure_tensors;
+use crate::algo::flips::{flip_edges_from, FlipOptions};
+use crate::algo::lst::{local_structure_tensors, Lst};
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dist, dot, norm, scale, sub, Vec3};
 use crate::mesh::{HalfedgeMesh, SurfaceMesh, VertexId};
@@ -81,7 +84,12 @@ pub struct DecimateOptions {
     /// Largest allowed angle (degrees) between a new face's normal and the removed fan's
     /// area-weighted normal. Default 90: a new face must not turn over.
     pub max_normal_deviation_deg: f64,
-    /// Re-smooth the neighbours of removed vertices after each pass. Default true.
+    /// Re-condition the neighbourhood of the removed vertices after each pass, as GAMer alternates
+    /// flips and smoothing: angle-improving edge flips starting from the edges of the new faces
+    /// ([`crate::algo::flips::flip_edges_from`] with its defaults, at most 3 sweeps), then up to
+    /// three rounds of the angle-weighted update restricted to the tangent plane over the former
+    /// neighbours (see the module documentation). Neither moves a boundary or marker-interface vertex nor flips a
+    /// marker-interface or feature edge. Default true.
     pub smooth_after: bool,
 }
 
@@ -126,7 +134,9 @@ pub struct DecimateReport {
     pub vertices_after: usize,
     pub faces_before: usize,
     pub faces_after: usize,
-    /// Vertices smoothed after removal (summed over passes).
+    /// Edge flips made by the re-conditioning after removal (summed over passes).
+    pub flips: usize,
+    /// Vertex moves made by the re-conditioning after removal (summed over passes and rounds).
     pub vertices_smoothed: usize,
     pub skipped: DecimateSkipped,
 }
@@ -153,9 +163,7 @@ pub fn decimate(
     options: &DecimateOptions,
 ) -> Result<(SurfaceMesh, DecimateReport)> {
     check_options(options)?;
-    let mut current = mesh.clone();
-    // validates the input once, with the element that is wrong
-    HalfedgeMesh::from_surface(&current)?;
+    let mut he = HalfedgeMesh::from_surface(mesh)?;
     let mut report = DecimateReport {
         vertices_before: mesh.n_vertices(),
         faces_before: mesh.n_faces(),
@@ -171,90 +179,168 @@ pub fn decimate(
     };
     let cos_dev = options.max_normal_deviation_deg.to_radians().cos();
     for _ in 0..options.iterations {
-        if current.n_vertices() <= vertex_goal || current.n_faces() <= face_goal {
+        if he.n_vertices() <= vertex_goal || he.n_faces() <= face_goal {
             break;
         }
         report.iterations += 1;
-        let mut he = HalfedgeMesh::from_surface(&current)?;
-        let lst = options
-            .flatness
-            .map(|_| local_structure_tensors(&current, options.rings));
+        // tensors of the compacted surface, spread back to the (sparse) ids of `he`
+        let lst = options.flatness.map(|_| {
+            let compact = local_structure_tensors(&he.to_surface(), options.rings);
+            let mut full = vec![compact.first().copied().unwrap_or(ZERO_LST); he.vertex_capacity()];
+            let mut next = 0;
+            for (v, slot) in full.iter_mut().enumerate() {
+                if !he.is_vertex_deleted(VertexId(v as u32)) {
+                    *slot = compact[next];
+                    next += 1;
+                }
+            }
+            full
+        });
         let mean_edge = mean_edge_length(&he);
         let nv = he.vertex_capacity();
 
-        // score, eligibility and re-triangulation of every vertex, in parallel
+        // selection and cheap eligibility of every vertex, in parallel
         let he_ref = &he;
         let slots: Vec<Slot> = (0..nv as u32)
             .into_par_iter()
             .map(|v| {
                 let v = VertexId(v);
-                let Some(score) = select(he_ref, v, options, lst.as_deref(), mean_edge) else {
-                    return Slot::NotSelected;
-                };
-                match plan(he_ref, v, cos_dev) {
-                    Ok(p) => Slot::Planned(score, p),
-                    Err(reason) => Slot::Kept(reason),
+                match select(he_ref, v, options, lst.as_deref(), mean_edge) {
+                    None => Slot::NotSelected,
+                    Some(score) => match eligible(he_ref, v) {
+                        Ok(()) => Slot::Candidate(score),
+                        Err(r) => Slot::Kept(r),
+                    },
                 }
             })
             .collect();
-
         let mut order: Vec<(f64, u32)> = Vec::new();
         for (v, s) in slots.iter().enumerate() {
             match s {
                 Slot::NotSelected => {}
                 Slot::Kept(r) => count(&mut report.skipped, *r),
-                Slot::Planned(score, _) => order.push((*score, v as u32)),
+                Slot::Candidate(score) => order.push((*score, v as u32)),
             }
         }
-        order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        drop(slots);
+        order.par_sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
 
-        // independent set, then sequential application with the edge check against the
-        // current state (a neighbouring removal may have added a diagonal of ours)
+        // greedy independent set in score order, bounded by the target
+        let budget = (he.n_vertices() - vertex_goal.min(he.n_vertices()))
+            .min((he.n_faces() - face_goal.min(he.n_faces())) / 2);
         let mut blocked = vec![false; nv];
-        let mut removed_here = 0usize;
-        let mut touched: Vec<u32> = Vec::new();
+        let mut chosen: Vec<VertexId> = Vec::new();
         for &(_, v) in &order {
-            if current.n_vertices() - removed_here <= vertex_goal
-                || current.n_faces() - 2 * removed_here <= face_goal
-            {
-                break;
-            }
-            let vid = VertexId(v);
             if blocked[v as usize] {
                 continue;
             }
-            let Slot::Planned(_, p) = &slots[v as usize] else {
-                unreachable!()
+            let vid = VertexId(v);
+            blocked[v as usize] = true;
+            for w in he.vertices_around(vid) {
+                blocked[w.idx()] = true;
+            }
+            chosen.push(vid);
+        }
+        drop(order);
+        // some plans fail: keep a margin over the budget, but do not plan the whole set when
+        // the target is near
+        chosen.truncate(budget.saturating_add(budget / 4 + 16));
+
+        // re-triangulations in parallel (the fans of an independent set do not change until
+        // their own removal), then applied in order with the edge check against the current
+        // state: a neighbouring removal may have added one of our diagonals
+        let he_ref = &he;
+        let plans: Vec<std::result::Result<Plan, Reason>> =
+            chosen.par_iter().map(|&v| plan(he_ref, v, cos_dev)).collect();
+        let mut removed_here = 0usize;
+        let mut touched: Vec<u32> = Vec::new();
+        let mut new_edges: Vec<u32> = Vec::new();
+        for (&v, p) in chosen.iter().zip(&plans) {
+            if removed_here >= budget {
+                break;
+            }
+            let p = match p {
+                Ok(p) => p,
+                Err(r) => {
+                    count(&mut report.skipped, *r);
+                    continue;
+                }
             };
             if let Err(r) = still_valid(&he, p) {
                 count(&mut report.skipped, r);
                 continue;
             }
-            blocked[v as usize] = true;
-            for &w in &p.ring {
-                blocked[w.idx()] = true;
-            }
-            let hole = he.remove_vertex(vid).map_err(internal)?;
+            let hole = he.remove_vertex(v).map_err(internal)?;
             debug_assert_eq!(hole, p.ring);
-            he.fill_loop(&hole, &p.triangles, p.marker).map_err(internal)?;
+            let new_faces = he.fill_loop(&hole, &p.triangles, p.marker).map_err(internal)?;
+            for f in new_faces {
+                let h = he.face_halfedge(f);
+                new_edges.extend([h.edge().0, he.next(h).edge().0, he.prev(h).edge().0]);
+            }
             touched.extend(p.ring.iter().map(|w| w.0));
             removed_here += 1;
         }
         report.vertices_removed += removed_here;
         if options.smooth_after && removed_here > 0 {
-            touched.sort_unstable();
+            touched.par_sort_unstable();
             touched.dedup();
-            report.vertices_smoothed += smooth_locally(&mut he, &touched);
+            // only the edges of the new faces can have become worth flipping
+            new_edges.par_sort_unstable();
+            new_edges.dedup();
+            let flips = flip_edges_from(
+                &mut he,
+                new_edges,
+                &FlipOptions {
+                    max_sweeps: 3,
+                    ..Default::default()
+                },
+            )?;
+            report.flips += flips.flips;
+            // later rounds revisit only the touched vertices next to one that moved
+            let mut round: Vec<u32> = touched.clone();
+            let mut in_round = vec![false; he.vertex_capacity()];
+            for _ in 0..SMOOTHING_ROUNDS {
+                let moved = smooth_locally(&mut he, &round);
+                report.vertices_smoothed += moved.len();
+                let mut next = Vec::new();
+                for &v in &moved {
+                    for h in he.outgoing_halfedges(VertexId(v)) {
+                        let w = he.to_vertex(h).0;
+                        if mask_has(&touched, w) && !in_round[w as usize] {
+                            in_round[w as usize] = true;
+                            next.push(w);
+                        }
+                    }
+                }
+                next.sort_unstable();
+                for &w in &next {
+                    in_round[w as usize] = false;
+                }
+                round = next;
+                if round.is_empty() {
+                    break;
+                }
+            }
         }
         debug_assert!(he.check().is_ok(), "{:?}", he.check());
-        current = he.to_surface();
         if removed_here == 0 {
             break;
         }
     }
-    report.vertices_after = current.n_vertices();
-    report.faces_after = current.n_faces();
-    Ok((current, report))
+    let out = he.to_surface();
+    report.vertices_after = out.n_vertices();
+    report.faces_after = out.n_faces();
+    Ok((out, report))
+}
+
+const ZERO_LST: Lst = Lst {
+    eigenvalues: [0.0; 3],
+    eigenvectors: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+};
+
+/// `touched` is sorted.
+fn mask_has(touched: &[u32], v: u32) -> bool {
+    touched.binary_search(&v).is_ok()
 }
 
 fn internal(e: Error) -> Error {
@@ -319,7 +405,7 @@ struct Plan {
 enum Slot {
     NotSelected,
     Kept(Reason),
-    Planned(f64, Plan),
+    Candidate(f64),
 }
 
 /// Mean length of the live edges, summed in edge order.
@@ -389,24 +475,41 @@ fn select(
 }
 
 /// Plan the removal of `v`: eligibility and the re-triangulation of its hole.
-fn plan(he: &HalfedgeMesh, v: VertexId, cos_dev: f64) -> std::result::Result<Plan, Reason> {
+/// Whether `v` may be removed at all: interior, away from the boundary, inside one marker, and
+/// not the apex of a tetrahedron-like valence-3 fan.
+fn eligible(he: &HalfedgeMesh, v: VertexId) -> std::result::Result<(), Reason> {
     if he.is_boundary_vertex(v) {
         return Err(Reason::Boundary);
     }
+    let mut marker = None;
+    let mut n = 0;
+    for h in he.outgoing_halfedges(v) {
+        n += 1;
+        if he.is_boundary_vertex(he.to_vertex(h)) {
+            return Err(Reason::Boundary);
+        }
+        let m = he.marker(he.face(h));
+        if *marker.get_or_insert(m) != m {
+            return Err(Reason::Marker);
+        }
+    }
+    if n == 3 {
+        let mut ring = he.vertices_around(v);
+        ring.reverse();
+        if ring_bounds_face(he, &ring) {
+            return Err(Reason::Topology);
+        }
+    }
+    Ok(())
+}
+
+/// Plan the re-triangulation of the hole of an eligible vertex `v`.
+fn plan(he: &HalfedgeMesh, v: VertexId, cos_dev: f64) -> std::result::Result<Plan, Reason> {
     let mut ring = he.vertices_around(v);
     ring.reverse(); // counter-clockwise, as remove_vertex returns it
-    if ring.iter().any(|&w| he.is_boundary_vertex(w)) {
-        return Err(Reason::Boundary);
-    }
     let faces = he.faces_around(v);
     let marker = he.marker(faces[0]);
-    if faces.iter().any(|&f| he.marker(f) != marker) {
-        return Err(Reason::Marker);
-    }
     let n = ring.len();
-    if n == 3 && ring_bounds_face(he, &ring) {
-        return Err(Reason::Topology);
-    }
     let fan_normal = faces
         .iter()
         .fold([0.0; 3], |acc, &f| add(acc, he.face_area_normal(f)));
@@ -419,6 +522,7 @@ fn plan(he: &HalfedgeMesh, v: VertexId, cos_dev: f64) -> std::result::Result<Pla
     let mut triangles = Vec::with_capacity(n - 2);
     let mut diagonals = Vec::with_capacity(n - 3);
     let mut stack: Vec<Vec<usize>> = vec![(0..n).collect()];
+    let mut candidates: Vec<(usize, usize, f64, usize, usize)> = Vec::new();
     while let Some(poly) = stack.pop() {
         let k = poly.len();
         if k == 3 {
@@ -426,35 +530,30 @@ fn plan(he: &HalfedgeMesh, v: VertexId, cos_dev: f64) -> std::result::Result<Pla
             continue;
         }
         // the pair of non-adjacent loop vertices with the fewest incident edges (the smaller
-        // valence first, then the larger), ties to the shorter diagonal, then position
-        let mut best: Option<((usize, usize, f64, usize, usize), usize, usize)> = None;
+        // valence first, then the larger), ties to the shorter diagonal, then position; pairs
+        // already joined by an edge are passed over (checked lazily, best first: the mesh
+        // look-up is the expensive part)
+        candidates.clear();
         for i in 0..k {
             for j in i + 2..k {
                 if i == 0 && j == k - 1 {
                     continue;
                 }
                 let (a, b) = (poly[i], poly[j]);
-                if he.find_halfedge(ring[a], ring[b]).is_some() {
-                    continue;
-                }
                 let (va, vb) = (valence[a], valence[b]);
-                let key = (va.min(vb), va.max(vb), dist(pos[a], pos[b]), i, j);
-                let better = match &best {
-                    None => true,
-                    Some((bk, _, _)) => {
-                        (key.0, key.1)
-                            .cmp(&(bk.0, bk.1))
-                            .then(key.2.total_cmp(&bk.2))
-                            .then((key.3, key.4).cmp(&(bk.3, bk.4)))
-                            == std::cmp::Ordering::Less
-                    }
-                };
-                if better {
-                    best = Some((key, i, j));
-                }
+                candidates.push((va.min(vb), va.max(vb), dist(pos[a], pos[b]), i, j));
             }
         }
-        let Some((_, i, j)) = best else {
+        candidates.sort_unstable_by(|x, y| {
+            (x.0, x.1)
+                .cmp(&(y.0, y.1))
+                .then(x.2.total_cmp(&y.2))
+                .then((x.3, x.4).cmp(&(y.3, y.4)))
+        });
+        let Some(&(_, _, _, i, j)) = candidates
+            .iter()
+            .find(|c| he.find_halfedge(ring[poly[c.3]], ring[poly[c.4]]).is_none())
+        else {
             return Err(Reason::NonManifold);
         };
         valence[poly[i]] += 1;
@@ -516,95 +615,134 @@ fn unit(v: Vec3) -> Option<Vec3> {
     (l > 0.0 && l.is_finite()).then(|| scale(v, 1.0 / l))
 }
 
-/// Smallest angle (radians) of the faces around `v` with `v` at position `x`, and whether every
-/// face normal stays within 60° of `normals[i]` (pass `None` to skip that test).
+/// Largest corner cosine of the faces around `v` with `v` at `x` (the smallest angle of a
+/// triangle is below 90°, so a smaller value means a larger smallest angle), and whether every
+/// face normal stays within 60° of `old[i]` (pass `None` to skip that test).
 fn fan_quality(he: &HalfedgeMesh, v: VertexId, x: Vec3, old: Option<&[Vec3]>) -> (f64, bool) {
-    let mut min_angle = f64::INFINITY;
+    let mut worst = f64::NEG_INFINITY;
     let mut ok = true;
-    let ang = |p: Vec3, q: Vec3, r: Vec3| {
+    let cosine = |p: Vec3, q: Vec3, r: Vec3| {
         let (u, w) = (sub(q, p), sub(r, p));
-        norm(cross(u, w)).atan2(dot(u, w))
+        let d = norm(u) * norm(w);
+        if d > 0.0 {
+            dot(u, w) / d
+        } else {
+            1.0
+        }
     };
     for (i, h) in he.outgoing_halfedges(v).enumerate() {
         // face (v, b, c) of outgoing h
         let b = he.position(he.to_vertex(h));
         let c = he.position(he.to_vertex(he.next(h)));
-        min_angle = min_angle.min(ang(x, b, c)).min(ang(b, c, x)).min(ang(c, x, b));
+        worst = worst
+            .max(cosine(x, b, c))
+            .max(cosine(b, c, x))
+            .max(cosine(c, x, b));
         if let Some(old) = old {
-            let n = cross(sub(b, x), sub(c, x));
-            match unit(n) {
+            match unit(cross(sub(b, x), sub(c, x))) {
                 Some(n) if dot(n, old[i]) >= 0.5 => {}
                 _ => ok = false,
             }
         }
     }
-    (min_angle, ok)
+    (worst, ok)
 }
 
-/// One Gauss–Seidel pass of the angle-weighted update (GAMer 2, "Feature preserving mesh
-/// smoothing") over `vertices`, restricted to the tangent plane of each vertex and accepted only
-/// when the smallest angle of its faces grows and no face normal turns by more than 60°.
-/// Vertices on a boundary or a marker interface do not move. Returns how many moved.
-fn smooth_locally(he: &mut HalfedgeMesh, vertices: &[u32]) -> usize {
-    let mut moved = 0;
-    for &v in vertices {
+/// The angle-weighted update of GAMer 2 ("Feature preserving mesh smoothing") for `v`,
+/// restricted to its tangent plane; `None` for vertices that must not move (boundary, marker
+/// interface) or have no defined update.
+fn smoothed_position(he: &HalfedgeMesh, v: VertexId) -> Option<Vec3> {
+    if he.is_vertex_deleted(v) || he.is_boundary_vertex(v) {
+        return None;
+    }
+    let mut normal = [0.0; 3];
+    let mut marker = None;
+    let mut ring = Vec::with_capacity(8);
+    for h in he.outgoing_halfedges(v) {
+        let f = he.face(h);
+        let m = he.marker(f);
+        if *marker.get_or_insert(m) != m {
+            return None;
+        }
+        normal = add(normal, he.face_area_normal(f));
+        ring.push(he.position(he.to_vertex(h)));
+    }
+    let normal = unit(normal)?;
+    let n = ring.len();
+    let x = he.position(v);
+    let mut sum = [0.0; 3];
+    let mut weight = 0.0;
+    for i in 0..n {
+        let vi = ring[i];
+        let (Some(e_prev), Some(e_next)) = (
+            unit(sub(ring[(i + n - 1) % n], vi)),
+            unit(sub(ring[(i + 1) % n], vi)),
+        ) else {
+            continue;
+        };
+        // the plane through v_i bisecting the angle (v_{i−1}, v_i, v_{i+1}) perpendicularly
+        let Some(u) = unit(sub(e_next, e_prev)) else {
+            continue;
+        };
+        let xi = sub(x, scale(u, dot(sub(x, vi), u)));
+        let alpha = dot(e_prev, e_next);
+        sum = add(sum, scale(xi, alpha + 1.0));
+        weight += alpha + 1.0;
+    }
+    if !(weight > 0.0) {
+        return None;
+    }
+    let d = sub(scale(sum, 1.0 / weight), x);
+    let d = sub(d, scale(normal, dot(d, normal)));
+    let candidate = add(x, d);
+    (norm(d) > 0.0 && candidate.iter().all(|c| c.is_finite())).then_some(candidate)
+}
+
+/// Rounds of the local angle-weighted update after each decimation pass.
+const SMOOTHING_ROUNDS: usize = 3;
+
+/// One pass of the angle-weighted update (GAMer 2, "Feature preserving mesh smoothing") over
+/// `vertices` (ascending ids), restricted to each vertex's tangent plane. Updates are computed and
+/// tested in parallel from the current positions — a move is kept only when the smallest angle of
+/// the vertex's faces grows and no face normal turns by more than 60° — then applied in id order,
+/// leaving out vertices next to one that already moved. Returns the vertices that moved.
+/// Vertices on a boundary or a marker interface do not move. Returns the vertices that moved.
+fn smooth_locally(he: &mut HalfedgeMesh, vertices: &[u32]) -> Vec<u32> {
+    let he_ref = &*he;
+    // proposal and acceptance test against the current positions, in parallel
+    let accepted: Vec<Option<Vec3>> = vertices
+        .par_iter()
+        .map_init(Vec::new, |old, &v| {
+            let v = VertexId(v);
+            let candidate = smoothed_position(he_ref, v)?;
+            let x = he_ref.position(v);
+            old.clear();
+            for h in he_ref.outgoing_halfedges(v) {
+                let b = he_ref.position(he_ref.to_vertex(h));
+                let c = he_ref.position(he_ref.to_vertex(he_ref.next(h)));
+                old.push(unit(cross(sub(b, x), sub(c, x))).unwrap_or([0.0; 3]));
+            }
+            let (before, _) = fan_quality(he_ref, v, x, None);
+            let (after, ok) = fan_quality(he_ref, v, candidate, Some(old));
+            (ok && after < before).then_some(candidate)
+        })
+        .collect();
+    // apply in id order, skipping a vertex with a neighbour that already moved: every applied
+    // move was tested with its whole one-ring where it is
+    let mut moved_flag = vec![false; he.vertex_capacity()];
+    let mut moved = Vec::new();
+    for (&v, p) in vertices.iter().zip(&accepted) {
+        let Some(candidate) = *p else { continue };
         let v = VertexId(v);
-        if he.is_vertex_deleted(v) || he.is_boundary_vertex(v) {
-            continue;
-        }
-        let faces = he.faces_around(v);
-        let m0 = he.marker(faces[0]);
-        if faces.iter().any(|&f| he.marker(f) != m0) {
-            continue;
-        }
-        let ring = he.vertices_around(v);
-        let n = ring.len();
-        let x = he.position(v);
-        let normal = faces
-            .iter()
-            .fold([0.0; 3], |acc, &f| add(acc, he.face_area_normal(f)));
-        let Some(normal) = unit(normal) else { continue };
-        let mut sum = [0.0; 3];
-        let mut weight = 0.0;
-        for i in 0..n {
-            let vi = he.position(ring[i]);
-            let Some(e_prev) = unit(sub(he.position(ring[(i + n - 1) % n]), vi)) else {
-                continue;
-            };
-            let Some(e_next) = unit(sub(he.position(ring[(i + 1) % n]), vi)) else {
-                continue;
-            };
-            // the plane through v_i bisecting the angle (v_{i−1}, v_i, v_{i+1}) perpendicularly
-            let Some(u) = unit(sub(e_next, e_prev)) else { continue };
-            let xi = sub(x, scale(u, dot(sub(x, vi), u)));
-            let alpha = dot(e_prev, e_next);
-            sum = add(sum, scale(xi, alpha + 1.0));
-            weight += alpha + 1.0;
-        }
-        if !(weight > 0.0) {
-            continue;
-        }
-        let target = scale(sum, 1.0 / weight);
-        let mut d = sub(target, x);
-        d = sub(d, scale(normal, dot(d, normal)));
-        let candidate = add(x, d);
-        if !candidate.iter().all(|c| c.is_finite()) || norm(d) == 0.0 {
-            continue;
-        }
-        let old: Vec<Vec3> = he
+        if he
             .outgoing_halfedges(v)
-            .map(|h| {
-                let b = he.position(he.to_vertex(h));
-                let c = he.position(he.to_vertex(he.next(h)));
-                unit(cross(sub(b, x), sub(c, x))).unwrap_or([0.0; 3])
-            })
-            .collect();
-        let (before, _) = fan_quality(he, v, x, None);
-        let (after, ok) = fan_quality(he, v, candidate, Some(&old));
-        if ok && after > before {
-            he.set_position(v, candidate);
-            moved += 1;
+            .any(|h| moved_flag[he.to_vertex(h).idx()])
+        {
+            continue;
         }
+        he.set_position(v, candidate);
+        moved_flag[v.idx()] = true;
+        moved.push(v.0);
     }
     moved
 }

@@ -12,13 +12,18 @@
 //!   `feature_angle_deg` (ridges stay); flips that would duplicate an edge `c–d` or drop a vertex
 //!   below valence 3; flips whose new faces are degenerate (zero area), turn over, or whose normals
 //!   deviate from the mean of the old ones by more than `max_normal_change_deg`.
-//! - Deterministic: edges are visited in ascending edge id (the input's sorted edge order) in every
-//!   sweep and each flip is applied at once; the result does not depend on the thread count.
+//! - Deterministic: each sweep judges every edge in parallel on the state at its start, then
+//!   applies the flips in ascending edge id (the input's sorted edge order), judging each again
+//!   on the current state first; an edge that only becomes worth flipping through a flip of the
+//!   same sweep waits for the next one. Later sweeps judge only the edges of faces that a flip
+//!   changed. The result does not depend on the thread count.
 //!
 //! # References
 //! C. T. Lee et al., GAMer 2, PLoS Comput. Biol. 16(4) (2020), Methods, "Feature preserving mesh
 //! smoothing" ("conventional angle based edge flipping"); J. R. Shewchuk, "Lecture notes on
 //! Delaunay mesh generation" (1999) for the Delaunay criterion.
+
+use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dot, norm, scale, sub, Vec3};
@@ -107,6 +112,27 @@ pub fn flip_edges(mesh: &SurfaceMesh, options: &FlipOptions) -> Result<(SurfaceM
 /// # Errors
 /// [`Error::InvalidArgument`] for options out of range.
 pub fn flip_edges_in(mesh: &mut HalfedgeMesh, options: &FlipOptions) -> Result<FlipReport> {
+    let all = (0..mesh.edge_capacity() as u32).collect();
+    flip_edges_from(mesh, all, options)
+}
+
+/// [`flip_edges_in`] whose first sweep judges only `edges` (ascending edge ids); later sweeps
+/// judge the edges of the faces a flip changed, as always. For callers that know where the mesh
+/// changed (decimation flips only around the faces it created).
+///
+/// # Errors
+/// [`Error::InvalidArgument`] for options out of range or an edge id out of range.
+pub fn flip_edges_from(
+    mesh: &mut HalfedgeMesh,
+    edges: Vec<u32>,
+    options: &FlipOptions,
+) -> Result<FlipReport> {
+    if let Some(&e) = edges.iter().find(|&&e| e as usize >= mesh.edge_capacity()) {
+        return Err(Error::InvalidArgument(format!(
+            "edge {e} is out of range ({} edges)",
+            mesh.edge_capacity()
+        )));
+    }
     if !(options.max_normal_change_deg > 0.0 && options.max_normal_change_deg <= 180.0) {
         return Err(Error::InvalidArgument(format!(
             "max_normal_change_deg must be in (0, 180], got {}",
@@ -147,34 +173,62 @@ pub fn flip_edges_in(mesh: &mut HalfedgeMesh, options: &FlipOptions) -> Result<F
             }
         }
     };
+    let mask = options.vertex_mask.as_deref();
+    // edges to judge: all in the first sweep, then those of the faces a flip changed
+    let mut dirty = edges;
     for _ in 0..options.max_sweeps {
+        if dirty.is_empty() {
+            break;
+        }
         report.sweeps += 1;
-        let mut flipped = 0;
-        for e in 0..ne {
-            let edge = EdgeId(e as u32);
-            if mesh.is_edge_deleted(edge) {
-                continue;
-            }
-            if let Some(mask) = &options.vertex_mask {
-                let [a, b] = mesh.edge_vertices(edge);
-                if !mask[a.idx()] || !mask[b.idx()] {
-                    continue;
+        // verdicts on the state at the start of the sweep, in parallel ...
+        let he = &*mesh;
+        let verdicts: Vec<Verdict> = dirty
+            .par_iter()
+            .map(|&e| {
+                let edge = EdgeId(e);
+                if he.is_edge_deleted(edge) {
+                    return Verdict::Keep;
                 }
-            }
-            match evaluate(mesh, edge, options.criterion, cos_feature, cos_change) {
+                if let Some(mask) = mask {
+                    let [a, b] = he.edge_vertices(edge);
+                    if !mask[a.idx()] || !mask[b.idx()] {
+                        return Verdict::Keep;
+                    }
+                }
+                evaluate(he, edge, options.criterion, cos_feature, cos_change)
+            })
+            .collect();
+        // ... then the flips in ascending edge id, each re-evaluated on the current state
+        // (an earlier flip of the sweep may have changed its triangles)
+        let mut flipped = 0;
+        let mut next_dirty = Vec::new();
+        for (&e, verdict) in dirty.iter().zip(verdicts) {
+            let edge = EdgeId(e);
+            let verdict = match verdict {
+                Verdict::Flip => evaluate(mesh, edge, options.criterion, cos_feature, cos_change),
+                other => other,
+            };
+            match verdict {
                 Verdict::Keep => {}
-                Verdict::Refuse(r) => count(&mut report, e, r),
+                Verdict::Refuse(r) => count(&mut report, e as usize, r),
                 Verdict::Flip => {
                     mesh.flip(edge)
                         .expect("evaluate checked every precondition of flip");
                     flipped += 1;
+                    for side in [edge.halfedge(0), edge.halfedge(1)] {
+                        let n = mesh.next(side);
+                        next_dirty.push(e);
+                        next_dirty.push(n.edge().0);
+                        next_dirty.push(mesh.next(n).edge().0);
+                    }
                 }
             }
         }
         report.flips += flipped;
-        if flipped == 0 {
-            break;
-        }
+        next_dirty.sort_unstable();
+        next_dirty.dedup();
+        dirty = next_dirty;
     }
     debug_assert!(mesh.check().is_ok());
     Ok(report)
@@ -195,13 +249,21 @@ enum Verdict {
     Flip,
 }
 
-/// Smallest interior angle of triangle `abc` (radians), 0 for a degenerate one.
+/// Smallest interior angle of triangle `abc` (radians), 0 for a degenerate one. The smallest
+/// angle is below 90°, where the cosine decreases: it is the arc cosine of the largest corner
+/// cosine (one `acos` instead of three `atan2`).
 fn min_angle(a: Vec3, b: Vec3, c: Vec3) -> f64 {
-    let ang = |p: Vec3, q: Vec3, r: Vec3| {
+    let cosine = |p: Vec3, q: Vec3, r: Vec3| {
         let (u, v) = (sub(q, p), sub(r, p));
-        norm(cross(u, v)).atan2(dot(u, v))
+        let d = norm(u) * norm(v);
+        if d > 0.0 {
+            dot(u, v) / d
+        } else {
+            1.0
+        }
     };
-    ang(a, b, c).min(ang(b, c, a)).min(ang(c, a, b))
+    let c = cosine(a, b, c).max(cosine(b, c, a)).max(cosine(c, a, b));
+    c.clamp(-1.0, 1.0).acos()
 }
 
 /// Angle at `p` in triangle `p q r`.

@@ -716,6 +716,12 @@ impl HalfedgeMesh {
         let mut sides = Vec::with_capacity(n);
         for i in 0..n {
             let (p, q) = (hole[i], hole[(i + 1) % n]);
+            // after remove_vertex the outgoing halfedge of a loop vertex is its loop side
+            let o = self.outgoing(p);
+            if !o.is_none() && self.face(o).is_none() && self.to_vertex(o) == q {
+                sides.push(o.0);
+                continue;
+            }
             match self.find_halfedge(p, q) {
                 Some(h) if self.face(h).is_none() => sides.push(h.0),
                 _ => return bad(format!("{} → {} is not a boundary side", p.0, q.0)),
