@@ -162,6 +162,7 @@ pub fn flip_edges<'py>(
         feature_angle_deg,
         max_normal_change_deg,
         vertex_mask: mask(vertex_mask),
+        ..Default::default()
     };
     let (out, r) = py
         .detach(|| flips::flip_edges(&mesh, &options))
@@ -225,6 +226,7 @@ pub fn smooth<'py>(
         feature_angle_deg,
         boundary: boundary_mode(boundary).into_py_result(py)?,
         vertex_mask: mask(vertex_mask),
+        ..Default::default()
     };
     let (out, r) = py
         .detach(|| smoothing::smooth(&mesh, &options))
@@ -253,6 +255,7 @@ pub fn smooth_normals<'py>(
         k,
         boundary: boundary_mode(boundary).into_py_result(py)?,
         vertex_mask: mask(vertex_mask),
+        ..Default::default()
     };
     let (out, r) = py
         .detach(|| smoothing::smooth_normals(&mesh, &options))
@@ -305,6 +308,7 @@ pub fn decimate<'py>(
         iterations,
         max_normal_deviation_deg,
         smooth_after,
+        ..Default::default()
     };
     let (out, r) = py
         .detach(|| decimation::decimate(&mesh, &options))
