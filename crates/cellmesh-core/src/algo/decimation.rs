@@ -236,8 +236,8 @@ pub fn decimate(
             }
             let vid = VertexId(v);
             blocked[v as usize] = true;
-            for w in he.vertices_around(vid) {
-                blocked[w.idx()] = true;
+            for h in he.outgoing_halfedges(vid) {
+                blocked[he.to_vertex(h).idx()] = true;
             }
             chosen.push(vid);
         }
@@ -250,8 +250,12 @@ pub fn decimate(
         // their own removal), then applied in order with the edge check against the current
         // state: a neighbouring removal may have added one of our diagonals
         let he_ref = &he;
+        let valences: Vec<u32> = (0..nv as u32)
+            .into_par_iter()
+            .map(|v| he_ref.valence(VertexId(v)) as u32)
+            .collect();
         let plans: Vec<std::result::Result<Plan, Reason>> =
-            chosen.par_iter().map(|&v| plan(he_ref, v, cos_dev)).collect();
+            chosen.par_iter().map(|&v| plan(he_ref, v, &valences, cos_dev)).collect();
         let mut removed_here = 0usize;
         let mut touched: Vec<u32> = Vec::new();
         let mut new_edges: Vec<u32> = Vec::new();
@@ -504,7 +508,12 @@ fn eligible(he: &HalfedgeMesh, v: VertexId) -> std::result::Result<(), Reason> {
 }
 
 /// Plan the re-triangulation of the hole of an eligible vertex `v`.
-fn plan(he: &HalfedgeMesh, v: VertexId, cos_dev: f64) -> std::result::Result<Plan, Reason> {
+fn plan(
+    he: &HalfedgeMesh,
+    v: VertexId,
+    valences: &[u32],
+    cos_dev: f64,
+) -> std::result::Result<Plan, Reason> {
     let mut ring = he.vertices_around(v);
     ring.reverse(); // counter-clockwise, as remove_vertex returns it
     let faces = he.faces_around(v);
@@ -518,7 +527,7 @@ fn plan(he: &HalfedgeMesh, v: VertexId, cos_dev: f64) -> std::result::Result<Pla
     };
     let pos: Vec<Vec3> = ring.iter().map(|&w| he.position(w)).collect();
     // valences after removal
-    let mut valence: Vec<usize> = ring.iter().map(|&w| he.valence(w) - 1).collect();
+    let mut valence: Vec<usize> = ring.iter().map(|&w| valences[w.idx()] as usize - 1).collect();
     let mut triangles = Vec::with_capacity(n - 2);
     let mut diagonals = Vec::with_capacity(n - 3);
     let mut stack: Vec<Vec<usize>> = vec![(0..n).collect()];

@@ -32,8 +32,8 @@ use crate::mesh::{EdgeId, HalfedgeMesh, SurfaceMesh, VertexId};
 /// When an edge is worth flipping.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum FlipCriterion {
-    /// Flip when the smallest of the six angles of the two triangles grows (by more than
-    /// 1e-9 rad, so no flip can undo another in the same state).
+    /// Flip when the smallest of the six angles of the two triangles grows (its cosine drops by
+    /// more than 1e-9, so no flip can undo another in the same state).
     #[default]
     MaxMinAngle,
     /// Flip when the two angles opposite the edge sum to more than π (the Delaunay criterion,
@@ -73,9 +73,9 @@ impl Default for FlipOptions {
 /// What [`flip_edges`] did.
 ///
 /// The `skipped_*` counts are numbers of distinct edges refused for that reason at least once
-/// (an edge keeps its id through flips). Boundary, marker-boundary and feature edges are counted
-/// whether or not a flip would have improved them; the last two reasons only for flips that
-/// would have improved the mesh.
+/// (an edge keeps its id through flips). Boundary and marker-boundary edges are counted whether
+/// or not a flip would have improved them (among the edges judged); the feature, non-manifold
+/// and fold reasons only for flips that would have improved the mesh.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct FlipReport {
     pub flips: usize,
@@ -249,10 +249,10 @@ enum Verdict {
     Flip,
 }
 
-/// Smallest interior angle of triangle `abc` (radians), 0 for a degenerate one. The smallest
-/// angle is below 90°, where the cosine decreases: it is the arc cosine of the largest corner
-/// cosine (one `acos` instead of three `atan2`).
-fn min_angle(a: Vec3, b: Vec3, c: Vec3) -> f64 {
+/// Largest corner cosine of triangle `abc`, 1 for a degenerate one. The smallest angle of a
+/// triangle is below 90°, where the cosine decreases, so comparing these compares the smallest
+/// angles without any trigonometry.
+fn max_cosine(a: Vec3, b: Vec3, c: Vec3) -> f64 {
     let cosine = |p: Vec3, q: Vec3, r: Vec3| {
         let (u, v) = (sub(q, p), sub(r, p));
         let d = norm(u) * norm(v);
@@ -262,8 +262,7 @@ fn min_angle(a: Vec3, b: Vec3, c: Vec3) -> f64 {
             1.0
         }
     };
-    let c = cosine(a, b, c).max(cosine(b, c, a)).max(cosine(c, a, b));
-    c.clamp(-1.0, 1.0).acos()
+    cosine(a, b, c).max(cosine(b, c, a)).max(cosine(c, a, b))
 }
 
 /// Angle at `p` in triangle `p q r`.
@@ -309,18 +308,11 @@ fn evaluate(
     let c = mesh.to_vertex(mesh.next(h));
     let d = mesh.to_vertex(mesh.next(t));
     let (pa, pb, pc, pd) = (mesh.position(a), mesh.position(b), mesh.position(c), mesh.position(d));
-    let n0 = unit(cross(sub(pb, pa), sub(pc, pa)));
-    let n1 = unit(cross(sub(pa, pb), sub(pd, pb)));
-    if let (Some(cf), Some(n0), Some(n1)) = (cos_feature, n0, n1) {
-        if dot(n0, n1) < cf {
-            return Verdict::Refuse(Refusal::Feature);
-        }
-    }
     let improves = match criterion {
         FlipCriterion::MaxMinAngle => {
-            let before = min_angle(pa, pb, pc).min(min_angle(pb, pa, pd));
-            let after = min_angle(pa, pd, pc).min(min_angle(pb, pc, pd));
-            after > before + MARGIN
+            let before = max_cosine(pa, pb, pc).max(max_cosine(pb, pa, pd));
+            let after = max_cosine(pa, pd, pc).max(max_cosine(pb, pc, pd));
+            after < before - MARGIN
         }
         FlipCriterion::Delaunay => {
             angle_at(pc, pa, pb) + angle_at(pd, pb, pa) > std::f64::consts::PI + MARGIN
@@ -328,6 +320,13 @@ fn evaluate(
     };
     if !improves {
         return Verdict::Keep;
+    }
+    let n0 = unit(cross(sub(pb, pa), sub(pc, pa)));
+    let n1 = unit(cross(sub(pa, pb), sub(pd, pb)));
+    if let (Some(cf), Some(n0), Some(n1)) = (cos_feature, n0, n1) {
+        if dot(n0, n1) < cf {
+            return Verdict::Refuse(Refusal::Feature);
+        }
     }
     if mesh.flip_obstacle(e).is_some() {
         return Verdict::Refuse(Refusal::NonManifold);
