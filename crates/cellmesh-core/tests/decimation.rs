@@ -249,6 +249,47 @@ fn results_do_not_depend_on_the_thread_count() {
 }
 
 #[test]
+fn without_reconditioning_positions_are_a_subset() {
+    // no smoothing: every output vertex is an input vertex, unmoved
+    let m = shapes::torus(2.0, 0.6, 40, 20);
+    let opts = DecimateOptions { smooth_after: false, ..halve() };
+    let (out, r) = decimate(&m, &opts).unwrap();
+    assert_eq!((r.flips, r.vertices_smoothed), (0, 0));
+    assert_preserved(&m, &out);
+    let mut input: Vec<[u64; 3]> = m.positions.iter().map(|p| p.map(f64::to_bits)).collect();
+    input.sort_unstable();
+    assert!(out.positions.iter().all(|p| input.binary_search(&p.map(f64::to_bits)).is_ok()));
+    // survivors keep their relative order
+    let index: Vec<usize> = out
+        .positions
+        .iter()
+        .map(|p| m.positions.iter().position(|q| q == p).unwrap())
+        .collect();
+    assert!(index.windows(2).all(|w| w[0] < w[1]));
+    // re-conditioning improves the smallest angle
+    let (smoothed, r2) = decimate(&m, &halve()).unwrap();
+    assert!(r2.vertices_smoothed > 0);
+    let min = |m: &SurfaceMesh| angle_stats(&face_angles(m), 18).min_deg;
+    assert!(min(&smoothed) > min(&out), "{} vs {}", min(&smoothed), min(&out));
+}
+
+#[test]
+fn zero_iterations_and_empty_meshes_are_no_ops() {
+    let m = shapes::icosphere(1.0, 2);
+    let (out, r) = decimate(&m, &DecimateOptions { iterations: 0, ..Default::default() }).unwrap();
+    assert_eq!(out, m);
+    assert_eq!(r.iterations, 0);
+    let empty = SurfaceMesh::default();
+    let (out, r) = decimate(&empty, &halve()).unwrap();
+    assert_eq!(out, empty);
+    assert_eq!(r.vertices_removed, 0);
+    // a mesh already at its target
+    let (out, r) = decimate(&m, &DecimateOptions { target: Some(Target::Ratio(1.0)), ..Default::default() }).unwrap();
+    assert_eq!(out, m);
+    assert_eq!(r.iterations, 0);
+}
+
+#[test]
 fn bad_input_is_an_error() {
     assert!(matches!(decimate(&shapes::bowtie_tetrahedra(), &DecimateOptions::default()), Err(Error::InvalidMesh(_))));
     let m = shapes::icosphere(1.0, 1);
@@ -313,6 +354,9 @@ fn large_mesh_timing() {
     let t = std::time::Instant::now();
     let (out, r) = decimate(&m, &DecimateOptions { target: Some(Target::Faces(m.n_faces() / 2)), iterations: 10, ..Default::default() }).unwrap();
     eprintln!("decimate {} → {} faces in {:.3} s ({} passes)", m.n_faces(), out.n_faces(), t.elapsed().as_secs_f64(), r.iterations);
+    let t = std::time::Instant::now();
+    let (_, r) = decimate(&m, &DecimateOptions { target: Some(Target::Faces(m.n_faces() / 2)), iterations: 10, smooth_after: false, ..Default::default() }).unwrap();
+    eprintln!("without re-conditioning: {:.3} s ({} passes)", t.elapsed().as_secs_f64(), r.iterations);
     let t = std::time::Instant::now();
     let (_, fr) = cellmesh_core::algo::flips::flip_edges(&out, &Default::default()).unwrap();
     eprintln!("flip_edges: {} flips in {} sweeps, {:.3} s", fr.flips, fr.sweeps, t.elapsed().as_secs_f64());

@@ -240,3 +240,23 @@ fn non_manifold_input_and_bad_options_are_errors() {
     assert!(flip_edges(&m, &FlipOptions { max_normal_change_deg: 0.0, ..Default::default() }).is_err());
     assert!(flip_edges(&m, &FlipOptions { feature_angle_deg: Some(-1.0), ..Default::default() }).is_err());
 }
+
+#[test]
+fn flipping_from_a_few_edges_only_touches_their_neighbourhood() {
+    use cellmesh_core::algo::flips::{flip_edges_from, flip_edges_in};
+    let m = spoiled_sphere();
+    let mut all = HalfedgeMesh::from_surface(&m).unwrap();
+    let full = flip_edges_in(&mut all, &FlipOptions::default()).unwrap();
+    let mut none = HalfedgeMesh::from_surface(&m).unwrap();
+    let r = flip_edges_from(&mut none, Vec::new(), &FlipOptions::default()).unwrap();
+    assert_eq!((r.flips, r.sweeps), (0, 0));
+    // starting from every edge is the full run
+    let mut same = HalfedgeMesh::from_surface(&m).unwrap();
+    let every = (0..same.edge_capacity() as u32).collect();
+    let r = flip_edges_from(&mut same, every, &FlipOptions::default()).unwrap();
+    assert_eq!(r, full);
+    assert_eq!(same.to_surface(), all.to_surface());
+    // out-of-range ids are refused
+    assert!(flip_edges_from(&mut same, vec![u32::MAX - 1], &FlipOptions::default()).is_err());
+    same.check().unwrap();
+}
