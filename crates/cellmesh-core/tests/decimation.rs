@@ -361,3 +361,61 @@ fn large_mesh_timing() {
     let (_, fr) = cellmesh_core::algo::flips::flip_edges(&out, &Default::default()).unwrap();
     eprintln!("flip_edges: {} flips in {} sweeps, {:.3} s", fr.flips, fr.sweeps, t.elapsed().as_secs_f64());
 }
+
+mod random {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// A torus or sphere with every vertex moved by up to `amplitude` of the mean edge length.
+    fn jittered(kind: u8, seed: u64, amplitude: f64) -> SurfaceMesh {
+        let mut m = if kind == 0 { shapes::icosphere(1.0, 3) } else { shapes::torus(2.0, 0.7, 40, 16) };
+        let h = 0.15 * if kind == 0 { 0.6 } else { 1.5 };
+        let mut x = seed | 1;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for p in &mut m.positions {
+            for c in p.iter_mut() {
+                *c += amplitude * h * next();
+            }
+        }
+        for (i, k) in m.markers.iter_mut().enumerate() {
+            *k = (i / 97 % 3) as i32;
+        }
+        m
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+        #[test]
+        fn decimation_never_breaks_the_mesh(
+            kind in 0u8..2,
+            seed in any::<u64>(),
+            amplitude in 0.0f64..0.6,
+            flat in proptest::option::of(0.01f64..1.0),
+            dense in proptest::option::of(0.5f64..3.0),
+            any_sel in any::<bool>(),
+            ratio in 0.2f64..0.9,
+            smooth in any::<bool>(),
+        ) {
+            let m = jittered(kind, seed, amplitude);
+            let si = self_intersecting_faces(&m).len();
+            let opts = DecimateOptions {
+                flatness: flat,
+                edge_length_ratio: dense,
+                selection: if any_sel { Selection::Any } else { Selection::All },
+                target: Some(Target::Ratio(ratio)),
+                iterations: 4,
+                smooth_after: smooth,
+                ..Default::default()
+            };
+            let (out, r) = decimate(&m, &opts).unwrap();
+            assert_preserved(&m, &out);
+            prop_assert_eq!(r.vertices_before - r.vertices_removed, out.n_vertices());
+            prop_assert!(self_intersecting_faces(&out).len() <= si, "self-intersections grew");
+        }
+    }
+}

@@ -23,8 +23,10 @@
 //!   and every interface survives; vertices whose removal would change the topology (a valence-3
 //!   vertex whose ring already bounds a face on the other side, as on a tetrahedron) or make a
 //!   non-manifold edge (a new diagonal that already exists); and vertices whose re-triangulation
-//!   has a degenerate face or a face whose normal deviates from the removed fan's area-weighted
-//!   normal by more than `max_normal_deviation_deg`. New faces take the marker of the fan.
+//!   has a degenerate face, a face whose normal deviates from the removed fan's area-weighted
+//!   normal by more than `max_normal_deviation_deg`, or a crease sharper than 60° (or than the
+//!   sharpest one the fan already had at that place) with a face around the hole or between two
+//!   new faces. New faces take the marker of the fan.
 //! - Each removal takes one vertex, three edges and two faces away: the Euler characteristic,
 //!   the Betti numbers and the set of markers never change.
 //! - Deterministic: scores and re-triangulations are computed in parallel into per-vertex slots,
@@ -342,6 +344,10 @@ const ZERO_LST: Lst = Lst {
     eigenvectors: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
 };
 
+/// cos 60°: a re-triangulation may crease by up to 60° between faces, or by as much as the fan
+/// already did at that place.
+const MAX_NEW_DIHEDRAL_COS: f64 = 0.5;
+
 /// `touched` is sorted.
 fn mask_has(touched: &[u32], v: u32) -> bool {
     touched.binary_search(&v).is_ok()
@@ -526,6 +532,21 @@ fn plan(
         return Err(Reason::Fold);
     };
     let pos: Vec<Vec3> = ring.iter().map(|&w| he.position(w)).collect();
+    // per loop side i (ring[i] → ring[i+1]): the unit normals of the fan face on it and of the
+    // face outside the hole across it; and the sharpest dihedral inside the fan
+    let mut side_old = vec![[0.0; 3]; n];
+    let mut side_out = vec![[0.0; 3]; n];
+    let out_halfedges: Vec<_> = he.outgoing_halfedges(v).collect();
+    for (k, &h) in out_halfedges.iter().enumerate() {
+        let i = n - 1 - k; // ring is the reversed outgoing order
+        let side = he.next(h);
+        side_old[i] = he.face_normal(he.face(h));
+        side_out[i] = he.face_normal(he.face(side.twin()));
+    }
+    let mut fold_limit = MAX_NEW_DIHEDRAL_COS;
+    for i in 0..n {
+        fold_limit = fold_limit.min(dot(side_old[i], side_old[(i + 1) % n]));
+    }
     // valences after removal
     let mut valence: Vec<usize> = ring.iter().map(|&w| valences[w.idx()] as usize - 1).collect();
     let mut triangles = Vec::with_capacity(n - 2);
@@ -573,6 +594,7 @@ fn plan(
         other.extend_from_slice(&poly[..=i]);
         stack.push(other);
     }
+    let mut normals = Vec::with_capacity(triangles.len());
     for t in &triangles {
         let (a, b, c) = (pos[t[0]], pos[t[1]], pos[t[2]]);
         let nn = cross(sub(b, a), sub(c, a));
@@ -583,9 +605,30 @@ fn plan(
         if !(len > 1e-12 * l2) {
             return Err(Reason::Fold);
         }
-        let c = dot(nn, fan_normal) / len;
+        let nn = scale(nn, 1.0 / len);
+        let c = dot(nn, fan_normal);
         if !(c > 0.0 && c >= cos_dev) {
             return Err(Reason::Fold);
+        }
+        // no sharper crease with the faces around the hole than there was, or than 60°
+        for k in 0..3 {
+            let (i, j) = (t[k], t[(k + 1) % 3]);
+            if j == (i + 1) % n {
+                let limit = dot(side_old[i], side_out[i]).min(MAX_NEW_DIHEDRAL_COS);
+                if dot(nn, side_out[i]) < limit - 1e-12 {
+                    return Err(Reason::Fold);
+                }
+            }
+        }
+        normals.push(nn);
+    }
+    // nor between two new faces
+    for (x, tx) in triangles.iter().enumerate() {
+        for (y, ty) in triangles.iter().enumerate().skip(x + 1) {
+            let shared = tx.iter().filter(|i| ty.contains(i)).count();
+            if shared == 2 && dot(normals[x], normals[y]) < fold_limit - 1e-12 {
+                return Err(Reason::Fold);
+            }
         }
     }
     Ok(Plan {
