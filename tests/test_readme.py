@@ -12,8 +12,9 @@ def test_readme_python_snippets_run(tmp_path, monkeypatch):
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
     assert blocks, "the README has a Python tour"
     monkeypatch.chdir(tmp_path)
-    for code in blocks:
-        exec(compile(code, "README.md", "exec"), {})
+    namespace: dict = {}
+    for code in blocks:  # one namespace, as a reader typing the blocks in order would have
+        exec(compile(code, "README.md", "exec"), namespace)
     assert (tmp_path / "sphere.ply").exists()
 
 
