@@ -667,12 +667,10 @@ fn unit(v: Vec3) -> Option<Vec3> {
     (l > 0.0 && l.is_finite()).then(|| scale(v, 1.0 / l))
 }
 
-/// Largest corner cosine of the faces around `v` with `v` at `x` (the smallest angle of a
-/// triangle is below 90°, so a smaller value means a larger smallest angle), and whether every
-/// face normal stays within 60° of `old[i]` (pass `None` to skip that test).
-fn fan_quality(he: &HalfedgeMesh, v: VertexId, x: Vec3, old: Option<&[Vec3]>) -> (f64, bool) {
-    let mut worst = f64::NEG_INFINITY;
-    let mut ok = true;
+/// Largest corner cosine of the fan of `x` with the ring `ring` (clockwise: the faces are
+/// `(x, ring[k], ring[k − 1])`). The smallest angle of a triangle is below 90°, so a smaller
+/// value means a larger smallest angle.
+fn fan_max_cosine(x: Vec3, ring: &[Vec3]) -> f64 {
     let cosine = |p: Vec3, q: Vec3, r: Vec3| {
         let (u, w) = (sub(q, p), sub(r, p));
         let d = norm(u) * norm(w);
@@ -682,46 +680,41 @@ fn fan_quality(he: &HalfedgeMesh, v: VertexId, x: Vec3, old: Option<&[Vec3]>) ->
             1.0
         }
     };
-    for (i, h) in he.outgoing_halfedges(v).enumerate() {
-        // face (v, b, c) of outgoing h
-        let b = he.position(he.to_vertex(h));
-        let c = he.position(he.to_vertex(he.next(h)));
+    let n = ring.len();
+    let mut worst = f64::NEG_INFINITY;
+    for k in 0..n {
+        let (b, c) = (ring[k], ring[(k + n - 1) % n]);
         worst = worst
             .max(cosine(x, b, c))
             .max(cosine(b, c, x))
             .max(cosine(c, x, b));
-        if let Some(old) = old {
-            match unit(cross(sub(b, x), sub(c, x))) {
-                Some(n) if dot(n, old[i]) >= 0.5 => {}
-                _ => ok = false,
-            }
-        }
     }
-    (worst, ok)
+    worst
 }
 
 /// The angle-weighted update of GAMer 2 ("Feature preserving mesh smoothing") for `v`,
-/// restricted to its tangent plane; `None` for vertices that must not move (boundary, marker
-/// interface) or have no defined update.
-fn smoothed_position(he: &HalfedgeMesh, v: VertexId) -> Option<Vec3> {
+/// restricted to its tangent plane, when it makes the smallest angle of the fan grow and turns no
+/// face normal by more than 60°. `None` for vertices that must not move (boundary, marker
+/// interface), have no defined update, or whose update does not pass.
+fn smoothed_position(he: &HalfedgeMesh, v: VertexId, ring: &mut Vec<Vec3>) -> Option<Vec3> {
     if he.is_vertex_deleted(v) || he.is_boundary_vertex(v) {
         return None;
     }
-    let mut normal = [0.0; 3];
     let mut marker = None;
-    let mut ring = Vec::with_capacity(8);
+    ring.clear();
     for h in he.outgoing_halfedges(v) {
-        let f = he.face(h);
-        let m = he.marker(f);
+        let m = he.marker(he.face(h));
         if *marker.get_or_insert(m) != m {
             return None;
         }
-        normal = add(normal, he.face_area_normal(f));
         ring.push(he.position(he.to_vertex(h)));
     }
-    let normal = unit(normal)?;
     let n = ring.len();
     let x = he.position(v);
+    let face_normal = |x: Vec3, k: usize| {
+        cross(sub(ring[k], x), sub(ring[(k + n - 1) % n], x))
+    };
+    let normal = unit((0..n).fold([0.0; 3], |acc, k| add(acc, face_normal(x, k))))?;
     let mut sum = [0.0; 3];
     let mut weight = 0.0;
     for i in 0..n {
@@ -747,7 +740,16 @@ fn smoothed_position(he: &HalfedgeMesh, v: VertexId) -> Option<Vec3> {
     let d = sub(scale(sum, 1.0 / weight), x);
     let d = sub(d, scale(normal, dot(d, normal)));
     let candidate = add(x, d);
-    (norm(d) > 0.0 && candidate.iter().all(|c| c.is_finite())).then_some(candidate)
+    if !(norm(d) > 0.0 && candidate.iter().all(|c| c.is_finite())) {
+        return None;
+    }
+    for k in 0..n {
+        match (unit(face_normal(x, k)), unit(face_normal(candidate, k))) {
+            (Some(old), Some(new)) if dot(old, new) >= 0.5 => {}
+            _ => return None,
+        }
+    }
+    (fan_max_cosine(candidate, ring) < fan_max_cosine(x, ring)).then_some(candidate)
 }
 
 /// Rounds of the local angle-weighted update after each decimation pass.
@@ -757,27 +759,13 @@ const SMOOTHING_ROUNDS: usize = 3;
 /// `vertices` (ascending ids), restricted to each vertex's tangent plane. Updates are computed and
 /// tested in parallel from the current positions — a move is kept only when the smallest angle of
 /// the vertex's faces grows and no face normal turns by more than 60° — then applied in id order,
-/// leaving out vertices next to one that already moved. Returns the vertices that moved.
-/// Vertices on a boundary or a marker interface do not move. Returns the vertices that moved.
+/// leaving out vertices next to one that already moved. Vertices on a boundary or a marker
+/// interface do not move. Returns the vertices that moved.
 fn smooth_locally(he: &mut HalfedgeMesh, vertices: &[u32]) -> Vec<u32> {
     let he_ref = &*he;
-    // proposal and acceptance test against the current positions, in parallel
     let accepted: Vec<Option<Vec3>> = vertices
         .par_iter()
-        .map_init(Vec::new, |old, &v| {
-            let v = VertexId(v);
-            let candidate = smoothed_position(he_ref, v)?;
-            let x = he_ref.position(v);
-            old.clear();
-            for h in he_ref.outgoing_halfedges(v) {
-                let b = he_ref.position(he_ref.to_vertex(h));
-                let c = he_ref.position(he_ref.to_vertex(he_ref.next(h)));
-                old.push(unit(cross(sub(b, x), sub(c, x))).unwrap_or([0.0; 3]));
-            }
-            let (before, _) = fan_quality(he_ref, v, x, None);
-            let (after, ok) = fan_quality(he_ref, v, candidate, Some(old));
-            (ok && after < before).then_some(candidate)
-        })
+        .map_init(Vec::new, |ring, &v| smoothed_position(he_ref, VertexId(v), ring))
         .collect();
     // apply in id order, skipping a vertex with a neighbour that already moved: every applied
     // move was tested with its whole one-ring where it is
