@@ -350,7 +350,9 @@ fn real_meshes_keep_their_analysis() {
 #[test]
 #[ignore]
 fn large_mesh_timing() {
+    let t = std::time::Instant::now();
     let m = shapes::icosphere(1.0, 8);
+    eprintln!("icosphere(8): {:.3} s", t.elapsed().as_secs_f64());
     let t = std::time::Instant::now();
     let (out, r) = decimate(&m, &DecimateOptions { target: Some(Target::Faces(m.n_faces() / 2)), iterations: 10, ..Default::default() }).unwrap();
     eprintln!("decimate {} → {} faces in {:.3} s ({} passes)", m.n_faces(), out.n_faces(), t.elapsed().as_secs_f64(), r.iterations);

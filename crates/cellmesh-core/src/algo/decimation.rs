@@ -29,9 +29,11 @@
 //!   new faces. New faces take the marker of the fan.
 //! - Each removal takes one vertex, three edges and two faces away: the Euler characteristic,
 //!   the Betti numbers and the set of markers never change.
-//! - Deterministic: scores and re-triangulations are computed in parallel into per-vertex slots,
-//!   every choice and every edit is made sequentially in a fixed order, so the output is the same
-//!   for any number of threads.
+//! - One pass: scores and eligibility of every vertex are computed in parallel; the independent
+//!   set is chosen greedily in score order; the re-triangulations of the chosen vertices are
+//!   planned in parallel (the fans of an independent set do not change before their own removal)
+//!   and applied one by one in score order, each re-checked against the edges that earlier
+//!   removals of the pass created. The output is the same for any number of threads.
 //!
 //! # References
 //! C. T. Lee et al., "3D mesh processing using GAMer 2 to enable reaction-diffusion simulations
@@ -90,8 +92,8 @@ pub struct DecimateOptions {
     /// flips and smoothing: angle-improving edge flips starting from the edges of the new faces
     /// ([`crate::algo::flips::flip_edges_from`] with its defaults, at most 3 sweeps), then up to
     /// three rounds of the angle-weighted update restricted to the tangent plane over the former
-    /// neighbours (see the module documentation). Neither moves a boundary or marker-interface vertex nor flips a
-    /// marker-interface or feature edge. Default true.
+    /// neighbours (see the module documentation). Neither moves a boundary or marker-interface
+    /// vertex nor flips a marker-interface or feature edge. Default true.
     pub smooth_after: bool,
 }
 
@@ -110,8 +112,9 @@ impl Default for DecimateOptions {
     }
 }
 
-/// Why selected vertices were kept, summed over iterations (a vertex counts once per iteration
-/// in which it met the selection criteria and could not be removed for that reason).
+/// Why selected vertices were kept, summed over iterations: a vertex counts once per iteration in
+/// which it met the selection criteria and could not be removed for that reason (for the last
+/// three reasons: once it had been chosen for the independent set).
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct DecimateSkipped {
     /// On the boundary or next to it.
@@ -120,9 +123,10 @@ pub struct DecimateSkipped {
     pub marker_boundary: usize,
     /// Removal would change the topology (ring already bounds a face).
     pub topology: usize,
-    /// Every re-triangulation would repeat an existing edge (non-manifold).
+    /// A new diagonal would repeat an existing edge (non-manifold): no pair of loop vertices was
+    /// free, or an earlier removal of the same pass created the edge.
     pub nonmanifold: usize,
-    /// The re-triangulation has a degenerate or turned-over face.
+    /// The re-triangulation has a degenerate, turned-over or too sharply creased face.
     pub fold_or_degenerate: usize,
 }
 
