@@ -524,29 +524,32 @@ fn plan(
     valences: &[u32],
     cos_dev: f64,
 ) -> std::result::Result<Plan, Reason> {
-    let mut ring = he.vertices_around(v);
-    ring.reverse(); // counter-clockwise, as remove_vertex returns it
-    let faces = he.faces_around(v);
-    let marker = he.marker(faces[0]);
+    let mut out_halfedges: Vec<_> = he.outgoing_halfedges(v).collect();
+    out_halfedges.reverse(); // counter-clockwise, as remove_vertex returns the ring
+    let ring: Vec<VertexId> = out_halfedges.iter().map(|&h| he.to_vertex(h)).collect();
+    let marker = he.marker(he.face(out_halfedges[0]));
     let n = ring.len();
-    let fan_normal = faces
-        .iter()
-        .fold([0.0; 3], |acc, &f| add(acc, he.face_area_normal(f)));
+    let pos: Vec<Vec3> = ring.iter().map(|&w| he.position(w)).collect();
+    let x = he.position(v);
+    // per loop side i (ring[i] → ring[i+1]): the unit normals of the fan face on it, (v, ring[i],
+    // ring[i+1]), and of the face outside the hole across it; the fan's area-weighted normal;
+    // the sharpest dihedral inside the fan
+    let mut side_old = vec![[0.0; 3]; n];
+    let mut side_out = vec![[0.0; 3]; n];
+    let mut fan_normal = [0.0; 3];
+    for i in 0..n {
+        let j = (i + 1) % n;
+        let area_normal = cross(sub(pos[i], x), sub(pos[j], x));
+        fan_normal = add(fan_normal, area_normal);
+        side_old[i] = unit(area_normal).unwrap_or([0.0; 3]);
+        let side = he.next(out_halfedges[i]);
+        let outside = he.position(he.to_vertex(he.next(side.twin())));
+        side_out[i] = unit(cross(sub(pos[i], outside), sub(pos[j], outside)))
+            .map_or([0.0; 3], |n| scale(n, -1.0));
+    }
     let Some(fan_normal) = unit(fan_normal) else {
         return Err(Reason::Fold);
     };
-    let pos: Vec<Vec3> = ring.iter().map(|&w| he.position(w)).collect();
-    // per loop side i (ring[i] → ring[i+1]): the unit normals of the fan face on it and of the
-    // face outside the hole across it; and the sharpest dihedral inside the fan
-    let mut side_old = vec![[0.0; 3]; n];
-    let mut side_out = vec![[0.0; 3]; n];
-    let out_halfedges: Vec<_> = he.outgoing_halfedges(v).collect();
-    for (k, &h) in out_halfedges.iter().enumerate() {
-        let i = n - 1 - k; // ring is the reversed outgoing order
-        let side = he.next(h);
-        side_old[i] = he.face_normal(he.face(h));
-        side_out[i] = he.face_normal(he.face(side.twin()));
-    }
     let mut fold_limit = MAX_NEW_DIHEDRAL_COS;
     for i in 0..n {
         fold_limit = fold_limit.min(dot(side_old[i], side_old[(i + 1) % n]));

@@ -114,6 +114,22 @@ impl HalfedgeMesh {
     /// [`Error::InvalidMesh`] naming the first face that repeats a vertex id, the first edge with
     /// more than two faces or whose two faces traverse it in the same direction, or the first
     /// vertex with more than one fan of faces; [`Error::IndexOutOfRange`] for a bad index.
+    ///
+    /// # Examples
+    /// ```
+    /// use cellmesh_core::mesh::{HalfedgeMesh, VertexId};
+    /// use cellmesh_core::shapes;
+    /// let sphere = shapes::icosphere(1.0, 1);
+    /// let mut mesh = HalfedgeMesh::from_surface(&sphere).unwrap();
+    /// assert_eq!((mesh.n_vertices(), mesh.n_edges(), mesh.n_faces()), (42, 120, 80));
+    /// assert_eq!(mesh.valence(VertexId(0)), 5);
+    /// // flip the first edge whose flip is allowed; the Euler characteristic stays 2
+    /// let e = (0..120).map(cellmesh_core::mesh::EdgeId).find(|&e| mesh.flip_obstacle(e).is_none()).unwrap();
+    /// mesh.flip(e).unwrap();
+    /// mesh.check().unwrap();
+    /// assert_eq!(mesh.to_surface().n_faces(), 80);
+    /// assert!(HalfedgeMesh::from_surface(&shapes::bowtie_tetrahedra()).is_err());
+    /// ```
     pub fn from_surface(mesh: &SurfaceMesh) -> Result<Self> {
         mesh.check_indices()?;
         let nv = mesh.n_vertices();
