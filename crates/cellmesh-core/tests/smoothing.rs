@@ -6,9 +6,10 @@ use std::path::PathBuf;
 
 use cellmesh_core::algo::intersection::self_intersecting_faces;
 use cellmesh_core::algo::quality::{angle_stats, face_angles, AngleStats};
+use cellmesh_core::algo::decimation::{decimate, DecimateOptions};
 use cellmesh_core::algo::smoothing::{
-    smooth, smooth_normals, smooth_vertices_in_place, BoundaryMode, NormalSmoothOptions,
-    SmoothOptions,
+    closed_component_volumes, restore_volumes, restore_volumes_to, smooth, smooth_normals,
+    smooth_vertices_in_place, BoundaryMode, NormalSmoothOptions, SmoothOptions,
 };
 use cellmesh_core::algo::validate::analyze;
 use cellmesh_core::geometry::{dist, dot, norm, sub, Vec3};
@@ -104,6 +105,8 @@ fn lst_damping_keeps_the_surface_closer() {
     let opts = |lst_damping| SmoothOptions {
         iterations: 30,
         lst_damping,
+        // the comparison is of the smoothing's own shrinkage
+        preserve_volume: false,
         ..no_flips()
     };
     let (damped, _) = smooth(&m, &opts(true)).unwrap();
@@ -426,13 +429,20 @@ fn folds_are_never_created() {
     // a violent jitter: the guard must keep every face's orientation
     let m = jittered_sphere(3, 0.08);
     let before_normals: Vec<Vec3> = (0..m.n_faces()).map(|f| tri_normal(&m, f)).collect();
-    let (s, r) = smooth(&m, &no_flips()).unwrap();
+    // without volume preservation one 10-iteration call equals ten 1-iteration calls (with it,
+    // each call keeps the volume of its own start)
+    let opts = |iterations| SmoothOptions {
+        iterations,
+        preserve_volume: false,
+        ..no_flips()
+    };
+    let (s, r) = smooth(&m, &opts(10)).unwrap();
     let _ = r;
     let mut reversed = 0;
     let mut s_step = m.clone();
     for _ in 0..10 {
         let prev = s_step.clone();
-        s_step = smooth(&prev, &SmoothOptions { iterations: 1, ..no_flips() }).unwrap().0;
+        s_step = smooth(&prev, &opts(1)).unwrap().0;
         for f in 0..m.n_faces() {
             if dot(tri_normal(&prev, f), tri_normal(&s_step, f)) <= 0.0 {
                 reversed += 1;
@@ -503,6 +513,8 @@ fn in_place_matches_masked_smoothing() {
         &m,
         &SmoothOptions {
             vertex_mask: Some(mask.clone()),
+            // the local clean-up does not preserve volume
+            preserve_volume: false,
             ..no_flips()
         },
     )
@@ -598,7 +610,9 @@ fn check_real(rel: &str) {
     );
     assert!(a.min_deg > b.min_deg, "{rel}: min angle {} → {}", b.min_deg, a.min_deg);
     if let (Some(v0), Some(v1)) = (a0.volume(), a1.volume()) {
-        assert!(((v1 - v0) / v0).abs() < 0.02, "{rel}: volume {v0} → {v1}");
+        // preserve_volume is on by default
+        assert!(((v1 - v0) / v0).abs() < 1e-4, "{rel}: volume {v0} → {v1}");
+        assert!(r.max_volume_change < 1e-4, "{rel}: {r:?}");
     }
 }
 
@@ -690,6 +704,8 @@ fn anisotropic_normal_smoothing_keeps_sharp_edges() {
             &NormalSmoothOptions {
                 iterations: 5,
                 k,
+                // the comparison is of the smoothing's own volume loss
+                preserve_volume: false,
                 ..Default::default()
             },
         )
@@ -720,4 +736,339 @@ fn zero_iterations_change_nothing_and_flips_keep_topology() {
     assert!(after.is_closed_oriented_manifold());
     assert!(self_intersecting_faces(&s).is_empty());
     assert!(stats(&s).min_deg > stats(&torus).min_deg);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Volume preservation
+
+fn rel_change(a: &SurfaceMesh, b: &SurfaceMesh) -> f64 {
+    let (v0, v1) = (
+        analyze(a).unwrap().volume().unwrap(),
+        analyze(b).unwrap().volume().unwrap(),
+    );
+    ((v1 - v0) / v0).abs()
+}
+
+#[test]
+fn preserve_volume_keeps_a_jittered_sphere_and_still_improves_angles() {
+    let m = jittered_sphere(4, 0.015);
+    let opts = |preserve_volume| SmoothOptions {
+        iterations: 20,
+        preserve_volume,
+        ..Default::default()
+    };
+    let (s, r) = smooth(&m, &opts(true)).unwrap();
+    let (plain, rp) = smooth(&m, &opts(false)).unwrap();
+    let dv = rel_change(&m, &s);
+    assert!(dv < 1e-6, "|ΔV|/V = {dv}");
+    assert!(r.max_volume_change < 1e-6, "{r:?}");
+    assert_eq!(r.closed_components, 1);
+    assert_eq!(r.volume_corrections_skipped, 0);
+    // the correction is what keeps it: without it the sphere shrinks measurably
+    assert!(rel_change(&m, &plain) > 100.0 * dv.max(1e-12), "{}", rel_change(&m, &plain));
+    assert!((rp.max_volume_change - rel_change(&m, &plain)).abs() < 1e-9);
+    let (b, a, ap) = (stats(&m), stats(&s), stats(&plain));
+    assert!(a.min_deg > b.min_deg + 5.0, "min {} → {}", b.min_deg, a.min_deg);
+    assert!(a.std_deg < 0.8 * b.std_deg, "std {} → {}", b.std_deg, a.std_deg);
+    assert!((a.min_deg - ap.min_deg).abs() < 2.0, "{} vs {}", a.min_deg, ap.min_deg);
+    assert_eq!(analyze(&s).unwrap().betti, analyze(&m).unwrap().betti);
+    // normal smoothing keeps it as well
+    let (n, rn) = smooth_normals(
+        &m,
+        &NormalSmoothOptions {
+            iterations: 3,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert!(rel_change(&m, &n) < 1e-6, "{rn:?}");
+    assert!(rn.max_volume_change < 1e-6);
+}
+
+#[test]
+fn preserve_volume_on_a_torus_and_a_cube() {
+    let mut torus = shapes::torus(2.0, 0.6, 40, 20);
+    jitter(&mut torus, 0.03, 3);
+    let (s, r) = smooth(
+        &torus,
+        &SmoothOptions {
+            iterations: 20,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert!(rel_change(&torus, &s) < 1e-6, "{r:?}");
+    assert_eq!(analyze(&s).unwrap().betti, analyze(&torus).unwrap().betti);
+    assert!(stats(&s).min_deg > stats(&torus).min_deg);
+    // cube with its edges as feature curves: only the face interiors take the correction, the
+    // edges and corners stay where they are
+    let cube = subdivided_cube(6);
+    let mut jittered = cube.clone();
+    jitter(&mut jittered, 0.01, 9);
+    // the unit cube [0, 1]³: a vertex with two coordinates 0 or 1 is on an edge
+    let on_edge = |q: &Vec3| q.iter().filter(|&&c| c.abs() < 1e-12 || (c - 1.0).abs() < 1e-12).count() >= 2;
+    for (p, q) in jittered.positions.iter_mut().zip(&cube.positions) {
+        // jitter the face interiors only
+        if on_edge(q) {
+            *p = *q;
+        }
+    }
+    let opts = SmoothOptions {
+        iterations: 15,
+        feature_angle_deg: Some(60.0),
+        flips: false,
+        ..Default::default()
+    };
+    let (s, r) = smooth(&jittered, &opts).unwrap();
+    assert!(rel_change(&jittered, &s) < 1e-6, "{r:?}");
+    let mut n_edge = 0;
+    for (v, q) in cube.positions.iter().enumerate() {
+        if on_edge(q) {
+            // on a cube edge: slides along it at most
+            assert!(on_edge(&s.positions[v]), "{v}: {:?} → {:?}", q, s.positions[v]);
+            n_edge += 1;
+        }
+    }
+    assert!(n_edge >= 12 * 5 && r.curve_vertices > 0 && r.fixed_vertices >= 8);
+}
+
+#[test]
+fn preserve_volume_leaves_curves_and_open_components_alone() {
+    // an open surface is not corrected at all
+    let (m, order) = open_sphere();
+    let loop_points: Vec<Vec3> = order.iter().map(|&v| m.positions[v as usize]).collect();
+    let (on, r) = smooth(&m, &no_flips()).unwrap();
+    let (off, _) = smooth(
+        &m,
+        &SmoothOptions {
+            preserve_volume: false,
+            ..no_flips()
+        },
+    )
+    .unwrap();
+    assert_eq!(on.positions, off.positions);
+    assert_eq!((r.closed_components, r.max_volume_change), (0, 0.0));
+    for &v in &order {
+        assert!(distance_to_polygon(on.positions[v as usize], &loop_points) < 1e-9);
+    }
+    // a closed sphere with a marker curve: volume kept, the curve stays on its polyline
+    let mut m = jittered_sphere(4, 0.01);
+    m.markers = m
+        .faces
+        .iter()
+        .map(|f| (f.iter().map(|&v| m.positions[v as usize][2]).sum::<f64>() / 3.0 > 0.6) as i32)
+        .collect();
+    let e = EdgeTable::of(&m);
+    let curve: Vec<[u32; 2]> = (0..e.n_edges())
+        .filter(|&i| {
+            let fs = e.faces_of(i);
+            m.markers[fs[0] as usize] != m.markers[fs[1] as usize]
+        })
+        .map(|i| e.edges[i])
+        .collect();
+    let on_curve = |p: Vec3| {
+        curve
+            .iter()
+            .map(|&[a, b]| distance_to_polygon(p, &[m.positions[a as usize], m.positions[b as usize]]))
+            .fold(f64::INFINITY, f64::min)
+    };
+    let (s, r) = smooth(
+        &m,
+        &SmoothOptions {
+            iterations: 20,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert!(rel_change(&m, &s) < 1e-6, "{r:?}");
+    assert!(r.curve_vertices > 0);
+    for v in curve.iter().flat_map(|e| e.iter()) {
+        let d = on_curve(s.positions[*v as usize]);
+        assert!(d < 1e-9, "curve vertex {v} is {d} off its curve");
+    }
+    // Fixed boundaries and masked-out vertices do not move either
+    let mut mask = vec![true; m.n_vertices()];
+    for v in (0..m.n_vertices()).step_by(3) {
+        mask[v] = false;
+    }
+    let (f, r) = smooth(
+        &m,
+        &SmoothOptions {
+            boundary: BoundaryMode::Fixed,
+            vertex_mask: Some(mask.clone()),
+            ..no_flips()
+        },
+    )
+    .unwrap();
+    assert!(rel_change(&m, &f) < 1e-6, "{r:?}");
+    for v in curve.iter().flat_map(|e| e.iter()) {
+        assert_eq!(f.positions[*v as usize], m.positions[*v as usize]);
+    }
+    for v in 0..m.n_vertices() {
+        if !mask[v] {
+            assert_eq!(f.positions[v], m.positions[v]);
+        }
+    }
+}
+
+#[test]
+fn preserve_volume_is_deterministic_across_thread_counts() {
+    let mut m = shapes::torus(2.0, 0.6, 60, 30);
+    jitter(&mut m, 0.03, 5);
+    let mut two = shapes::icosphere(0.5, 3);
+    jitter(&mut two, 0.01, 8);
+    // a second component: a small sphere inside the torus' hole
+    let off = m.n_vertices() as u32;
+    m.positions.extend_from_slice(&two.positions);
+    m.faces.extend(two.faces.iter().map(|f| [f[0] + off, f[1] + off, f[2] + off]));
+    m.markers.extend(two.markers.iter());
+    let reference = m.clone();
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                let (a, ra) = smooth(&m, &SmoothOptions { iterations: 12, ..Default::default() }).unwrap();
+                let (b, _) = smooth_normals(&m, &NormalSmoothOptions { iterations: 3, ..Default::default() }).unwrap();
+                let mut c = m.clone();
+                for p in &mut c.positions {
+                    *p = [p[0] * 0.99, p[1] * 0.99, p[2] * 1.01];
+                }
+                restore_volumes(&mut c, &reference).unwrap();
+                assert_eq!(ra.closed_components, 2);
+                (a, b, c)
+            })
+    };
+    let bits = |m: &SurfaceMesh| {
+        m.positions
+            .iter()
+            .flat_map(|p| p.iter().map(|c| c.to_bits()))
+            .collect::<Vec<u64>>()
+    };
+    let (a1, b1, c1) = run(1);
+    let (a2, b2, c2) = run(2);
+    let (a4, b4, c4) = run(4);
+    assert_eq!(bits(&a1), bits(&a2));
+    assert_eq!(bits(&a1), bits(&a4));
+    assert_eq!(bits(&b1), bits(&b2));
+    assert_eq!(bits(&b1), bits(&b4));
+    assert_eq!(bits(&c1), bits(&c2));
+    assert_eq!(bits(&c1), bits(&c4));
+    assert_eq!(a1.faces, a2.faces);
+    let v0 = closed_component_volumes(&m);
+    for (v, w) in closed_component_volumes(&a1).iter().zip(&v0) {
+        assert!(((v - w) / w).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn restore_volumes_matches_components_and_refuses_mismatches() {
+    // two separate spheres, one scaled down by 1 %, the other up by 1 %, and listed in the other
+    // order: matching is by position and volume, not by order
+    let a = shapes::icosphere(1.0, 3);
+    let mut b = shapes::icosphere(0.6, 3);
+    for p in &mut b.positions {
+        p[0] += 3.0;
+    }
+    let join = |x: &SurfaceMesh, y: &SurfaceMesh| {
+        let mut m = x.clone();
+        let off = m.n_vertices() as u32;
+        m.positions.extend_from_slice(&y.positions);
+        m.faces.extend(y.faces.iter().map(|f| [f[0] + off, f[1] + off, f[2] + off]));
+        m.markers.extend(y.markers.iter());
+        m
+    };
+    let reference = join(&a, &b);
+    let scaled = |m: &SurfaceMesh, s: f64| {
+        let mut m = m.clone();
+        let c = closed_component_centroid(&m);
+        for p in &mut m.positions {
+            *p = [c[0] + s * (p[0] - c[0]), c[1] + s * (p[1] - c[1]), c[2] + s * (p[2] - c[2])];
+        }
+        m
+    };
+    let mut cur = join(&scaled(&b, 1.01), &scaled(&a, 0.99));
+    let r = restore_volumes(&mut cur, &reference).unwrap();
+    assert_eq!(r.closed_components, 2);
+    assert!(r.max_volume_change_before > 0.02 && r.max_volume_change < 1e-9, "{r:?}");
+    let (v, w) = (closed_component_volumes(&cur), closed_component_volumes(&reference));
+    assert!(((v[0] - w[1]) / w[1]).abs() < 1e-9 && ((v[1] - w[0]) / w[0]).abs() < 1e-9);
+    // explicit targets, in component order
+    let mut t = a.clone();
+    let r = restore_volumes_to(&mut t, &[4.0]).unwrap();
+    assert!(r.max_volume_change < 1e-9 && (closed_component_volumes(&t)[0] - 4.0).abs() < 1e-8);
+    // mismatches are errors and leave the mesh alone
+    let mut one = a.clone();
+    assert!(restore_volumes(&mut one, &reference).is_err());
+    assert!(restore_volumes_to(&mut one, &[1.0, 2.0]).is_err());
+    assert!(restore_volumes_to(&mut one, &[100.0]).is_err());
+    assert!(restore_volumes_to(&mut one, &[-4.0]).is_err());
+    assert_eq!(one, a);
+    // an open mesh has nothing to restore
+    let (mut open, _) = open_sphere();
+    let copy = open.clone();
+    let r = restore_volumes(&mut open, &copy).unwrap();
+    assert_eq!((r.closed_components, r.vertices_moved), (0, 0));
+}
+
+fn closed_component_centroid(m: &SurfaceMesh) -> Vec3 {
+    let n = m.n_vertices() as f64;
+    let s = m.positions.iter().fold([0.0; 3], |a, p| [a[0] + p[0], a[1] + p[1], a[2] + p[2]]);
+    [s[0] / n, s[1] / n, s[2] / n]
+}
+
+fn check_restore_after_decimation(m: &SurfaceMesh, name: &str) {
+    let (mut d, dr) = decimate(
+        m,
+        &DecimateOptions {
+            edge_length_ratio: Some(1.5),
+            iterations: 5,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let loss = rel_change(m, &d);
+    let x_dec = self_intersecting_faces(&d).len();
+    let t = std::time::Instant::now();
+    let r = restore_volumes(&mut d, m).unwrap();
+    let elapsed = t.elapsed();
+    let dv = rel_change(m, &d);
+    eprintln!(
+        "{name}: decimated {} → {} vertices, |ΔV|/V {loss:.2e} → {dv:.2e}; {r:?}; {elapsed:?}",
+        dr.vertices_before, dr.vertices_after
+    );
+    assert!(dv < 1e-3, "{name}: |ΔV|/V {loss} → {dv}");
+    assert_eq!(analyze(&d).unwrap().betti, analyze(m).unwrap().betti, "{name}");
+    let x = self_intersecting_faces(&d).len();
+    assert!(x <= x_dec.max(self_intersecting_faces(m).len()), "{name}: self-intersections {x_dec} → {x}");
+}
+
+#[test]
+fn restore_volumes_after_decimation_synthetic() {
+    let mut torus = shapes::torus(2.0, 0.6, 60, 30);
+    jitter(&mut torus, 0.01, 4);
+    check_restore_after_decimation(&torus, "torus");
+    check_restore_after_decimation(&jittered_sphere(4, 0.01), "sphere");
+}
+
+fn check_real_restore(rel: &str) {
+    let Some(dir) = data_dir() else { return };
+    let path = dir.join(rel);
+    if !path.is_file() {
+        eprintln!("skipping: {} is absent", path.display());
+        return;
+    }
+    let m = io::read(&path).unwrap();
+    check_restore_after_decimation(&m, rel);
+}
+
+#[test]
+fn real_mushroom_restore_after_decimation() {
+    check_real_restore("rangamani_StochasticSpineSimulations/mushroom_PM_idealized.stl");
+}
+
+#[test]
+fn real_fertility_restore_after_decimation() {
+    check_real_restore("libigl-tutorial-data/fertility.off");
 }

@@ -25,6 +25,24 @@
 //!   vertex, on a face with a repeated vertex id, with a non-finite coordinate, or masked out by
 //!   `vertex_mask`. Faces and markers are never changed by smoothing itself (edge flips change
 //!   faces, never the marker set).
+//! - **Volume.** A *closed component* is a vertex-connected component of the faces in which
+//!   every edge is used by exactly two faces traversing it in opposite directions (closed and
+//!   consistently oriented) and no face repeats a vertex id; components are numbered in the
+//!   order of their first face. With [`SmoothOptions::preserve_volume`] /
+//!   [`NormalSmoothOptions::preserve_volume`] (default true), every closed component keeps the
+//!   signed volume it had at the start of the call: after each iteration (after the guard) its
+//!   volume `V` is summed about a fixed local centre and its **free** vertices (those that may
+//!   move anywhere: not on a boundary, marker or feature curve, not fixed or masked out) move by
+//!   one uniform offset `δ` along their unit area-weighted vertex normals, `δ = (V₀ − V) /
+//!   Σ_free |∇_v V|` with `∇_v V = Σ_{f∋v} (b − a) × (c − a) / 6`, the first-order volume change
+//!   per unit offset; up to three such Newton steps bring the error below `10⁻¹²` relative.
+//!   Curve and fixed vertices are excluded, so curves stay on their polylines. A step that would
+//!   fold or degenerate a face (the guard above, judged against the positions before the step)
+//!   is halved, up to 6 times, and otherwise dropped for that component and iteration
+//!   ([`SmoothReport::volume_corrections_skipped`]); the next iteration makes up for it. Open
+//!   components are left alone. [`SmoothReport::max_volume_change`] gives the final largest
+//!   relative change. [`restore_volumes`] applies the same correction against a reference mesh
+//!   (e.g. after decimation).
 //!
 //! # References
 //! C. T. Lee et al., "3D mesh processing using GAMer 2 to enable reaction-diffusion simulations
@@ -45,7 +63,7 @@ use super::lst::{
 };
 use super::flips::{flip_edges, FlipOptions};
 use crate::error::{Error, Result};
-use crate::geometry::{add, cross, dot, norm, scale, sub, Vec3};
+use crate::geometry::{add, cross, dist, dot, norm, scale, sub, Vec3};
 use crate::mesh::{EdgeTable, SurfaceMesh, VertexFaces};
 
 /// What vertices on open boundaries and marker boundaries may do.
@@ -78,6 +96,10 @@ pub struct SmoothOptions {
     pub boundary: BoundaryMode,
     /// When given, one entry per vertex: only vertices marked `true` may move.
     pub vertex_mask: Option<Vec<bool>>,
+    /// Keep the enclosed volume of every closed component at its value at the start of the
+    /// call, by a uniform offset of its free vertices along their normals after every iteration
+    /// (see "Volume" in the module docs). Default true.
+    pub preserve_volume: bool,
 }
 
 impl Default for SmoothOptions {
@@ -90,6 +112,7 @@ impl Default for SmoothOptions {
             feature_angle_deg: None,
             boundary: BoundaryMode::Slide,
             vertex_mask: None,
+            preserve_volume: true,
         }
     }
 }
@@ -106,6 +129,9 @@ pub struct NormalSmoothOptions {
     pub boundary: BoundaryMode,
     /// When given, one entry per vertex: only vertices marked `true` may move.
     pub vertex_mask: Option<Vec<bool>>,
+    /// Keep the enclosed volume of every closed component, as [`SmoothOptions::preserve_volume`].
+    /// Default true.
+    pub preserve_volume: bool,
 }
 
 impl Default for NormalSmoothOptions {
@@ -115,6 +141,7 @@ impl Default for NormalSmoothOptions {
             k: 1.0,
             boundary: BoundaryMode::Slide,
             vertex_mask: None,
+            preserve_volume: true,
         }
     }
 }
@@ -144,6 +171,16 @@ pub struct SmoothReport {
     /// Flips were asked for but not made because the mesh is not manifold (edge flips need a
     /// halfedge mesh); the smoothing itself ran. Repair the mesh first to get them.
     pub flips_skipped_nonmanifold: bool,
+    /// Closed components (see "Volume" in the module docs) whose volume is tracked.
+    pub closed_components: usize,
+    /// Largest relative volume change `|V − V₀| / |V₀|` over the closed components between the
+    /// start and the end of the call (reported whether or not the volume is preserved); 0 when
+    /// there is no closed component.
+    pub max_volume_change: f64,
+    /// Volume-correction steps (one per closed component and correction step) that the
+    /// fold/degenerate guard scaled down or dropped, or that a component without free vertices
+    /// could not make.
+    pub volume_corrections_skipped: usize,
 }
 
 /// How a vertex may move during one pass.
@@ -857,6 +894,8 @@ fn smooth_mesh(mesh: &mut SurfaceMesh, options: &SmoothOptions, flips: bool) -> 
             .then(|| Neighbourhoods::build(frame, options.rings))
     };
     let mut nbhd = neighbourhoods(&frame);
+    let comps = ClosedComponents::build(mesh);
+    let targets = comps.volumes(&mesh.positions, &mesh.faces);
     let mut flips = flips;
     for it in 0..options.iterations {
         if it > 0 && flips {
@@ -887,10 +926,24 @@ fn smooth_mesh(mesh: &mut SurfaceMesh, options: &SmoothOptions, flips: bool) -> 
         report.skipped_fold += folds;
         report.skipped_degenerate += degenerate;
         mesh.positions = new;
+        if options.preserve_volume && comps.len() > 0 {
+            report.volume_corrections_skipped += correct_volumes(
+                &mut mesh.positions,
+                &mesh.faces,
+                &vf,
+                &comps,
+                &targets,
+                &free_vertices(&frame),
+                VOLUME_STEPS_SMOOTH,
+            );
+        }
         area_normals = face_area_normals(&mesh.positions, &mesh.faces);
         report.iterations += 1;
     }
     finish_report(&mut report, &original, &mesh.positions);
+    report.closed_components = comps.len();
+    report.max_volume_change =
+        max_relative_change(&comps.volumes(&mesh.positions, &mesh.faces), &targets);
     Ok(report)
 }
 
@@ -948,6 +1001,8 @@ pub fn smooth(mesh: &SurfaceMesh, options: &SmoothOptions) -> Result<(SurfaceMes
 /// positions written back, so every listed vertex sees exactly the neighbourhood (and LST) it
 /// has in the whole mesh. `options.flips` is ignored; `options.vertex_mask`, when given, further
 /// restricts which of the listed vertices move. Ids out of range and duplicates are ignored.
+/// `options.preserve_volume` is ignored too (a local clean-up has no closed component to
+/// keep): call [`restore_volumes`] after a batch of local operations.
 ///
 /// Costs one `O(V + F)` pass to find the region plus work proportional to the region: call it
 /// once for a batch of vertices rather than once per vertex.
@@ -1042,6 +1097,7 @@ pub fn smooth_vertices_in_place(
     let sub_options = SmoothOptions {
         vertex_mask: Some(mask),
         flips: false,
+        preserve_volume: false,
         ..options.clone()
     };
     let report = match smooth_mesh(&mut sub_mesh, &sub_options, false) {
@@ -1138,6 +1194,9 @@ pub fn smooth_normals(
     let frame = build_frame(&out, &vf, &area_normals, &rules);
     count_kinds(&frame, &mut report);
     let mut curves = Curves::new(&frame, &out.positions);
+    let comps = ClosedComponents::build(&out);
+    let targets = comps.volumes(&out.positions, &out.faces);
+    let movable = free_vertices(&frame);
     let k = options.k;
     for _ in 0..options.iterations {
         let unit: Vec<Vec3> = area_normals.par_iter().map(|&n| normalize_or_zero(n)).collect();
@@ -1224,11 +1283,551 @@ pub fn smooth_normals(
         report.skipped_fold += folds;
         report.skipped_degenerate += degenerate;
         out.positions = new;
+        if options.preserve_volume && comps.len() > 0 {
+            report.volume_corrections_skipped += correct_volumes(
+                &mut out.positions,
+                &out.faces,
+                &vf,
+                &comps,
+                &targets,
+                &movable,
+                VOLUME_STEPS_SMOOTH,
+            );
+        }
         area_normals = face_area_normals(&out.positions, &out.faces);
         report.iterations += 1;
     }
     finish_report(&mut report, &mesh.positions, &out.positions);
+    report.closed_components = comps.len();
+    report.max_volume_change =
+        max_relative_change(&comps.volumes(&out.positions, &out.faces), &targets);
     Ok((out, report))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Volume preservation
+
+/// Relative volume error below which a component needs no further correction step.
+const VOLUME_TOL: f64 = 1e-12;
+/// Correction steps after each smoothing iteration (two reach ~1e-12; the third is a reserve).
+const VOLUME_STEPS_SMOOTH: usize = 3;
+/// Correction steps of [`restore_volumes`] (larger changes, and halved steps to make up).
+const VOLUME_STEPS_RESTORE: usize = 16;
+/// Halvings of a step that would fold or degenerate a face before it is dropped.
+const VOLUME_HALVINGS: usize = 6;
+/// A matched pair of components whose volumes differ by more than this factor is refused.
+const VOLUME_RATIO_LIMIT: f64 = 2.0;
+/// Above this many closed components, [`restore_volumes`] matches them by order only.
+const MATCH_BY_POSITION_LIMIT: usize = 2048;
+
+/// The closed components of a mesh: vertex-connected components of the faces in which every
+/// edge is used by exactly two faces traversing it in opposite directions and no face repeats
+/// a vertex id, numbered in the order of their first face.
+struct ClosedComponents {
+    /// Closed component of every vertex, `u32::MAX` for the others.
+    of_vertex: Vec<u32>,
+    /// Per closed component: the centre the volume is summed about (mean of its vertices when
+    /// built), so the tetrahedra are small and the sum accurate.
+    centre: Vec<Vec3>,
+}
+
+impl ClosedComponents {
+    fn build(mesh: &SurfaceMesh) -> Self {
+        let nv = mesh.n_vertices();
+        let faces = &mesh.faces;
+        let mut parent: Vec<u32> = (0..nv as u32).collect();
+        fn find(parent: &mut [u32], mut x: u32) -> u32 {
+            while parent[x as usize] != x {
+                let g = parent[parent[x as usize] as usize];
+                parent[x as usize] = g;
+                x = g;
+            }
+            x
+        }
+        for f in faces {
+            for (a, b) in [(f[0], f[1]), (f[1], f[2])] {
+                let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+                if ra != rb {
+                    parent[ra.max(rb) as usize] = ra.min(rb);
+                }
+            }
+        }
+        let mut id_of_root = vec![u32::MAX; nv];
+        let mut face_comp = Vec::with_capacity(faces.len());
+        let mut n = 0u32;
+        for f in faces {
+            let r = find(&mut parent, f[0]) as usize;
+            if id_of_root[r] == u32::MAX {
+                id_of_root[r] = n;
+                n += 1;
+            }
+            face_comp.push(id_of_root[r]);
+        }
+        let mut closed = vec![true; n as usize];
+        for (fi, f) in faces.iter().enumerate() {
+            let finite = f
+                .iter()
+                .all(|&v| mesh.positions[v as usize].iter().all(|c| c.is_finite()));
+            if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] || !finite {
+                closed[face_comp[fi] as usize] = false;
+            }
+        }
+        let edges = EdgeTable::build(faces);
+        let ne = edges.n_edges();
+        let (mut up, mut down) = (vec![0u8; ne], vec![0u8; ne]);
+        for (fi, f) in faces.iter().enumerate() {
+            for c in 0..3 {
+                let e = edges.face_edges[fi][c];
+                if e == crate::mesh::topology::NO_EDGE {
+                    continue;
+                }
+                let count = if f[c] < f[(c + 1) % 3] { &mut up } else { &mut down };
+                count[e as usize] = count[e as usize].saturating_add(1);
+            }
+        }
+        for e in 0..ne {
+            if up[e] != 1 || down[e] != 1 {
+                if let Some(&f) = edges.faces_of(e).first() {
+                    closed[face_comp[f as usize] as usize] = false;
+                }
+            }
+        }
+        let mut closed_id = vec![u32::MAX; n as usize];
+        let mut n_closed = 0u32;
+        for c in 0..n as usize {
+            if closed[c] {
+                closed_id[c] = n_closed;
+                n_closed += 1;
+            }
+        }
+        let mut of_vertex = vec![u32::MAX; nv];
+        for (fi, f) in faces.iter().enumerate() {
+            let c = closed_id[face_comp[fi] as usize];
+            for &v in f {
+                of_vertex[v as usize] = c;
+            }
+        }
+        let mut sum = vec![[0.0; 3]; n_closed as usize];
+        let mut count = vec![0usize; n_closed as usize];
+        for (v, &c) in of_vertex.iter().enumerate() {
+            if c != u32::MAX {
+                sum[c as usize] = add(sum[c as usize], mesh.positions[v]);
+                count[c as usize] += 1;
+            }
+        }
+        let centre = sum
+            .iter()
+            .zip(&count)
+            .map(|(&s, &k)| scale(s, 1.0 / k.max(1) as f64))
+            .collect();
+        ClosedComponents { of_vertex, centre }
+    }
+
+    fn len(&self) -> usize {
+        self.centre.len()
+    }
+
+    #[inline]
+    fn of_face(&self, face: &[u32; 3]) -> u32 {
+        self.of_vertex[face[0] as usize]
+    }
+
+    /// Signed enclosed volume of every closed component (positive for outward faces); the
+    /// face terms are computed in parallel and summed in face order, so the result does not
+    /// depend on the number of threads.
+    fn volumes(&self, positions: &[Vec3], faces: &[[u32; 3]]) -> Vec<f64> {
+        let terms: Vec<f64> = faces
+            .par_iter()
+            .map(|f| {
+                let c = self.of_face(f);
+                if c == u32::MAX {
+                    return 0.0;
+                }
+                let o = self.centre[c as usize];
+                let a = sub(positions[f[0] as usize], o);
+                let b = sub(positions[f[1] as usize], o);
+                let d = sub(positions[f[2] as usize], o);
+                dot(a, cross(b, d)) / 6.0
+            })
+            .collect();
+        let mut v = vec![0.0; self.len()];
+        for (f, t) in faces.iter().zip(&terms) {
+            let c = self.of_face(f);
+            if c != u32::MAX {
+                v[c as usize] += t;
+            }
+        }
+        v
+    }
+
+    /// Area-weighted centroid of every closed component's surface.
+    fn centroids(&self, positions: &[Vec3], faces: &[[u32; 3]]) -> Vec<Vec3> {
+        let mut acc = vec![[0.0; 3]; self.len()];
+        let mut area = vec![0.0; self.len()];
+        for f in faces {
+            let c = self.of_face(f);
+            if c == u32::MAX {
+                continue;
+            }
+            let p = [positions[f[0] as usize], positions[f[1] as usize], positions[f[2] as usize]];
+            let a = 0.5 * norm(cross(sub(p[1], p[0]), sub(p[2], p[0])));
+            let m = scale(add(add(p[0], p[1]), p[2]), a / 3.0);
+            acc[c as usize] = add(acc[c as usize], m);
+            area[c as usize] += a;
+        }
+        acc.iter()
+            .zip(&area)
+            .map(|(&s, &a)| if a > 0.0 { scale(s, 1.0 / a) } else { s })
+            .collect()
+    }
+}
+
+/// Largest `|V − target| / |target|` over the components with a usable target.
+fn max_relative_change(volumes: &[f64], targets: &[f64]) -> f64 {
+    volumes
+        .iter()
+        .zip(targets)
+        .filter(|(_, t)| t.is_finite() && **t != 0.0)
+        .map(|(v, t)| ((v - t) / t).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Bring every closed component's volume back to its target: each step moves the component's
+/// `movable` vertices by a uniform `δ` along their unit area-weighted vertex normals, with
+/// `δ = (V_target − V) / Σ |∇_v V|` (`∇_v V = Σ_{f∋v} (b − a) × (c − a) / 6`, so the volume
+/// changes by `δ Σ |∇_v V|` to first order), and repeats for up to `steps` steps until the
+/// relative error is below [`VOLUME_TOL`]. A step that would fold or degenerate a face (the
+/// guard of [`smooth`], judged against the positions before the step) is halved up to
+/// [`VOLUME_HALVINGS`] times and then dropped for that component; a component with no movable
+/// vertex is left as it is. Returns the number of steps scaled down, dropped or impossible.
+fn correct_volumes(
+    positions: &mut Vec<Vec3>,
+    faces: &[[u32; 3]],
+    vf: &VertexFaces,
+    comps: &ClosedComponents,
+    targets: &[f64],
+    movable: &[bool],
+    steps: usize,
+) -> usize {
+    let nc = comps.len();
+    let nv = positions.len();
+    let mut skipped = 0usize;
+    let mut given_up = vec![false; nc];
+    for _ in 0..steps {
+        let vol = comps.volumes(positions, faces);
+        let active: Vec<bool> = (0..nc)
+            .map(|c| {
+                let t = targets[c];
+                !given_up[c]
+                    && t.is_finite()
+                    && t != 0.0
+                    && vol[c].is_finite()
+                    && ((t - vol[c]) / t).abs() > VOLUME_TOL
+            })
+            .collect();
+        if !active.iter().any(|&a| a) {
+            break;
+        }
+        let area_normals = face_area_normals(positions, faces);
+        let comp_of = |v: usize| {
+            let c = comps.of_vertex[v];
+            (c != u32::MAX && active[c as usize] && movable[v]).then_some(c as usize)
+        };
+        // unit normal and |∇V| of every movable vertex of an active component
+        let grad: Vec<(Vec3, f64)> = (0..nv)
+            .into_par_iter()
+            .map(|v| {
+                if comp_of(v).is_none() {
+                    return ([0.0; 3], 0.0);
+                }
+                let mut s = [0.0; 3];
+                for &f in vf.of(v) {
+                    s = add(s, area_normals[f as usize]);
+                }
+                let l = norm(s);
+                if l > 0.0 && l.is_finite() {
+                    (scale(s, 1.0 / l), l / 6.0)
+                } else {
+                    ([0.0; 3], 0.0)
+                }
+            })
+            .collect();
+        let mut weight = vec![0.0; nc];
+        for (v, g) in grad.iter().enumerate() {
+            if let Some(c) = comp_of(v) {
+                weight[c] += g.1;
+            }
+        }
+        let mut delta = vec![0.0; nc];
+        for c in 0..nc {
+            if !active[c] {
+                continue;
+            }
+            if weight[c] > 0.0 {
+                delta[c] = (targets[c] - vol[c]) / weight[c];
+            } else {
+                given_up[c] = true;
+                skipped += 1;
+            }
+        }
+        let old = positions.clone();
+        let mut halvings = vec![0usize; nc];
+        loop {
+            let new: Vec<Vec3> = (0..nv)
+                .into_par_iter()
+                .map(|v| match comp_of(v) {
+                    Some(c) if delta[c] != 0.0 => {
+                        let p = add(old[v], scale(grad[v].0, delta[c]));
+                        if p.iter().all(|x| x.is_finite()) {
+                            p
+                        } else {
+                            old[v]
+                        }
+                    }
+                    _ => old[v],
+                })
+                .collect();
+            let mut bad: Vec<u32> = faces
+                .par_iter()
+                .enumerate()
+                .filter_map(|(f, face)| {
+                    let c = comps.of_face(face);
+                    if c == u32::MAX || delta[c as usize] == 0.0 {
+                        return None;
+                    }
+                    check_face(*face, area_normals[f], &old, &new).map(|_| c)
+                })
+                .collect();
+            bad.sort_unstable();
+            bad.dedup();
+            *positions = new;
+            if bad.is_empty() {
+                break;
+            }
+            for &c in &bad {
+                let c = c as usize;
+                if halvings[c] == 0 {
+                    skipped += 1;
+                }
+                halvings[c] += 1;
+                if halvings[c] > VOLUME_HALVINGS {
+                    delta[c] = 0.0;
+                    given_up[c] = true;
+                } else {
+                    delta[c] *= 0.5;
+                }
+            }
+        }
+    }
+    skipped
+}
+
+/// Movable vertices for the volume correction: the free ones (not on a curve, not fixed).
+fn free_vertices(frame: &Frame) -> Vec<bool> {
+    frame.kind.iter().map(|k| matches!(k, Kind::Free)).collect()
+}
+
+/// What [`restore_volumes`] / [`restore_volumes_to`] did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct VolumeReport {
+    /// Closed components of the mesh (each matched with a reference component or a target).
+    pub closed_components: usize,
+    /// Signed volumes of the closed components before the correction, in component order
+    /// (order of their first face).
+    pub volumes_before: Vec<f64>,
+    /// The target volumes, in the same order.
+    pub targets: Vec<f64>,
+    /// Largest `|V − V_target| / |V_target|` over the closed components before the correction.
+    pub max_volume_change_before: f64,
+    /// The same after the correction.
+    pub max_volume_change: f64,
+    /// Correction steps scaled down or dropped by the fold/degenerate guard, or impossible
+    /// for a component without free vertices.
+    pub corrections_skipped: usize,
+    /// Vertices moved.
+    pub vertices_moved: usize,
+    /// Largest distance a vertex moved.
+    pub max_displacement: f64,
+}
+
+/// Signed enclosed volume of every closed component of `mesh` (positive when its faces point
+/// outward), in the order of each component's first face.
+///
+/// A closed component is a vertex-connected component of the faces in which every edge is used
+/// by exactly two faces that traverse it in opposite directions (so it is closed and
+/// consistently oriented) and no face repeats a vertex id. Other components are left out.
+/// Volumes are summed about each component's vertex centroid, for accuracy.
+///
+/// # Examples
+/// ```
+/// use cellmesh_core::algo::smoothing::closed_component_volumes;
+/// use cellmesh_core::shapes;
+/// let v = closed_component_volumes(&shapes::icosphere(1.0, 4));
+/// assert_eq!(v.len(), 1);
+/// assert!((v[0] - 4.0 / 3.0 * std::f64::consts::PI).abs() < 0.02);
+/// ```
+pub fn closed_component_volumes(mesh: &SurfaceMesh) -> Vec<f64> {
+    if mesh.check_indices().is_err() {
+        return Vec::new();
+    }
+    ClosedComponents::build(mesh).volumes(&mesh.positions, &mesh.faces)
+}
+
+/// Restore the enclosed volume of every closed component of `mesh` to the volume of the
+/// matching closed component of `reference` (e.g. the mesh before decimation), in place.
+///
+/// Closed components are those of [`closed_component_volumes`]. Both meshes must have the same
+/// number of them. They are matched greedily by the cost `|ln(V/V_ref)| + |c − c_ref| /
+/// V_ref^{1/3}` (`c` the area-weighted centroid of the surface), cheapest pair first, so
+/// the matching does not depend on how an operation reordered faces or vertices; above
+/// 2048 closed components they are matched by the order of their first face. Each
+/// component is then corrected as by [`restore_volumes_to`].
+///
+/// # Errors
+/// [`Error::IndexOutOfRange`] / [`Error::InvalidMesh`] for a mesh that fails
+/// [`SurfaceMesh::check_indices`]; [`Error::InvalidArgument`] when the numbers of closed
+/// components differ, or a matched pair has volumes of opposite sign or differing by more than
+/// a factor 2 (the components do not correspond). `mesh` is unchanged on error.
+///
+/// # Examples
+/// ```
+/// use cellmesh_core::algo::smoothing::{closed_component_volumes, restore_volumes};
+/// use cellmesh_core::shapes;
+/// let reference = shapes::icosphere(1.0, 3);
+/// let mut shrunk = reference.clone();
+/// for p in &mut shrunk.positions {
+///     *p = [p[0] * 0.98, p[1] * 0.98, p[2] * 0.98];
+/// }
+/// let report = restore_volumes(&mut shrunk, &reference).unwrap();
+/// assert!(report.max_volume_change < 1e-9);
+/// let (v, v0) = (closed_component_volumes(&shrunk)[0], closed_component_volumes(&reference)[0]);
+/// assert!(((v - v0) / v0).abs() < 1e-9);
+/// ```
+pub fn restore_volumes(mesh: &mut SurfaceMesh, reference: &SurfaceMesh) -> Result<VolumeReport> {
+    mesh.check_indices()?;
+    reference.check_indices()?;
+    let ref_comps = ClosedComponents::build(reference);
+    let comps = ClosedComponents::build(mesh);
+    let (n, n_ref) = (comps.len(), ref_comps.len());
+    if n != n_ref {
+        return Err(Error::InvalidArgument(format!(
+            "the mesh has {n} closed components but the reference has {n_ref}: cannot match volumes"
+        )));
+    }
+    let ref_vol = ref_comps.volumes(&reference.positions, &reference.faces);
+    let vol = comps.volumes(&mesh.positions, &mesh.faces);
+    let targets: Vec<f64> = if n <= 1 || n > MATCH_BY_POSITION_LIMIT {
+        ref_vol.clone()
+    } else {
+        let rc = ref_comps.centroids(&reference.positions, &reference.faces);
+        let cc = comps.centroids(&mesh.positions, &mesh.faces);
+        let mut pairs: Vec<(f64, u32, u32)> = Vec::with_capacity(n * n);
+        for i in 0..n {
+            for j in 0..n {
+                let (v, r) = (vol[i], ref_vol[j]);
+                let ratio = v / r;
+                let cost = if ratio > 0.0 && ratio.is_finite() {
+                    ratio.ln().abs() + dist(cc[i], rc[j]) / r.abs().cbrt()
+                } else {
+                    f64::INFINITY
+                };
+                pairs.push((cost, i as u32, j as u32));
+            }
+        }
+        pairs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+        let mut target = vec![f64::NAN; n];
+        let mut used = vec![false; n];
+        for (_, i, j) in pairs {
+            if target[i as usize].is_nan() && !used[j as usize] {
+                target[i as usize] = ref_vol[j as usize];
+                used[j as usize] = true;
+            }
+        }
+        target
+    };
+    restore_with(mesh, &comps, vol, targets)
+}
+
+/// Set the enclosed volume of every closed component of `mesh` (in the order of
+/// [`closed_component_volumes`]) to `targets`, in place.
+///
+/// Each component's free vertices (not on an open or marker boundary, on one fan of faces,
+/// with a finite position) move by a uniform offset `δ` along their unit area-weighted vertex
+/// normals, `δ = (V_target − V) / Σ_v |∇_v V|`, repeated (Newton steps, up to 16) until the
+/// relative error is below `1e-12`. Boundary and marker-curve vertices do not move, so curves
+/// keep their place. A step that would turn a face over or degenerate it (the guard of
+/// [`smooth`]) is halved, up to 6 times, then dropped (counted in
+/// [`VolumeReport::corrections_skipped`]). A uniform offset suits small changes (a few per
+/// cent, like those of decimation or smoothing); larger ones are refused.
+///
+/// # Errors
+/// As [`restore_volumes`]: wrong number of targets, or a target of the other sign or more than
+/// a factor 2 from the current volume.
+pub fn restore_volumes_to(mesh: &mut SurfaceMesh, targets: &[f64]) -> Result<VolumeReport> {
+    mesh.check_indices()?;
+    let comps = ClosedComponents::build(mesh);
+    if targets.len() != comps.len() {
+        return Err(Error::InvalidArgument(format!(
+            "{} target volumes for {} closed components",
+            targets.len(),
+            comps.len()
+        )));
+    }
+    let vol = comps.volumes(&mesh.positions, &mesh.faces);
+    restore_with(mesh, &comps, vol, targets.to_vec())
+}
+
+fn restore_with(
+    mesh: &mut SurfaceMesh,
+    comps: &ClosedComponents,
+    volumes_before: Vec<f64>,
+    targets: Vec<f64>,
+) -> Result<VolumeReport> {
+    for (c, (&v, &t)) in volumes_before.iter().zip(&targets).enumerate() {
+        let ratio = v / t;
+        if !(1.0 / VOLUME_RATIO_LIMIT..=VOLUME_RATIO_LIMIT).contains(&ratio) {
+            return Err(Error::InvalidArgument(format!(
+                "closed component {c}: volume {v} cannot be restored to {t} (opposite sign or \
+                 more than a factor {VOLUME_RATIO_LIMIT} apart; the components do not match)"
+            )));
+        }
+    }
+    let mut report = VolumeReport {
+        closed_components: comps.len(),
+        max_volume_change_before: max_relative_change(&volumes_before, &targets),
+        volumes_before,
+        targets,
+        ..Default::default()
+    };
+    if comps.len() == 0 {
+        return Ok(report);
+    }
+    let rules = Rules {
+        boundary: BoundaryMode::Slide,
+        feature_cos: None,
+        mask: None,
+    };
+    let vf = VertexFaces::build(mesh.n_vertices(), &mesh.faces);
+    let area_normals = face_area_normals(&mesh.positions, &mesh.faces);
+    let frame = build_frame(mesh, &vf, &area_normals, &rules);
+    let movable = free_vertices(&frame);
+    let before = mesh.positions.clone();
+    report.corrections_skipped = correct_volumes(
+        &mut mesh.positions,
+        &mesh.faces,
+        &vf,
+        comps,
+        &report.targets,
+        &movable,
+        VOLUME_STEPS_RESTORE,
+    );
+    let after = comps.volumes(&mesh.positions, &mesh.faces);
+    report.max_volume_change = max_relative_change(&after, &report.targets);
+    let mut tmp = SmoothReport::default();
+    finish_report(&mut tmp, &before, &mesh.positions);
+    report.vertices_moved = tmp.vertices_moved;
+    report.max_displacement = tmp.max_displacement;
+    Ok(report)
 }
 
 #[cfg(test)]
