@@ -364,6 +364,23 @@ fn large_mesh_timing() {
     eprintln!("flip_edges: {} flips in {} sweeps, {:.3} s", fr.flips, fr.sweeps, t.elapsed().as_secs_f64());
 }
 
+/// Regression: re-triangulations that passed the 90° test against the fan's mean normal folded
+/// over the faces around the hole (an icosphere with marker patches, decimated to a fifth without
+/// smoothing, had three intersecting pairs). Fixed by refusing creases sharper than 60° or than
+/// the fan already had.
+#[test]
+fn regression_folded_retriangulation_next_to_marker_patches() {
+    let mut m = shapes::icosphere(1.0, 3);
+    for (i, k) in m.markers.iter_mut().enumerate() {
+        *k = (i / 97 % 3) as i32;
+    }
+    let opts = DecimateOptions { target: Some(Target::Ratio(0.2)), iterations: 4, smooth_after: false, ..Default::default() };
+    let (out, r) = decimate(&m, &opts).unwrap();
+    assert!(r.vertices_removed > 300, "{r:?}");
+    assert_preserved(&m, &out);
+    assert!(self_intersecting_faces(&out).is_empty());
+}
+
 mod random {
     use super::*;
     use proptest::prelude::*;
