@@ -175,6 +175,7 @@ def test_gamer_recipe_on_mushroom_spine_beats_pygamer_figures(tmp_path, capsys):
     before, after = cellmesh.info(cellmesh.read(src)), cellmesh.info(cellmesh.read(out))
     assert after.angle_min_deg >= 25.8 and after.angle_std_deg <= 14.5
     assert after.betti == before.betti and after.n_self_intersecting_faces == 0
+    assert abs(after.volume - before.volume) / before.volume <= 0.02
     assert main(["condition", str(src), str(tmp_path / "d.ply")]) == 1
     assert "--recipe gamer" in capsys.readouterr().err
 

@@ -198,6 +198,9 @@ class SmoothReport:
     fixed_vertices: int
     curve_vertices: int
     flips_skipped_nonmanifold: bool
+    closed_components: int = 0
+    max_volume_change: float = 0.0
+    volume_corrections_skipped: int = 0
 
 
 def smooth(
@@ -210,6 +213,7 @@ def smooth(
     feature_angle_deg: float | None = None,
     boundary: str = "slide",
     vertex_mask=None,
+    preserve_volume: bool = True,
 ) -> Conditioned:
     """GAMer 2's angle-weighted smoothing with local-structure-tensor damping and edge flips.
 
@@ -219,13 +223,15 @@ def smooth(
     ``lst_damping``), then flips edges to improve angles (when ``flips``). Vertices on open
     boundaries and marker boundaries, and on feature edges sharper than ``feature_angle_deg``, slide
     along their curve (``boundary="slide"``) or stay put (``"fixed"``). ``vertex_mask`` (booleans or
-    indices) restricts which vertices move.
+    indices) restricts which vertices move. With ``preserve_volume`` (default) every closed
+    component keeps its enclosed volume: after each iteration its free vertices move by one uniform
+    offset along their normals (``report.max_volume_change`` is the largest relative change left).
     """
     out = _core.smooth(
         mesh.vertices, mesh.faces, mesh.markers,
         iterations=iterations, rings=rings, lst_damping=lst_damping, flips=flips,
         feature_angle_deg=feature_angle_deg, boundary=boundary,
-        vertex_mask=_mask(vertex_mask, mesh.n_vertices, "vertex_mask"),
+        vertex_mask=_mask(vertex_mask, mesh.n_vertices, "vertex_mask"), preserve_volume=preserve_volume,
     )
     return _wrap(mesh, out, SmoothReport)
 
@@ -237,18 +243,19 @@ def smooth_normals(
     k: float = 1.0,
     boundary: str = "slide",
     vertex_mask=None,
+    preserve_volume: bool = True,
 ) -> Conditioned:
     """GAMer 2's feature-preserving anisotropic normal smoothing with parameter ``K`` (``k``).
 
     Each vertex is rotated about the edges opposite it so that each incident face normal aligns
     with the anisotropic mean ``Σ exp(K n·n_j) n_j / Σ exp(K n·n_j)`` of its neighbouring faces'
     normals; the new position is the area-weighted mean of those rotations. Larger ``k`` keeps
-    sharper features.
+    sharper features. ``preserve_volume`` as in :func:`smooth`.
     """
     out = _core.smooth_normals(
         mesh.vertices, mesh.faces, mesh.markers,
         iterations=iterations, k=k, boundary=boundary,
-        vertex_mask=_mask(vertex_mask, mesh.n_vertices, "vertex_mask"),
+        vertex_mask=_mask(vertex_mask, mesh.n_vertices, "vertex_mask"), preserve_volume=preserve_volume,
     )
     return _wrap(mesh, out, SmoothReport)
 
@@ -267,6 +274,8 @@ class DecimateReport:
     flips: int
     vertices_smoothed: int
     skipped: dict
+    volume_change_before_restore: float = 0.0
+    max_volume_change: float = 0.0
 
 
 def decimate(
@@ -281,6 +290,7 @@ def decimate(
     iterations: int = 1,
     max_normal_deviation_deg: float = 90.0,
     smooth_after: bool = True,
+    preserve_volume: bool = True,
 ) -> Conditioned:
     """GAMer 2's decimation by vertex removal.
 
@@ -291,7 +301,9 @@ def decimate(
     the neighbourhood (``smooth_after``). Boundary and marker-boundary vertices are never removed,
     so markers and topology are kept; a removal that would create a non-manifold edge or a folded
     face is skipped and counted. Stops after ``iterations`` passes or at ``target_ratio`` (fraction
-    of vertices kept) / ``target_faces``. Needs an oriented 2-manifold.
+    of vertices kept) / ``target_faces``. With ``preserve_volume`` (default) the closed components
+    are then offset along their normals back to their input volumes (a coarser inscribed polyhedron
+    otherwise loses volume). Needs an oriented 2-manifold.
     """
     out = _core.decimate(
         mesh.vertices, mesh.faces, mesh.markers,
@@ -299,6 +311,12 @@ def decimate(
         target_ratio=target_ratio, target_faces=target_faces, iterations=iterations,
         max_normal_deviation_deg=max_normal_deviation_deg, smooth_after=smooth_after,
     )
+    if preserve_volume:
+        v, f, m, d = out
+        rv, rf, rm, rd = _core.restore_volumes(v, f, m, mesh.vertices, mesh.faces, mesh.markers)
+        d["volume_change_before_restore"] = rd["max_volume_change_before"]
+        d["max_volume_change"] = rd["max_volume_change"]
+        out = (rv, rf, rm, d)
     return _wrap(mesh, out, DecimateReport)
 
 

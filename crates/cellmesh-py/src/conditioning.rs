@@ -197,12 +197,15 @@ fn smooth_report<'py>(py: Python<'py>, r: &smoothing::SmoothReport) -> PyResult<
     d.set_item("fixed_vertices", r.fixed_vertices)?;
     d.set_item("curve_vertices", r.curve_vertices)?;
     d.set_item("flips_skipped_nonmanifold", r.flips_skipped_nonmanifold)?;
+    d.set_item("closed_components", r.closed_components)?;
+    d.set_item("max_volume_change", r.max_volume_change)?;
+    d.set_item("volume_corrections_skipped", r.volume_corrections_skipped)?;
     Ok(d)
 }
 
 /// smooth(vertices, faces, markers, *, iterations, rings, lst_damping, flips, feature_angle_deg, boundary, vertex_mask)
 #[pyfunction]
-#[pyo3(signature = (vertices, faces, markers, *, iterations=10, rings=2, lst_damping=true, flips=true, feature_angle_deg=None, boundary="slide", vertex_mask=None))]
+#[pyo3(signature = (vertices, faces, markers, *, iterations=10, rings=2, lst_damping=true, flips=true, feature_angle_deg=None, boundary="slide", vertex_mask=None, preserve_volume=true))]
 #[allow(clippy::too_many_arguments)]
 pub fn smooth<'py>(
     py: Python<'py>,
@@ -216,9 +219,11 @@ pub fn smooth<'py>(
     feature_angle_deg: Option<f64>,
     boundary: &str,
     vertex_mask: Option<PyReadonlyArray1<'py, bool>>,
+    preserve_volume: bool,
 ) -> PyResult<MeshOut<'py>> {
     let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
     let options = smoothing::SmoothOptions {
+        preserve_volume,
         iterations,
         rings,
         lst_damping,
@@ -237,7 +242,7 @@ pub fn smooth<'py>(
 
 /// smooth_normals(vertices, faces, markers, *, iterations, k, boundary, vertex_mask)
 #[pyfunction]
-#[pyo3(signature = (vertices, faces, markers, *, iterations=1, k=1.0, boundary="slide", vertex_mask=None))]
+#[pyo3(signature = (vertices, faces, markers, *, iterations=1, k=1.0, boundary="slide", vertex_mask=None, preserve_volume=true))]
 #[allow(clippy::too_many_arguments)]
 pub fn smooth_normals<'py>(
     py: Python<'py>,
@@ -248,9 +253,11 @@ pub fn smooth_normals<'py>(
     k: f64,
     boundary: &str,
     vertex_mask: Option<PyReadonlyArray1<'py, bool>>,
+    preserve_volume: bool,
 ) -> PyResult<MeshOut<'py>> {
     let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
     let options = smoothing::NormalSmoothOptions {
+        preserve_volume,
         iterations,
         k,
         boundary: boundary_mode(boundary).into_py_result(py)?,
@@ -352,4 +359,34 @@ pub fn orient<'py>(
     d.set_item("pieces", r.pieces)?;
     d.set_item("non_orientable_pieces", r.non_orientable_pieces)?;
     Ok(mesh_out(py, out, d))
+}
+
+/// restore_volumes(vertices, faces, markers, ref_vertices, ref_faces, ref_markers) -> (vertices, faces, markers, report)
+///
+/// Offset the closed components of the first mesh along their normals so that their enclosed
+/// volumes equal those of the matching closed components of the reference mesh.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+pub fn restore_volumes<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, u32>,
+    markers: PyReadonlyArray1<'py, i32>,
+    ref_vertices: PyReadonlyArray2<'py, f64>,
+    ref_faces: PyReadonlyArray2<'py, u32>,
+    ref_markers: PyReadonlyArray1<'py, i32>,
+) -> PyResult<MeshOut<'py>> {
+    let mut mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let reference = surface_from(&ref_vertices, &ref_faces, &ref_markers).into_py_result(py)?;
+    let r = py
+        .detach(|| smoothing::restore_volumes(&mut mesh, &reference))
+        .into_py_result(py)?;
+    let d = PyDict::new(py);
+    d.set_item("closed_components", r.closed_components)?;
+    d.set_item("max_volume_change_before", r.max_volume_change_before)?;
+    d.set_item("max_volume_change", r.max_volume_change)?;
+    d.set_item("corrections_skipped", r.corrections_skipped)?;
+    d.set_item("vertices_moved", r.vertices_moved)?;
+    d.set_item("max_displacement", r.max_displacement)?;
+    Ok(mesh_out(py, mesh, d))
 }

@@ -33,5 +33,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(conditioning::smooth_normals, m)?)?;
     m.add_function(wrap_pyfunction!(conditioning::decimate, m)?)?;
     m.add_function(wrap_pyfunction!(conditioning::orient, m)?)?;
+    m.add_function(wrap_pyfunction!(conditioning::restore_volumes, m)?)?;
     Ok(())
 }
