@@ -9,7 +9,7 @@ import cellmesh
 from cellmesh import SurfaceMesh, datasets
 from cellmesh.cli import main
 
-from .conftest import shared_path
+from .conftest import SHARED_DATA, shared_params, shared_path
 
 
 def capped_sphere(k=3):
@@ -197,12 +197,57 @@ def test_recipe_output_is_byte_identical_for_1_and_2_threads(tmp_path):
     assert outs[0] == outs[1]
 
 
-def test_smoothing_and_flips_keep_betti_on_closed_shared_meshes():
-    for rel in ("libigl-tutorial-data/fertility.off", "rangamani_spatial_mito_model/mito5_IMM_OMM.obj",
-                "mcellteam_gamer-v1/1CID_molecular_surface.off"):
-        m = cellmesh.read(shared_path(rel))
-        before = cellmesh.info(m, self_intersections=False)
-        out, rep = cellmesh.smooth(m, iterations=5)
+@pytest.mark.parametrize("row", shared_params())
+def test_smoothing_and_flips_keep_betti_on_every_closed_orientable_manifold(row):
+    """Every closed orientable 2-manifold of ../shared/data (after orienting): Euler characteristic
+    and Betti numbers unchanged by smoothing with flips and by flips alone."""
+    m = cellmesh.read(SHARED_DATA / row["local_path"])
+    m, _ = cellmesh.orient(cellmesh.weld(m))
+    before = cellmesh.info(m, self_intersections=False)
+    if not before.is_closed_oriented_manifold:
+        pytest.skip("open, non-manifold or non-orientable: outside this property's domain")
+    for out, _ in (cellmesh.smooth(m, iterations=3), cellmesh.flip_edges(m)):
         after = cellmesh.info(out, self_intersections=False)
-        assert after.betti == before.betti and after.euler_characteristic == before.euler_characteristic, rel
-        assert not rep.flips_skipped_nonmanifold
+        assert after.betti == before.betti and after.euler_characteristic == before.euler_characteristic
+        assert after.is_closed_oriented_manifold
+        assert np.array_equal(np.unique(out.markers), np.unique(m.markers))
+
+
+def test_cli_masks_restrict_the_operation(tmp_path):
+    import json as _json
+
+    m = capped_sphere(3)
+    src = tmp_path / "s.ply"
+    cellmesh.write(m, src)
+    top = np.flatnonzero(m.vertices[:, 2] > 0.5)
+    (tmp_path / "mask.json").write_text(_json.dumps(top.tolist()))
+    out = tmp_path / "o.ply"
+    assert main(["smooth", str(src), str(out), "--vertex-mask", str(tmp_path / "mask.json"), "--iterations", "3",
+                 "--no-flips", "--quiet"]) == 0
+    r = cellmesh.read(out)
+    moved = np.flatnonzero(np.any(r.vertices != m.vertices, axis=1))
+    assert len(moved) > 0 and set(moved.tolist()) <= set(top.tolist())
+    np.save(tmp_path / "faces.npy", np.arange(10))
+    assert main(["refine", str(src), str(tmp_path / "r.ply"), "--faces", str(tmp_path / "faces.npy"), "--quiet"]) == 0
+    assert cellmesh.read(tmp_path / "r.ply").n_faces > m.n_faces
+    assert main(["smooth", str(src), str(out), "--vertex-mask", str(tmp_path / "nope.json")]) == 1
+
+
+def test_smoothing_keeps_marker_boundary_length():
+    m = capped_sphere(4)
+    rng = np.random.default_rng(3)
+    noisy = SurfaceMesh(m.vertices + rng.normal(scale=0.005, size=m.vertices.shape), m.faces, m.markers,
+                        m.marker_table)
+    out, _ = cellmesh.smooth(noisy, iterations=10)
+
+    def interface_length(mesh):
+        e = np.concatenate([mesh.faces[:, [0, 1]], mesh.faces[:, [1, 2]], mesh.faces[:, [2, 0]]])
+        fm = np.tile(mesh.markers, 3)
+        key = np.sort(e, axis=1)
+        order = np.lexsort((key[:, 1], key[:, 0]))
+        k, f = key[order], fm[order]
+        cut = f[::2] != f[1::2]
+        return np.linalg.norm(mesh.vertices[k[::2][cut, 0]] - mesh.vertices[k[::2][cut, 1]], axis=1).sum()
+
+    assert set(np.unique(out.markers)) == {0, 11}
+    assert abs(interface_length(out) - interface_length(noisy)) / interface_length(noisy) < 0.02

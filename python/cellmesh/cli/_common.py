@@ -16,6 +16,35 @@ def add_in_out(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
 
 
+def add_mask(p: argparse.ArgumentParser, flag: str, what: str) -> None:
+    p.add_argument(flag, metavar="FILE", help=f"restrict to these {what}: a .npy of booleans or indices, "
+                   "a .json list of indices, or a text file with one index per line")
+
+
+def load_mask(path: str | None):
+    """Read a mask file (see :func:`add_mask`); ``None`` stays ``None``."""
+    if path is None:
+        return None
+    import numpy as np
+
+    from ..exceptions import InvalidArgumentError
+
+    p = Path(path)
+    try:
+        if p.suffix == ".npy":
+            return np.load(p, allow_pickle=False)
+        if p.suffix == ".json":
+            data = json.loads(p.read_text())
+            if not isinstance(data, list):
+                raise ValueError("expected a JSON list of indices")
+            return np.asarray(data, dtype=np.int64)
+        return np.loadtxt(p, dtype=np.int64, ndmin=1)
+    except FileNotFoundError:
+        raise InvalidArgumentError(f"{p}: mask file not found") from None
+    except ValueError as e:
+        raise InvalidArgumentError(f"{p}: not a mask ({e})") from None
+
+
 def report_dict(report) -> dict:
     if dataclasses.is_dataclass(report):
         return dataclasses.asdict(report)

@@ -25,6 +25,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--target-faces", type=int, metavar="N", help="stop once at most N faces are left")
     p.add_argument("--iterations", type=int, default=1, help="select-and-remove passes (default: %(default)s)")
     p.add_argument("--no-smooth-after", action="store_true", help="do not re-condition around removed vertices")
+    p.add_argument("--max-normal-deviation", type=float, default=90.0, metavar="DEG",
+                   help="refuse new faces turned more than DEG from the removed fan's normal (default: %(default)s)")
+    p.add_argument("--no-preserve-volume", action="store_true",
+                   help="do not restore the closed components' volumes after removal")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -33,7 +37,8 @@ def run(args: argparse.Namespace) -> int:
     return run_transform(args, decimate, flatness=args.flatness, edge_length_ratio=args.edge_length_ratio,
                          selection=args.selection, rings=args.rings, target_ratio=args.target_ratio,
                          target_faces=args.target_faces, iterations=args.iterations,
-                         smooth_after=not args.no_smooth_after)
+                         smooth_after=not args.no_smooth_after, max_normal_deviation_deg=args.max_normal_deviation,
+                         preserve_volume=not args.no_preserve_volume)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import add_in_out, run_transform
+from ._common import add_in_out, add_mask, load_mask, run_transform
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -15,12 +15,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="anisotropy: larger keeps sharper features (default: %(default)s)")
     p.add_argument("--boundary", choices=["slide", "fixed"], default="slide",
                    help="open and marker boundaries slide along their curve or stay fixed (default: %(default)s)")
+    p.add_argument("--no-preserve-volume", action="store_true",
+                   help="let closed components shrink (by default each keeps its enclosed volume)")
+    add_mask(p, "--vertex-mask", "vertices")
 
 
 def run(args: argparse.Namespace) -> int:
     from ..conditioning import smooth_normals
 
-    return run_transform(args, smooth_normals, iterations=args.iterations, k=args.k, boundary=args.boundary)
+    return run_transform(args, smooth_normals, iterations=args.iterations, k=args.k, boundary=args.boundary,
+                         preserve_volume=not args.no_preserve_volume, vertex_mask=load_mask(args.vertex_mask))
 
 
 def main(argv: list[str] | None = None) -> int:
