@@ -61,6 +61,8 @@ test-rust:
 
 bench: build
 	$(PY) bench/bench_info.py
+	$(PY) bench/bench_gamer_recipe.py
+	$(PY) bench/sweep_gamer_recipe.py
 
 clean:
 	rm -rf $(VENV) target $(DEMO_OUT)
