@@ -704,8 +704,10 @@ fn anisotropic_normal_smoothing_keeps_sharp_edges() {
             &NormalSmoothOptions {
                 iterations: 5,
                 k,
-                // the comparison is of the smoothing's own volume loss
+                // the comparison is of the smoothing's own volume loss; the cube's faces all
+                // have 45° angles, which the angle guard would keep from shrinking at all
                 preserve_volume: false,
+                guard_min_angle: false,
                 ..Default::default()
             },
         )
@@ -1071,4 +1073,74 @@ fn real_mushroom_restore_after_decimation() {
 #[test]
 fn real_fertility_restore_after_decimation() {
     check_real_restore("libigl-tutorial-data/fertility.off");
+}
+
+fn min_angle_deg(m: &SurfaceMesh) -> f64 {
+    stats(m).min_deg
+}
+
+#[test]
+fn angle_guard_keeps_the_smallest_angle_of_normal_smoothing() {
+    // K = 0 rounds the cube's edges, which squeezes its 45° corners; a jittered sphere's
+    // smallest angle can only be kept
+    let mut sphere = shapes::icosphere(1.0, 3);
+    jitter(&mut sphere, 0.02, 11);
+    for (name, mesh, k) in [("cube", subdivided_cube(6), 0.0), ("sphere", sphere, 1.0)] {
+        let run = |guard: bool, preserve_volume: bool| {
+            smooth_normals(
+                &mesh,
+                &NormalSmoothOptions {
+                    iterations: 3,
+                    k,
+                    preserve_volume,
+                    guard_min_angle: guard,
+                    ..Default::default()
+                },
+            )
+            .unwrap()
+        };
+        let before = min_angle_deg(&mesh);
+        let (unguarded, r0) = run(false, false);
+        let (guarded, r1) = run(true, false);
+        assert_eq!(r0.skipped_angle, 0);
+        assert!(r1.skipped_angle > 0, "{name}: the guard never acted");
+        assert!(
+            min_angle_deg(&unguarded) < before - 0.1,
+            "{name}: unguarded {before} → {}",
+            min_angle_deg(&unguarded)
+        );
+        assert!(
+            min_angle_deg(&guarded) >= before - 1e-6,
+            "{name}: guarded {before} → {}",
+            min_angle_deg(&guarded)
+        );
+        if name == "sphere" {
+            // (every move on the cube squeezes some 45° angle, so there the guard keeps it all)
+            assert!(guarded.positions != mesh.positions, "{name}: nothing moved");
+        }
+        // with the volume correction the smallest angle may move by second-order amounts only
+        let (with_volume, _) = run(true, true);
+        assert!(min_angle_deg(&with_volume) >= before - 0.1, "{name}: {}", min_angle_deg(&with_volume));
+    }
+}
+
+#[test]
+fn angle_guard_in_smooth_keeps_the_smallest_angle_and_is_deterministic() {
+    let mut mesh = shapes::icosphere(1.0, 3);
+    jitter(&mut mesh, 0.03, 5);
+    let options = SmoothOptions { preserve_volume: false, ..Default::default() };
+    let before = min_angle_deg(&mesh);
+    let (out, _) = smooth(&mesh, &options).unwrap();
+    assert!(min_angle_deg(&out) >= before - 1e-6);
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| smooth_normals(&mesh, &NormalSmoothOptions { iterations: 3, ..Default::default() }).unwrap())
+    };
+    let (a, ra) = run(1);
+    let (b, rb) = run(2);
+    assert_eq!(a.positions, b.positions);
+    assert_eq!(ra, rb);
 }

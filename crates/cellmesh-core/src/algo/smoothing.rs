@@ -11,6 +11,15 @@
 //!   put back to where they were; this repeats until no face is bad. The reverted vertices are
 //!   counted in [`SmoothReport::skipped_fold`] / [`SmoothReport::skipped_degenerate`]. The mesh
 //!   is never left with a fold or a new degenerate face created by smoothing.
+//! - **Angle guard.** With [`SmoothOptions::guard_min_angle`] /
+//!   [`NormalSmoothOptions::guard_min_angle`] (default true), a face is bad too when its
+//!   smallest angle would shrink (its largest corner cosine grows by more than 10⁻¹²) and end
+//!   below `θ₀`, the smallest angle over the non-degenerate faces of the mesh at the start of
+//!   the call; its moved vertices are put back in the same Jacobi loop
+//!   ([`SmoothReport::skipped_angle`]). So the smoothing step of an iteration never lowers the
+//!   mesh's smallest angle below `min(θ₀, smallest angle at the start of the iteration)`: the
+//!   worst angle does not get worse (the volume correction below, a uniform offset along the
+//!   normals, is not angle-guarded; its effect on angles is of second order).
 //! - **Curves.** An edge is a *curve edge* when it is on an open boundary (one face), between two
 //!   faces of different markers (a marker boundary), or — when
 //!   [`SmoothOptions::feature_angle_deg`] is set — when the angle between its two face normals
@@ -100,6 +109,10 @@ pub struct SmoothOptions {
     /// call, by a uniform offset of its free vertices along their normals after every iteration
     /// (see "Volume" in the module docs). Default true.
     pub preserve_volume: bool,
+    /// The angle guard (see "Guards" in the module docs): undo vertex updates that would shrink
+    /// a face's smallest angle below the smallest angle the mesh had at the start of the call.
+    /// Default true.
+    pub guard_min_angle: bool,
 }
 
 impl Default for SmoothOptions {
@@ -113,6 +126,7 @@ impl Default for SmoothOptions {
             boundary: BoundaryMode::Slide,
             vertex_mask: None,
             preserve_volume: true,
+            guard_min_angle: true,
         }
     }
 }
@@ -132,6 +146,8 @@ pub struct NormalSmoothOptions {
     /// Keep the enclosed volume of every closed component, as [`SmoothOptions::preserve_volume`].
     /// Default true.
     pub preserve_volume: bool,
+    /// The angle guard, as [`SmoothOptions::guard_min_angle`]. Default true.
+    pub guard_min_angle: bool,
 }
 
 impl Default for NormalSmoothOptions {
@@ -142,6 +158,7 @@ impl Default for NormalSmoothOptions {
             boundary: BoundaryMode::Slide,
             vertex_mask: None,
             preserve_volume: true,
+            guard_min_angle: true,
         }
     }
 }
@@ -163,6 +180,9 @@ pub struct SmoothReport {
     /// Vertex updates undone because a face would have become degenerate (summed over
     /// iterations).
     pub skipped_degenerate: usize,
+    /// Vertex updates undone by the angle guard (a face's smallest angle would have shrunk
+    /// below the mesh's smallest angle at the start of the call; summed over iterations).
+    pub skipped_angle: usize,
     /// Vertices that never move (corners, pinned boundaries, non-manifold, masked out, unused),
     /// as classified at the start.
     pub fixed_vertices: usize,
@@ -638,15 +658,61 @@ fn shape_ratio(n: Vec3, p: [Vec3; 3]) -> f64 {
 enum Bad {
     Fold,
     Degenerate,
+    Angle,
 }
 
-/// Check face `f` after a step: `old_normal` is its area normal before.
+/// Largest corner cosine of the triangle `p` (1 for a degenerate one): the smallest angle is
+/// below 90°, where the cosine decreases, so comparing these compares smallest angles.
+#[inline]
+fn max_corner_cosine(p: [Vec3; 3]) -> f64 {
+    let e = [sub(p[1], p[0]), sub(p[2], p[1]), sub(p[0], p[2])];
+    let l = [dot(e[0], e[0]), dot(e[1], e[1]), dot(e[2], e[2])];
+    // corner k lies between edges e[k] (outgoing) and e[k+2] (incoming, reversed)
+    let mut worst = f64::NEG_INFINITY;
+    for k in 0..3 {
+        let j = (k + 2) % 3;
+        let d = (l[k] * l[j]).sqrt();
+        let c = if d > 0.0 { -dot(e[k], e[j]) / d } else { 1.0 };
+        worst = worst.max(c);
+    }
+    if worst.is_finite() {
+        worst
+    } else {
+        1.0
+    }
+}
+
+/// Margin (in cosine) by which a face's smallest angle must shrink for the angle guard.
+const ANGLE_MARGIN: f64 = 1e-12;
+
+/// The angle guard's threshold: the largest corner cosine (smallest angle) over the faces of
+/// the mesh that are not degenerate, or `None` when there is none.
+fn min_angle_cosine(positions: &[Vec3], faces: &[[u32; 3]]) -> Option<f64> {
+    let worst = faces
+        .par_iter()
+        .filter_map(|f| {
+            if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
+                return None;
+            }
+            let p = [positions[f[0] as usize], positions[f[1] as usize], positions[f[2] as usize]];
+            let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
+            let r = shape_ratio(n, p);
+            (r.is_finite() && r >= DEGENERATE).then(|| max_corner_cosine(p))
+        })
+        .reduce(|| f64::NEG_INFINITY, f64::max);
+    worst.is_finite().then_some(worst)
+}
+
+/// Check face `f` after a step: `old_normal` is its area normal before. With `angle_cos`
+/// (the angle guard's threshold cosine), a face whose smallest angle shrinks and ends below the
+/// threshold angle is bad too.
 #[inline]
 fn check_face(
     face: [u32; 3],
     old_normal: Vec3,
     old: &[Vec3],
     new: &[Vec3],
+    angle_cos: Option<f64>,
 ) -> Option<Bad> {
     if face[0] == face[1] || face[1] == face[2] || face[0] == face[2] {
         return None;
@@ -660,24 +726,38 @@ fn check_face(
     if dot(n, old_normal) <= 0.0 && norm(old_normal) > 0.0 {
         return Some(Bad::Fold);
     }
-    if ratio < DEGENERATE {
-        let q = [old[face[0] as usize], old[face[1] as usize], old[face[2] as usize]];
-        if ratio < shape_ratio(old_normal, q) {
-            return Some(Bad::Degenerate);
+    let q = || [old[face[0] as usize], old[face[1] as usize], old[face[2] as usize]];
+    if ratio < DEGENERATE && ratio < shape_ratio(old_normal, q()) {
+        return Some(Bad::Degenerate);
+    }
+    if let Some(threshold) = angle_cos {
+        let c = max_corner_cosine(p);
+        if c > threshold && c > max_corner_cosine(q()) + ANGLE_MARGIN {
+            return Some(Bad::Angle);
         }
     }
     None
 }
 
-/// Undo the updates that would fold or degenerate a face, until no face is bad.
-/// Returns `(skipped_fold, skipped_degenerate)` vertex counts.
+/// Vertex updates undone by [`guard`], by reason.
+#[derive(Default, Clone, Copy)]
+struct Skipped {
+    fold: usize,
+    degenerate: usize,
+    angle: usize,
+}
+
+/// Undo the updates that would fold or degenerate a face (or, with `angle_cos`, shrink its
+/// smallest angle below the threshold), until no face is bad. Returns the reverted vertex
+/// counts.
 fn guard(
     faces: &[[u32; 3]],
     vf: &VertexFaces,
     old_normals: &[Vec3],
     old: &[Vec3],
     new: &mut [Vec3],
-) -> (usize, usize) {
+    angle_cos: Option<f64>,
+) -> Skipped {
     let moved = |v: u32, new: &[Vec3]| new[v as usize] != old[v as usize];
     let mut bad: Vec<(u32, Bad)> = faces
         .par_iter()
@@ -687,10 +767,10 @@ fn guard(
             if !any {
                 return None;
             }
-            check_face(*face, old_normals[f], old, new).map(|b| (f as u32, b))
+            check_face(*face, old_normals[f], old, new, angle_cos).map(|b| (f as u32, b))
         })
         .collect();
-    let (mut folds, mut degenerate) = (0, 0);
+    let mut skipped = Skipped::default();
     while !bad.is_empty() {
         let mut reverted = Vec::new();
         for &(f, why) in &bad {
@@ -699,8 +779,9 @@ fn guard(
                     new[v as usize] = old[v as usize];
                     reverted.push(v);
                     match why {
-                        Bad::Fold => folds += 1,
-                        Bad::Degenerate => degenerate += 1,
+                        Bad::Fold => skipped.fold += 1,
+                        Bad::Degenerate => skipped.degenerate += 1,
+                        Bad::Angle => skipped.angle += 1,
                     }
                 }
             }
@@ -718,11 +799,11 @@ fn guard(
                 if !face.iter().any(|&v| moved(v, new)) {
                     return None;
                 }
-                check_face(face, old_normals[f as usize], old, new).map(|b| (f, b))
+                check_face(face, old_normals[f as usize], old, new, angle_cos).map(|b| (f, b))
             })
             .collect();
     }
-    (folds, degenerate)
+    skipped
 }
 
 fn check_mask(mask: &Option<Vec<bool>>, n: usize) -> Result<()> {
@@ -873,7 +954,14 @@ fn flip_between_iterations(mesh: &mut SurfaceMesh, options: &SmoothOptions) -> R
 }
 
 /// The engine behind [`smooth`] and [`smooth_vertices_in_place`]: smooths `mesh` in place.
-fn smooth_mesh(mesh: &mut SurfaceMesh, options: &SmoothOptions, flips: bool) -> Result<SmoothReport> {
+/// `angle_cos` is the angle guard's threshold ([`min_angle_cosine`] of the whole mesh), `None`
+/// without the guard.
+fn smooth_mesh(
+    mesh: &mut SurfaceMesh,
+    options: &SmoothOptions,
+    flips: bool,
+    angle_cos: Option<f64>,
+) -> Result<SmoothReport> {
     let rules = Rules {
         boundary: options.boundary,
         feature_cos: options
@@ -921,10 +1009,11 @@ fn smooth_mesh(mesh: &mut SurfaceMesh, options: &SmoothOptions, flips: bool) -> 
             .then(|| vertex_normals_from(&area_normals, &vf));
         let lst = normals.as_deref().zip(nbhd.as_ref());
         let mut new = propose_angle_weighted(&mesh.positions, &frame, lst, &curves);
-        let (folds, degenerate) = guard(&mesh.faces, &vf, &area_normals, &mesh.positions, &mut new);
+        let skipped = guard(&mesh.faces, &vf, &area_normals, &mesh.positions, &mut new, angle_cos);
         curves.update(&mesh.positions, &new);
-        report.skipped_fold += folds;
-        report.skipped_degenerate += degenerate;
+        report.skipped_fold += skipped.fold;
+        report.skipped_degenerate += skipped.degenerate;
+        report.skipped_angle += skipped.angle;
         mesh.positions = new;
         if options.preserve_volume && comps.len() > 0 {
             report.volume_corrections_skipped += correct_volumes(
@@ -989,7 +1078,12 @@ pub fn smooth(mesh: &SurfaceMesh, options: &SmoothOptions) -> Result<(SurfaceMes
         }
     }
     let mut out = mesh.clone();
-    let report = smooth_mesh(&mut out, options, options.flips)?;
+    let angle_cos = if options.guard_min_angle {
+        min_angle_cosine(&mesh.positions, &mesh.faces)
+    } else {
+        None
+    };
+    let report = smooth_mesh(&mut out, options, options.flips, angle_cos)?;
     Ok((out, report))
 }
 
@@ -1100,7 +1194,13 @@ pub fn smooth_vertices_in_place(
         preserve_volume: false,
         ..options.clone()
     };
-    let report = match smooth_mesh(&mut sub_mesh, &sub_options, false) {
+    // the angle guard's threshold is the whole mesh's, as for a masked smoothing of it
+    let angle_cos = if options.guard_min_angle {
+        min_angle_cosine(&mesh.positions, &mesh.faces)
+    } else {
+        None
+    };
+    let report = match smooth_mesh(&mut sub_mesh, &sub_options, false, angle_cos) {
         Ok(r) => r,
         Err(_) => return SmoothReport::default(),
     };
@@ -1197,6 +1297,11 @@ pub fn smooth_normals(
     let comps = ClosedComponents::build(&out);
     let targets = comps.volumes(&out.positions, &out.faces);
     let movable = free_vertices(&frame);
+    let angle_cos = if options.guard_min_angle {
+        min_angle_cosine(&out.positions, &out.faces)
+    } else {
+        None
+    };
     let k = options.k;
     for _ in 0..options.iterations {
         let unit: Vec<Vec3> = area_normals.par_iter().map(|&n| normalize_or_zero(n)).collect();
@@ -1278,10 +1383,11 @@ pub fn smooth_normals(
                 }
             })
             .collect();
-        let (folds, degenerate) = guard(faces, &vf, &area_normals, positions, &mut new);
+        let skipped = guard(faces, &vf, &area_normals, positions, &mut new, angle_cos);
         curves.update(positions, &new);
-        report.skipped_fold += folds;
-        report.skipped_degenerate += degenerate;
+        report.skipped_fold += skipped.fold;
+        report.skipped_degenerate += skipped.degenerate;
+        report.skipped_angle += skipped.angle;
         out.positions = new;
         if options.preserve_volume && comps.len() > 0 {
             report.volume_corrections_skipped += correct_volumes(
@@ -1595,7 +1701,7 @@ fn correct_volumes(
                     if c == u32::MAX || delta[c as usize] == 0.0 {
                         return None;
                     }
-                    check_face(*face, area_normals[f], &old, &new).map(|_| c)
+                    check_face(*face, area_normals[f], &old, &new, None).map(|_| c)
                 })
                 .collect();
             bad.sort_unstable();
