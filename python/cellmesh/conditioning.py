@@ -183,8 +183,8 @@ def flip_edges(
 class SmoothReport:
     """What :func:`smooth` or :func:`smooth_normals` did.
 
-    ``skipped_fold`` / ``skipped_degenerate`` count vertex updates undone because a face would have
-    reversed or collapsed; ``curve_vertices`` slid along boundaries, marker boundaries or feature
+    ``skipped_fold`` / ``skipped_degenerate`` / ``skipped_angle`` count vertex updates undone because
+    a face would have reversed, collapsed, or got an angle below the mesh's starting minimum; ``curve_vertices`` slid along boundaries, marker boundaries or feature
     curves; ``fixed_vertices`` never moved. ``flips_skipped_nonmanifold`` is true when flips were
     asked for but the mesh is not a manifold (repair it first).
     """
@@ -201,6 +201,7 @@ class SmoothReport:
     closed_components: int = 0
     max_volume_change: float = 0.0
     volume_corrections_skipped: int = 0
+    skipped_angle: int = 0
 
 
 def smooth(

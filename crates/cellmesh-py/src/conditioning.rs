@@ -194,6 +194,7 @@ fn smooth_report<'py>(py: Python<'py>, r: &smoothing::SmoothReport) -> PyResult<
     d.set_item("vertices_moved", r.vertices_moved)?;
     d.set_item("skipped_fold", r.skipped_fold)?;
     d.set_item("skipped_degenerate", r.skipped_degenerate)?;
+    d.set_item("skipped_angle", r.skipped_angle)?;
     d.set_item("fixed_vertices", r.fixed_vertices)?;
     d.set_item("curve_vertices", r.curve_vertices)?;
     d.set_item("flips_skipped_nonmanifold", r.flips_skipped_nonmanifold)?;
