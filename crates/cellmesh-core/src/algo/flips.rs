@@ -196,7 +196,7 @@ pub fn flip_edges_from(
                         return Verdict::Keep;
                     }
                 }
-                evaluate(he, edge, options.criterion, cos_feature, cos_change)
+                evaluate(he, edge, options, cos_feature, cos_change)
             })
             .collect();
         // ... then the flips in ascending edge id, each re-evaluated on the current state
@@ -206,7 +206,7 @@ pub fn flip_edges_from(
         for (&e, verdict) in dirty.iter().zip(verdicts) {
             let edge = EdgeId(e);
             let verdict = match verdict {
-                Verdict::Flip => evaluate(mesh, edge, options.criterion, cos_feature, cos_change),
+                Verdict::Flip => evaluate(mesh, edge, options, cos_feature, cos_change),
                 other => other,
             };
             match verdict {
@@ -249,20 +249,25 @@ enum Verdict {
     Flip,
 }
 
-/// Largest corner cosine of triangle `abc`, 1 for a degenerate one. The smallest angle of a
-/// triangle is below 90°, where the cosine decreases, so comparing these compares the smallest
-/// angles without any trigonometry.
-fn max_cosine(a: Vec3, b: Vec3, c: Vec3) -> f64 {
-    let cosine = |p: Vec3, q: Vec3, r: Vec3| {
-        let (u, v) = (sub(q, p), sub(r, p));
-        let d = norm(u) * norm(v);
-        if d > 0.0 {
-            dot(u, v) / d
-        } else {
-            1.0
-        }
+/// Largest corner cosine of a triangle with squared side lengths `x, y, z`, 1 for a degenerate
+/// one. The smallest angle lies opposite the shortest side `s`, `cos = (u + v − s) / (2 √(u v))`
+/// (law of cosines: one square root per triangle), and is below 90°, where the cosine
+/// decreases, so comparing these compares the smallest angles without any trigonometry.
+#[inline]
+fn max_cosine_sides(x: f64, y: f64, z: f64) -> f64 {
+    let (s, u, v) = if x <= y && x <= z {
+        (x, y, z)
+    } else if y <= z {
+        (y, z, x)
+    } else {
+        (z, x, y)
     };
-    cosine(a, b, c).max(cosine(b, c, a)).max(cosine(c, a, b))
+    let d = 2.0 * (u * v).sqrt();
+    if d > 0.0 {
+        ((u + v - s) / d).min(1.0)
+    } else {
+        1.0
+    }
 }
 
 /// Angle at `p` in triangle `p q r`.
@@ -290,7 +295,7 @@ const MARGIN: f64 = 1e-9;
 fn evaluate(
     mesh: &HalfedgeMesh,
     e: EdgeId,
-    criterion: FlipCriterion,
+    options: &FlipOptions,
     cos_feature: Option<f64>,
     cos_change: f64,
 ) -> Verdict {
@@ -308,14 +313,22 @@ fn evaluate(
     let c = mesh.to_vertex(mesh.next(h));
     let d = mesh.to_vertex(mesh.next(t));
     let (pa, pb, pc, pd) = (mesh.position(a), mesh.position(b), mesh.position(c), mesh.position(d));
-    let improves = match criterion {
+    let margin = MARGIN;
+    let improves = match options.criterion {
         FlipCriterion::MaxMinAngle => {
-            let before = max_cosine(pa, pb, pc).max(max_cosine(pb, pa, pd));
-            let after = max_cosine(pa, pd, pc).max(max_cosine(pb, pc, pd));
-            after < before - MARGIN
+            // the six squared edge lengths of the quad and its two diagonals
+            let l2 = |p: Vec3, q: Vec3| {
+                let d = sub(q, p);
+                dot(d, d)
+            };
+            let (ab, bc, ca, ad, db, cd) =
+                (l2(pa, pb), l2(pb, pc), l2(pc, pa), l2(pa, pd), l2(pd, pb), l2(pc, pd));
+            let before = max_cosine_sides(ab, bc, ca).max(max_cosine_sides(ab, ad, db));
+            let after = max_cosine_sides(ad, cd, ca).max(max_cosine_sides(bc, cd, db));
+            after < before - margin
         }
         FlipCriterion::Delaunay => {
-            angle_at(pc, pa, pb) + angle_at(pd, pb, pa) > std::f64::consts::PI + MARGIN
+            angle_at(pc, pa, pb) + angle_at(pd, pb, pa) > std::f64::consts::PI + margin
         }
     };
     if !improves {

@@ -70,10 +70,10 @@ use super::lst::{
     add_outer, face_area_normals, normalize_or_zero, rings_of, vertex_normals_from, RingScratch,
     Sym3,
 };
-use super::flips::{flip_edges, FlipOptions};
+use super::flips::{flip_edges_from, FlipOptions};
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dist, dot, norm, scale, sub, Vec3};
-use crate::mesh::{EdgeTable, SurfaceMesh, VertexFaces};
+use crate::mesh::{EdgeId, EdgeTable, FaceId, HalfedgeMesh, SurfaceMesh, VertexFaces, VertexId};
 
 /// What vertices on open boundaries and marker boundaries may do.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -936,21 +936,85 @@ fn propose_angle_weighted(
 }
 
 /// Angle-improving edge flips between smoothing iterations ([`crate::algo::flips`], max-min
-/// angle criterion); returns the number of flips made. Edges on open boundaries, marker
-/// boundaries and features are never flipped (features: `feature_angle_deg` when set, else the
-/// flips' default of 60°); with a `vertex_mask`, only edges between movable vertices flip.
-fn flip_between_iterations(mesh: &mut SurfaceMesh, options: &SmoothOptions) -> Result<usize> {
-    let defaults = FlipOptions::default();
-    let flip_options = FlipOptions {
-        feature_angle_deg: options.feature_angle_deg.or(defaults.feature_angle_deg),
-        vertex_mask: options.vertex_mask.clone(),
-        ..defaults
-    };
-    let (flipped, report) = flip_edges(mesh, &flip_options)?;
-    if report.flips > 0 {
-        *mesh = flipped;
+/// angle criterion). Edges on open boundaries, marker boundaries and features are never flipped
+/// (features: `feature_angle_deg` when set, else the flips' default of 60°); with a
+/// `vertex_mask`, only edges between movable vertices flip.
+///
+/// One halfedge mesh is kept across the iterations of a call, its positions synced. The first
+/// time, every edge is judged; afterwards only the edges of the two triangles of any edge with a
+/// vertex that moved since the last flips (an edge's verdict depends on the four vertices of its
+/// two triangles), plus, within [`flip_edges_from`], the edges of the faces a flip changed. An
+/// edge left out was judged on exactly the same two triangles by the last flips (unless their
+/// `max_sweeps` ran out), so this finds what a full sweep over all edges would, without
+/// rebuilding the halfedge mesh or judging still regions again; edges keep the ids of the first
+/// build through flips, which fixes the order flips are applied in. Deterministic: the worklist
+/// depends on the positions only.
+struct Flipper {
+    mesh: HalfedgeMesh,
+    options: FlipOptions,
+    /// Whether every edge has been judged once.
+    started: bool,
+}
+
+impl Flipper {
+    fn new(mesh: &SurfaceMesh, options: &SmoothOptions) -> Result<Self> {
+        let defaults = FlipOptions::default();
+        let flip_options = FlipOptions {
+            feature_angle_deg: options.feature_angle_deg.or(defaults.feature_angle_deg),
+            vertex_mask: options.vertex_mask.clone(),
+            ..defaults
+        };
+        Ok(Flipper {
+            mesh: HalfedgeMesh::from_surface(mesh)?,
+            options: flip_options,
+            started: false,
+        })
     }
-    Ok(report.flips)
+
+    /// Flip on the current positions of `mesh`; updates `mesh.faces` when something flipped.
+    /// Returns the number of flips.
+    fn run(&mut self, mesh: &mut SurfaceMesh) -> Result<usize> {
+        let edges: Vec<u32> = if !self.started {
+            self.started = true;
+            (0..self.mesh.edge_capacity() as u32).collect()
+        } else {
+            let h = &self.mesh;
+            let dirty: Vec<bool> = mesh
+                .positions
+                .par_iter()
+                .enumerate()
+                .map(|(v, p)| *p != h.position(VertexId(v as u32)))
+                .collect();
+            // an edge's verdict depends on its two triangles' four vertices
+            let edges = (0..h.edge_capacity() as u32)
+                .into_par_iter()
+                .filter(|&e| {
+                    let e = EdgeId(e);
+                    if h.is_edge_deleted(e) {
+                        return false;
+                    }
+                    [e.halfedge(0), e.halfedge(1)].iter().any(|&x| {
+                        dirty[h.to_vertex(x).idx()]
+                            || (!h.face(x).is_none() && dirty[h.to_vertex(h.next(x)).idx()])
+                    })
+                })
+                .collect();
+            self.mesh.set_positions(&mesh.positions);
+            edges
+        };
+        let report = flip_edges_from(&mut self.mesh, edges, &self.options)?;
+        if report.flips > 0 {
+            let h = &self.mesh;
+            mesh.faces
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(f, face)| {
+                    let [a, b, c] = h.face_vertices(FaceId(f as u32));
+                    *face = [a.0, b.0, c.0];
+                });
+        }
+        Ok(report.flips)
+    }
 }
 
 /// The engine behind [`smooth`] and [`smooth_vertices_in_place`]: smooths `mesh` in place.
@@ -985,9 +1049,18 @@ fn smooth_mesh(
     let comps = ClosedComponents::build(mesh);
     let targets = comps.volumes(&mesh.positions, &mesh.faces);
     let mut flips = flips;
+    let mut flipper: Option<Flipper> = None;
     for it in 0..options.iterations {
         if it > 0 && flips {
-            let n = match flip_between_iterations(mesh, options) {
+            let result = match flipper.as_mut() {
+                Some(f) => f.run(mesh),
+                None => Flipper::new(mesh, options).and_then(|mut f| {
+                    let n = f.run(mesh);
+                    flipper = Some(f);
+                    n
+                }),
+            };
+            let n = match result {
                 Ok(n) => n,
                 Err(Error::InvalidMesh(_)) => {
                     flips = false;

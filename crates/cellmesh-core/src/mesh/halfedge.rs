@@ -351,6 +351,15 @@ impl HalfedgeMesh {
     pub fn positions(&self) -> &[Vec3] {
         &self.positions
     }
+    /// Replace all positions (no connectivity change), e.g. to follow a smoothing of the
+    /// [`SurfaceMesh`] this mesh was built from.
+    ///
+    /// # Panics
+    /// When `positions` does not have [`Self::vertex_capacity`] entries.
+    pub fn set_positions(&mut self, positions: &[Vec3]) {
+        assert_eq!(positions.len(), self.positions.len(), "one position per vertex id");
+        self.positions.copy_from_slice(positions);
+    }
     #[inline]
     pub fn marker(&self, f: FaceId) -> i32 {
         self.face_marker[f.idx()]
