@@ -346,24 +346,6 @@ fn real_meshes_keep_their_analysis() {
     }
 }
 
-/// Timing on a 1.3M-face icosphere (run with `--ignored --nocapture`; timings are not asserted).
-#[test]
-#[ignore]
-fn large_mesh_timing() {
-    let t = std::time::Instant::now();
-    let m = shapes::icosphere(1.0, 8);
-    eprintln!("icosphere(8): {:.3} s", t.elapsed().as_secs_f64());
-    let t = std::time::Instant::now();
-    let (out, r) = decimate(&m, &DecimateOptions { target: Some(Target::Faces(m.n_faces() / 2)), iterations: 10, ..Default::default() }).unwrap();
-    eprintln!("decimate {} → {} faces in {:.3} s ({} passes)", m.n_faces(), out.n_faces(), t.elapsed().as_secs_f64(), r.iterations);
-    let t = std::time::Instant::now();
-    let (_, r) = decimate(&m, &DecimateOptions { target: Some(Target::Faces(m.n_faces() / 2)), iterations: 10, smooth_after: false, ..Default::default() }).unwrap();
-    eprintln!("without re-conditioning: {:.3} s ({} passes)", t.elapsed().as_secs_f64(), r.iterations);
-    let t = std::time::Instant::now();
-    let (_, fr) = cellmesh_core::algo::flips::flip_edges(&out, &Default::default()).unwrap();
-    eprintln!("flip_edges: {} flips in {} sweeps, {:.3} s", fr.flips, fr.sweeps, t.elapsed().as_secs_f64());
-}
-
 /// Regression: re-triangulations that passed the 90° test against the fan's mean normal folded
 /// over the faces around the hole (an icosphere with marker patches, decimated to a fifth without
 /// smoothing, had three intersecting pairs). Fixed by refusing creases sharper than 60° or than
