@@ -416,6 +416,11 @@ fn build_frame(mesh: &SurfaceMesh, vf: &VertexFaces, area_normals: &[Vec3], rule
             (ring, lens, kinds)
         })
         .collect();
+    concat_frame(blocks, nv)
+}
+
+/// Concatenate per-block rings, ring lengths and kinds into a [`Frame`].
+fn concat_frame(blocks: Vec<(Vec<u32>, Vec<u32>, Vec<Kind>)>, nv: usize) -> Frame {
     let mut offsets = Vec::with_capacity(nv + 1);
     offsets.push(0u32);
     let total: usize = blocks.iter().map(|b| b.0.len()).sum();
@@ -434,6 +439,56 @@ fn build_frame(mesh: &SurfaceMesh, vf: &VertexFaces, area_normals: &[Vec3], rule
         ring,
         kind,
     }
+}
+
+/// [`build_frame`] after a change of the faces around the vertices marked in `changed`: their
+/// frames are built again, the others copied from `old`. Only valid without dihedral features
+/// (`rules.feature_cos` is `None`), where a frame depends on the faces around its vertex only.
+fn rebuild_frame(
+    old: &Frame,
+    changed: &[bool],
+    mesh: &SurfaceMesh,
+    vf: &VertexFaces,
+    rules: &Rules,
+) -> Frame {
+    debug_assert!(rules.feature_cos.is_none());
+    const BLOCK: usize = 4096;
+    let nv = mesh.n_vertices();
+    let blocks: Vec<(Vec<u32>, Vec<u32>, Vec<Kind>)> = (0..nv.div_ceil(BLOCK))
+        .into_par_iter()
+        .map(|b| {
+            let lo = b * BLOCK;
+            let hi = (lo + BLOCK).min(nv);
+            let mut scratch = FrameScratch::default();
+            let mut ring = Vec::with_capacity(old.offsets[hi] as usize - old.offsets[lo] as usize + 64);
+            let mut lens = Vec::with_capacity(hi - lo);
+            let mut kinds = Vec::with_capacity(hi - lo);
+            for v in lo..hi {
+                let before = ring.len();
+                if changed[v] {
+                    kinds.push(vertex_frame(v as u32, mesh, vf, &[], rules, &mut scratch, &mut ring));
+                } else {
+                    ring.extend_from_slice(old.ring(v));
+                    kinds.push(old.kind[v]);
+                }
+                lens.push((ring.len() - before) as u32);
+            }
+            (ring, lens, kinds)
+        })
+        .collect();
+    concat_frame(blocks, nv)
+}
+
+/// `marked` grown by `passes` rings of `frame`.
+fn dilate(marked: &[bool], frame: &Frame, passes: usize) -> Vec<bool> {
+    let mut cur = marked.to_vec();
+    for _ in 0..passes {
+        cur = (0..cur.len())
+            .into_par_iter()
+            .map(|v| cur[v] || frame.ring(v).iter().any(|&w| cur[w as usize]))
+            .collect();
+    }
+    cur
 }
 
 /// Angle-weighted target `x̄` of a vertex at `x` with ordered ring `ring` (closed cycle, or an
@@ -887,6 +942,47 @@ impl Neighbourhoods {
         Neighbourhoods { offsets, vertices }
     }
 
+    /// [`Self::build`] for the vertices marked in `affected` (their neighbourhood may have
+    /// changed), copying the others.
+    fn rebuild(&self, frame: &Frame, rings: usize, affected: &[bool]) -> Self {
+        const BLOCK: usize = 4096;
+        let nv = frame.kind.len();
+        let blocks: Vec<(Vec<u32>, Vec<u32>)> = (0..nv.div_ceil(BLOCK))
+            .into_par_iter()
+            .map(|b| {
+                let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(nv));
+                let mut scratch = RingScratch::default();
+                let old_len = self.offsets[hi] as usize - self.offsets[lo] as usize;
+                let mut out = Vec::with_capacity(old_len + 256);
+                let mut lens = Vec::with_capacity(hi - lo);
+                for v in lo..hi {
+                    if matches!(frame.kind[v], Kind::Fixed) {
+                        lens.push(0);
+                    } else if affected[v] {
+                        rings_of(v as u32, rings, nv, |u| frame.ring(u as usize), &mut scratch);
+                        out.extend_from_slice(&scratch.set);
+                        lens.push(scratch.set.len() as u32);
+                    } else {
+                        out.extend_from_slice(self.of(v));
+                        lens.push(self.of(v).len() as u32);
+                    }
+                }
+                (out, lens)
+            })
+            .collect();
+        let mut offsets = Vec::with_capacity(nv + 1);
+        offsets.push(0u32);
+        let mut vertices = Vec::with_capacity(blocks.iter().map(|b| b.0.len()).sum());
+        for (out, lens) in blocks {
+            vertices.extend_from_slice(&out);
+            for l in lens {
+                let last = *offsets.last().unwrap();
+                offsets.push(last + l);
+            }
+        }
+        Neighbourhoods { offsets, vertices }
+    }
+
     #[inline]
     fn of(&self, v: usize) -> &[u32] {
         &self.vertices[self.offsets[v] as usize..self.offsets[v + 1] as usize]
@@ -972,8 +1068,9 @@ impl Flipper {
     }
 
     /// Flip on the current positions of `mesh`; updates `mesh.faces` when something flipped.
-    /// Returns the number of flips.
-    fn run(&mut self, mesh: &mut SurfaceMesh) -> Result<usize> {
+    /// Returns the number of flips and, when there were any, which vertices belong to a face
+    /// that changed (their rings changed).
+    fn run(&mut self, mesh: &mut SurfaceMesh) -> Result<(usize, Vec<bool>)> {
         let edges: Vec<u32> = if !self.started {
             self.started = true;
             (0..self.mesh.edge_capacity() as u32).collect()
@@ -1003,17 +1100,28 @@ impl Flipper {
             edges
         };
         let report = flip_edges_from(&mut self.mesh, edges, &self.options)?;
+        let mut changed = Vec::new();
         if report.flips > 0 {
             let h = &self.mesh;
-            mesh.faces
+            let changed_faces: Vec<([u32; 3], [u32; 3])> = mesh
+                .faces
                 .par_iter_mut()
                 .enumerate()
-                .for_each(|(f, face)| {
+                .filter_map(|(f, face)| {
                     let [a, b, c] = h.face_vertices(FaceId(f as u32));
-                    *face = [a.0, b.0, c.0];
-                });
+                    let new = [a.0, b.0, c.0];
+                    let old = std::mem::replace(face, new);
+                    (old != new).then_some((old, new))
+                })
+                .collect();
+            changed = vec![false; mesh.n_vertices()];
+            for (old, new) in changed_faces {
+                for v in old.into_iter().chain(new) {
+                    changed[v as usize] = true;
+                }
+            }
         }
-        Ok(report.flips)
+        Ok((report.flips, changed))
     }
 }
 
@@ -1060,12 +1168,12 @@ fn smooth_mesh(
                     n
                 }),
             };
-            let n = match result {
-                Ok(n) => n,
+            let (n, changed) = match result {
+                Ok(r) => r,
                 Err(Error::InvalidMesh(_)) => {
                     flips = false;
                     report.flips_skipped_nonmanifold = true;
-                    0
+                    (0, Vec::new())
                 }
                 Err(e) => return Err(e),
             };
@@ -1073,8 +1181,35 @@ fn smooth_mesh(
             if n > 0 {
                 vf = VertexFaces::build(mesh.n_vertices(), &mesh.faces);
                 area_normals = face_area_normals(&mesh.positions, &mesh.faces);
-                frame = build_frame(mesh, &vf, &area_normals, &rules);
-                nbhd = neighbourhoods(&frame);
+                if rules.feature_cos.is_none() {
+                    // without dihedral features, a vertex's frame depends on its faces only:
+                    // only those around a flip are built again, and the neighbourhoods of the
+                    // vertices within `rings − 1` rings of them
+                    frame = rebuild_frame(&frame, &changed, mesh, &vf, &rules);
+                    if let Some(old) = nbhd.as_ref() {
+                        let affected = dilate(&changed, &frame, options.rings.saturating_sub(1));
+                        nbhd = Some(old.rebuild(&frame, options.rings, &affected));
+                    }
+                    #[cfg(debug_assertions)]
+                    {
+                        let full = build_frame(mesh, &vf, &area_normals, &rules);
+                        debug_assert!(
+                            full.offsets == frame.offsets
+                                && full.ring == frame.ring
+                                && full.kind == frame.kind,
+                            "incremental frame differs from a full build"
+                        );
+                        if let (Some(n), Some(f)) = (nbhd.as_ref(), neighbourhoods(&full)) {
+                            debug_assert!(
+                                n.offsets == f.offsets && n.vertices == f.vertices,
+                                "incremental neighbourhoods differ from a full build"
+                            );
+                        }
+                    }
+                } else {
+                    frame = build_frame(mesh, &vf, &area_normals, &rules);
+                    nbhd = neighbourhoods(&frame);
+                }
             }
         }
         let normals = options
