@@ -251,3 +251,14 @@ def test_smoothing_keeps_marker_boundary_length():
 
     assert set(np.unique(out.markers)) == {0, 11}
     assert abs(interface_length(out) - interface_length(noisy)) / interface_length(noisy) < 0.02
+
+
+def test_decimate_vertex_mask_keeps_unselected_vertices():
+    m = datasets.icosphere(1.0, 4)
+    lower = np.flatnonzero(m.vertices[:, 2] < -0.3)
+    out, rep = cellmesh.decimate(m, vertex_mask=np.setdiff1d(np.arange(m.n_vertices), lower), iterations=2,
+                                 preserve_volume=False)
+    assert rep.vertices_removed > 0
+    far = m.vertices[m.vertices[:, 2] < -0.5]
+    kept = {tuple(p) for p in out.vertices.tolist()}
+    assert all(tuple(p) in kept for p in far.tolist())

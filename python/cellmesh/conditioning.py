@@ -292,6 +292,7 @@ def decimate(
     max_normal_deviation_deg: float = 90.0,
     smooth_after: bool = True,
     preserve_volume: bool = True,
+    vertex_mask=None,
 ) -> Conditioned:
     """GAMer 2's decimation by vertex removal.
 
@@ -304,13 +305,15 @@ def decimate(
     face is skipped and counted. Stops after ``iterations`` passes or at ``target_ratio`` (fraction
     of vertices kept) / ``target_faces``. With ``preserve_volume`` (default) the closed components
     are then offset along their normals back to their input volumes (a coarser inscribed polyhedron
-    otherwise loses volume). Needs an oriented 2-manifold.
+    otherwise loses volume). ``vertex_mask`` (booleans or indices) restricts which vertices may be
+    removed. Needs an oriented 2-manifold.
     """
     out = _core.decimate(
         mesh.vertices, mesh.faces, mesh.markers,
         flatness=flatness, edge_length_ratio=edge_length_ratio, selection=selection, rings=rings,
         target_ratio=target_ratio, target_faces=target_faces, iterations=iterations,
         max_normal_deviation_deg=max_normal_deviation_deg, smooth_after=smooth_after,
+        vertex_mask=_mask(vertex_mask, mesh.n_vertices, "vertex_mask"),
     )
     if preserve_volume:
         v, f, m, d = out

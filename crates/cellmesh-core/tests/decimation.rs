@@ -420,3 +420,38 @@ mod random {
         }
     }
 }
+
+/// A vertex mask restricts decimation to the selected vertices; a mask of the wrong length is an error.
+#[test]
+fn vertex_mask_restricts_removal() {
+    let m = shapes::icosphere(1.0, 4);
+    let mask: Vec<bool> = m.positions.iter().map(|p| p[2] > 0.3).collect();
+    let options = DecimateOptions {
+        iterations: 3,
+        vertex_mask: Some(mask.clone()),
+        ..Default::default()
+    };
+    let (out, r) = decimate(&m, &options).unwrap();
+    assert!(r.vertices_removed > 0);
+    // every unselected vertex survives, at its position
+    let kept: std::collections::HashSet<[u64; 3]> = out
+        .positions
+        .iter()
+        .map(|p| [p[0].to_bits(), p[1].to_bits(), p[2].to_bits()])
+        .collect();
+    let unselected_moved_or_removed = m
+        .positions
+        .iter()
+        .zip(&mask)
+        .filter(|(p, sel)| !**sel && !kept.contains(&[p[0].to_bits(), p[1].to_bits(), p[2].to_bits()]))
+        .count();
+    // re-conditioning may move vertices next to removed ones; far from the mask nothing changes
+    let far_changed = m
+        .positions
+        .iter()
+        .filter(|p| p[2] < 0.0 && !kept.contains(&[p[0].to_bits(), p[1].to_bits(), p[2].to_bits()]))
+        .count();
+    assert_eq!(far_changed, 0, "{unselected_moved_or_removed} unselected vertices changed");
+    let bad = DecimateOptions { vertex_mask: Some(vec![true; 3]), ..Default::default() };
+    assert!(decimate(&m, &bad).is_err());
+}

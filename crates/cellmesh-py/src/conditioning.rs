@@ -275,7 +275,7 @@ pub fn smooth_normals<'py>(
 /// decimate(vertices, faces, markers, *, flatness, edge_length_ratio, selection, rings,
 ///          target_ratio, target_faces, iterations, max_normal_deviation_deg, smooth_after)
 #[pyfunction]
-#[pyo3(signature = (vertices, faces, markers, *, flatness=None, edge_length_ratio=None, selection="all", rings=2, target_ratio=None, target_faces=None, iterations=1, max_normal_deviation_deg=90.0, smooth_after=true))]
+#[pyo3(signature = (vertices, faces, markers, *, flatness=None, edge_length_ratio=None, selection="all", rings=2, target_ratio=None, target_faces=None, iterations=1, max_normal_deviation_deg=90.0, smooth_after=true, vertex_mask=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn decimate<'py>(
     py: Python<'py>,
@@ -291,6 +291,7 @@ pub fn decimate<'py>(
     iterations: usize,
     max_normal_deviation_deg: f64,
     smooth_after: bool,
+    vertex_mask: Option<PyReadonlyArray1<'py, bool>>,
 ) -> PyResult<MeshOut<'py>> {
     let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
     let selection = match selection {
@@ -316,7 +317,7 @@ pub fn decimate<'py>(
         iterations,
         max_normal_deviation_deg,
         smooth_after,
-        ..Default::default()
+        vertex_mask: mask(vertex_mask),
     };
     let (out, r) = py
         .detach(|| decimation::decimate(&mesh, &options))

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import add_in_out, run_transform
+from ._common import add_in_out, add_mask, load_mask, run_transform
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -29,6 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="refuse new faces turned more than DEG from the removed fan's normal (default: %(default)s)")
     p.add_argument("--no-preserve-volume", action="store_true",
                    help="do not restore the closed components' volumes after removal")
+    add_mask(p, "--vertex-mask", "vertices (only these may be removed)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -38,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
                          selection=args.selection, rings=args.rings, target_ratio=args.target_ratio,
                          target_faces=args.target_faces, iterations=args.iterations,
                          smooth_after=not args.no_smooth_after, max_normal_deviation_deg=args.max_normal_deviation,
-                         preserve_volume=not args.no_preserve_volume)
+                         preserve_volume=not args.no_preserve_volume, vertex_mask=load_mask(args.vertex_mask))
 
 
 def main(argv: list[str] | None = None) -> int:

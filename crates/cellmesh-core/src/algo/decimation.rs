@@ -95,6 +95,9 @@ pub struct DecimateOptions {
     /// neighbours (see the module documentation). Neither moves a boundary or marker-interface
     /// vertex nor flips a marker-interface or feature edge. Default true.
     pub smooth_after: bool,
+    /// When given (one flag per vertex), only selected vertices may be removed. Default `None`:
+    /// every vertex is a candidate.
+    pub vertex_mask: Option<Vec<bool>>,
 }
 
 impl Default for DecimateOptions {
@@ -108,6 +111,7 @@ impl Default for DecimateOptions {
             iterations: 1,
             max_normal_deviation_deg: 90.0,
             smooth_after: true,
+            vertex_mask: None,
         }
     }
 }
@@ -168,7 +172,7 @@ pub fn decimate(
     mesh: &SurfaceMesh,
     options: &DecimateOptions,
 ) -> Result<(SurfaceMesh, DecimateReport)> {
-    check_options(options)?;
+    check_options(options, mesh.n_vertices())?;
     let mut he = HalfedgeMesh::from_surface(mesh)?;
     let mut report = DecimateReport {
         vertices_before: mesh.n_vertices(),
@@ -361,7 +365,16 @@ fn internal(e: Error) -> Error {
     Error::InvalidMesh(format!("decimation: internal inconsistency: {e}"))
 }
 
-fn check_options(o: &DecimateOptions) -> Result<()> {
+fn check_options(o: &DecimateOptions, n_vertices: usize) -> Result<()> {
+    if let Some(mask) = &o.vertex_mask {
+        if mask.len() != n_vertices {
+            return Err(Error::InvalidArgument(format!(
+                "vertex_mask has {} entries for {} vertices",
+                mask.len(),
+                n_vertices
+            )));
+        }
+    }
     let positive = |name: &str, x: Option<f64>| match x {
         Some(x) if !(x > 0.0 && x.is_finite()) => Err(Error::InvalidArgument(format!(
             "{name} must be positive and finite, got {x}"
@@ -452,6 +465,10 @@ fn select(
     mean_edge: f64,
 ) -> Option<f64> {
     if he.is_vertex_deleted(v) || he.is_isolated(v) {
+        return None;
+    }
+    // vertex ids of the halfedge mesh are the input's: decimation only deletes vertices
+    if o.vertex_mask.as_ref().is_some_and(|m| !m[v.idx()]) {
         return None;
     }
     let x = he.position(v);
