@@ -264,11 +264,7 @@ pub fn write(mesh: &SurfaceMesh, w: &mut dyn Write) -> std::io::Result<()> {
     }
     for p in &mesh.positions {
         out.buf.extend_from_slice(b"v ");
-        text::push_f64(&mut out.buf, p[0]);
-        out.buf.push(b' ');
-        text::push_f64(&mut out.buf, p[1]);
-        out.buf.push(b' ');
-        text::push_f64(&mut out.buf, p[2]);
+        text::push_f64_triple(&mut out.buf, *p);
         out.buf.push(b'\n');
         out.maybe_flush()?;
     }

@@ -1012,21 +1012,13 @@ pub fn write(mesh: &SurfaceMesh, w: &mut dyn Write, encoding: PlyEncoding) -> st
     match encoding {
         PlyEncoding::Ascii => {
             for p in &mesh.positions {
-                text::push_f64(&mut out.buf, p[0]);
-                out.buf.push(b' ');
-                text::push_f64(&mut out.buf, p[1]);
-                out.buf.push(b' ');
-                text::push_f64(&mut out.buf, p[2]);
+                text::push_f64_triple(&mut out.buf, *p);
                 out.buf.push(b'\n');
                 out.maybe_flush()?;
             }
             for (i, f) in mesh.faces.iter().enumerate() {
                 out.buf.extend_from_slice(b"3 ");
-                text::push_int(&mut out.buf, f[0] as i64);
-                out.buf.push(b' ');
-                text::push_int(&mut out.buf, f[1] as i64);
-                out.buf.push(b' ');
-                text::push_int(&mut out.buf, f[2] as i64);
+                text::push_index_triple(&mut out.buf, *f);
                 out.buf.push(b' ');
                 text::push_int(&mut out.buf, marker(i) as i64);
                 out.buf.push(b'\n');

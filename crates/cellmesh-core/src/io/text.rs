@@ -414,6 +414,24 @@ pub(crate) fn push_f32(buf: &mut Vec<u8>, x: f32) {
 
 /// Append a decimal integer.
 #[inline]
+/// Append `x y z` (shortest round-trip forms, space-separated, no newline).
+pub(crate) fn push_f64_triple(buf: &mut Vec<u8>, p: [f64; 3]) {
+    push_f64(buf, p[0]);
+    buf.push(b' ');
+    push_f64(buf, p[1]);
+    buf.push(b' ');
+    push_f64(buf, p[2]);
+}
+
+/// Append `a b c` (space-separated vertex indices, no newline).
+pub(crate) fn push_index_triple(buf: &mut Vec<u8>, f: [u32; 3]) {
+    push_int(buf, f[0] as i64);
+    buf.push(b' ');
+    push_int(buf, f[1] as i64);
+    buf.push(b' ');
+    push_int(buf, f[2] as i64);
+}
+
 pub(crate) fn push_int(buf: &mut Vec<u8>, v: i64) {
     let mut tmp = [0u8; 20];
     let mut i = tmp.len();
