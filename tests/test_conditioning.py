@@ -18,6 +18,18 @@ def capped_sphere(k=3):
     return SurfaceMesh(m.vertices, m.faces, np.where(cap, 11, 0), {11: "PSD"})
 
 
+def interface_length(mesh):
+    """Total length of the edges between faces of different markers (closed manifold input)."""
+    e = np.concatenate([mesh.faces[:, [0, 1]], mesh.faces[:, [1, 2]], mesh.faces[:, [2, 0]]])
+    fm = np.tile(mesh.markers, 3)
+    key = np.sort(e, axis=1)
+    order = np.lexsort((key[:, 1], key[:, 0]))
+    k, f = key[order], fm[order]
+    assert (k[::2] == k[1::2]).all(), "every edge has exactly two faces"
+    cut = f[::2] != f[1::2]
+    return np.linalg.norm(mesh.vertices[k[::2][cut, 0]] - mesh.vertices[k[::2][cut, 1]], axis=1).sum()
+
+
 def marker_area(mesh, k):
     p = mesh.vertices[mesh.faces[mesh.markers == k]]
     return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1).sum()
@@ -145,16 +157,6 @@ def test_decimate_keeps_topology_markers_and_manifoldness():
     assert i.betti == [1, 0, 1] and i.is_closed_oriented_manifold
     assert set(np.unique(out.markers)) == {0, 11} and out.marker_table.name_of(11) == "PSD"
     # marker-boundary vertices are never removed: the interface keeps its length
-    def interface_length(mesh):
-        e = np.concatenate([mesh.faces[:, [0, 1]], mesh.faces[:, [1, 2]], mesh.faces[:, [2, 0]]])
-        fm = np.tile(mesh.markers, 3)
-        key = np.sort(e, axis=1)
-        order = np.lexsort((key[:, 1], key[:, 0]))
-        k, f = key[order], fm[order]
-        same = (k[::2] == k[1::2]).all(axis=1)
-        assert same.all()
-        cut = f[::2] != f[1::2]
-        return np.linalg.norm(mesh.vertices[k[::2][cut, 0]] - mesh.vertices[k[::2][cut, 1]], axis=1).sum()
     assert abs(interface_length(out) - interface_length(m)) / interface_length(m) < 0.02
 
 
@@ -240,14 +242,6 @@ def test_smoothing_keeps_marker_boundary_length():
                         m.marker_table)
     out, _ = cellmesh.smooth(noisy, iterations=10)
 
-    def interface_length(mesh):
-        e = np.concatenate([mesh.faces[:, [0, 1]], mesh.faces[:, [1, 2]], mesh.faces[:, [2, 0]]])
-        fm = np.tile(mesh.markers, 3)
-        key = np.sort(e, axis=1)
-        order = np.lexsort((key[:, 1], key[:, 0]))
-        k, f = key[order], fm[order]
-        cut = f[::2] != f[1::2]
-        return np.linalg.norm(mesh.vertices[k[::2][cut, 0]] - mesh.vertices[k[::2][cut, 1]], axis=1).sum()
 
     assert set(np.unique(out.markers)) == {0, 11}
     assert abs(interface_length(out) - interface_length(noisy)) / interface_length(noisy) < 0.02
