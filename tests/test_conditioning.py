@@ -241,8 +241,6 @@ def test_smoothing_keeps_marker_boundary_length():
     noisy = SurfaceMesh(m.vertices + rng.normal(scale=0.005, size=m.vertices.shape), m.faces, m.markers,
                         m.marker_table)
     out, _ = cellmesh.smooth(noisy, iterations=10)
-
-
     assert set(np.unique(out.markers)) == {0, 11}
     assert abs(interface_length(out) - interface_length(noisy)) / interface_length(noisy) < 0.02
 
