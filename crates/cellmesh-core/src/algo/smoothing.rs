@@ -1069,8 +1069,8 @@ impl Flipper {
 
     /// Flip on the current positions of `mesh`; updates `mesh.faces` when something flipped.
     /// Returns the number of flips and, when there were any, which vertices belong to a face
-    /// that changed (their rings changed).
-    fn run(&mut self, mesh: &mut SurfaceMesh) -> Result<(usize, Vec<bool>)> {
+    /// that changed (their rings changed) and the ids of the changed faces (ascending).
+    fn run(&mut self, mesh: &mut SurfaceMesh) -> Result<(usize, Vec<bool>, Vec<u32>)> {
         let edges: Vec<u32> = if !self.started {
             self.started = true;
             (0..self.mesh.edge_capacity() as u32).collect()
@@ -1101,9 +1101,10 @@ impl Flipper {
         };
         let report = flip_edges_from(&mut self.mesh, edges, &self.options)?;
         let mut changed = Vec::new();
+        let mut face_ids = Vec::new();
         if report.flips > 0 {
             let h = &self.mesh;
-            let changed_faces: Vec<([u32; 3], [u32; 3])> = mesh
+            let changed_faces: Vec<(u32, [u32; 3], [u32; 3])> = mesh
                 .faces
                 .par_iter_mut()
                 .enumerate()
@@ -1111,18 +1112,81 @@ impl Flipper {
                     let [a, b, c] = h.face_vertices(FaceId(f as u32));
                     let new = [a.0, b.0, c.0];
                     let old = std::mem::replace(face, new);
-                    (old != new).then_some((old, new))
+                    (old != new).then_some((f as u32, old, new))
                 })
                 .collect();
             changed = vec![false; mesh.n_vertices()];
-            for (old, new) in changed_faces {
+            face_ids.reserve(changed_faces.len());
+            for (f, old, new) in changed_faces {
+                face_ids.push(f);
                 for v in old.into_iter().chain(new) {
                     changed[v as usize] = true;
                 }
             }
         }
-        Ok((report.flips, changed))
+        Ok((report.flips, changed, face_ids))
     }
+}
+
+/// [`VertexFaces::build`] of `faces` after a change of the faces `changed_faces` (ascending ids),
+/// whose old and new vertices are marked in `changed`: the incidences of the other vertices are
+/// copied from `old`, those of the marked ones filtered and completed with the changed faces.
+/// Faces with a repeated vertex id must not be among the changed ones (flips make none).
+fn update_vertex_faces(
+    old: &VertexFaces,
+    changed: &[bool],
+    changed_faces: &[u32],
+    faces: &[[u32; 3]],
+) -> VertexFaces {
+    const BLOCK: usize = 4096;
+    let nv = old.offsets.len() - 1;
+    // (vertex, face) of the changed faces' new corners, by vertex then face
+    let mut added: Vec<(u32, u32)> = changed_faces
+        .iter()
+        .flat_map(|&f| faces[f as usize].map(|v| (v, f)))
+        .collect();
+    added.par_sort_unstable();
+    let blocks: Vec<(Vec<u32>, Vec<u32>)> = (0..nv.div_ceil(BLOCK))
+        .into_par_iter()
+        .map(|b| {
+            let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(nv));
+            let old_len = old.offsets[hi] as usize - old.offsets[lo] as usize;
+            let mut out = Vec::with_capacity(old_len + 64);
+            let mut lens = Vec::with_capacity(hi - lo);
+            let mut scratch = Vec::new();
+            for v in lo..hi {
+                if changed[v] {
+                    scratch.clear();
+                    scratch.extend(
+                        old.of(v).iter().copied().filter(|&f| faces[f as usize].contains(&(v as u32))),
+                    );
+                    let start = added.partition_point(|&(w, _)| (w as usize) < v);
+                    scratch.extend(
+                        added[start..].iter().take_while(|&&(w, _)| w as usize == v).map(|&(_, f)| f),
+                    );
+                    scratch.sort_unstable();
+                    scratch.dedup();
+                    out.extend_from_slice(&scratch);
+                    lens.push(scratch.len() as u32);
+                } else {
+                    out.extend_from_slice(old.of(v));
+                    lens.push(old.of(v).len() as u32);
+                }
+            }
+            (out, lens)
+        })
+        .collect();
+    let mut offsets = Vec::with_capacity(nv + 1);
+    offsets.push(0u32);
+    let mut out = Vec::with_capacity(blocks.iter().map(|b| b.0.len()).sum());
+    for (f, lens) in blocks {
+        out.extend_from_slice(&f);
+        for l in lens {
+            let last = *offsets.last().unwrap();
+            offsets.push(last + l);
+        }
+    }
+    VertexFaces { offsets, faces: out }
 }
 
 /// The engine behind [`smooth`] and [`smooth_vertices_in_place`]: smooths `mesh` in place.
@@ -1168,19 +1232,39 @@ fn smooth_mesh(
                     n
                 }),
             };
-            let (n, changed) = match result {
+            let (n, changed, changed_faces) = match result {
                 Ok(r) => r,
                 Err(Error::InvalidMesh(_)) => {
                     flips = false;
                     report.flips_skipped_nonmanifold = true;
-                    (0, Vec::new())
+                    (0, Vec::new(), Vec::new())
                 }
                 Err(e) => return Err(e),
             };
             report.flips += n;
             if n > 0 {
-                vf = VertexFaces::build(mesh.n_vertices(), &mesh.faces);
-                area_normals = face_area_normals(&mesh.positions, &mesh.faces);
+                // flips change only the faces in `changed_faces` and the incidences of the
+                // vertices in `changed`; the rest is kept (the same as a full build)
+                vf = update_vertex_faces(&vf, &changed, &changed_faces, &mesh.faces);
+                let fresh = face_area_normals(
+                    &mesh.positions,
+                    &changed_faces.iter().map(|&f| mesh.faces[f as usize]).collect::<Vec<_>>(),
+                );
+                for (&f, n) in changed_faces.iter().zip(fresh) {
+                    area_normals[f as usize] = n;
+                }
+                #[cfg(debug_assertions)]
+                {
+                    let full = VertexFaces::build(mesh.n_vertices(), &mesh.faces);
+                    debug_assert!(
+                        full.offsets == vf.offsets && full.faces == vf.faces,
+                        "incremental vertex faces differ from a full build"
+                    );
+                    debug_assert!(
+                        face_area_normals(&mesh.positions, &mesh.faces) == area_normals,
+                        "incremental face normals differ from a full build"
+                    );
+                }
                 if rules.feature_cos.is_none() {
                     // without dihedral features, a vertex's frame depends on its faces only:
                     // only those around a flip are built again, and the neighbourhoods of the
