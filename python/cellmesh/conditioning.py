@@ -215,6 +215,7 @@ def smooth(
     boundary: str = "slide",
     vertex_mask=None,
     preserve_volume: bool = True,
+    guard_min_angle: bool = True,
 ) -> Conditioned:
     """GAMer 2's angle-weighted smoothing with local-structure-tensor damping and edge flips.
 
@@ -227,12 +228,15 @@ def smooth(
     indices) restricts which vertices move. With ``preserve_volume`` (default) every closed
     component keeps its enclosed volume: after each iteration its free vertices move by one uniform
     offset along their normals (``report.max_volume_change`` is the largest relative change left).
+    With ``guard_min_angle`` (default) an update that would push a face's smallest angle below the
+    mesh's starting minimum is undone, so the worst angle never gets worse.
     """
     out = _core.smooth(
         mesh.vertices, mesh.faces, mesh.markers,
         iterations=iterations, rings=rings, lst_damping=lst_damping, flips=flips,
         feature_angle_deg=feature_angle_deg, boundary=boundary,
         vertex_mask=_mask(vertex_mask, mesh.n_vertices, "vertex_mask"), preserve_volume=preserve_volume,
+        guard_min_angle=guard_min_angle,
     )
     return _wrap(mesh, out, SmoothReport)
 
@@ -245,18 +249,20 @@ def smooth_normals(
     boundary: str = "slide",
     vertex_mask=None,
     preserve_volume: bool = True,
+    guard_min_angle: bool = True,
 ) -> Conditioned:
     """GAMer 2's feature-preserving anisotropic normal smoothing with parameter ``K`` (``k``).
 
     Each vertex is rotated about the edges opposite it so that each incident face normal aligns
     with the anisotropic mean ``Σ exp(K n·n_j) n_j / Σ exp(K n·n_j)`` of its neighbouring faces'
     normals; the new position is the area-weighted mean of those rotations. Larger ``k`` keeps
-    sharper features. ``preserve_volume`` as in :func:`smooth`.
+    sharper features. ``preserve_volume`` and ``guard_min_angle`` as in :func:`smooth`.
     """
     out = _core.smooth_normals(
         mesh.vertices, mesh.faces, mesh.markers,
         iterations=iterations, k=k, boundary=boundary,
         vertex_mask=_mask(vertex_mask, mesh.n_vertices, "vertex_mask"), preserve_volume=preserve_volume,
+        guard_min_angle=guard_min_angle,
     )
     return _wrap(mesh, out, SmoothReport)
 

@@ -206,7 +206,7 @@ fn smooth_report<'py>(py: Python<'py>, r: &smoothing::SmoothReport) -> PyResult<
 
 /// smooth(vertices, faces, markers, *, iterations, rings, lst_damping, flips, feature_angle_deg, boundary, vertex_mask)
 #[pyfunction]
-#[pyo3(signature = (vertices, faces, markers, *, iterations=10, rings=2, lst_damping=true, flips=true, feature_angle_deg=None, boundary="slide", vertex_mask=None, preserve_volume=true))]
+#[pyo3(signature = (vertices, faces, markers, *, iterations=10, rings=2, lst_damping=true, flips=true, feature_angle_deg=None, boundary="slide", vertex_mask=None, preserve_volume=true, guard_min_angle=true))]
 #[allow(clippy::too_many_arguments)]
 pub fn smooth<'py>(
     py: Python<'py>,
@@ -221,10 +221,12 @@ pub fn smooth<'py>(
     boundary: &str,
     vertex_mask: Option<PyReadonlyArray1<'py, bool>>,
     preserve_volume: bool,
+    guard_min_angle: bool,
 ) -> PyResult<MeshOut<'py>> {
     let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
     let options = smoothing::SmoothOptions {
         preserve_volume,
+        guard_min_angle,
         iterations,
         rings,
         lst_damping,
@@ -243,7 +245,7 @@ pub fn smooth<'py>(
 
 /// smooth_normals(vertices, faces, markers, *, iterations, k, boundary, vertex_mask)
 #[pyfunction]
-#[pyo3(signature = (vertices, faces, markers, *, iterations=1, k=1.0, boundary="slide", vertex_mask=None, preserve_volume=true))]
+#[pyo3(signature = (vertices, faces, markers, *, iterations=1, k=1.0, boundary="slide", vertex_mask=None, preserve_volume=true, guard_min_angle=true))]
 #[allow(clippy::too_many_arguments)]
 pub fn smooth_normals<'py>(
     py: Python<'py>,
@@ -255,10 +257,12 @@ pub fn smooth_normals<'py>(
     boundary: &str,
     vertex_mask: Option<PyReadonlyArray1<'py, bool>>,
     preserve_volume: bool,
+    guard_min_angle: bool,
 ) -> PyResult<MeshOut<'py>> {
     let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
     let options = smoothing::NormalSmoothOptions {
         preserve_volume,
+        guard_min_angle,
         iterations,
         k,
         boundary: boundary_mode(boundary).into_py_result(py)?,

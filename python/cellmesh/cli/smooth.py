@@ -22,6 +22,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="open and marker boundaries slide along their curve or stay fixed (default: %(default)s)")
     p.add_argument("--no-preserve-volume", action="store_true",
                    help="let closed components shrink (by default each keeps its enclosed volume)")
+    p.add_argument("--no-angle-guard", action="store_true",
+                   help="allow moves that push a face's smallest angle below the mesh's starting minimum")
     add_mask(p, "--vertex-mask", "vertices")
 
 
@@ -30,7 +32,8 @@ def run(args: argparse.Namespace) -> int:
 
     return run_transform(args, smooth, iterations=args.iterations, rings=args.rings, lst_damping=not args.no_lst,
                          flips=not args.no_flips, feature_angle_deg=args.feature_angle, boundary=args.boundary,
-                         preserve_volume=not args.no_preserve_volume, vertex_mask=load_mask(args.vertex_mask))
+                         preserve_volume=not args.no_preserve_volume, vertex_mask=load_mask(args.vertex_mask),
+                         guard_min_angle=not args.no_angle_guard)
 
 
 def main(argv: list[str] | None = None) -> int:
