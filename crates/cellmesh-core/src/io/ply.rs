@@ -316,28 +316,24 @@ fn array<const N: usize>(d: &[u8], o: usize) -> [u8; N] {
     a
 }
 
-/// The scalar at `d[o..]` as `f64`; the caller has checked the bounds.
+/// The scalar at `d[o..]` as `f64`; the caller has checked the bounds. Integer types go through
+/// [`get_int`] (exact: every PLY integer type fits an `f64`).
 #[inline(always)]
 fn get_f64(d: &[u8], o: usize, t: Scalar, big: bool) -> f64 {
-    macro_rules! rd {
-        ($ty:ty) => {{
-            let a = array::<{ std::mem::size_of::<$ty>() }>(d, o);
-            if big {
-                <$ty>::from_be_bytes(a)
-            } else {
-                <$ty>::from_le_bytes(a)
-            }
-        }};
-    }
     match t {
-        Scalar::I8 => d[o] as i8 as f64,
-        Scalar::U8 => d[o] as f64,
-        Scalar::I16 => rd!(i16) as f64,
-        Scalar::U16 => rd!(u16) as f64,
-        Scalar::I32 => rd!(i32) as f64,
-        Scalar::U32 => rd!(u32) as f64,
-        Scalar::F32 => rd!(f32) as f64,
-        Scalar::F64 => rd!(f64),
+        Scalar::F32 => {
+            let a = array::<4>(d, o);
+            (if big { f32::from_be_bytes(a) } else { f32::from_le_bytes(a) }) as f64
+        }
+        Scalar::F64 => {
+            let a = array::<8>(d, o);
+            if big {
+                f64::from_be_bytes(a)
+            } else {
+                f64::from_le_bytes(a)
+            }
+        }
+        _ => get_int(d, o, t, big) as f64,
     }
 }
 
