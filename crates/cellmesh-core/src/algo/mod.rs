@@ -2,6 +2,7 @@
 
 pub mod bvh;
 pub mod decimation;
+pub mod distance;
 pub mod flips;
 pub mod holes;
 pub mod intersection;
