@@ -23,6 +23,8 @@ from .algorithms import (
     info,
     self_intersecting_faces,
     self_intersecting_pairs,
+    SurfaceDistance,
+    surface_distance,
     tet_quality,
     validate,
     weld,
@@ -37,9 +39,11 @@ from .exceptions import (
     MeshParseError,
     MissingDependencyError,
     UnsupportedFormatError,
+    VerificationError,
 )
 from .io import read, write
 from .mesh import Marker, MarkerTable, SurfaceMesh, TetMesh
+from .verification import Check, Verification, verify
 
 __version__: str = _core.__version__
 
@@ -61,6 +65,11 @@ __all__ = [
     "self_intersecting_faces",
     "self_intersecting_pairs",
     "tet_quality",
+    "surface_distance",
+    "SurfaceDistance",
+    "verify",
+    "Verification",
+    "Check",
     "TetQuality",
     "datasets",
     "Conditioned",
@@ -80,4 +89,5 @@ __all__ = [
     "InvalidMeshError",
     "InvalidArgumentError",
     "MissingDependencyError",
+    "VerificationError",
 ]

@@ -25,6 +25,8 @@ __all__ = [
     "TetQuality",
     "tet_quality",
     "weld",
+    "SurfaceDistance",
+    "surface_distance",
 ]
 
 
@@ -241,3 +243,36 @@ def weld(mesh: SurfaceMesh) -> SurfaceMesh:
     """A copy of ``mesh`` with exactly coincident vertices merged (identical coordinates only)."""
     v, idx = _core.weld_exact(mesh.vertices)
     return SurfaceMesh._trusted(v, idx[mesh.faces], mesh.markers.copy(), mesh.marker_table.copy())
+
+
+@dataclass(frozen=True)
+class SurfaceDistance:
+    """Sampled point-to-surface distances between two meshes, both ways (mesh length units).
+
+    ``a_to_b_max`` is the largest distance from a sample of ``a`` (its vertices, face centroids and
+    edge midpoints) to the triangles of ``b``; ``hausdorff`` is the larger of the two maxima;
+    ``diagonal`` is the bounding-box diagonal of ``a``, so ``hausdorff / diagonal`` is the relative
+    figure ``judge.py`` and the acceptance bar use.
+    """
+
+    a_to_b_max: float
+    a_to_b_mean: float
+    b_to_a_max: float
+    b_to_a_mean: float
+    diagonal: float
+
+    @property
+    def hausdorff(self) -> float:
+        return max(self.a_to_b_max, self.b_to_a_max)
+
+    @property
+    def hausdorff_relative(self) -> float:
+        return self.hausdorff / self.diagonal if self.diagonal > 0 else 0.0
+
+
+def surface_distance(a: SurfaceMesh, b: SurfaceMesh) -> SurfaceDistance:
+    """Distances between two surfaces, both ways (exact point–triangle distances through a BVH)."""
+    d = _core.surface_distance(a.vertices, a.faces, a.markers, b.vertices, b.faces, b.markers)
+    used = a.vertices[np.unique(a.faces)] if a.n_faces else np.zeros((0, 3))
+    diag = float(np.linalg.norm(used.max(0) - used.min(0))) if len(used) else 0.0
+    return SurfaceDistance(d["a_to_b"]["max"], d["a_to_b"]["mean"], d["b_to_a"]["max"], d["b_to_a"]["mean"], diag)

@@ -18,6 +18,7 @@ __all__ = [
     "InvalidMeshError",
     "InvalidArgumentError",
     "MissingDependencyError",
+    "VerificationError",
 ]
 
 
@@ -59,3 +60,11 @@ class InvalidArgumentError(CellmeshError, ValueError):
 
 class MissingDependencyError(CellmeshError, ImportError):
     """An optional dependency is not installed; the message gives the install command."""
+
+
+class VerificationError(CellmeshError, ValueError):
+    """A conditioned surface failed a required check; ``verification`` holds every check."""
+
+    def __init__(self, message: str, verification=None):
+        super().__init__(message)
+        self.verification = verification

@@ -176,3 +176,26 @@ pub fn tet_metrics<'py>(
     });
     Ok((array1(py, v), array1(py, r), array2(py, d)))
 }
+
+/// surface_distance(va, fa, ma, vb, fb, mb) -> {"a_to_b": {...}, "b_to_a": {...}}
+///
+/// Sampled one-sided point-to-surface distances both ways (vertices, face centroids, edge
+/// midpoints of one mesh to the other's triangles).
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+pub fn surface_distance<'py>(
+    py: Python<'py>,
+    va: PyReadonlyArray2<'py, f64>,
+    fa: PyReadonlyArray2<'py, u32>,
+    ma: PyReadonlyArray1<'py, i32>,
+    vb: PyReadonlyArray2<'py, f64>,
+    fb: PyReadonlyArray2<'py, u32>,
+    mb: PyReadonlyArray1<'py, i32>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let a = surface_from(&va, &fa, &ma).into_py_result(py)?;
+    let b = surface_from(&vb, &fb, &mb).into_py_result(py)?;
+    let d = py
+        .detach(|| cellmesh_core::algo::distance::surface_distance(&a, &b))
+        .into_py_result(py)?;
+    crate::convert::report_dict(py, &d)
+}

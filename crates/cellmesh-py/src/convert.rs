@@ -120,3 +120,14 @@ pub fn tet_from(
     mesh.check_indices()?;
     Ok(mesh)
 }
+
+/// A core report (any `serde::Serialize` struct) as a Python dict of plain values: the Python
+/// layer turns it into its typed dataclass.
+pub fn report_dict<'py, T: serde::Serialize>(
+    py: Python<'py>,
+    report: &T,
+) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    let obj = pythonize::pythonize(py, report)
+        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(format!("report conversion: {e}")))?;
+    Ok(obj.cast_into::<pyo3::types::PyDict>()?)
+}

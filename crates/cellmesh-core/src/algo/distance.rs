@@ -24,7 +24,7 @@ use crate::geometry::{add, scale, Vec3};
 use crate::mesh::SurfaceMesh;
 
 /// Statistics of a one-sided distance (see the module documentation).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
 pub struct OneSidedDistance {
     /// Largest sampled distance.
     pub max: f64,
@@ -39,7 +39,7 @@ pub struct OneSidedDistance {
 }
 
 /// Both one-sided distances between two surfaces.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
 pub struct SurfaceDistance {
     /// From the first mesh's samples to the second mesh.
     pub a_to_b: OneSidedDistance,
