@@ -1,10 +1,67 @@
 //! Removal of self-intersections and separation of touching or crossing components.
 //!
-//! (Implementation being written; the public API below is stable.)
+//! [`remove_self_intersections`] takes an edge-manifold, consistently oriented mesh (usually
+//! closed) and returns one in which no two faces intersect under the exact rules of
+//! [`crate::algo::intersection`], by small local changes.
+//!
+//! # Method
+//! Rounds of *repair* and *local re-check*, then one full exact check:
+//! 1. **Within a component** (both faces of an intersecting pair in one surface component): the
+//!    intersecting faces plus a ring of `k` vertex-neighbour rings around them are removed, and
+//!    the holes are filled with faired patches ([`crate::algo::holes::fill_holes`]: Liepa's
+//!    triangulation, refinement to the surrounding edge length and bi-Laplacian fairing), which
+//!    meet the surface with continuous tangent planes. Each vertex remembers the ring size last
+//!    used around it; a region that still intersects (or whose hole could not be filled) is
+//!    removed again with one ring more, up to `max_ring`. A removed region is a topological disk
+//!    in the common case, so the topology is kept; when it is not (it wraps a handle, or two
+//!    sheets of a thin part) the filled surface may have other Betti numbers, which the report
+//!    gives before and after.
+//! 2. **Between components** (a face of component `A` meets one of `B`): `B`, the component of
+//!    smaller enclosed volume, is *nested* in `A` when most of its vertices lie inside `A`
+//!    (signs from angle-weighted pseudo-normals at the closest point). The vertices of `B`'s
+//!    intersecting faces and a ring around them move along `B`'s inward vertex normals (`B`
+//!    shrinks there) until they lie on their side of `A` at least `gap` local edge lengths away
+//!    (sphere tracing with the signed distance to `A`). When a pair still meets in a later
+//!    round, `A`'s vertices of the pair are pushed out of `B` too and the gap grows by 1.5 per
+//!    round. Components that do not meet are never touched, nested or not.
+//! 3. **Local re-check**: only faces created or moved in a round are tested against the mesh
+//!    (BVH box queries with the exact pair test); pairs between untouched faces carry over.
+//!    When the local checks find nothing, one full exact check confirms it.
+//!
+//! # Conventions
+//! - Faces are counter-clockwise seen from outside; a component with negative signed volume is
+//!   treated as oriented inward (its normals are flipped for the moves).
+//! - Surviving faces keep their order, markers and vertex ids; patches are appended and take the
+//!   marker given by `options.fill.marker` (default: the most common marker of the rim faces).
+//!   Vertices no face uses any more are removed at the end (vertices the input left unused stay).
+//! - Components are numbered as in [`crate::algo::validate::Analysis::face_component`] of the
+//!   input. A mesh without intersections is returned unchanged.
+//! - Open inputs are accepted: their own boundary loops are left open.
+//! - Deterministic for any number of threads: parallel steps return results in index order and
+//!   every edit is applied in a fixed order.
+//!
+//! # References
+//! - P. Liepa, "Filling holes in meshes", SGP 2003; L. Kobbelt et al., "Interactive
+//!   multi-resolution modeling on arbitrary meshes", SIGGRAPH 1998 (the patches).
+//! - J. A. Bærentzen, H. Aanæs, "Signed distance computation using the angle weighted
+//!   pseudonormal", IEEE TVCG 11(3) (2005): the inside/outside sign at the closest point.
+//! - J. C. Hart, "Sphere tracing", The Visual Computer 12 (1996): stepping along a normal by the
+//!   distance still missing.
+//! - M. Attene, "Direct repair of self-intersecting meshes", Graphical Models 76 (2014): removing
+//!   intersecting regions and re-filling them, the approach of MeshFix's `-a` mode, here with
+//!   faired patches and growing rings.
 
-use crate::algo::holes::{FillHolesOptions, FillMarker, PatchShape};
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
+
+use rayon::prelude::*;
+
+use crate::algo::bvh::{closest_point_on_triangle, Aabb, Bvh};
+use crate::algo::holes::{fill_holes, FillHolesOptions, FillMarker, PatchShape};
+use crate::algo::intersection::{faces_intersect, triangles_intersect};
+use crate::algo::validate::analyze;
 use crate::error::{Error, Result};
-use crate::mesh::SurfaceMesh;
+use crate::geometry::{add, cross, dist, dot, norm, scale, sub, Vec3};
+use crate::mesh::{SurfaceMesh, VertexFaces};
 
 /// Which face pairs count as intersecting.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -150,12 +207,1055 @@ pub struct IntersectionRemovalReport {
     pub unresolved: Vec<Unresolved>,
 }
 
-/// Remove self-intersections and separate touching components.
+/// Remove self-intersections and separate touching or crossing components (see the module
+/// documentation for the method).
+///
+/// Returns the repaired mesh and what was done. The report's `pairs_after` comes from one full
+/// exact check of the output under `options.detection`; pairs that could not be removed are
+/// listed in `unresolved` with the reason.
+///
+/// # Errors
+/// - [`Error::InvalidArgument`] for options out of range (`gap` negative or not finite,
+///   `max_region_fraction` outside `(0, 1]`, `initial_ring > max_ring`).
+/// - [`Error::InvalidMesh`] / [`Error::IndexOutOfRange`] for arrays that do not fit together, and
+///   [`Error::InvalidMesh`] for a mesh with non-manifold edges, faces repeating a vertex id,
+///   non-finite coordinates, or inconsistent orientation (repair those first).
+///
+/// # Conventions
+/// Faces counter-clockwise seen from outside; markers of surviving faces are kept, patch faces
+/// take `options.fill.marker`; the gap is measured in units of the mean length of the edges at
+/// each moved vertex. See the module documentation.
+///
+/// # References
+/// See the module documentation (Liepa 2003; Bærentzen & Aanæs 2005; Attene 2014).
+///
+/// # Examples
+/// ```
+/// use cellmesh_core::algo::intersection::self_intersecting_pairs;
+/// use cellmesh_core::algo::intersection_removal::{remove_self_intersections, IntersectionRemovalOptions};
+/// use cellmesh_core::mesh::SurfaceMesh;
+/// use cellmesh_core::shapes::icosphere;
+/// // Two unit spheres, centres 1.5 apart, in one mesh: they cross.
+/// let a = icosphere(1.0, 2);
+/// let mut b = icosphere(1.0, 2);
+/// let n = a.positions.len() as u32;
+/// let positions: Vec<[f64; 3]> = a.positions.iter().copied()
+///     .chain(b.positions.iter().map(|p| [p[0] + 1.5, p[1], p[2]])).collect();
+/// let faces: Vec<[u32; 3]> = a.faces.iter().copied()
+///     .chain(b.faces.drain(..).map(|f| [f[0] + n, f[1] + n, f[2] + n])).collect();
+/// let mesh = SurfaceMesh::new(positions, faces).unwrap();
+/// assert!(!self_intersecting_pairs(&mesh).is_empty());
+/// let (out, report) = remove_self_intersections(&mesh, &IntersectionRemovalOptions::default()).unwrap();
+/// assert_eq!(report.pairs_after, 0);
+/// assert!(self_intersecting_pairs(&out).is_empty());
+/// assert_eq!(report.separations.len(), 1);
+/// ```
 pub fn remove_self_intersections(
     mesh: &SurfaceMesh,
     options: &IntersectionRemovalOptions,
 ) -> Result<(SurfaceMesh, IntersectionRemovalReport)> {
-    let _ = options;
-    mesh.check_indices()?;
-    Err(Error::InvalidArgument("remove_self_intersections: being written".into()))
+    check_options(options)?;
+    let before = analyze(mesh)?;
+    if before.n_nonmanifold_edges > 0 {
+        return Err(Error::InvalidMesh(format!(
+            "{} edges have more than two faces: remove_self_intersections needs an edge-manifold mesh (repair it first)",
+            before.n_nonmanifold_edges
+        )));
+    }
+    if before.n_degenerate_faces > 0 {
+        return Err(Error::InvalidMesh(format!(
+            "{} faces repeat a vertex id: remove them before removing self-intersections",
+            before.n_degenerate_faces
+        )));
+    }
+    if before.n_nonfinite_vertices > 0 {
+        return Err(Error::InvalidMesh(format!(
+            "{} vertices have NaN or infinite coordinates",
+            before.n_nonfinite_vertices
+        )));
+    }
+    if before.n_inconsistently_oriented_edges > 0 || !before.is_orientable {
+        return Err(Error::InvalidMesh(format!(
+            "the mesh is not consistently oriented ({} edges traversed twice in one direction): orient it first",
+            before.n_inconsistently_oriented_edges
+        )));
+    }
+    let pairs = detect_all(&mesh.positions, &mesh.faces, options.detection);
+    let mut report = IntersectionRemovalReport {
+        pairs_before: pairs.len(),
+        faces_before: count_faces(&pairs),
+        full_checks: 1,
+        betti_before: before.betti.clone().ok(),
+        volume_before: before.volume(),
+        ..Default::default()
+    };
+    if pairs.is_empty() {
+        report.betti_after = report.betti_before;
+        report.volume_after = report.volume_before;
+        return Ok((mesh.clone(), report));
+    }
+    let mut state = State::new(mesh, &before.face_component, before.n_components);
+    let pairs_after = state.run(pairs, options, &mut report)?;
+    let out = state.finish(mesh, &pairs_after, options, &mut report);
+    let after = analyze(&out)?;
+    report.betti_after = after.betti.clone().ok();
+    report.volume_after = after.volume();
+    report.holes_left_open = after
+        .n_boundary_loops
+        .saturating_sub(before.n_boundary_loops);
+    Ok((out, report))
+}
+
+fn check_options(options: &IntersectionRemovalOptions) -> Result<()> {
+    if !(options.gap.is_finite() && options.gap >= 0.0) {
+        return Err(Error::InvalidArgument(format!(
+            "gap must be a finite non-negative fraction of the edge length, got {}",
+            options.gap
+        )));
+    }
+    if !(options.max_region_fraction > 0.0 && options.max_region_fraction <= 1.0) {
+        return Err(Error::InvalidArgument(format!(
+            "max_region_fraction must be in (0, 1], got {}",
+            options.max_region_fraction
+        )));
+    }
+    if options.initial_ring > options.max_ring {
+        return Err(Error::InvalidArgument(format!(
+            "initial_ring ({}) must not exceed max_ring ({})",
+            options.initial_ring, options.max_ring
+        )));
+    }
+    Ok(())
+}
+
+/// A face id or vertex id that does not exist (removed, or new).
+const NONE: u32 = u32::MAX;
+/// Moves of one component pair stop after this many rounds.
+const MAX_SEPARATION_ROUNDS: u32 = 8;
+/// Steps of the sphere tracing of one vertex.
+const TRACE_STEPS: usize = 48;
+
+fn count_faces(pairs: &[[u32; 2]]) -> usize {
+    let mut f: Vec<u32> = pairs.iter().flatten().copied().collect();
+    f.sort_unstable();
+    f.dedup();
+    f.len()
+}
+
+#[inline]
+fn edge_key(a: u32, b: u32) -> u64 {
+    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+    ((lo as u64) << 32) | hi as u64
+}
+
+#[inline]
+fn corners(positions: &[Vec3], f: [u32; 3]) -> [Vec3; 3] {
+    [
+        positions[f[0] as usize],
+        positions[f[1] as usize],
+        positions[f[2] as usize],
+    ]
+}
+
+fn boxes_of(positions: &[Vec3], faces: &[[u32; 3]]) -> Vec<Aabb> {
+    faces
+        .par_iter()
+        .map(|&f| Aabb::of_triangle(&corners(positions, f)))
+        .collect()
+}
+
+/// Whether faces `i < j` intersect under `detection` (MeshLab's rules, or those plus touching
+/// closed boxes for faces sharing no vertex).
+fn pair_intersects(
+    positions: &[Vec3],
+    faces: &[[u32; 3]],
+    boxes: &[Aabb],
+    i: u32,
+    j: u32,
+    detection: Detection,
+) -> bool {
+    let (bi, bj) = (&boxes[i as usize], &boxes[j as usize]);
+    let (fi, fj) = (faces[i as usize], faces[j as usize]);
+    if bi.overlaps_interior(bj) {
+        return faces_intersect(positions, fi, fj);
+    }
+    detection == Detection::Strict
+        && bi.overlaps(bj)
+        && !fi.iter().any(|v| fj.contains(v))
+        && triangles_intersect(&corners(positions, fi), &corners(positions, fj))
+}
+
+/// Every intersecting pair `[i, j]`, `i < j`, sorted.
+fn detect_all(positions: &[Vec3], faces: &[[u32; 3]], detection: Detection) -> Vec<[u32; 2]> {
+    let boxes = boxes_of(positions, faces);
+    let bvh = Bvh::build(&boxes);
+    bvh.self_overlaps(|i, j| {
+        pair_intersects(positions, faces, &boxes, i, j, detection).then_some([i, j])
+    })
+}
+
+/// Intersecting pairs with at least one face marked in `changed`, sorted.
+fn local_pairs(
+    positions: &[Vec3],
+    faces: &[[u32; 3]],
+    changed: &[bool],
+    detection: Detection,
+) -> Vec<[u32; 2]> {
+    let list: Vec<u32> = (0..faces.len() as u32)
+        .filter(|&f| changed[f as usize])
+        .collect();
+    if list.is_empty() {
+        return Vec::new();
+    }
+    let boxes = boxes_of(positions, faces);
+    let bvh = Bvh::build(&boxes);
+    let mut out: Vec<[u32; 2]> = list
+        .par_iter()
+        .flat_map_iter(|&c| {
+            let mut found = Vec::new();
+            bvh.for_each_in_box(&boxes[c as usize], |g| {
+                if g == c || (changed[g as usize] && g < c) {
+                    return;
+                }
+                let (i, j) = if c < g { (c, g) } else { (g, c) };
+                if pair_intersects(positions, faces, &boxes, i, j, detection) {
+                    found.push([i, j]);
+                }
+            });
+            found
+        })
+        .collect();
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
+/// Per-pair bookkeeping of the separation.
+struct Separation {
+    moved: u32,
+    other: u32,
+    nested: bool,
+    rounds: u32,
+    vertices: BTreeSet<u32>,
+}
+
+/// The working mesh: vertex ids are stable during the rounds (new vertices are appended), face
+/// ids change when regions are removed.
+struct State {
+    positions: Vec<Vec3>,
+    faces: Vec<[u32; 3]>,
+    markers: Vec<i32>,
+    /// Input face id of every face, [`NONE`] for patch faces.
+    origin: Vec<u32>,
+    /// Input component of every vertex ([`NONE`] for vertices no face used).
+    vertex_comp: Vec<u32>,
+    /// Ring size last used for a region containing the vertex (0: never).
+    ring: Vec<u32>,
+    /// +1 for components oriented outward, −1 for inward ones.
+    comp_sign: Vec<f64>,
+    /// Boundary edges of the input (its own holes are not filled).
+    input_boundary: HashSet<u64>,
+    /// Position of a vertex before its first separation move.
+    first_position: HashMap<u32, Vec3>,
+    blocked_comp: BTreeMap<u32, UnresolvedReason>,
+    blocked_pair: BTreeMap<(u32, u32), UnresolvedReason>,
+    separations: BTreeMap<(u32, u32), Separation>,
+    /// Faces next to holes that could not be filled: removed with a larger ring next round.
+    pending: Vec<u32>,
+}
+
+impl State {
+    fn new(mesh: &SurfaceMesh, face_component: &[u32], n_components: usize) -> State {
+        let nv = mesh.positions.len();
+        let mut vertex_comp = vec![NONE; nv];
+        for (f, face) in mesh.faces.iter().enumerate() {
+            for &v in face {
+                vertex_comp[v as usize] = face_component[f];
+            }
+        }
+        let mut volume = vec![0.0; n_components];
+        for (f, &[a, b, c]) in mesh.faces.iter().enumerate() {
+            let (pa, pb, pc) = (
+                mesh.positions[a as usize],
+                mesh.positions[b as usize],
+                mesh.positions[c as usize],
+            );
+            volume[face_component[f] as usize] += dot(pa, cross(pb, pc)) / 6.0;
+        }
+        let comp_sign = volume
+            .iter()
+            .map(|&v| if v < 0.0 { -1.0 } else { 1.0 })
+            .collect();
+        let edges = crate::mesh::EdgeTable::of(mesh);
+        let input_boundary = (0..edges.n_edges())
+            .filter(|&e| edges.is_boundary(e))
+            .map(|e| edge_key(edges.edges[e][0], edges.edges[e][1]))
+            .collect();
+        State {
+            positions: mesh.positions.clone(),
+            faces: mesh.faces.clone(),
+            markers: mesh.markers.clone(),
+            origin: (0..mesh.faces.len() as u32).collect(),
+            vertex_comp,
+            ring: vec![0; nv],
+            comp_sign,
+            input_boundary,
+            first_position: HashMap::new(),
+            blocked_comp: BTreeMap::new(),
+            blocked_pair: BTreeMap::new(),
+            separations: BTreeMap::new(),
+            pending: Vec::new(),
+        }
+    }
+
+    #[inline]
+    fn face_comp(&self, f: u32) -> u32 {
+        self.vertex_comp[self.faces[f as usize][0] as usize]
+    }
+
+    /// Rounds until no pair is left (or none can be acted on); returns the pairs of the final
+    /// state, from a full check.
+    fn run(
+        &mut self,
+        mut pairs: Vec<[u32; 2]>,
+        options: &IntersectionRemovalOptions,
+        report: &mut IntersectionRemovalReport,
+    ) -> Result<Vec<[u32; 2]>> {
+        // `pairs` come from a full check of the current state.
+        let mut verified = true;
+        loop {
+            if pairs.is_empty() && self.pending.is_empty() {
+                if verified {
+                    break;
+                }
+                pairs = detect_all(&self.positions, &self.faces, options.detection);
+                report.full_checks += 1;
+                verified = true;
+                if pairs.is_empty() {
+                    break;
+                }
+            }
+            if report.rounds >= options.max_rounds {
+                break;
+            }
+            let mut intra: Vec<[u32; 2]> = Vec::new();
+            let mut inter: BTreeMap<(u32, u32), Vec<[u32; 2]>> = BTreeMap::new();
+            for &p in &pairs {
+                let (ca, cb) = (self.face_comp(p[0]), self.face_comp(p[1]));
+                if ca == cb {
+                    if !self.blocked_comp.contains_key(&ca) {
+                        intra.push(p);
+                    }
+                } else if options.contacts == ComponentContacts::Separate {
+                    let key = (ca.min(cb), ca.max(cb));
+                    if !self.blocked_pair.contains_key(&key) {
+                        inter.entry(key).or_default().push(p);
+                    }
+                }
+            }
+            if intra.is_empty() && inter.is_empty() && self.pending.is_empty() {
+                break;
+            }
+            report.rounds += 1;
+            let vf = VertexFaces::build(self.positions.len(), &self.faces);
+            let moved = if inter.is_empty() {
+                Vec::new()
+            } else {
+                self.separate(&inter, &vf, options)
+            };
+            let n_faces_before = self.faces.len();
+            let (face_map, first_patch_face) = if intra.is_empty() && self.pending.is_empty() {
+                ((0..n_faces_before as u32).collect(), n_faces_before)
+            } else {
+                self.retriangulate(&intra, &vf, options, report)?
+            };
+            let mut changed = vec![false; self.faces.len()];
+            for c in changed.iter_mut().skip(first_patch_face) {
+                *c = true;
+            }
+            for &v in &moved {
+                for &f in vf.of(v as usize) {
+                    let g = face_map[f as usize];
+                    if g != NONE {
+                        changed[g as usize] = true;
+                    }
+                }
+            }
+            let mut next: Vec<[u32; 2]> = pairs
+                .iter()
+                .filter_map(|p| {
+                    let (a, b) = (face_map[p[0] as usize], face_map[p[1] as usize]);
+                    (a != NONE && b != NONE && !changed[a as usize] && !changed[b as usize])
+                        .then(|| if a < b { [a, b] } else { [b, a] })
+                })
+                .collect();
+            next.extend(local_pairs(
+                &self.positions,
+                &self.faces,
+                &changed,
+                options.detection,
+            ));
+            next.sort_unstable();
+            next.dedup();
+            pairs = next;
+            verified = false;
+        }
+        if !verified {
+            pairs = detect_all(&self.positions, &self.faces, options.detection);
+            report.full_checks += 1;
+        }
+        Ok(pairs)
+    }
+
+    /// Signed volume of every input component at the current positions.
+    fn comp_volumes(&self) -> Vec<f64> {
+        let mut volume = vec![0.0; self.comp_sign.len()];
+        for (f, &face) in self.faces.iter().enumerate() {
+            let [pa, pb, pc] = corners(&self.positions, face);
+            volume[self.face_comp(f as u32) as usize] += dot(pa, cross(pb, pc)) / 6.0;
+        }
+        volume
+    }
+
+    /// Outward unit normal at `v` (area-weighted), zero when undefined.
+    fn vertex_normal(&self, vf: &VertexFaces, v: u32) -> Vec3 {
+        let mut n = [0.0; 3];
+        for &f in vf.of(v as usize) {
+            let [a, b, c] = corners(&self.positions, self.faces[f as usize]);
+            n = add(n, cross(sub(b, a), sub(c, a)));
+        }
+        let l = norm(n);
+        let s = self.comp_sign[self.vertex_comp[v as usize] as usize];
+        if l > 0.0 {
+            scale(n, s / l)
+        } else {
+            [0.0; 3]
+        }
+    }
+
+    /// Mean length of the edges at `v`.
+    fn mean_edge_length(&self, vf: &VertexFaces, v: u32) -> f64 {
+        let (mut sum, mut n) = (0.0, 0usize);
+        let p = self.positions[v as usize];
+        for &f in vf.of(v as usize) {
+            for &w in &self.faces[f as usize] {
+                if w != v {
+                    sum += dist(p, self.positions[w as usize]);
+                    n += 1;
+                }
+            }
+        }
+        if n == 0 {
+            0.0
+        } else {
+            sum / n as f64
+        }
+    }
+
+    /// The vertices of `faces` and `rings` vertex rings around them, ascending.
+    fn vertex_rings(&self, vf: &VertexFaces, faces: &BTreeSet<u32>, rings: usize) -> Vec<u32> {
+        let mut seen: BTreeSet<u32> = faces.iter().flat_map(|&f| self.faces[f as usize]).collect();
+        let mut front: Vec<u32> = seen.iter().copied().collect();
+        for _ in 0..rings {
+            let mut next = Vec::new();
+            for &v in &front {
+                for &f in vf.of(v as usize) {
+                    for &w in &self.faces[f as usize] {
+                        if seen.insert(w) {
+                            next.push(w);
+                        }
+                    }
+                }
+            }
+            front = next;
+        }
+        seen.into_iter().collect()
+    }
+
+    /// Move vertices apart for every touching or crossing component pair; returns the moved
+    /// vertices, ascending.
+    fn separate(
+        &mut self,
+        groups: &BTreeMap<(u32, u32), Vec<[u32; 2]>>,
+        vf: &VertexFaces,
+        options: &IntersectionRemovalOptions,
+    ) -> Vec<u32> {
+        let volume = self.comp_volumes();
+        let mut moved_all: BTreeSet<u32> = BTreeSet::new();
+        for (&key, pairs) in groups {
+            let (ca, cb) = key;
+            let (m, o) = if volume[cb as usize].abs() < volume[ca as usize].abs() {
+                (cb, ca)
+            } else {
+                (ca, cb)
+            };
+            let other = CompQuery::build(self, vf, o);
+            if !self.separations.contains_key(&key) {
+                let verts: Vec<u32> = (0..self.positions.len() as u32)
+                    .filter(|&v| self.vertex_comp[v as usize] == m && !vf.of(v as usize).is_empty())
+                    .collect();
+                let inside: usize = verts
+                    .par_iter()
+                    .map(|&v| {
+                        (other.signed_distance(self, vf, self.positions[v as usize]) < 0.0) as usize
+                    })
+                    .sum();
+                self.separations.insert(
+                    key,
+                    Separation {
+                        moved: m,
+                        other: o,
+                        nested: 2 * inside > verts.len(),
+                        rounds: 0,
+                        vertices: BTreeSet::new(),
+                    },
+                );
+            }
+            let (nested, escalation) = {
+                let s = &self.separations[&key];
+                (s.nested, s.rounds)
+            };
+            let gap = options.gap * 1.5f64.powi(escalation as i32);
+            let faces_of = |c: u32| -> BTreeSet<u32> {
+                pairs
+                    .iter()
+                    .flatten()
+                    .copied()
+                    .filter(|&f| self.face_comp(f) == c)
+                    .collect()
+            };
+            let mover_faces = faces_of(m);
+            let other_faces = faces_of(o);
+            // The mover shrinks (inward normals) until it is on its side of the other.
+            let sigma = if nested { -1.0 } else { 1.0 };
+            let candidates =
+                self.vertex_rings(vf, &mover_faces, options.initial_ring + escalation as usize);
+            let targets: Vec<Option<Vec3>> = candidates
+                .par_iter()
+                .map(|&v| {
+                    let dir = scale(self.vertex_normal(vf, v), -1.0);
+                    let g = gap * self.mean_edge_length(vf, v);
+                    trace(self, vf, &other, self.positions[v as usize], dir, sigma, g)
+                })
+                .collect();
+            let mut moved_here = self.apply(&candidates, &targets);
+            if escalation >= 1 {
+                // The other's vertices of the pair leave the mover too.
+                let mover = CompQuery::build(self, vf, m);
+                let candidates = self.vertex_rings(vf, &other_faces, options.initial_ring);
+                let sign = if nested { 1.0 } else { -1.0 };
+                let targets: Vec<Option<Vec3>> = candidates
+                    .par_iter()
+                    .map(|&v| {
+                        let dir = scale(self.vertex_normal(vf, v), sign);
+                        let g = gap * self.mean_edge_length(vf, v);
+                        trace(self, vf, &mover, self.positions[v as usize], dir, 1.0, g)
+                    })
+                    .collect();
+                moved_here.extend(self.apply(&candidates, &targets));
+            }
+            let s = self.separations.get_mut(&key).expect("inserted above");
+            s.rounds += 1;
+            s.vertices.extend(moved_here.iter().copied());
+            if s.rounds >= MAX_SEPARATION_ROUNDS {
+                self.blocked_pair
+                    .insert(key, UnresolvedReason::SeparationFailed);
+            }
+            moved_all.extend(moved_here);
+        }
+        moved_all.into_iter().collect()
+    }
+
+    /// Move `vertices[i]` to `targets[i]` where given; returns the moved vertices.
+    fn apply(&mut self, vertices: &[u32], targets: &[Option<Vec3>]) -> Vec<u32> {
+        let mut moved = Vec::new();
+        for (&v, t) in vertices.iter().zip(targets) {
+            if let Some(p) = *t {
+                self.first_position
+                    .entry(v)
+                    .or_insert(self.positions[v as usize]);
+                self.positions[v as usize] = p;
+                moved.push(v);
+            }
+        }
+        moved
+    }
+
+    /// Remove the intersecting faces of `intra` (and the pending faces) with their rings and
+    /// fill the holes. Returns the map from old to new face ids ([`NONE`] for removed faces) and
+    /// the id of the first patch face.
+    fn retriangulate(
+        &mut self,
+        intra: &[[u32; 2]],
+        vf: &VertexFaces,
+        options: &IntersectionRemovalOptions,
+        report: &mut IntersectionRemovalReport,
+    ) -> Result<(Vec<u32>, usize)> {
+        let nf = self.faces.len();
+        let max_ring = options.max_ring;
+        let seed_ring = |f: u32| -> usize {
+            let r = self.faces[f as usize]
+                .iter()
+                .map(|&v| self.ring[v as usize])
+                .max()
+                .unwrap_or(0) as usize;
+            if r == 0 {
+                options.initial_ring
+            } else {
+                (r + 1).clamp(options.initial_ring, max_ring)
+            }
+        };
+        // Multi-source ring growth: each face keeps the largest remaining budget reaching it.
+        let mut budget: Vec<i64> = vec![-1; nf];
+        let mut source_ring: Vec<u32> = vec![0; nf];
+        let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); max_ring + 1];
+        let mut seeds: Vec<u32> = intra.iter().flatten().copied().collect();
+        seeds.extend(self.pending.drain(..));
+        seeds.sort_unstable();
+        seeds.dedup();
+        for &s in &seeds {
+            let k = seed_ring(s);
+            if k as i64 > budget[s as usize] {
+                budget[s as usize] = k as i64;
+                source_ring[s as usize] = k as u32;
+                buckets[k].push(s);
+            }
+        }
+        for b in (1..=max_ring).rev() {
+            let list = std::mem::take(&mut buckets[b]);
+            for f in list {
+                if budget[f as usize] != b as i64 {
+                    continue;
+                }
+                for &v in &self.faces[f as usize] {
+                    for &g in vf.of(v as usize) {
+                        if budget[g as usize] < b as i64 - 1 {
+                            budget[g as usize] = b as i64 - 1;
+                            source_ring[g as usize] = source_ring[f as usize];
+                            buckets[b - 1].push(g);
+                        }
+                    }
+                }
+            }
+        }
+        // Regions too large for their component are not removed.
+        let n_comp = self.comp_sign.len();
+        let mut comp_faces = vec![0usize; n_comp];
+        let mut comp_region = vec![0usize; n_comp];
+        for f in 0..nf as u32 {
+            let c = self.face_comp(f) as usize;
+            comp_faces[c] += 1;
+            if budget[f as usize] >= 0 {
+                comp_region[c] += 1;
+            }
+        }
+        for c in 0..n_comp {
+            if comp_region[c] > 0
+                && comp_region[c] as f64 > options.max_region_fraction * comp_faces[c] as f64
+            {
+                self.blocked_comp
+                    .insert(c as u32, UnresolvedReason::RegionTooLarge);
+            }
+        }
+        let removed: Vec<bool> = (0..nf as u32)
+            .map(|f| budget[f as usize] >= 0 && !self.blocked_comp.contains_key(&self.face_comp(f)))
+            .collect();
+        if !removed.iter().any(|&r| r) {
+            return Ok(((0..nf as u32).collect(), nf));
+        }
+        for f in 0..nf {
+            if removed[f] {
+                let k = source_ring[f];
+                report.max_ring_used = report.max_ring_used.max(k as usize);
+                for &v in &self.faces[f] {
+                    self.ring[v as usize] = self.ring[v as usize].max(k);
+                }
+            }
+        }
+        let mut face_map = vec![NONE; nf];
+        let mut kept = SurfaceMesh {
+            positions: std::mem::take(&mut self.positions),
+            faces: Vec::with_capacity(nf),
+            markers: Vec::with_capacity(nf),
+            marker_table: Default::default(),
+        };
+        let mut origin = Vec::with_capacity(nf);
+        for f in 0..nf {
+            if !removed[f] {
+                face_map[f] = kept.faces.len() as u32;
+                kept.faces.push(self.faces[f]);
+                kept.markers.push(self.markers[f]);
+                origin.push(self.origin[f]);
+            }
+        }
+        let n_kept = kept.faces.len();
+        let (filled, fill_report) = fill_holes(&kept, &options.fill)?;
+        // Patches are the edge-connected groups of new faces; those closing a hole of the input
+        // itself are dropped (the input's own boundary stays open).
+        let new_faces = &filled.faces[n_kept..];
+        let mut group: Vec<u32> = (0..new_faces.len() as u32).collect();
+        fn find(g: &mut [u32], mut x: u32) -> u32 {
+            while g[x as usize] != x {
+                g[x as usize] = g[g[x as usize] as usize];
+                x = g[x as usize];
+            }
+            x
+        }
+        let mut by_edge: HashMap<u64, u32> = HashMap::new();
+        for (i, f) in new_faces.iter().enumerate() {
+            for k in 0..3 {
+                let e = edge_key(f[k], f[(k + 1) % 3]);
+                if let Some(&j) = by_edge.get(&e) {
+                    let (ri, rj) = (find(&mut group, i as u32), find(&mut group, j));
+                    if ri != rj {
+                        group[ri.max(rj) as usize] = ri.min(rj);
+                    }
+                } else {
+                    by_edge.insert(e, i as u32);
+                }
+            }
+        }
+        let mut drop_group: BTreeSet<u32> = BTreeSet::new();
+        let mut groups: BTreeSet<u32> = BTreeSet::new();
+        for (i, f) in new_faces.iter().enumerate() {
+            let r = find(&mut group, i as u32);
+            groups.insert(r);
+            if (0..3).any(|k| {
+                self.input_boundary
+                    .contains(&edge_key(f[k], f[(k + 1) % 3]))
+            }) {
+                drop_group.insert(r);
+            }
+        }
+        report.regions_retriangulated += groups.len() - drop_group.len();
+        // Holes left open: their rim faces are removed with a larger ring next round.
+        let mut open_rim: BTreeSet<u32> = BTreeSet::new();
+        for hole in &fill_report.holes_skipped {
+            let n = hole.vertices.len();
+            let own = (0..n).all(|i| {
+                self.input_boundary
+                    .contains(&edge_key(hole.vertices[i], hole.vertices[(i + 1) % n]))
+            });
+            if !own {
+                open_rim.extend(hole.vertices.iter().copied());
+            }
+        }
+        let mut faces = kept.faces;
+        let mut markers = kept.markers;
+        for (i, f) in new_faces.iter().enumerate() {
+            if !drop_group.contains(&find(&mut group, i as u32)) {
+                faces.push(*f);
+                markers.push(filled.markers[n_kept + i]);
+                origin.push(NONE);
+            }
+        }
+        self.positions = filled.positions;
+        self.faces = faces;
+        self.markers = markers;
+        self.origin = origin;
+        // New vertices take the component and ring of the rim (propagated through the patch).
+        let nv = self.positions.len();
+        self.vertex_comp.resize(nv, NONE);
+        self.ring.resize(nv, 0);
+        let mut changed = true;
+        while changed {
+            changed = false;
+            for f in &self.faces[n_kept..] {
+                let c = f
+                    .iter()
+                    .map(|&v| self.vertex_comp[v as usize])
+                    .find(|&c| c != NONE);
+                let r = f.iter().map(|&v| self.ring[v as usize]).max().unwrap_or(0);
+                for &v in f {
+                    if let Some(c) = c {
+                        if self.vertex_comp[v as usize] == NONE {
+                            self.vertex_comp[v as usize] = c;
+                            changed = true;
+                        }
+                    }
+                    if self.ring[v as usize] < r {
+                        self.ring[v as usize] = r;
+                        changed = true;
+                    }
+                }
+            }
+        }
+        for &v in &open_rim {
+            self.ring[v as usize] += 1;
+            for &f in vf.of(v as usize) {
+                let g = face_map[f as usize];
+                if g != NONE {
+                    self.pending.push(g);
+                }
+            }
+        }
+        self.pending.sort_unstable();
+        self.pending.dedup();
+        Ok((face_map, n_kept))
+    }
+
+    /// The output mesh: unused vertices removed (except those the input left unused), report
+    /// figures filled in.
+    fn finish(
+        self,
+        input: &SurfaceMesh,
+        pairs: &[[u32; 2]],
+        options: &IntersectionRemovalOptions,
+        report: &mut IntersectionRemovalReport,
+    ) -> SurfaceMesh {
+        let n_in = input.positions.len();
+        let mut used = vec![false; self.positions.len()];
+        for f in &self.faces {
+            for &v in f {
+                used[v as usize] = true;
+            }
+        }
+        let mut input_used = vec![false; n_in];
+        for f in &input.faces {
+            for &v in f {
+                input_used[v as usize] = true;
+            }
+        }
+        let mut new_id = vec![NONE; self.positions.len()];
+        let mut positions = Vec::with_capacity(self.positions.len());
+        for v in 0..self.positions.len() {
+            if used[v] || (v < n_in && !input_used[v]) {
+                new_id[v] = positions.len() as u32;
+                positions.push(self.positions[v]);
+            }
+        }
+        report.vertices_removed = (0..n_in).filter(|&v| new_id[v] == NONE).count();
+        report.vertices_added = (n_in..self.positions.len())
+            .filter(|&v| new_id[v] != NONE)
+            .count();
+        report.vertices_moved = 0;
+        report.max_displacement = 0.0;
+        for v in 0..n_in {
+            if new_id[v] != NONE && self.positions[v] != input.positions[v] {
+                report.vertices_moved += 1;
+                report.max_displacement = report
+                    .max_displacement
+                    .max(dist(self.positions[v], input.positions[v]));
+            }
+        }
+        report.separations = self
+            .separations
+            .values()
+            .map(|s| {
+                let kept: Vec<u32> = s
+                    .vertices
+                    .iter()
+                    .copied()
+                    .filter(|&v| new_id[v as usize] != NONE)
+                    .collect();
+                let max_displacement = kept
+                    .iter()
+                    .map(|&v| dist(self.positions[v as usize], self.first_position[&v]))
+                    .fold(0.0, f64::max);
+                ComponentSeparation {
+                    moved: s.moved,
+                    other: s.other,
+                    nested: s.nested,
+                    vertices_moved: kept.len(),
+                    max_displacement,
+                    rounds: s.rounds as usize,
+                }
+            })
+            .collect();
+        let kept_faces = self.origin.iter().filter(|&&o| o != NONE).count();
+        report.faces_removed = input.faces.len() - kept_faces;
+        report.faces_added = self.faces.len() - kept_faces;
+        report.pairs_after = pairs.len();
+        report.faces_after = count_faces(pairs);
+        report.unresolved = pairs
+            .iter()
+            .map(|&p| {
+                let (ca, cb) = (self.face_comp(p[0]), self.face_comp(p[1]));
+                let reason = if ca == cb {
+                    self.blocked_comp
+                        .get(&ca)
+                        .copied()
+                        .unwrap_or(UnresolvedReason::OutOfRounds)
+                } else if options.contacts == ComponentContacts::Keep {
+                    UnresolvedReason::ContactsKept
+                } else {
+                    self.blocked_pair
+                        .get(&(ca.min(cb), ca.max(cb)))
+                        .copied()
+                        .unwrap_or(UnresolvedReason::OutOfRounds)
+                };
+                Unresolved {
+                    faces: p,
+                    components: [ca, cb],
+                    reason,
+                }
+            })
+            .collect();
+        let faces = self
+            .faces
+            .iter()
+            .map(|f| {
+                [
+                    new_id[f[0] as usize],
+                    new_id[f[1] as usize],
+                    new_id[f[2] as usize],
+                ]
+            })
+            .collect();
+        SurfaceMesh {
+            positions,
+            faces,
+            markers: self.markers,
+            marker_table: input.marker_table.clone(),
+        }
+    }
+}
+
+/// Closest-point queries on one component, with the sign of the angle-weighted pseudo-normal.
+struct CompQuery {
+    comp: u32,
+    /// Global face id of every item of `bvh`.
+    faces: Vec<u32>,
+    bvh: Bvh,
+    /// Angle-weighted vertex normals (zero off the component), not oriented by `comp_sign`.
+    vertex_normals: Vec<Vec3>,
+}
+
+impl CompQuery {
+    fn build(state: &State, vf: &VertexFaces, comp: u32) -> CompQuery {
+        let _ = vf;
+        let faces: Vec<u32> = (0..state.faces.len() as u32)
+            .filter(|&f| state.face_comp(f) == comp)
+            .collect();
+        let boxes: Vec<Aabb> = faces
+            .iter()
+            .map(|&f| Aabb::of_triangle(&corners(&state.positions, state.faces[f as usize])))
+            .collect();
+        let mut vertex_normals = vec![[0.0; 3]; state.positions.len()];
+        for &f in &faces {
+            let face = state.faces[f as usize];
+            let t = corners(&state.positions, face);
+            let n = unit(cross(sub(t[1], t[0]), sub(t[2], t[0])));
+            for i in 0..3 {
+                let u = sub(t[(i + 1) % 3], t[i]);
+                let w = sub(t[(i + 2) % 3], t[i]);
+                let angle = crate::algo::quality::angle_between(u, w);
+                if angle.is_finite() {
+                    let v = face[i] as usize;
+                    vertex_normals[v] = add(vertex_normals[v], scale(n, angle));
+                }
+            }
+        }
+        CompQuery {
+            comp,
+            bvh: Bvh::build(&boxes),
+            faces,
+            vertex_normals,
+        }
+    }
+
+    /// Signed distance of `x` to the component: negative inside (for its orientation).
+    fn signed_distance(&self, state: &State, vf: &VertexFaces, x: Vec3) -> f64 {
+        let tri = |k: u32| {
+            corners(
+                &state.positions,
+                state.faces[self.faces[k as usize] as usize],
+            )
+        };
+        let Some((k, d2)) = self.bvh.nearest(x, |k| {
+            let q = closest_point_on_triangle(x, &tri(k));
+            let d = sub(q, x);
+            dot(d, d)
+        }) else {
+            return f64::INFINITY;
+        };
+        let f = self.faces[k as usize];
+        let face = state.faces[f as usize];
+        let t = tri(k);
+        let q = closest_point_on_triangle(x, &t);
+        let d = d2.sqrt();
+        if d == 0.0 {
+            return 0.0;
+        }
+        let nf = cross(sub(t[1], t[0]), sub(t[2], t[0]));
+        let nn = dot(nf, nf);
+        let normal = if nn == 0.0 {
+            [0.0; 3]
+        } else {
+            // Barycentric coordinates of q decide the feature (face, edge or vertex) it lies on.
+            let l = [
+                dot(cross(sub(t[2], t[1]), sub(q, t[1])), nf) / nn,
+                dot(cross(sub(t[0], t[2]), sub(q, t[2])), nf) / nn,
+                dot(cross(sub(t[1], t[0]), sub(q, t[0])), nf) / nn,
+            ];
+            const EPS: f64 = 1e-9;
+            let zero: Vec<usize> = (0..3).filter(|&i| l[i] <= EPS).collect();
+            match zero.len() {
+                0 => nf,
+                1 => {
+                    let i = zero[0];
+                    let (a, b) = (face[(i + 1) % 3], face[(i + 2) % 3]);
+                    let mut n = unit(nf);
+                    for &g in vf.of(a as usize) {
+                        let gf = state.faces[g as usize];
+                        if g != f && gf.contains(&b) {
+                            let s = corners(&state.positions, gf);
+                            n = add(n, unit(cross(sub(s[1], s[0]), sub(s[2], s[0]))));
+                            break;
+                        }
+                    }
+                    n
+                }
+                _ => {
+                    let i = (0..3).find(|i| !zero.contains(i)).unwrap_or(0);
+                    self.vertex_normals[face[i] as usize]
+                }
+            }
+        };
+        let s = dot(sub(x, q), normal) * state.comp_sign[self.comp as usize];
+        if s < 0.0 {
+            -d
+        } else {
+            d
+        }
+    }
+}
+
+#[inline]
+fn unit(v: Vec3) -> Vec3 {
+    let l = norm(v);
+    if l > 0.0 {
+        scale(v, 1.0 / l)
+    } else {
+        v
+    }
+}
+
+/// Step from `p` along `dir` until `sigma · signed distance ≥ gap` (sphere tracing by the
+/// distance still missing); `None` when `p` already is there, `dir` is undefined, or the
+/// trace does not get there within a bounded number of steps and distance.
+fn trace(
+    state: &State,
+    vf: &VertexFaces,
+    query: &CompQuery,
+    p: Vec3,
+    dir: Vec3,
+    sigma: f64,
+    gap: f64,
+) -> Option<Vec3> {
+    if dir == [0.0; 3] {
+        return None;
+    }
+    let mut x = p;
+    let mut travelled = 0.0;
+    for _ in 0..TRACE_STEPS {
+        let s = sigma * query.signed_distance(state, vf, x);
+        if s >= gap {
+            return (travelled > 0.0).then_some(x);
+        }
+        let step = (gap - s) * 1.05 + 1e-3 * gap.max(f64::EPSILON * norm(x));
+        travelled += step;
+        x = add(x, scale(dir, step));
+    }
+    None
 }
