@@ -143,7 +143,15 @@ fn main() {
         let before = analyze(&mesh).unwrap();
         summary("before", &before);
         let t = Instant::now();
-        let result = remove_self_intersections(&mesh, &IntersectionRemovalOptions::default());
+        let mut options = IntersectionRemovalOptions::default();
+        if let Some(r) = args
+            .iter()
+            .position(|a| a == "--rounds")
+            .and_then(|i| args.get(i + 1))
+        {
+            options.max_rounds = r.parse().unwrap();
+        }
+        let result = remove_self_intersections(&mesh, &options);
         let secs = t.elapsed().as_secs_f64();
         let (out, report) = match result {
             Ok(r) => r,

@@ -539,13 +539,28 @@ impl State {
                 break;
             }
             let mut intra: Vec<[u32; 2]> = Vec::new();
+            let mut postponed = false;
             let mut inter: BTreeMap<(u32, u32), Vec<[u32; 2]>> = BTreeMap::new();
+            let mut repairing: BTreeSet<u32> = BTreeSet::new();
+            for &p in &pairs {
+                let (ca, cb) = (self.face_comp(p[0]), self.face_comp(p[1]));
+                if ca == cb && !self.blocked_comp.contains_key(&ca) {
+                    repairing.insert(ca);
+                }
+            }
+            for &f in &self.pending {
+                repairing.insert(self.face_comp(f));
+            }
             for &p in &pairs {
                 let (ca, cb) = (self.face_comp(p[0]), self.face_comp(p[1]));
                 if ca == cb {
                     if !self.blocked_comp.contains_key(&ca) {
                         intra.push(p);
                     }
+                } else if repairing.contains(&ca) || repairing.contains(&cb) {
+                    // Separate once both surfaces are free of self-intersections (their
+                    // inside and outside are only meaningful then); the pair carries over.
+                    postponed = true;
                 } else if options.contacts == ComponentContacts::Separate {
                     let key = (ca.min(cb), ca.max(cb));
                     if !self.blocked_pair.contains_key(&key) {
@@ -554,6 +569,7 @@ impl State {
                 }
             }
             if intra.is_empty() && inter.is_empty() && self.pending.is_empty() {
+                debug_assert!(!postponed);
                 break;
             }
             report.rounds += 1;
@@ -617,6 +633,21 @@ impl State {
         volume
     }
 
+    /// Diagonal of the bounding box of component `c`'s vertices.
+    fn comp_diagonal(&self, c: u32) -> f64 {
+        let mut b = Aabb::EMPTY;
+        for (v, &p) in self.positions.iter().enumerate() {
+            if self.vertex_comp[v] == c {
+                b.grow(p);
+            }
+        }
+        if b.is_empty() {
+            0.0
+        } else {
+            dist(b.min, b.max)
+        }
+    }
+
     /// Outward unit normal at `v` (area-weighted), zero when undefined.
     fn vertex_normal(&self, vf: &VertexFaces, v: u32) -> Vec3 {
         let mut n = [0.0; 3];
@@ -670,6 +701,40 @@ impl State {
             front = next;
         }
         seen.into_iter().collect()
+    }
+
+    /// The vertices of `faces` with `rings` rings around them, plus every vertex connected to
+    /// them through vertices of the same component lying on the wrong side of `query` (closer
+    /// than `gap` local edge lengths on the side `sigma`, or beyond it), ascending.
+    fn wrong_side_region(
+        &self,
+        vf: &VertexFaces,
+        query: &CompQuery,
+        faces: &BTreeSet<u32>,
+        rings: usize,
+        sigma: f64,
+        gap: f64,
+    ) -> Vec<u32> {
+        let mut region: BTreeSet<u32> = self.vertex_rings(vf, faces, rings).into_iter().collect();
+        let mut stack: Vec<u32> = region.iter().copied().collect();
+        let mut rejected: HashSet<u32> = HashSet::new();
+        while let Some(v) = stack.pop() {
+            for &f in vf.of(v as usize) {
+                for &w in &self.faces[f as usize] {
+                    if region.contains(&w) || rejected.contains(&w) {
+                        continue;
+                    }
+                    let g = gap * self.mean_edge_length(vf, w);
+                    if sigma * query.signed_distance(self, vf, self.positions[w as usize]) < g {
+                        region.insert(w);
+                        stack.push(w);
+                    } else {
+                        rejected.insert(w);
+                    }
+                }
+            }
+        }
+        region.into_iter().collect()
     }
 
     /// Move vertices apart for every touching or crossing component pair; returns the moved
@@ -726,30 +791,64 @@ impl State {
             };
             let mover_faces = faces_of(m);
             let other_faces = faces_of(o);
+            // No vertex travels more than half its component's size in one round.
+            let mover_travel = 0.5 * self.comp_diagonal(m);
+            let other_travel = 0.5 * self.comp_diagonal(o);
             // The mover shrinks (inward normals) until it is on its side of the other.
             let sigma = if nested { -1.0 } else { 1.0 };
-            let candidates =
-                self.vertex_rings(vf, &mover_faces, options.initial_ring + escalation as usize);
+            let candidates = self.wrong_side_region(
+                vf,
+                &other,
+                &mover_faces,
+                options.initial_ring + escalation as usize,
+                sigma,
+                gap,
+            );
             let targets: Vec<Option<Vec3>> = candidates
                 .par_iter()
                 .map(|&v| {
                     let dir = scale(self.vertex_normal(vf, v), -1.0);
                     let g = gap * self.mean_edge_length(vf, v);
-                    trace(self, vf, &other, self.positions[v as usize], dir, sigma, g)
+                    trace(
+                        self,
+                        vf,
+                        &other,
+                        self.positions[v as usize],
+                        dir,
+                        sigma,
+                        g,
+                        mover_travel,
+                    )
                 })
                 .collect();
             let mut moved_here = self.apply(&candidates, &targets);
             if escalation >= 1 {
                 // The other's vertices of the pair leave the mover too.
                 let mover = CompQuery::build(self, vf, m);
-                let candidates = self.vertex_rings(vf, &other_faces, options.initial_ring);
+                let candidates = self.wrong_side_region(
+                    vf,
+                    &mover,
+                    &other_faces,
+                    options.initial_ring,
+                    1.0,
+                    gap,
+                );
                 let sign = if nested { 1.0 } else { -1.0 };
                 let targets: Vec<Option<Vec3>> = candidates
                     .par_iter()
                     .map(|&v| {
                         let dir = scale(self.vertex_normal(vf, v), sign);
                         let g = gap * self.mean_edge_length(vf, v);
-                        trace(self, vf, &mover, self.positions[v as usize], dir, 1.0, g)
+                        trace(
+                            self,
+                            vf,
+                            &mover,
+                            self.positions[v as usize],
+                            dir,
+                            1.0,
+                            g,
+                            other_travel,
+                        )
                     })
                     .collect();
                 moved_here.extend(self.apply(&candidates, &targets));
@@ -1242,16 +1341,26 @@ fn trace(
     dir: Vec3,
     sigma: f64,
     gap: f64,
+    max_travel: f64,
 ) -> Option<Vec3> {
     if dir == [0.0; 3] {
         return None;
     }
     let mut x = p;
     let mut travelled = 0.0;
+    let mut limit = f64::INFINITY;
     for _ in 0..TRACE_STEPS {
         let s = sigma * query.signed_distance(state, vf, x);
         if s >= gap {
             return (travelled > 0.0).then_some(x);
+        }
+        if limit.is_infinite() {
+            // Along a direction within about 70 degrees of the way out, the surface is crossed
+            // within three times the distance still missing.
+            limit = (3.0 * (gap - s) + gap).min(max_travel);
+        }
+        if travelled > limit {
+            return None;
         }
         let step = (gap - s) * 1.05 + 1e-3 * gap.max(f64::EPSILON * norm(x));
         travelled += step;
