@@ -121,6 +121,7 @@ fn main() {
         "nonmanifold_vertices_split: {}",
         report.nonmanifold_vertices_split
     );
+    println!("nonmanifold_edges_cut: {}", report.nonmanifold_edges_cut);
     println!("faces_flipped: {}", report.faces_flipped);
     println!(
         "components_dropped: {} (area {:.6e})",
@@ -148,8 +149,8 @@ fn main() {
     println!("open_sheets: {}", report.open_sheets.len());
     for s in &report.open_sheets {
         println!(
-            "  sheet: {} faces, area {:.4e}, {} boundary edges, thickness {:.3} edge lengths, dropped {}",
-            s.n_faces, s.area, s.n_boundary_edges, s.thickness, s.dropped
+            "  sheet: {} faces, area {:.4e}, {} boundary edges, thickness {:.3} edge lengths, sphericity {:.3e}, dropped {}",
+            s.n_faces, s.area, s.n_boundary_edges, s.thickness, s.sphericity, s.dropped
         );
     }
     match &report.self_intersections {

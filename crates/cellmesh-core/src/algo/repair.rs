@@ -33,10 +33,11 @@
 //! 6. **Tiny components** (area below [`RepairOptions::min_component_area`] × the largest
 //!    component's area) are dropped.
 //! 7. **Holes** are filled with faired patches ([`crate::algo::holes::fill_holes`], options
-//!    [`RepairOptions::holes`]). An open component whose filled version encloses a volume thinner
-//!    than [`RepairOptions::open_sheet_thickness`] mean edge lengths (volume / area) is an *open
-//!    sheet* (e.g. a disk whose patch would lie on the sheet itself): its patches are undone and
-//!    it is kept open or dropped ([`OpenSheets`]), and reported either way. Closed pieces are then
+//!    [`RepairOptions::holes`]). An open component whose filled version is thin (volume / area
+//!    below [`RepairOptions::open_sheet_thickness`] mean edge lengths) and flat (sphericity below
+//!    [`RepairOptions::open_sheet_sphericity`]) is an *open sheet* (e.g. a disk whose patch
+//!    would lie on the sheet itself, a membrane layer): its patches are undone and it is kept
+//!    open or dropped ([`OpenSheets`]), and reported either way. Closed pieces are then
 //!    oriented outward again.
 //! 8. **Self-intersections** are removed last
 //!    ([`crate::algo::intersection_removal::remove_self_intersections`]), which also separates
@@ -65,6 +66,9 @@ use crate::mesh::{EdgeTable, SurfaceMesh};
 mod manifold;
 mod stitch;
 mod weld;
+
+/// At most this many rounds of cutting edges that pairing left non-manifold.
+pub const MAX_CUT_ROUNDS: usize = 4;
 
 /// At most this many rounds of flat-face removal and T-junction stitching.
 pub const MAX_STITCH_ROUNDS: usize = 8;
@@ -97,11 +101,16 @@ pub struct RepairOptions {
     /// Options of the hole filling. Default: [`FillHolesOptions::default`] with the marker
     /// [`FillMarker::FromNeighbours`] (faired patches, no size limit).
     pub holes: FillHolesOptions,
-    /// An open component is an open sheet when, with its holes filled, its enclosed volume
-    /// divided by its area is below this many mean edge lengths (of the component). Default
-    /// `0.5`: a flat or nearly flat sheet, whose patch would lie on it within half an edge.
-    /// A closed-off tube or cup is far thicker. Must be finite and non-negative.
+    /// An open component is an open sheet when, with its holes filled, it is both thin and flat:
+    /// its enclosed volume `V` divided by its (unfilled) area is below this many mean edge
+    /// lengths of the component, and its sphericity `36π V² / A³` (`A` the filled area; 1 for a
+    /// ball) is below [`RepairOptions::open_sheet_sphericity`]. Default `0.5`: on average the
+    /// patch would lie within half an edge of the sheet. Must be finite and non-negative.
     pub open_sheet_thickness: f64,
+    /// See [`RepairOptions::open_sheet_thickness`]. Default `1e-4` (a cone or a cup is near
+    /// 0.3, a tube a thousand radii long 5e-3, a flat sheet 0). Must be finite and
+    /// non-negative.
+    pub open_sheet_sphericity: f64,
     /// What to do with open sheets. Default [`OpenSheets::Keep`].
     pub open_sheets: OpenSheets,
     /// Remove self-intersections (and separate touching components) as the last step.
@@ -122,6 +131,7 @@ impl Default for RepairOptions {
                 ..Default::default()
             },
             open_sheet_thickness: 0.5,
+            open_sheet_sphericity: 1e-4,
             open_sheets: OpenSheets::Keep,
             remove_self_intersections: true,
             intersection_removal: IntersectionRemovalOptions::default(),
@@ -188,6 +198,8 @@ pub struct OpenSheet {
     pub n_boundary_edges: usize,
     /// Volume / area of the sheet with its holes filled, in mean edge lengths.
     pub thickness: f64,
+    /// `36π V² / A³` of the sheet with its holes filled.
+    pub sphericity: f64,
     /// Whether it was dropped ([`OpenSheets::Drop`]) rather than kept open.
     pub dropped: bool,
     /// Faces of the output that belong to the sheet (empty when dropped).
@@ -217,6 +229,9 @@ pub struct RepairReport {
     /// Edges with more than two faces, and vertices with more than one fan of faces, split.
     pub nonmanifold_edges_split: usize,
     pub nonmanifold_vertices_split: usize,
+    /// Edges still non-manifold after pairing (a surface pinched onto itself along an edge),
+    /// whose faces were separated there without pairing.
+    pub nonmanifold_edges_cut: usize,
     /// Faces of the output whose orientation is reversed with respect to the input face they
     /// come from.
     pub faces_flipped: usize,
@@ -285,6 +300,7 @@ pub fn repair(mesh: &SurfaceMesh, options: &RepairOptions) -> Result<(SurfaceMes
         internal_wall_pairs_removed: 0,
         nonmanifold_edges_split: 0,
         nonmanifold_vertices_split: 0,
+        nonmanifold_edges_cut: 0,
         faces_flipped: 0,
         components_dropped: 0,
         area_dropped: 0.0,
@@ -353,9 +369,18 @@ pub fn repair(mesh: &SurfaceMesh, options: &RepairOptions) -> Result<(SurfaceMes
 
     // 4. non-manifold edges and vertices; 5. orientation
     w.orient(true);
-    let (edges_split, vertices_split) = manifold::split_nonmanifold(&mut w.positions, &mut w.faces);
+    let (edges_split, vertices_split) =
+        manifold::split_nonmanifold(&mut w.positions, &mut w.faces, false);
     report.nonmanifold_edges_split = edges_split;
     report.nonmanifold_vertices_split = vertices_split;
+    for _ in 0..MAX_CUT_ROUNDS {
+        let (e, v) = manifold::split_nonmanifold(&mut w.positions, &mut w.faces, true);
+        report.nonmanifold_edges_cut += e;
+        report.nonmanifold_vertices_split += v;
+        if e == 0 && v == 0 {
+            break;
+        }
+    }
     w.orient(true);
     {
         let edges = EdgeTable::build(&w.faces);
@@ -416,11 +441,15 @@ fn check_options(o: &RepairOptions) -> Result<()> {
             o.min_component_area
         )));
     }
-    if !(o.open_sheet_thickness >= 0.0 && o.open_sheet_thickness.is_finite()) {
-        return Err(Error::InvalidArgument(format!(
-            "open_sheet_thickness must be a finite non-negative number, got {}",
-            o.open_sheet_thickness
-        )));
+    for (name, value) in [
+        ("open_sheet_thickness", o.open_sheet_thickness),
+        ("open_sheet_sphericity", o.open_sheet_sphericity),
+    ] {
+        if !(value >= 0.0 && value.is_finite()) {
+            return Err(Error::InvalidArgument(format!(
+                "{name} must be a finite non-negative number, got {value}"
+            )));
+        }
     }
     Ok(())
 }
@@ -481,8 +510,8 @@ impl Work {
     fn retain(&mut self, keep: &[bool]) -> usize {
         let before = self.faces.len();
         let mut k = 0;
-        for f in 0..before {
-            if keep[f] {
+        for (f, &kept) in keep.iter().enumerate().take(before) {
+            if kept {
                 self.faces[k] = self.faces[f];
                 self.markers[k] = self.markers[f];
                 self.origin[k] = self.origin[f];
@@ -713,11 +742,13 @@ fn fill_and_find_sheets(
     let mut area = vec![0.0f64; n];
     let mut edge_sum = vec![0.0f64; n];
     let mut n_faces = vec![0usize; n];
+    let mut filled_area = vec![0.0f64; n];
     for (f, &c) in comp.iter().enumerate() {
         let c = c as usize;
         let t = filled.triangle(f);
         let [a, b, d] = t.map(|p| sub(p, centre));
         volume[c] += dot(a, cross(b, d)) / 6.0;
+        filled_area[c] += triangle_area(t[0], t[1], t[2]);
         if f < n_before {
             area[c] += triangle_area(t[0], t[1], t[2]);
             edge_sum[c] += (0..3).map(|i| dist(t[i], t[(i + 1) % 3])).sum::<f64>();
@@ -726,13 +757,22 @@ fn fill_and_find_sheets(
     }
     let mut sheet = vec![false; n];
     let mut thickness = vec![0.0f64; n];
+    let mut sphericity = vec![0.0f64; n];
     for c in 0..n {
-        if open_before[c] == 0 || open_after[c] != 0 || n_faces[c] == 0 || !(area[c] > 0.0) {
+        if open_before[c] == 0
+            || open_after[c] != 0
+            || n_faces[c] == 0
+            || area[c].is_nan()
+            || area[c] <= 0.0
+        {
             continue;
         }
         let mean_edge = edge_sum[c] / (3 * n_faces[c]) as f64;
         thickness[c] = volume[c].abs() / area[c] / mean_edge;
-        sheet[c] = !(thickness[c] >= options.open_sheet_thickness);
+        sphericity[c] =
+            36.0 * std::f64::consts::PI * volume[c] * volume[c] / filled_area[c].powi(3);
+        sheet[c] = thickness[c] < options.open_sheet_thickness
+            && sphericity[c] < options.open_sheet_sphericity;
     }
     let drop = options.open_sheets == OpenSheets::Drop;
     w.positions = filled.positions.clone();
@@ -765,6 +805,7 @@ fn fill_and_find_sheets(
             area: area[c],
             n_boundary_edges: open_before[c],
             thickness: thickness[c],
+            sphericity: sphericity[c],
             dropped: drop,
             faces: if drop {
                 Vec::new()

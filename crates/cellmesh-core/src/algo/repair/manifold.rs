@@ -26,9 +26,14 @@ const NONE: u32 = u32::MAX;
 
 /// Split non-manifold edges and vertices. Returns (non-manifold edges, non-manifold vertices)
 /// found: the number of edges with more than two faces and of vertices with more than one fan.
+///
+/// With `cut`, the faces of an edge with more than two faces are not paired but all separated
+/// there (each becomes a boundary edge of its own piece once the vertices are split): the
+/// fallback for edges that pairing leaves non-manifold.
 pub(super) fn split_nonmanifold(
     positions: &mut Vec<[f64; 3]>,
     faces: &mut [[u32; 3]],
+    cut: bool,
 ) -> (usize, usize) {
     let edges = EdgeTable::build(faces);
     // neighbour across each corner's edge
@@ -47,6 +52,9 @@ pub(super) fn split_nonmanifold(
             }
         } else if inc.len() > 2 {
             n_edges_split += 1;
+            if cut {
+                continue;
+            }
             for [f, g] in pair_around_edge(positions, faces, edges.edges[e], inc) {
                 if let (Some(cf), Some(cg)) = (corner_of(f, e), corner_of(g, e)) {
                     across[f as usize][cf] = g;
@@ -67,17 +75,13 @@ pub(super) fn split_nonmanifold(
         parent.clear();
         parent.extend(0..around.len());
         for (i, &f) in around.iter().enumerate() {
-            for c in 0..3 {
-                if edges.face_edges[f as usize][c] == NO_EDGE {
+            for (&e, &g) in edges.face_edges[f as usize].iter().zip(&across[f as usize]) {
+                if e == NO_EDGE || g == NONE {
                     continue;
                 }
                 // faces are renamed as vertices split: test incidence on the original ids
-                let [a, b] = edges.edges[edges.face_edges[f as usize][c] as usize];
+                let [a, b] = edges.edges[e as usize];
                 if a != v && b != v {
-                    continue;
-                }
-                let g = across[f as usize][c];
-                if g == NONE {
                     continue;
                 }
                 if let Ok(j) = around.binary_search(&g) {

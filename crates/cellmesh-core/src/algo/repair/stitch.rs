@@ -41,7 +41,7 @@ pub(super) fn stitch_t_junctions(w: &mut Work, tolerance: f64) -> (usize, usize)
     let boundary: Vec<u32> = (0..edges.n_edges() as u32)
         .filter(|&e| edges.is_boundary(e as usize))
         .collect();
-    if boundary.is_empty() || !(tolerance > 0.0) {
+    if boundary.is_empty() || tolerance.is_nan() || tolerance <= 0.0 {
         return (0, 0);
     }
     let mut is_boundary_vertex = vec![false; w.positions.len()];
@@ -81,7 +81,7 @@ pub(super) fn stitch_t_junctions(w: &mut Work, tolerance: f64) -> (usize, usize)
             let (pa, pb) = (p[a as usize], p[b as usize]);
             let ab = sub(pb, pa);
             let len2 = dot(ab, ab);
-            if !(len2 > 0.0) {
+            if len2.is_nan() || len2 <= 0.0 {
                 return;
             }
             let t = dot(sub(q, pa), ab) / len2;
