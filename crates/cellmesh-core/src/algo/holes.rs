@@ -121,7 +121,7 @@ impl Default for FillHolesOptions {
 }
 
 /// Why a hole was left open.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub enum SkipReason {
     /// More boundary edges than `max_loop_edges`.
     TooManyEdges { limit: usize },
@@ -134,7 +134,7 @@ pub enum SkipReason {
 }
 
 /// A hole that was not filled.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct SkippedHole {
     /// Rim vertices in loop order.
     pub vertices: Vec<u32>,
@@ -145,7 +145,7 @@ pub struct SkippedHole {
 }
 
 /// What [`fill_holes`] did.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct FillHolesReport {
     /// Loops found (after splitting at pinched vertices), open chains included.
     pub holes_found: usize,

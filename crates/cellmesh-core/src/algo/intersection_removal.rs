@@ -130,7 +130,7 @@ impl Default for IntersectionRemovalOptions {
 }
 
 /// One pair of components pulled apart.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct ComponentSeparation {
     /// Component (numbered as in [`crate::algo::validate::Analysis`] of the input) whose
     /// vertices were moved first: the smaller one.
@@ -148,7 +148,7 @@ pub struct ComponentSeparation {
 }
 
 /// Why an intersection was left.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub enum UnresolvedReason {
     /// Removing the region needed would take more than `max_region_fraction` of the component.
     RegionTooLarge,
@@ -161,7 +161,7 @@ pub enum UnresolvedReason {
 }
 
 /// An intersecting pair left in the output.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Unresolved {
     /// Face ids in the output mesh.
     pub faces: [u32; 2],
@@ -171,7 +171,7 @@ pub struct Unresolved {
 }
 
 /// What [`remove_self_intersections`] did.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
 pub struct IntersectionRemovalReport {
     /// Intersecting pairs / faces of the input (under `options.detection`).
     pub pairs_before: usize,

@@ -140,7 +140,7 @@ impl Default for RepairOptions {
 }
 
 /// Topology of a mesh as found by [`crate::algo::validate::analyze`], before or after repair.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct TopologySummary {
     pub n_vertices: usize,
     pub n_faces: usize,
@@ -190,7 +190,7 @@ impl TopologySummary {
 }
 
 /// An open component that encloses no volume (see [`RepairOptions::open_sheet_thickness`]).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct OpenSheet {
     /// Faces of the sheet (before hole filling).
     pub n_faces: usize,
@@ -207,7 +207,7 @@ pub struct OpenSheet {
 }
 
 /// What [`repair`] did, step by step (see the module documentation).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct RepairReport {
     /// The weld tolerance used, in the mesh's length unit.
     pub weld_distance: f64,
