@@ -43,6 +43,8 @@ from .exceptions import (
 )
 from .io import read, write
 from .mesh import Marker, MarkerTable, SurfaceMesh, TetMesh
+from .export import export as export_tetmesh, export_surface
+from .tetmesh import TetReport, apply_face_groups, tetmesh  # binds cellmesh.tetmesh to the function
 from .verification import Check, Verification, verify
 
 __version__: str = _core.__version__
@@ -71,6 +73,11 @@ __all__ = [
     "Verification",
     "Check",
     "TetQuality",
+    "tetmesh",
+    "TetReport",
+    "apply_face_groups",
+    "export_tetmesh",
+    "export_surface",
     "datasets",
     "Conditioned",
     "refine",

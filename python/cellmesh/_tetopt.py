@@ -134,8 +134,13 @@ def _orient(m: _Mesh, tet):
     return tet
 
 
-def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_ratio=1.0 / 3.0, max_passes=6):
-    """Improve the worst tets; returns (nodes, tets, regions, stats)."""
+def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_ratio=1.0 / 3.0, max_passes=6,
+                  max_volume=None, global_max_volume=None):
+    """Improve the worst tets; returns (nodes, tets, regions, stats).
+
+    ``max_volume`` ({region: volume}) and ``global_max_volume`` are bounds that no change may
+    break (a flip or move creating a tet larger than its region's bound is refused).
+    """
     nodes = np.asarray(nodes, np.float64)
     tets = np.asarray(tets, np.int64)
     regions = np.asarray(regions, np.int32)
@@ -146,6 +151,11 @@ def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_r
              "min_dihedral_before": float(mind.min()) if len(mind) else float("nan"),
              "fraction_radius_ratio_above_third_before": float(np.mean(ratio > 1 / 3)) if len(ratio) else float("nan")}
     m = _Mesh(nodes, tets, regions, fixed_faces)
+    bounds = dict(max_volume or {})
+    gmax = np.inf if global_max_volume is None else float(global_max_volume)
+
+    def vol_ok(vol, reg) -> bool:
+        return float(np.max(vol)) <= min(bounds.get(int(reg), np.inf), gmax)
 
     def quality_of(ts):
         P = m.pts([m.T[t] for t in ts])
@@ -173,7 +183,7 @@ def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_r
             new = [(y, x, d, e) for (x, y, d, e) in new]
             P = m.pts(new)
             a_, r_, vol_ = tet_min_dihedral_and_ratio(P)
-        if not np.all(vol_ > 0):
+        if not np.all(vol_ > 0) or not vol_ok(vol_, m.R[t]):
             return False
         ao, ro = quality_of([t, u])
         if not _better(_key(a_, r_, dt, rt), _key(ao, ro, dt, rt)):
@@ -222,7 +232,7 @@ def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_r
             new = [_orient(m, nt) for nt in new]
             P = m.pts(new)
             a_, r_, vol_ = tet_min_dihedral_and_ratio(P)
-            if not np.all(vol_ > 0):
+            if not np.all(vol_ > 0) or not vol_ok(vol_, reg):
                 continue
             # the new tets must fill exactly the old volume (no overlap)
             _, _, vol_old = tet_min_dihedral_and_ratio(m.pts([m.T[x] for x in ring]))
@@ -267,10 +277,11 @@ def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_r
         ideal = fc + n * el * np.sqrt(2.0 / 3.0)
         trials += [x0 + al * (ideal - x0) for al in (0.5, 0.25)]
         best = None
+        reg = m.R[star[0]]
         for x in trials:
             m.X[v] = x
-            a_, r_ = quality_of(star)
-            if np.all(a_ > 0):
+            a_, r_, vol_ = tet_min_dihedral_and_ratio(m.pts([m.T[s] for s in star]))
+            if np.all(a_ > 0) and vol_ok(vol_, reg):
                 k = _key(a_, r_, dt, rt)
                 if _better(k, old) and (best is None or _better(k, best[0])):
                     best = (k, x)

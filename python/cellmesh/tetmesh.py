@@ -24,8 +24,9 @@ Boundary markers
 Surfaces
     ``surfaces`` is a list of :class:`~cellmesh.SurfaceMesh`; each is split into its connected
     closed components (so the mitochondrial ``IMM_OMM`` file gives two surfaces). A component is
-    named ``names[i]`` (``"<name>_<k>"`` for the k-th component of an input with several), else
-    after its only marker's name, else ``surface<i>``.
+    named ``names[i]``; a component of an input with several is named after its face markers (its
+    only marker's name, or the common ``group/`` prefix of their names), else ``"<name>_<k>"``;
+    without ``names``: after its markers, else ``surface<i>``.
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ import numpy as np
 from .exceptions import InvalidArgumentError, InvalidMeshError, MissingDependencyError
 from .mesh import MarkerTable, SurfaceMesh, TetMesh
 
-__all__ = ["tetmesh", "TetReport", "TetSurface", "TETGEN_LOCK", "winding_numbers"]
+__all__ = ["tetmesh", "TetReport", "TetSurface", "TETGEN_LOCK", "winding_numbers", "apply_face_groups"]
 
 #: TetGen is not thread-safe: every call from cellmesh holds this process-wide lock.
 TETGEN_LOCK = threading.Lock()
@@ -119,6 +120,31 @@ class TetReport:
         d["max_relative_volume_error"] = self.max_relative_volume_error
         d["max_relative_area_error"] = self.max_relative_area_error
         return d
+
+
+def apply_face_groups(mesh: SurfaceMesh, groups: Mapping[str, Sequence[int]], *, first_id: int | None = None) -> SurfaceMesh:
+    """A copy of ``mesh`` whose faces are marked by named face-index groups.
+
+    ``groups`` maps a name to face indices of ``mesh`` (e.g. the ``.regions.json`` beside the
+    mitochondria meshes). Larger groups are applied first, so where groups overlap the smaller,
+    more specific one wins (``ibm`` inside ``inner_membrane``). A group whose name is already in
+    the marker table keeps its id; others get new ids from ``first_id`` (default: one more than the
+    largest id in use). Faces in no group keep their markers.
+    """
+    out = mesh.copy()
+    nxt = (max([int(out.markers.max()) if out.n_faces else 0] + [m.id for m in out.marker_table]) + 1
+           if first_id is None else int(first_id))
+    for name, ids in sorted(groups.items(), key=lambda kv: (-len(kv[1]), kv[0])):
+        idx = np.asarray(ids, dtype=np.int64)
+        if idx.size and (idx.min() < 0 or idx.max() >= out.n_faces):
+            raise InvalidArgumentError(f"face group {name!r} refers to face {int(idx.max())} but the mesh has {out.n_faces} faces")
+        mid = out.marker_table.id_of(name)
+        if mid is None:
+            mid = nxt
+            nxt += 1
+            out.marker_table.set(mid, name)
+        out.markers[idx] = mid
+    return out
 
 
 # ----------------------------------------------------------------------------------------------
@@ -249,12 +275,19 @@ def _split_surfaces(surfaces: Sequence[SurfaceMesh], names: Sequence[str] | None
             v = w.vertices[used]
             f = inv.reshape(-1, 3)
             mk = w.markers[fids]
+            # the component's own marker name: its only marker's, or the common "group/" prefix
+            mnames = {s.marker_table.name_of(int(x)) for x in np.unique(mk)}
+            own = None
+            if None not in mnames and mnames:
+                if len(mnames) == 1:
+                    own = mnames.pop()
+                else:
+                    prefixes = {nm.split("/")[0] for nm in mnames}
+                    own = prefixes.pop() if len(prefixes) == 1 and all("/" in nm for nm in mnames) else None
             if names is not None and i < len(names):
-                name = names[i] if len(comps) == 1 else f"{names[i]}_{k}"
+                name = names[i] if len(comps) == 1 else (own or f"{names[i]}_{k}")
             else:
-                ids = np.unique(mk)
-                nm = s.marker_table.name_of(int(ids[0])) if len(ids) == 1 and ids[0] != 0 else None
-                name = nm if nm else f"surface{len(out)}"
+                name = own or f"surface{len(out)}"
             out.append(_Surf(name, i, v, f, mk, fids))
     seen: dict[str, int] = {}
     for s in out:  # names must be unique
@@ -505,6 +538,7 @@ def tetmesh(
     holes: Sequence[int | str] = (),
     nesting: Mapping[str, str | None] | None = None,
     default_markers: Sequence[int] | None = None,
+    input_default_markers: Sequence[int | None] | None = None,
     region_names: Mapping[int | str, str] | None = None,
     boundary_names: Mapping[int, str] | None = None,
     enclose: str | None = None,
@@ -534,6 +568,9 @@ def tetmesh(
         :class:`~cellmesh.InvalidMeshError` naming the surface.
     default_markers : list of int, optional
         Marker per surface (component order) for its faces with marker 0.
+    input_default_markers : list of int or None, optional
+        The same per input (every component of input ``i`` gets entry ``i``; ``None`` entries
+        take the automatic default).
     region_names : mapping {region id or surface name: name}, optional
         Region names (default: the surface's name; ``"exterior"`` for the enclosure's region).
     boundary_names : mapping {marker: name}, optional
@@ -638,6 +675,19 @@ def tetmesh(
 
     # --- boundary markers
     used = set(int(x) for s in surfs for x in np.unique(s.markers)) - {0}
+    if input_default_markers is not None and default_markers is None:
+        if len(input_default_markers) != len(surfaces):
+            raise InvalidArgumentError(f"input_default_markers has {len(input_default_markers)} entries for {len(surfaces)} inputs")
+        default_markers = [input_default_markers[s.input_index] for s in surfs]
+        if any(m is None for m in default_markers):  # fill the gaps automatically
+            taken = used | {int(m) for m in default_markers if m is not None}
+            free = 1
+            for i, m in enumerate(default_markers):
+                if m is None:
+                    while free in taken:
+                        free += 1
+                    default_markers[i] = free
+                    taken.add(free)
     if default_markers is not None:
         if len(default_markers) != len(surfs):
             raise InvalidArgumentError(f"default_markers has {len(default_markers)} entries for {len(surfs)} surfaces")
@@ -753,7 +803,7 @@ def tetmesh(
         sw = "pA"
         if radius_edge > 0:
             sw += f"q{_fmt(radius_edge)}/{_fmt(min_dihedral)}"
-        if per_region_vol:
+        if per_region_vol and not keep_surface:
             sw += "a"
         if global_vol is not None:
             sw += f"a{_fmt(global_vol)}"
@@ -766,10 +816,26 @@ def tetmesh(
             sw = "A" + sw
     t0 = time.perf_counter()
     nodes, tets, attr, tri, trim = _run_tetgen(plc_v, plc_f, plc_m, regions, tg_holes, sw)
-    t_tetgen = time.perf_counter() - t0
     if len(tets) == 0:
         raise TetgenError(f"TetGen returned no tets (switches {sw!r})")
     reg = np.rint(attr).astype(np.int32) if len(attr) == len(tets) else np.zeros(len(tets), np.int32)
+    # TetGen ignores regional volume bounds together with -Y: enforce them by adding the centroids
+    # of oversized tets as interior input points and meshing again (a few rounds)
+    n_volume_rounds = 0
+    if per_region_vol:
+        extra = np.zeros((0, 3))
+        for _ in range(16):
+            P = nodes[tets]
+            vol = np.abs(np.einsum("ij,ij->i", P[:, 1] - P[:, 0], np.cross(P[:, 2] - P[:, 0], P[:, 3] - P[:, 0]))) / 6
+            limit = np.array([per_region_vol.get(int(r), np.inf) for r in range(int(reg.max()) + 1)])[reg]
+            big = vol > limit
+            if not big.any():
+                break
+            extra = np.concatenate([extra, P[big].mean(axis=1)])
+            n_volume_rounds += 1
+            nodes, tets, attr, tri, trim = _run_tetgen(np.concatenate([plc_v, extra]), plc_f, plc_m, regions, tg_holes, sw)
+            reg = np.rint(attr).astype(np.int32) if len(attr) == len(tets) else np.zeros(len(tets), np.int32)
+    t_tetgen = time.perf_counter() - t0
 
     # boundary faces: TetGen returns the subfaces with their facet markers; orient each one as the
     # matching input triangle (outward from the region of its own surface)
@@ -779,7 +845,9 @@ def tetmesh(
     if optimize:
         from ._tetopt import optimize_tets
 
-        nodes, tets, reg, opt = optimize_tets(nodes, tets, reg, bfaces, min_dihedral=max(min_dihedral, 0.0))
+        nodes, tets, reg, opt = optimize_tets(nodes, tets, reg, bfaces, min_dihedral=max(min_dihedral, 0.0),
+                                              max_volume=per_region_vol or None, global_max_volume=global_vol)
+    opt["volume_rounds"] = n_volume_rounds
 
     mesh = TetMesh(nodes, tets, reg, bfaces, bmarks, MarkerTable(rnames), btable)
 
