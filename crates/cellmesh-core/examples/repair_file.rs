@@ -1,7 +1,7 @@
 //! Repair a mesh file and print the report.
 //!
 //! `cargo run --release -p cellmesh-core --example repair_file -- IN OUT [--keep-self-intersections]
-//! [--no-fill] [--drop-sheets] [--weld TOL] [--min-area FRACTION]`
+//! [--no-fill] [--drop-sheets] [--refined-patches] [--weld TOL] [--min-area FRACTION]`
 //!
 //! Prints the repair report, the number of self-intersecting faces (MeshLab's rules) before and
 //! after, and the time the repair took.
@@ -9,6 +9,7 @@
 use std::path::Path;
 use std::time::Instant;
 
+use cellmesh_core::algo::holes::PatchShape;
 use cellmesh_core::algo::intersection::self_intersecting_faces;
 use cellmesh_core::algo::repair::{repair, OpenSheets, RepairOptions, TopologySummary};
 use cellmesh_core::io;
@@ -39,7 +40,7 @@ fn summary(label: &str, s: &TopologySummary, self_intersecting: usize) {
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.len() < 2 {
-        eprintln!("usage: repair_file IN OUT [--keep-self-intersections] [--no-fill] [--drop-sheets] [--weld TOL] [--min-area FRACTION]");
+        eprintln!("usage: repair_file IN OUT [--keep-self-intersections] [--no-fill] [--drop-sheets] [--refined-patches] [--weld TOL] [--min-area FRACTION]");
         std::process::exit(2);
     }
     let mut options = RepairOptions::default();
@@ -49,6 +50,8 @@ fn main() {
             "--keep-self-intersections" => options.remove_self_intersections = false,
             "--no-fill" => options.fill_holes = false,
             "--drop-sheets" => options.open_sheets = OpenSheets::Drop,
+            "--refined-patches" => options.holes.patch = PatchShape::Refined,
+            "--triangulated-patches" => options.holes.patch = PatchShape::Triangulation,
             "--weld" | "--min-area" => {
                 let Some(v) = args.get(i + 1).and_then(|v| v.parse::<f64>().ok()) else {
                     eprintln!("{} needs a number", args[i]);
@@ -146,6 +149,10 @@ fn main() {
         }
         None => println!("holes: not filled"),
     }
+    println!(
+        "planar_holes_filled_flat: {}",
+        report.planar_holes_filled_flat
+    );
     println!("open_sheets: {}", report.open_sheets.len());
     for s in &report.open_sheets {
         println!(

@@ -54,7 +54,7 @@
 //! - Vertex and face ids change: welded, split and unreferenced vertices are renumbered, faces
 //!   removed and added.
 
-use super::holes::{fill_holes, FillHolesOptions, FillHolesReport, FillMarker};
+use super::holes::{fill_holes, FillHolesOptions, FillHolesReport, FillMarker, PatchShape};
 use super::intersection_removal::{
     remove_self_intersections, IntersectionRemovalOptions, IntersectionRemovalReport,
 };
@@ -101,6 +101,14 @@ pub struct RepairOptions {
     /// Options of the hole filling. Default: [`FillHolesOptions::default`] with the marker
     /// [`FillMarker::FromNeighbours`] (faired patches, no size limit).
     pub holes: FillHolesOptions,
+    /// Fill holes whose rim lies in a plane with flat patches (refined to the surrounding edge
+    /// length, not faired), e.g. where the imaging volume cut the object: a faired patch would
+    /// bulge there to meet the cut walls tangentially. Only when [`RepairOptions::holes`] asks
+    /// for faired patches. Default true.
+    pub flat_planar_holes: bool,
+    /// A rim is planar when its vertices are within this many mean rim edge lengths of a plane.
+    /// Default `0.01`. Must be finite and non-negative.
+    pub planar_hole_tolerance: f64,
     /// An open component is an open sheet when, with its holes filled, it is both thin and flat:
     /// its enclosed volume `V` divided by its (unfilled) area is below this many mean edge
     /// lengths of the component, and its sphericity `36π V² / A³` (`A` the filled area; 1 for a
@@ -130,6 +138,8 @@ impl Default for RepairOptions {
                 marker: FillMarker::FromNeighbours,
                 ..Default::default()
             },
+            flat_planar_holes: true,
+            planar_hole_tolerance: 0.01,
             open_sheet_thickness: 0.5,
             open_sheet_sphericity: 1e-4,
             open_sheets: OpenSheets::Keep,
@@ -240,6 +250,9 @@ pub struct RepairReport {
     pub area_dropped: f64,
     /// The hole filling (`None` when not run). Patches undone on open sheets still count here.
     pub holes: Option<FillHolesReport>,
+    /// Holes (patches; pinched holes sharing a vertex count once) with a planar rim filled flat
+    /// ([`RepairOptions::flat_planar_holes`]).
+    pub planar_holes_filled_flat: usize,
     /// Open components that enclose no volume.
     pub open_sheets: Vec<OpenSheet>,
     /// The self-intersection removal (`None` when not run).
@@ -305,6 +318,7 @@ pub fn repair(mesh: &SurfaceMesh, options: &RepairOptions) -> Result<(SurfaceMes
         components_dropped: 0,
         area_dropped: 0.0,
         holes: None,
+        planar_holes_filled_flat: 0,
         open_sheets: Vec::new(),
         self_intersections: None,
         before: before.clone(),
@@ -403,8 +417,9 @@ pub fn repair(mesh: &SurfaceMesh, options: &RepairOptions) -> Result<(SurfaceMes
 
     // 7. holes and open sheets
     if options.fill_holes {
-        let (holes, sheets) = fill_and_find_sheets(&mut w, options)?;
+        let (holes, sheets, planar) = fill_and_find_sheets(&mut w, options)?;
         report.holes = Some(holes);
+        report.planar_holes_filled_flat = planar;
         report.open_sheets = sheets;
         w.orient(true);
     }
@@ -442,6 +457,7 @@ fn check_options(o: &RepairOptions) -> Result<()> {
         )));
     }
     for (name, value) in [
+        ("planar_hole_tolerance", o.planar_hole_tolerance),
         ("open_sheet_thickness", o.open_sheet_thickness),
         ("open_sheet_sphericity", o.open_sheet_sphericity),
     ] {
@@ -709,16 +725,170 @@ fn drop_tiny_components(w: &mut Work, fraction: f64) -> (usize, f64) {
     (dropped, dropped_area)
 }
 
+/// Per vertex: whether it is on a rim (a connected set of boundary edges) that lies in a plane
+/// within [`RepairOptions::planar_hole_tolerance`] mean rim edge lengths; and the number of such
+/// rims. The plane passes through the rim's centroid, normal to the rim's vector area
+/// `½ Σ a × b` over its directed boundary edges.
+fn planar_rims(mesh: &SurfaceMesh, tolerance: f64) -> (Vec<bool>, usize) {
+    let nv = mesh.n_vertices();
+    let edges = EdgeTable::of(mesh);
+    let mut parent: Vec<u32> = (0..nv as u32).collect();
+    let mut boundary: Vec<[u32; 2]> = Vec::new();
+    for e in 0..edges.n_edges() {
+        if edges.is_boundary(e) {
+            let f = edges.faces_of(e)[0] as usize;
+            let c = (0..3)
+                .find(|&c| edges.face_edges[f][c] == e as u32)
+                .unwrap_or(0);
+            let t = mesh.faces[f];
+            let (a, b) = (t[c], t[(c + 1) % 3]);
+            boundary.push([a, b]);
+            let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+            if ra != rb {
+                parent[ra.max(rb) as usize] = ra.min(rb);
+            }
+        }
+    }
+    let mut vector_area = vec![[0.0f64; 3]; nv];
+    let mut length = vec![0.0f64; nv];
+    let mut n_edges = vec![0usize; nv];
+    let mut on_rim = vec![false; nv];
+    for &[a, b] in &boundary {
+        let r = find(&mut parent, a) as usize;
+        let (pa, pb) = (mesh.positions[a as usize], mesh.positions[b as usize]);
+        let x = cross(pa, pb);
+        for k in 0..3 {
+            vector_area[r][k] += x[k] / 2.0;
+        }
+        length[r] += dist(pa, pb);
+        n_edges[r] += 1;
+        on_rim[a as usize] = true;
+        on_rim[b as usize] = true;
+    }
+    let mut centroid = vec![[0.0f64; 3]; nv];
+    let mut count = vec![0usize; nv];
+    for v in 0..nv {
+        if on_rim[v] {
+            let r = find(&mut parent, v as u32) as usize;
+            for k in 0..3 {
+                centroid[r][k] += mesh.positions[v][k];
+            }
+            count[r] += 1;
+        }
+    }
+    let mut off_plane = vec![0.0f64; nv];
+    for v in 0..nv {
+        if on_rim[v] {
+            let r = find(&mut parent, v as u32) as usize;
+            let c = centroid[r].map(|x| x / count[r] as f64);
+            let n = vector_area[r];
+            let len = dot(n, n).sqrt();
+            let d = if len > 0.0 {
+                dot(sub(mesh.positions[v], c), n).abs() / len
+            } else {
+                f64::INFINITY
+            };
+            off_plane[r] = off_plane[r].max(d);
+        }
+    }
+    let planar_root: Vec<bool> = (0..nv)
+        .map(|r| n_edges[r] > 0 && off_plane[r] <= tolerance * length[r] / n_edges[r] as f64)
+        .collect();
+    let n_planar = planar_root.iter().filter(|&&p| p).count();
+    let planar = (0..nv)
+        .map(|v| on_rim[v] && planar_root[find(&mut parent, v as u32) as usize])
+        .collect();
+    (planar, n_planar)
+}
+
+/// Fill the holes: faired patches ([`RepairOptions::holes`]) except on planar rims
+/// ([`RepairOptions::flat_planar_holes`]), which get flat (refined, not faired) patches: a
+/// faired patch would bulge there to meet the cut walls tangentially. Returns the filled mesh,
+/// the report and the number of planar rims filled flat.
+fn fill_with_flat_planar_holes(
+    mesh: &SurfaceMesh,
+    options: &RepairOptions,
+) -> Result<(SurfaceMesh, FillHolesReport, usize)> {
+    let flat = FillHolesOptions {
+        patch: PatchShape::Refined,
+        ..options.holes.clone()
+    };
+    if !options.flat_planar_holes || options.holes.patch != PatchShape::Faired {
+        let (filled, holes) = fill_holes(mesh, &options.holes)?;
+        return Ok((filled, holes, 0));
+    }
+    let (planar, n_planar) = planar_rims(mesh, options.planar_hole_tolerance);
+    let (n_faces, n_vertices) = (mesh.n_faces(), mesh.n_vertices());
+    let edges = EdgeTable::of(mesh);
+    let all_planar = (0..edges.n_edges())
+        .filter(|&e| edges.is_boundary(e))
+        .all(|e| planar[edges.edges[e][0] as usize]);
+    if n_planar == 0 || all_planar {
+        let shape = if n_planar == 0 { &options.holes } else { &flat };
+        let (filled, holes) = fill_holes(mesh, shape)?;
+        let n = if n_planar == 0 {
+            0
+        } else {
+            n_planar.min(holes.holes_filled)
+        };
+        return Ok((filled, holes, n));
+    }
+    // both kinds: fill all faired, take the patches on planar rims out and fill those flat
+    let (filled, holes) = fill_holes(mesh, &options.holes)?;
+    let mut parent: Vec<u32> = (0..filled.n_vertices() as u32).collect();
+    for f in &filled.faces[n_faces..] {
+        for i in 0..2 {
+            let (a, b) = (find(&mut parent, f[i]), find(&mut parent, f[i + 1]));
+            if a != b {
+                parent[a.max(b) as usize] = a.min(b);
+            }
+        }
+    }
+    let mut patch_planar = vec![false; filled.n_vertices()];
+    for (v, &p) in planar.iter().enumerate() {
+        if p {
+            patch_planar[find(&mut parent, v as u32) as usize] = true;
+        }
+    }
+    let mut partial = filled.clone();
+    partial.faces.truncate(n_faces);
+    partial.markers.truncate(n_faces);
+    for f in n_faces..filled.n_faces() {
+        if !patch_planar[find(&mut parent, filled.faces[f][0]) as usize] {
+            partial.faces.push(filled.faces[f]);
+            partial.markers.push(filled.markers[f]);
+        }
+    }
+    let (refilled, second) = fill_holes(&partial, &flat)?;
+    let mut used = vec![false; refilled.n_vertices()];
+    for f in &refilled.faces {
+        for &v in f {
+            used[v as usize] = true;
+        }
+    }
+    let refilled_holes = second.holes_filled;
+    let combined = FillHolesReport {
+        holes_found: holes.holes_found,
+        // pass 2 finds the holes taken out and again those pass 1 skipped
+        holes_filled: (holes.holes_filled + refilled_holes)
+            .saturating_sub(second.holes_found.saturating_sub(holes.holes_skipped.len())),
+        holes_skipped: second.holes_skipped,
+        faces_added: refilled.n_faces() - n_faces,
+        vertices_added: used[n_vertices..].iter().filter(|&&u| u).count(),
+    };
+    Ok((refilled, combined, n_planar.min(refilled_holes)))
+}
+
 /// Fill the holes, then undo the patches of open sheets (or drop the sheets).
 fn fill_and_find_sheets(
     w: &mut Work,
     options: &RepairOptions,
-) -> Result<(FillHolesReport, Vec<OpenSheet>)> {
+) -> Result<(FillHolesReport, Vec<OpenSheet>, usize)> {
     let mesh = w.as_mesh();
     let n_before = mesh.n_faces();
-    let (filled, holes) = fill_holes(&mesh, &options.holes)?;
+    let (filled, holes, planar) = fill_with_flat_planar_holes(&mesh, options)?;
     if holes.holes_filled == 0 {
-        return Ok((holes, Vec::new()));
+        return Ok((holes, Vec::new(), 0));
     }
     let (comp, n) = face_components(filled.n_vertices(), &filled.faces);
     // boundary edges per component before and after filling
@@ -816,7 +986,7 @@ fn fill_and_find_sheets(
             },
         })
         .collect();
-    Ok((holes, sheets))
+    Ok((holes, sheets, planar))
 }
 
 /// Options of [`orient`].
