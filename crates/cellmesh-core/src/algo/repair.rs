@@ -767,29 +767,29 @@ fn planar_rims(mesh: &SurfaceMesh, tolerance: f64) -> (Vec<bool>, usize) {
     }
     let mut centroid = vec![[0.0f64; 3]; nv];
     let mut count = vec![0usize; nv];
-    for v in 0..nv {
-        if on_rim[v] {
-            let r = find(&mut parent, v as u32) as usize;
-            for k in 0..3 {
-                centroid[r][k] += mesh.positions[v][k];
-            }
-            count[r] += 1;
-        }
+    let rim: Vec<u32> = (0..nv as u32).filter(|&v| on_rim[v as usize]).collect();
+    for &v in &rim {
+        let r = find(&mut parent, v) as usize;
+        let p = mesh.positions[v as usize];
+        centroid[r] = [
+            centroid[r][0] + p[0],
+            centroid[r][1] + p[1],
+            centroid[r][2] + p[2],
+        ];
+        count[r] += 1;
     }
     let mut off_plane = vec![0.0f64; nv];
-    for v in 0..nv {
-        if on_rim[v] {
-            let r = find(&mut parent, v as u32) as usize;
-            let c = centroid[r].map(|x| x / count[r] as f64);
-            let n = vector_area[r];
-            let len = dot(n, n).sqrt();
-            let d = if len > 0.0 {
-                dot(sub(mesh.positions[v], c), n).abs() / len
-            } else {
-                f64::INFINITY
-            };
-            off_plane[r] = off_plane[r].max(d);
-        }
+    for &v in &rim {
+        let r = find(&mut parent, v) as usize;
+        let c = centroid[r].map(|x| x / count[r] as f64);
+        let n = vector_area[r];
+        let len = dot(n, n).sqrt();
+        let d = if len > 0.0 {
+            dot(sub(mesh.positions[v as usize], c), n).abs() / len
+        } else {
+            f64::INFINITY
+        };
+        off_plane[r] = off_plane[r].max(d);
     }
     let planar_root: Vec<bool> = (0..nv)
         .map(|r| n_edges[r] > 0 && off_plane[r] <= tolerance * length[r] / n_edges[r] as f64)
