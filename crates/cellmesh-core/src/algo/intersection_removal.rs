@@ -158,6 +158,9 @@ pub enum UnresolvedReason {
     SeparationFailed,
     /// `max_rounds` ran out.
     OutOfRounds,
+    /// A contact with a component whose own self-intersections remain (its inside and
+    /// outside are undefined, so the two are not moved apart).
+    ComponentSelfIntersecting,
 }
 
 /// An intersecting pair left in the output.
@@ -457,7 +460,8 @@ struct State {
     input_boundary: HashSet<u64>,
     /// Position of a vertex before its first separation move.
     first_position: HashMap<u32, Vec3>,
-    blocked_comp: BTreeMap<u32, UnresolvedReason>,
+    /// Faces whose region was too large to remove: their pairs are left.
+    given_up: Vec<bool>,
     blocked_pair: BTreeMap<(u32, u32), UnresolvedReason>,
     separations: BTreeMap<(u32, u32), Separation>,
     /// Faces next to holes that could not be filled: removed with a larger ring next round.
@@ -501,7 +505,7 @@ impl State {
             comp_sign,
             input_boundary,
             first_position: HashMap::new(),
-            blocked_comp: BTreeMap::new(),
+            given_up: vec![false; mesh.faces.len()],
             blocked_pair: BTreeMap::new(),
             separations: BTreeMap::new(),
             pending: Vec::new(),
@@ -541,11 +545,17 @@ impl State {
             let mut intra: Vec<[u32; 2]> = Vec::new();
             let mut postponed = false;
             let mut inter: BTreeMap<(u32, u32), Vec<[u32; 2]>> = BTreeMap::new();
+            // Components with self-intersections: being repaired, or left (given up).
             let mut repairing: BTreeSet<u32> = BTreeSet::new();
+            let mut tangled: BTreeSet<u32> = BTreeSet::new();
             for &p in &pairs {
                 let (ca, cb) = (self.face_comp(p[0]), self.face_comp(p[1]));
-                if ca == cb && !self.blocked_comp.contains_key(&ca) {
-                    repairing.insert(ca);
+                if ca == cb {
+                    if self.given_up[p[0] as usize] || self.given_up[p[1] as usize] {
+                        tangled.insert(ca);
+                    } else {
+                        repairing.insert(ca);
+                    }
                 }
             }
             for &f in &self.pending {
@@ -554,9 +564,11 @@ impl State {
             for &p in &pairs {
                 let (ca, cb) = (self.face_comp(p[0]), self.face_comp(p[1]));
                 if ca == cb {
-                    if !self.blocked_comp.contains_key(&ca) {
+                    if !(self.given_up[p[0] as usize] || self.given_up[p[1] as usize]) {
                         intra.push(p);
                     }
+                } else if tangled.contains(&ca) || tangled.contains(&cb) {
+                    // Inside and outside of a self-intersecting surface are undefined.
                 } else if repairing.contains(&ca) || repairing.contains(&cb) {
                     // Separate once both surfaces are free of self-intersections (their
                     // inside and outside are only meaningful then); the pair carries over.
@@ -809,16 +821,12 @@ impl State {
                 .map(|&v| {
                     let dir = scale(self.vertex_normal(vf, v), -1.0);
                     let g = gap * self.mean_edge_length(vf, v);
-                    trace(
-                        self,
-                        vf,
-                        &other,
-                        self.positions[v as usize],
-                        dir,
+                    let goal = Goal {
                         sigma,
-                        g,
-                        mover_travel,
-                    )
+                        gap: g,
+                        max_travel: mover_travel,
+                    };
+                    trace(self, vf, &other, v, dir, goal)
                 })
                 .collect();
             let mut moved_here = self.apply(&candidates, &targets);
@@ -839,16 +847,12 @@ impl State {
                     .map(|&v| {
                         let dir = scale(self.vertex_normal(vf, v), sign);
                         let g = gap * self.mean_edge_length(vf, v);
-                        trace(
-                            self,
-                            vf,
-                            &mover,
-                            self.positions[v as usize],
-                            dir,
-                            1.0,
-                            g,
-                            other_travel,
-                        )
+                        let goal = Goal {
+                            sigma: 1.0,
+                            gap: g,
+                            max_travel: other_travel,
+                        };
+                        trace(self, vf, &mover, v, dir, goal)
                     })
                     .collect();
                 moved_here.extend(self.apply(&candidates, &targets));
@@ -878,6 +882,100 @@ impl State {
             }
         }
         moved
+    }
+
+    /// Grow a region of faces to remove until removing it creates no pinched vertex (a vertex
+    /// whose remaining faces form more fans than before) and cuts off no island (an
+    /// edge-connected piece of remaining faces smaller than the largest one left of the same
+    /// piece, and at most a quarter of it).
+    fn clean_region(&self, removed: &mut [bool], vf: &VertexFaces) {
+        let nf = self.faces.len();
+        let fans = |v: u32, keep: &dyn Fn(u32) -> bool| -> usize {
+            let around: Vec<u32> = vf
+                .of(v as usize)
+                .iter()
+                .copied()
+                .filter(|&f| keep(f))
+                .collect();
+            let mut parent: Vec<usize> = (0..around.len()).collect();
+            fn root(p: &mut [usize], mut x: usize) -> usize {
+                while p[x] != x {
+                    p[x] = p[p[x]];
+                    x = p[x];
+                }
+                x
+            }
+            for a in 0..around.len() {
+                for b in a + 1..around.len() {
+                    let (fa, fb) = (
+                        self.faces[around[a] as usize],
+                        self.faces[around[b] as usize],
+                    );
+                    if fa.iter().any(|&w| w != v && fb.contains(&w)) {
+                        let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+                        parent[ra.max(rb)] = ra.min(rb);
+                    }
+                }
+            }
+            (0..around.len())
+                .filter(|&a| root(&mut parent, a) == a)
+                .count()
+        };
+        let pieces_before = edge_pieces(&self.faces, &vec![true; nf]);
+        loop {
+            let mut grew = false;
+            // Pinches at the rim.
+            let mut rim: BTreeSet<u32> = BTreeSet::new();
+            for f in 0..nf {
+                if removed[f] {
+                    rim.extend(self.faces[f]);
+                }
+            }
+            for &v in &rim {
+                let kept = |f: u32| !removed[f as usize];
+                let n_kept = fans(v, &kept);
+                if n_kept > 1 && n_kept > fans(v, &|_| true) {
+                    for &f in vf.of(v as usize) {
+                        if !removed[f as usize] {
+                            removed[f as usize] = true;
+                            grew = true;
+                        }
+                    }
+                }
+            }
+            // Islands.
+            let keep: Vec<bool> = removed.iter().map(|&r| !r).collect();
+            let pieces = edge_pieces(&self.faces, &keep);
+            let mut size: HashMap<u32, usize> = HashMap::new();
+            for f in 0..nf {
+                if keep[f] {
+                    *size.entry(pieces[f]).or_default() += 1;
+                }
+            }
+            let mut largest: BTreeMap<u32, (usize, u32)> = BTreeMap::new();
+            for f in 0..nf {
+                if keep[f] {
+                    let s = (size[&pieces[f]], pieces[f]);
+                    let e = largest.entry(pieces_before[f]).or_insert(s);
+                    if s.0 > e.0 || (s.0 == e.0 && s.1 < e.1) {
+                        *e = s;
+                    }
+                }
+            }
+            for f in 0..nf {
+                if keep[f] {
+                    let (big, id) = largest[&pieces_before[f]];
+                    let mine = size[&pieces[f]];
+                    if pieces[f] != id && 4 * mine <= big {
+                        removed[f] = true;
+                        grew = true;
+                    }
+                }
+            }
+            if !grew {
+                break;
+            }
+        }
     }
 
     /// Remove the intersecting faces of `intra` (and the pending faces) with their rings and
@@ -937,28 +1035,49 @@ impl State {
                 }
             }
         }
-        // Regions too large for their component are not removed.
-        let n_comp = self.comp_sign.len();
-        let mut comp_faces = vec![0usize; n_comp];
-        let mut comp_region = vec![0usize; n_comp];
+        // The region, made removable (no new pinched vertex, no cut-off islands). A connected
+        // region too large for its component falls back to its intersecting faces alone; when
+        // that is still too large it is left and its intersecting faces are given up.
+        let mut removed: Vec<bool> = (0..nf).map(|f| budget[f] >= 0).collect();
+        self.clean_region(&mut removed, vf);
+        let mut comp_faces = vec![0usize; self.comp_sign.len()];
         for f in 0..nf as u32 {
-            let c = self.face_comp(f) as usize;
-            comp_faces[c] += 1;
-            if budget[f as usize] >= 0 {
-                comp_region[c] += 1;
+            comp_faces[self.face_comp(f) as usize] += 1;
+        }
+        let seed_set: HashSet<u32> = seeds.iter().copied().collect();
+        for attempt in 0..2 {
+            let regions = vertex_pieces(&self.faces, &removed, self.positions.len());
+            let mut size: BTreeMap<u32, usize> = BTreeMap::new();
+            for f in 0..nf {
+                if removed[f] {
+                    *size.entry(regions[f]).or_default() += 1;
+                }
+            }
+            let large: BTreeSet<u32> = size
+                .iter()
+                .filter(|&(&r, &n)| {
+                    n as f64
+                        > options.max_region_fraction
+                            * comp_faces[self.face_comp(r) as usize] as f64
+                })
+                .map(|(&r, _)| r)
+                .collect();
+            if large.is_empty() {
+                break;
+            }
+            for f in 0..nf {
+                if removed[f] && large.contains(&regions[f]) {
+                    let seed = seed_set.contains(&(f as u32));
+                    removed[f] = attempt == 0 && seed;
+                    if attempt == 1 && seed {
+                        self.given_up[f] = true;
+                    }
+                }
+            }
+            if attempt == 0 {
+                self.clean_region(&mut removed, vf);
             }
         }
-        for c in 0..n_comp {
-            if comp_region[c] > 0
-                && comp_region[c] as f64 > options.max_region_fraction * comp_faces[c] as f64
-            {
-                self.blocked_comp
-                    .insert(c as u32, UnresolvedReason::RegionTooLarge);
-            }
-        }
-        let removed: Vec<bool> = (0..nf as u32)
-            .map(|f| budget[f as usize] >= 0 && !self.blocked_comp.contains_key(&self.face_comp(f)))
-            .collect();
         if !removed.iter().any(|&r| r) {
             return Ok(((0..nf as u32).collect(), nf));
         }
@@ -1048,6 +1167,13 @@ impl State {
                 origin.push(NONE);
             }
         }
+        let mut given_up = vec![false; faces.len()];
+        for f in 0..nf {
+            if face_map[f] != NONE {
+                given_up[face_map[f] as usize] = self.given_up[f];
+            }
+        }
+        self.given_up = given_up;
         self.positions = filled.positions;
         self.faces = faces;
         self.markers = markers;
@@ -1166,17 +1292,26 @@ impl State {
         report.faces_added = self.faces.len() - kept_faces;
         report.pairs_after = pairs.len();
         report.faces_after = count_faces(pairs);
+        let tangled: BTreeSet<u32> = pairs
+            .iter()
+            .map(|p| (self.face_comp(p[0]), self.face_comp(p[1])))
+            .filter(|(a, b)| a == b)
+            .map(|(a, _)| a)
+            .collect();
         report.unresolved = pairs
             .iter()
             .map(|&p| {
                 let (ca, cb) = (self.face_comp(p[0]), self.face_comp(p[1]));
                 let reason = if ca == cb {
-                    self.blocked_comp
-                        .get(&ca)
-                        .copied()
-                        .unwrap_or(UnresolvedReason::OutOfRounds)
+                    if self.given_up[p[0] as usize] || self.given_up[p[1] as usize] {
+                        UnresolvedReason::RegionTooLarge
+                    } else {
+                        UnresolvedReason::OutOfRounds
+                    }
                 } else if options.contacts == ComponentContacts::Keep {
                     UnresolvedReason::ContactsKept
+                } else if tangled.contains(&ca) || tangled.contains(&cb) {
+                    UnresolvedReason::ComponentSelfIntersecting
                 } else {
                     self.blocked_pair
                         .get(&(ca.min(cb), ca.max(cb)))
@@ -1320,6 +1455,94 @@ impl CompQuery {
     }
 }
 
+/// Vertex-connected pieces of the faces marked in `keep`: the smallest face id of its piece
+/// for every kept face, [`NONE`] for the others.
+fn vertex_pieces(faces: &[[u32; 3]], keep: &[bool], n_vertices: usize) -> Vec<u32> {
+    let mut first = vec![NONE; n_vertices];
+    let mut parent: Vec<u32> = (0..faces.len() as u32).collect();
+    fn root(p: &mut [u32], mut x: u32) -> u32 {
+        while p[x as usize] != x {
+            p[x as usize] = p[p[x as usize] as usize];
+            x = p[x as usize];
+        }
+        x
+    }
+    for (f, face) in faces.iter().enumerate() {
+        if !keep[f] {
+            continue;
+        }
+        for &v in face {
+            let g = first[v as usize];
+            if g == NONE {
+                first[v as usize] = f as u32;
+            } else {
+                let (ra, rb) = (root(&mut parent, g), root(&mut parent, f as u32));
+                if ra != rb {
+                    parent[ra.max(rb) as usize] = ra.min(rb);
+                }
+            }
+        }
+    }
+    (0..faces.len() as u32)
+        .map(|f| {
+            if keep[f as usize] {
+                root(&mut parent, f)
+            } else {
+                NONE
+            }
+        })
+        .collect()
+}
+
+/// Edge-connected pieces of the faces marked in `keep` (through edges with exactly two such
+/// faces): the smallest face id of its piece for every kept face, [`NONE`] for the others.
+fn edge_pieces(faces: &[[u32; 3]], keep: &[bool]) -> Vec<u32> {
+    let mut by_edge: HashMap<u64, (u32, u32, u32)> = HashMap::new();
+    for (f, face) in faces.iter().enumerate() {
+        if !keep[f] {
+            continue;
+        }
+        for k in 0..3 {
+            let e = by_edge
+                .entry(edge_key(face[k], face[(k + 1) % 3]))
+                .or_insert((0, f as u32, NONE));
+            e.0 += 1;
+            if e.0 == 2 {
+                e.2 = f as u32;
+            }
+        }
+    }
+    let mut parent: Vec<u32> = (0..faces.len() as u32).collect();
+    fn root(p: &mut [u32], mut x: u32) -> u32 {
+        while p[x as usize] != x {
+            p[x as usize] = p[p[x as usize] as usize];
+            x = p[x as usize];
+        }
+        x
+    }
+    let mut joins: Vec<(u32, u32)> = by_edge
+        .values()
+        .filter(|e| e.0 == 2)
+        .map(|e| (e.1, e.2))
+        .collect();
+    joins.sort_unstable();
+    for (a, b) in joins {
+        let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+        if ra != rb {
+            parent[ra.max(rb) as usize] = ra.min(rb);
+        }
+    }
+    (0..faces.len() as u32)
+        .map(|f| {
+            if keep[f as usize] {
+                root(&mut parent, f)
+            } else {
+                NONE
+            }
+        })
+        .collect()
+}
+
 #[inline]
 fn unit(v: Vec3) -> Vec3 {
     let l = norm(v);
@@ -1330,19 +1553,33 @@ fn unit(v: Vec3) -> Vec3 {
     }
 }
 
-/// Step from `p` along `dir` until `sigma · signed distance ≥ gap` (sphere tracing by the
-/// distance still missing); `None` when `p` already is there, `dir` is undefined, or the
-/// trace does not get there within a bounded number of steps and distance.
+/// Where a traced vertex must get: `sigma · signed distance ≥ gap`, travelling (in all
+/// rounds together) at most `max_travel`.
+#[derive(Clone, Copy)]
+struct Goal {
+    sigma: f64,
+    gap: f64,
+    max_travel: f64,
+}
+
+/// Step vertex `v` along `dir` until `goal` holds (sphere tracing by the distance still
+/// missing); `None` when it already holds, `dir` is undefined, or the trace does not get there
+/// within a bounded number of steps and distance.
 fn trace(
     state: &State,
     vf: &VertexFaces,
     query: &CompQuery,
-    p: Vec3,
+    v: u32,
     dir: Vec3,
-    sigma: f64,
-    gap: f64,
-    max_travel: f64,
+    goal: Goal,
 ) -> Option<Vec3> {
+    let Goal {
+        sigma,
+        gap,
+        max_travel,
+    } = goal;
+    let p = state.positions[v as usize];
+    let start = state.first_position.get(&v).copied().unwrap_or(p);
     if dir == [0.0; 3] {
         return None;
     }
@@ -1352,7 +1589,7 @@ fn trace(
     for _ in 0..TRACE_STEPS {
         let s = sigma * query.signed_distance(state, vf, x);
         if s >= gap {
-            return (travelled > 0.0).then_some(x);
+            return (travelled > 0.0 && dist(x, start) <= max_travel).then_some(x);
         }
         if limit.is_infinite() {
             // Along a direction within about 70 degrees of the way out, the surface is crossed
