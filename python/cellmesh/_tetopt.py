@@ -134,7 +134,7 @@ def _orient(m: _Mesh, tet):
     return tet
 
 
-def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_ratio=1.0 / 3.0, max_passes=6,
+def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_ratio=1.0 / 3.0, max_passes=12,
                   max_volume=None, global_max_volume=None):
     """Improve the worst tets; returns (nodes, tets, regions, stats).
 
@@ -157,10 +157,20 @@ def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_r
     def vol_ok(vol, reg) -> bool:
         return float(np.max(vol)) <= min(bounds.get(int(reg), np.inf), gmax)
 
+    cache: dict[int, tuple[float, float]] = {}  # tet id -> (min dihedral, radius ratio)
+
     def quality_of(ts):
-        P = m.pts([m.T[t] for t in ts])
-        a, r, _ = tet_min_dihedral_and_ratio(P)
-        return a, r
+        miss = [t for t in ts if t not in cache]
+        if miss:
+            a, r, _ = tet_min_dihedral_and_ratio(m.pts([m.T[t] for t in miss]))
+            for t, x, y in zip(miss, a.tolist(), r.tolist()):
+                cache[t] = (x, y)
+        q = [cache[t] for t in ts]
+        return np.array([x for x, _ in q]), np.array([y for _, y in q])
+
+    def positive(tets_) -> bool:
+        X = m.X
+        return all(_volume(X, nt) > 0 for nt in tets_)
 
     def try_face_flip(t, k) -> bool:
         tet = m.T[t]
@@ -177,12 +187,11 @@ def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_r
         e = next(v for v in m.T[u] if v not in face)
         a, b, c = face
         new = [(a, b, d, e), (b, c, d, e), (c, a, d, e)]
-        P = m.pts(new)
-        a_, r_, vol_ = tet_min_dihedral_and_ratio(P)
-        if np.all(vol_ < 0):
+        if not positive(new):
             new = [(y, x, d, e) for (x, y, d, e) in new]
-            P = m.pts(new)
-            a_, r_, vol_ = tet_min_dihedral_and_ratio(P)
+            if not positive(new):
+                return False
+        a_, r_, vol_ = tet_min_dihedral_and_ratio(m.pts(new))
         if not np.all(vol_ > 0) or not vol_ok(vol_, m.R[t]):
             return False
         ao, ro = quality_of([t, u])
@@ -230,6 +239,8 @@ def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_r
         best = None
         for new in cands:
             new = [_orient(m, nt) for nt in new]
+            if not positive(new):
+                continue
             P = m.pts(new)
             a_, r_, vol_ = tet_min_dihedral_and_ratio(P)
             if not np.all(vol_ > 0) or not vol_ok(vol_, reg):
@@ -286,6 +297,8 @@ def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_r
                 if _better(k, old) and (best is None or _better(k, best[0])):
                     best = (k, x)
         m.X[v] = x0 if best is None else best[1]
+        for s_ in star:
+            cache.pop(s_, None)
         if best is not None:
             stats["vertex_moves"] += int(count)
             return True
@@ -333,6 +346,8 @@ def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_r
         alive = [i for i, t in enumerate(m.T) if t is not None]
         P = m.pts([m.T[i] for i in alive])
         a, r, _ = tet_min_dihedral_and_ratio(P)
+        cache.clear()
+        cache.update(zip(alive, zip(a.tolist(), r.tolist())))
         badmask = (a < dt) | (r < rt)
         bad = [alive[i] for i in np.flatnonzero(badmask)[np.argsort(a[badmask], kind="stable")]]
         if not bad:

@@ -412,7 +412,7 @@ def _region_point(surfs: list[_Surf], k: int, tree, all_tri: np.ndarray, owner: 
             if inn.any():
                 inn &= winding_numbers(ch.vertices, ch.faces, c) < 0.5
         if inn.any():
-            good = c[inn]
+            good = c[inn][:8]  # the farthest few by the sample distance; exact distances decide
             exact = _point_triangle_distances(good, all_tri)
             b = int(np.argmax(exact))
             return good[b], float(exact[b])
