@@ -286,6 +286,11 @@ fn inside_out_component_is_flipped_outward() {
 /// A unit cube of separate square panels; the top panel is a 2 × 2 grid whose edge midpoints lie
 /// on the side panels' top edges: four T-junctions.
 fn t_junction_box() -> SurfaceMesh {
+    t_junction_box_with(1)
+}
+
+/// A unit cube of separate square panels of `n` × `n` cells, the top one of `2n` × `2n`.
+fn t_junction_box_with(n: usize) -> SurfaceMesh {
     let mut p: Vec<[f64; 3]> = Vec::new();
     let mut f: Vec<[u32; 3]> = Vec::new();
     // a square panel from corner o along u and v, normal u × v, split into n × n cells
@@ -305,12 +310,12 @@ fn t_junction_box() -> SurfaceMesh {
             }
         }
     };
-    panel([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0], 1); // bottom, normal −z
-    panel([0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], 2); // top, normal +z
-    panel([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], 1); // y = 0, normal −y
-    panel([0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0], 1); // y = 1, normal +y
-    panel([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0], 1); // x = 0, normal −x
-    panel([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], 1); // x = 1, normal +x
+    panel([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0], n); // bottom, normal −z
+    panel([0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], 2 * n); // top, normal +z
+    panel([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], n); // y = 0, normal −y
+    panel([0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0], n); // y = 1, normal +y
+    panel([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0], n); // x = 0, normal −x
+    panel([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], n); // x = 1, normal +x
     SurfaceMesh::new(p, f).unwrap()
 }
 
@@ -356,6 +361,77 @@ fn tiny_component_is_dropped_and_its_area_reported() {
     let (both, r2) = repair(&m, &keep).unwrap();
     assert_eq!(r2.components_dropped, 0);
     assert_closed_outward(&both, [2, 0, 2]);
+}
+
+/// A unit cube of separate 4 × 4 panels (welded by repair) without its top panel: a hole
+/// whose rim is a planar square at z = 1.
+fn open_box() -> SurfaceMesh {
+    let mut m = t_junction_box_with(4);
+    let top: Vec<usize> = (0..m.n_faces())
+        .filter(|&f| m.triangle(f).iter().all(|p| p[2] == 1.0))
+        .collect();
+    assert_eq!(top.len(), 2 * 8 * 8);
+    let keep: Vec<usize> = (0..m.n_faces()).filter(|f| !top.contains(f)).collect();
+    m.faces = keep.iter().map(|&f| m.faces[f]).collect();
+    m.markers = vec![0; m.faces.len()];
+    m
+}
+
+#[test]
+fn planar_hole_is_filled_flat() {
+    let m = open_box();
+    let (out, r) = run(&m);
+    assert_eq!(r.planar_holes_filled_flat, 1);
+    assert_eq!(r.holes.as_ref().unwrap().holes_filled, 1);
+    assert_closed_outward(&out, [1, 0, 1]);
+    let top: Vec<[f64; 3]> = out
+        .positions
+        .iter()
+        .filter(|p| p[2] > 0.99)
+        .cloned()
+        .collect();
+    assert!(
+        top.len() > 16,
+        "the patch is refined (16 rim vertices): {} vertices on top",
+        top.len()
+    );
+    assert!(top.iter().all(|p| (p[2] - 1.0).abs() < 1e-12));
+    assert!((signed_volume(&out) - 1.0).abs() < 1e-12);
+    // a faired patch bulges out of the cut plane
+    let faired = RepairOptions {
+        flat_planar_holes: false,
+        ..options()
+    };
+    let (bulged, r2) = repair(&m, &faired).unwrap();
+    assert_eq!(r2.planar_holes_filled_flat, 0);
+    assert!(bulged.positions.iter().any(|p| (p[2] - 1.0).abs() > 1e-3));
+}
+
+#[test]
+fn kept_sheets_are_left_out_of_the_intersection_removal_and_come_last() {
+    let sphere = shapes::icosphere(1.0, 2);
+    let disk = shapes::one_ring(12);
+    let mut m = sphere.clone();
+    let n = m.n_vertices() as u32;
+    m.positions
+        .extend(disk.positions.iter().map(|p| [p[0] + 4.0, p[1], p[2]]));
+    m.faces.extend(disk.faces.iter().map(|f| f.map(|v| v + n)));
+    m.markers.resize(m.faces.len(), 5);
+    let (out, r) = repair(&m, &RepairOptions::default()).unwrap();
+    assert!(r.self_intersections.is_some());
+    assert_eq!(r.open_sheets.len(), 1);
+    let first = out.n_faces() as u32 - 12;
+    assert_eq!(
+        r.open_sheets[0].faces,
+        (first..first + 12).collect::<Vec<u32>>()
+    );
+    for (k, f) in (first as usize..out.n_faces()).enumerate() {
+        let moved = disk.triangle(k).map(|p| [p[0] + 4.0, p[1], p[2]]);
+        assert_eq!(out.triangle(f), moved);
+        assert_eq!(out.markers[f], 5);
+    }
+    assert_eq!(r.after.n_boundary_edges, 12);
+    assert_eq!(r.after.n_components, 2);
 }
 
 fn moebius(n: u32) -> SurfaceMesh {

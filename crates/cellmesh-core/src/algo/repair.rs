@@ -41,7 +41,9 @@
 //!    oriented outward again.
 //! 8. **Self-intersections** are removed last
 //!    ([`crate::algo::intersection_removal::remove_self_intersections`]), which also separates
-//!    touching or crossing components.
+//!    touching or crossing components. Open sheets kept open are left out of this step and
+//!    appended unchanged after the rest: they are not volumes, and cutting them out of the way
+//!    would remove the very surface the caller has to judge.
 //!
 //! Finally unreferenced vertices are dropped (the others keep their order) and the result is
 //! analysed ([`RepairReport::after`]).
@@ -212,7 +214,8 @@ pub struct OpenSheet {
     pub sphericity: f64,
     /// Whether it was dropped ([`OpenSheets::Drop`]) rather than kept open.
     pub dropped: bool,
-    /// Faces of the output that belong to the sheet (empty when dropped).
+    /// Faces of the output that belong to the sheet (empty when dropped). With the
+    /// self-intersection removal, the sheets are the last faces of the output.
     pub faces: Vec<u32>,
 }
 
@@ -424,23 +427,75 @@ pub fn repair(mesh: &SurfaceMesh, options: &RepairOptions) -> Result<(SurfaceMes
         w.orient(true);
     }
 
-    let mut out = w.into_mesh(&mesh.marker_table);
-    report.faces_flipped = out.1;
-    // 8. self-intersections
-    if options.remove_self_intersections && !out.0.faces.is_empty() {
-        let (untangled, r) = remove_self_intersections(&out.0, &options.intersection_removal)?;
-        out.0 = untangled;
+    let (mut out, flipped) = w.into_mesh(&mesh.marker_table);
+    report.faces_flipped = flipped;
+    // 8. self-intersections, on everything but the open sheets kept, which stay as they are
+    // (appended after the rest) for the caller to judge
+    if options.remove_self_intersections && !out.faces.is_empty() {
+        let mut in_sheet = vec![false; out.n_faces()];
+        for s in &report.open_sheets {
+            for &f in &s.faces {
+                in_sheet[f as usize] = true;
+            }
+        }
+        let rest = submesh(&out, &in_sheet, false);
+        let sheets = submesh(&out, &in_sheet, true);
+        let (untangled, r) = if rest.faces.is_empty() {
+            (rest, IntersectionRemovalReport::default())
+        } else {
+            remove_self_intersections(&rest, &options.intersection_removal)?
+        };
         report.self_intersections = Some(r);
-    }
-    let out = out.0;
-    report.after = TopologySummary::of(&out)?;
-    // sheet faces are numbered in the output only when nothing renumbered them afterwards
-    if report.self_intersections.is_some() {
+        let first_sheet_face = untangled.n_faces() as u32;
+        out = append(untangled, &sheets);
+        let mut next = first_sheet_face;
         for s in &mut report.open_sheets {
-            s.faces.clear();
+            let n = s.faces.len() as u32;
+            s.faces = (next..next + n).collect();
+            next += n;
         }
     }
+    report.after = TopologySummary::of(&out)?;
     Ok((out, report))
+}
+
+/// The faces `f` with `select[f] == wanted`, in order, with the vertices they use (in order).
+fn submesh(mesh: &SurfaceMesh, select: &[bool], wanted: bool) -> SurfaceMesh {
+    let mut new_id = vec![u32::MAX; mesh.n_vertices()];
+    let mut out = SurfaceMesh {
+        marker_table: mesh.marker_table.clone(),
+        ..Default::default()
+    };
+    for (f, face) in mesh.faces.iter().enumerate() {
+        if select[f] == wanted {
+            for &v in face {
+                new_id[v as usize] = 0;
+            }
+        }
+    }
+    for (v, id) in new_id.iter_mut().enumerate() {
+        if *id == 0 {
+            *id = out.positions.len() as u32;
+            out.positions.push(mesh.positions[v]);
+        }
+    }
+    for (f, face) in mesh.faces.iter().enumerate() {
+        if select[f] == wanted {
+            out.faces.push(face.map(|v| new_id[v as usize]));
+            out.markers.push(mesh.markers[f]);
+        }
+    }
+    out
+}
+
+/// `a` followed by the vertices and faces of `b`.
+fn append(mut a: SurfaceMesh, b: &SurfaceMesh) -> SurfaceMesh {
+    let offset = a.positions.len() as u32;
+    a.positions.extend_from_slice(&b.positions);
+    a.faces
+        .extend(b.faces.iter().map(|f| f.map(|v| v + offset)));
+    a.markers.extend_from_slice(&b.markers);
+    a
 }
 
 fn check_options(o: &RepairOptions) -> Result<()> {
