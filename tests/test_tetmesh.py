@@ -89,9 +89,36 @@ def test_quality_targets_after_optimization(nested):
     q = cellmesh.tet_quality(mesh)
     assert q.min_dihedral_deg >= 10.0
     assert np.mean(q.radius_ratios > 1 / 3) >= 0.99
+    assert_conforming(mesh)
     assert rep.min_dihedral_deg == pytest.approx(q.min_dihedral_deg)
     assert rep.n_tets_below_min_dihedral == 0
     assert rep.optimization["min_dihedral_after"] >= rep.optimization["min_dihedral_before"]
+
+
+def assert_conforming(mesh):
+    """Every tet face is shared by at most two tets; faces with one tet are exactly the outer
+    boundary, and every marked triangle is a face of the tets."""
+    t = np.sort(mesh.tets.astype(np.int64), axis=1)
+    faces = np.concatenate([t[:, [1, 2, 3]], t[:, [0, 2, 3]], t[:, [0, 1, 3]], t[:, [0, 1, 2]]])
+    uniq, counts = np.unique(faces, axis=0, return_counts=True)
+    assert counts.max() == 2
+    b = {tuple(f) for f in np.sort(mesh.boundary_faces.astype(np.int64), axis=1).tolist()}
+    hull = {tuple(f) for f in uniq[counts == 1].tolist()}
+    assert hull <= b
+    assert b <= {tuple(f) for f in uniq.tolist()}
+
+
+def test_optimizer_removes_slivers_and_keeps_the_mesh_conforming(nested):
+    outer, inner, mesh, rep = nested
+    assert_conforming(mesh)
+    raw, raw_rep = cellmesh.tetmesh([outer, inner], optimize=False)
+    assert_conforming(raw)
+    assert raw_rep.min_dihedral_deg < 10.0  # TetGen alone leaves slivers here ...
+    assert rep.min_dihedral_deg >= 10.0  # ... which the optimizer removes
+    assert rep.optimization["min_dihedral_before"] == pytest.approx(raw_rep.min_dihedral_deg)
+    # the surfaces' vertices did not move, interior ones may have
+    n_surface = outer.n_vertices + inner.n_vertices
+    assert np.array_equal(mesh.vertices[:n_surface], raw.vertices[:n_surface])
 
 
 def test_region_point_in_thin_shell():
@@ -272,3 +299,4 @@ def test_mushroom_spine_nested_acceptance():
     q = cellmesh.tet_quality(mesh)
     assert q.min_dihedral_deg >= 10.0
     assert np.mean(q.radius_ratios > 1 / 3) >= 0.99
+    assert_conforming(mesh)

@@ -1,8 +1,9 @@
 """Sliver removal for tet meshes: flips and interior-vertex smoothing (private to :mod:`cellmesh.tetmesh`).
 
 Only tets worse than the targets are worked on. Each local change (a 2-3 flip across a face, a 3-2
-flip removing an edge, a 4-4 flip, or moving one interior vertex) is applied only if every tet it
-creates is positively oriented and the worst quality among the tets it touches improves, where
+flip removing an edge, a 4-4 flip, moving one interior vertex — a few fixed trial positions, then a
+compass search —, or splitting an interior edge and placing the new vertex) is applied only if every
+tet it creates is positively oriented and the worst quality among the tets it touches improves, where
 quality is compared as (min dihedral angle clipped at the target + 2°, then radius ratio clipped at
 0.36). Boundary and interface triangles are never flipped away and their vertices never move, so the
 surface and the regions stay exactly as TetGen produced them. Work runs in a fixed order, so the
@@ -261,7 +262,7 @@ def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_r
         stats["flips32" if len(ring) == 3 else "flips44"] += 1
         return True
 
-    def try_move(v, count=True) -> bool:
+    def try_move(v, count=True, pattern=True) -> bool:
         if v in m.fixed_vertices:
             return False
         star = sorted(m.vt(v))
@@ -289,13 +290,39 @@ def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_r
         trials += [x0 + al * (ideal - x0) for al in (0.5, 0.25)]
         best = None
         reg = m.R[star[0]]
-        for x in trials:
+        star_tets = [m.T[s] for s in star]
+
+        def evaluate(x):
             m.X[v] = x
-            a_, r_, vol_ = tet_min_dihedral_and_ratio(m.pts([m.T[s] for s in star]))
+            a_, r_, vol_ = tet_min_dihedral_and_ratio(m.pts(star_tets))
             if np.all(a_ > 0) and vol_ok(vol_, reg):
-                k = _key(a_, r_, dt, rt)
-                if _better(k, old) and (best is None or _better(k, best[0])):
-                    best = (k, x)
+                return _key(a_, r_, dt, rt)
+            return None
+
+        for x in trials:
+            k = evaluate(x)
+            if k is not None and _better(k, old) and (best is None or _better(k, best[0])):
+                best = (k, x)
+        if best is None and pattern:
+            # compass search: axis and face-normal directions, shrinking steps, greedy
+            dirs = [np.array(d, float) for d in ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1))]
+            dirs += [n, -n]
+            cur, cur_k = x0.copy(), old
+            step = 0.25 * h
+            for _ in range(24):
+                moved = False
+                for d in dirs:
+                    x = cur + step * d
+                    k = evaluate(x)
+                    if k is not None and _better(k, cur_k):
+                        cur, cur_k, moved = x, k, True
+                        break
+                if not moved:
+                    step *= 0.5
+                    if step < 0.01 * h:
+                        break
+            if _better(cur_k, old):
+                best = (cur_k, cur)
         m.X[v] = x0 if best is None else best[1]
         for s_ in star:
             cache.pop(s_, None)
@@ -376,7 +403,7 @@ def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_r
                 if try_move(v):
                     done = True
                     break
-            if not done and try_split(t):
+            if not done and m.T[t] is not None and try_split(t):
                 done = True
             changed += int(done)
         if changed == 0:
