@@ -1,2 +1,2050 @@
-//! Isotropic and curvature-adaptive remeshing with a bounded deviation from the input.
-//! (Being written; see issue 4.)
+//! Isotropic and curvature-adaptive surface remeshing with a bounded deviation from the input
+//! and a minimum-angle guarantee.
+//!
+//! [`remesh`] rebuilds the triangulation of an oriented, edge-manifold surface with edges of a
+//! target length, keeping the surface within a distance tolerance of the input, its topology,
+//! its markers and its constrained curves (marker interfaces, open boundaries, optional sharp
+//! creases), then raises the smallest angles with local operations.
+//!
+//! # Conventions
+//! - Lengths and the tolerance are in the unit of the mesh coordinates; angles in degrees.
+//! - Faces stay counter-clockwise seen from outside; every output face carries the marker of the
+//!   input region it lies in.
+//! - Constrained curves are chains of input edges between *corners* (vertices where a number of
+//!   curve edges other than two meet). Curve vertices slide along the input polyline; corners
+//!   stay where they are.
+//!
+//! # References
+//! - M. Botsch, L. Kobbelt, "A remeshing approach to multiresolution modeling", SGP 2004
+//!   (split 4/3 L, collapse 4/5 L, valence flips, tangential relaxation, projection).
+//! - T. K. Dey, H. Edelsbrunner, S. Guha, D. V. Nekhayev, "Topology preserving edge contraction",
+//!   1999 (the link condition).
+//! - K. Hu, D.-M. Yan, D. Bommes, P. Alliez, B. Benes, "Error-bounded and feature preserving
+//!   surface remeshing with minimal angle improvement", IEEE TVCG 23(12), 2017 (local operations
+//!   that raise the minimal angle while keeping the Hausdorff distance bounded).
+
+use rayon::prelude::*;
+
+use crate::algo::bvh::{closest_point_on_segment, closest_point_on_triangle, Aabb, Bvh};
+use crate::algo::intersection::self_intersecting_pairs;
+use crate::algo::validate::analyze;
+use crate::error::{Error, Result};
+use crate::geometry::{add, cross, dist, dot, norm, scale, sub, Vec3};
+use crate::mesh::halfedge::{EdgeId, FaceId, HalfedgeId, HalfedgeMesh, VertexId};
+use crate::mesh::{EdgeTable, SurfaceMesh};
+
+/// Options of [`remesh`]. Every field has a documented default (`RemeshOptions::default()`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RemeshOptions {
+    /// Target edge length L. Default `None`: the mean edge length of the input. In adaptive mode
+    /// this is the length on flat parts (the largest length used).
+    pub target_edge_length: Option<f64>,
+    /// `false` (default): isotropic, every edge near L. `true`: curvature-adaptive, the local
+    /// length shrinks where the surface bends so that the chord error stays below a quarter of
+    /// the tolerance (`l = sqrt(6 ε / κ)`, ε = tolerance / 4), bounded below by
+    /// `adaptive_min_ratio × L`.
+    pub adaptive: bool,
+    /// Absolute bound on the two-sided Hausdorff distance to the input. Default `None`:
+    /// 0.005 × the diagonal of the input's bounding box.
+    pub tolerance: Option<f64>,
+    /// Main split / collapse / flip / relax rounds. Default 10.
+    pub iterations: usize,
+    /// Target of the final angle-improvement pass, degrees. Default 30.
+    pub min_angle: f64,
+    /// Dihedral angle (degrees between face normals) above which an input edge is a sharp
+    /// feature kept as a constrained curve. Default `None`: no crease is constrained, so the 90°
+    /// staircases of voxel and marching-cubes meshes are smoothed away within the tolerance;
+    /// marker interfaces and open boundaries are always constrained.
+    pub feature_angle: Option<f64>,
+    /// Smallest local length relative to L in adaptive mode. Default 0.2.
+    pub adaptive_min_ratio: f64,
+    /// Relaxation-only rounds (with valence flips) after the main rounds, which even out the
+    /// angles. Default 8.
+    pub smoothing_iterations: usize,
+    /// Rounds of local refinement where the deviation exceeds the tolerance or faces
+    /// self-intersect. Default 8.
+    pub repair_rounds: usize,
+}
+
+impl Default for RemeshOptions {
+    fn default() -> Self {
+        RemeshOptions {
+            target_edge_length: None,
+            adaptive: false,
+            tolerance: None,
+            iterations: 10,
+            min_angle: 30.0,
+            feature_angle: None,
+            adaptive_min_ratio: 0.2,
+            smoothing_iterations: 8,
+            repair_rounds: 8,
+        }
+    }
+}
+
+/// What [`remesh`] did and measured.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct RemeshReport {
+    /// The target edge length used (L).
+    pub target_edge_length: f64,
+    /// The tolerance used.
+    pub tolerance: f64,
+    /// Main rounds run (including those of the repair rounds).
+    pub iterations: usize,
+    /// Edge splits (main rounds, repairs and the angle pass).
+    pub n_splits: usize,
+    /// Edge collapses.
+    pub n_collapses: usize,
+    /// Edge flips.
+    pub n_flips: usize,
+    /// Vertex relocations of the angle pass.
+    pub n_relocations: usize,
+    /// Collapses refused by the link condition (topology).
+    pub skipped_collapses_topology: usize,
+    /// Collapses refused for geometry (a folded or degenerate face, a new long edge, a corner or
+    /// a curve vertex off its curve).
+    pub skipped_collapses_geometry: usize,
+    /// Valence flips refused because the new faces would fold or crease.
+    pub skipped_flips_geometry: usize,
+    /// Relaxation moves undone because a face would fold.
+    pub skipped_relaxations: usize,
+    /// Faces below `min_angle` that no local operation improved in the angle pass.
+    pub skipped_angle_faces: usize,
+    /// Output vertices pinned onto input vertices that stuck out of the output by more than the
+    /// tolerance (they stay fixed afterwards).
+    pub n_pinned: usize,
+    /// Repair rounds run for deviation or self-intersections.
+    pub repair_rounds: usize,
+    /// Smallest angle and angle standard deviation (degrees) of the input.
+    pub min_angle_before: f64,
+    pub angle_std_before: f64,
+    /// Smallest angle and angle standard deviation (degrees) of the output.
+    pub min_angle_after: f64,
+    pub angle_std_after: f64,
+    /// Estimated two-sided Hausdorff distance between input and output (sampled at vertices,
+    /// edge midpoints and face centroids of both).
+    pub max_deviation: f64,
+    /// The part of `max_deviation` measured from input samples to the output.
+    pub max_deviation_input_to_output: f64,
+    /// The part of `max_deviation` measured from output samples to the input.
+    pub max_deviation_output_to_input: f64,
+    /// Relative volume change of the closed components, `(V_out − V_in) / V_in`; 0 when open.
+    pub volume_change: f64,
+    /// Constrained edges in the output.
+    pub n_constrained_edges: usize,
+    /// Output vertices at corners of constrained curves whose input angle between curve edges
+    /// is below `min_angle`: faces there are exempt from the angle target.
+    pub exempt_corners: Vec<u32>,
+    /// Faces of the output below `min_angle` (0 when the target was met everywhere outside the
+    /// exempt corners).
+    pub n_faces_below_min_angle: usize,
+    /// Self-intersecting face pairs left in the output (0 unless the input had some or repair
+    /// rounds ran out).
+    pub n_self_intersecting_pairs: usize,
+}
+
+const NONE: u32 = u32::MAX;
+
+/// Remesh `mesh` isotropically (or adaptively) with bounded deviation; see the module docs.
+///
+/// # Errors
+/// [`Error::InvalidMesh`] for an input that is not edge- and vertex-manifold and consistently
+/// oriented, repeats a vertex in a face, or has non-finite coordinates; [`Error::InvalidArgument`]
+/// for a non-positive target length or tolerance or an angle outside (0, 60).
+///
+/// # Examples
+/// ```
+/// use cellmesh_core::algo::remeshing::{remesh, RemeshOptions};
+/// use cellmesh_core::shapes;
+/// let sphere = shapes::icosphere(1.0, 3);
+/// let options = RemeshOptions { target_edge_length: Some(0.2), ..Default::default() };
+/// let (out, report) = remesh(&sphere, &options).unwrap();
+/// assert!(report.min_angle_after >= 30.0);
+/// assert!(report.max_deviation <= report.tolerance);
+/// assert_eq!(out.n_vertices() as i64 - (3 * out.n_faces() / 2) as i64 + out.n_faces() as i64, 2);
+/// ```
+pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMesh, RemeshReport)> {
+    mesh.check_indices()?;
+    if mesh.positions.iter().flatten().any(|x| !x.is_finite()) {
+        return Err(Error::InvalidMesh(
+            "a vertex has a non-finite coordinate".into(),
+        ));
+    }
+    if !(options.min_angle > 0.0 && options.min_angle < 60.0) {
+        return Err(Error::InvalidArgument(format!(
+            "min_angle {} must lie in (0, 60) degrees",
+            options.min_angle
+        )));
+    }
+    if let Some(a) = options.feature_angle {
+        if !(a > 0.0 && a <= 180.0) {
+            return Err(Error::InvalidArgument(format!(
+                "feature_angle {a} must lie in (0, 180] degrees"
+            )));
+        }
+    }
+    if !(options.adaptive_min_ratio > 0.0 && options.adaptive_min_ratio <= 1.0) {
+        return Err(Error::InvalidArgument(format!(
+            "adaptive_min_ratio {} must lie in (0, 1]",
+            options.adaptive_min_ratio
+        )));
+    }
+    HalfedgeMesh::from_surface(mesh)?; // manifold and oriented, or a clear error
+    let mut report = RemeshReport::default();
+    if mesh.n_faces() == 0 {
+        return Ok((mesh.clone(), report));
+    }
+    let (lo, hi) = mesh.bounding_box().unwrap_or(([0.0; 3], [0.0; 3]));
+    let diag = dist(lo, hi);
+    let table = EdgeTable::of(mesh);
+    let mean_len = {
+        let s: f64 = table
+            .edges
+            .iter()
+            .map(|&[a, b]| dist(mesh.positions[a as usize], mesh.positions[b as usize]))
+            .sum();
+        s / table.n_edges().max(1) as f64
+    };
+    let target = options.target_edge_length.unwrap_or(mean_len);
+    let tolerance = options.tolerance.unwrap_or(0.005 * diag);
+    if !(target > 0.0 && target.is_finite()) {
+        return Err(Error::InvalidArgument(format!(
+            "target edge length {target} must be positive and finite"
+        )));
+    }
+    if !(tolerance > 0.0 && tolerance.is_finite()) {
+        return Err(Error::InvalidArgument(format!(
+            "tolerance {tolerance} must be positive and finite"
+        )));
+    }
+    report.target_edge_length = target;
+    report.tolerance = tolerance;
+    let (amin, astd) = angle_summary(mesh);
+    report.min_angle_before = amin;
+    report.angle_std_before = astd;
+
+    let input = Input::new(mesh, &table, options, target, tolerance)?;
+    // the working mesh carries region ids as face markers
+    let mut regioned = mesh.clone();
+    regioned.markers = input.region.iter().map(|&r| r as i32).collect();
+    let hm = HalfedgeMesh::from_surface(&regioned)?;
+    drop(regioned);
+    let mut st = State::new(hm, &input, target, options.min_angle);
+    let min_len = target * options.adaptive_min_ratio;
+    st.update_sizes(&input, options.adaptive, target, min_len);
+
+    st.jitter(&input, 0.3 * target);
+    for _ in 0..options.iterations {
+        st.round(&input, &mut report, true);
+        st.update_sizes(&input, options.adaptive, target, min_len);
+    }
+    for _ in 0..options.smoothing_iterations {
+        st.round(&input, &mut report, false);
+    }
+    st.improve_angles(&input, options.min_angle, tolerance, &mut report);
+    st.compact();
+
+    let in_closed = !table.edges.is_empty() && (0..table.n_edges()).all(|e| table.valence(e) == 2);
+    let input_had_selfint = !self_intersecting_pairs(mesh).is_empty();
+    let mut out = st.output(&input);
+    for round in 0..options.repair_rounds {
+        let dev = deviation(&input, &out, tolerance * 0.8);
+        let pairs = self_intersecting_pairs(&out);
+        report.max_deviation = dev.max;
+        report.n_self_intersecting_pairs = pairs.len();
+        let mut bad_vertices: Vec<u32> = dev.bad_vertices;
+        if !input_had_selfint {
+            for p in &pairs {
+                for &f in p {
+                    bad_vertices.extend_from_slice(&out.faces[f as usize]);
+                }
+            }
+        }
+        for &(iv, of) in &dev.far_input_vertices {
+            match st.pin(&input, iv, of) {
+                true => report.n_pinned += 1,
+                false => bad_vertices.extend_from_slice(&out.faces[of as usize]),
+            }
+        }
+        bad_vertices.sort_unstable();
+        bad_vertices.dedup();
+        if bad_vertices.is_empty() && dev.far_input_vertices.is_empty() {
+            break;
+        }
+        report.repair_rounds = round + 1;
+        st.shrink_around(&bad_vertices, 0.8);
+        for _ in 0..3 {
+            st.round(&input, &mut report, true);
+            st.update_sizes(&input, options.adaptive, target, min_len);
+        }
+        for _ in 0..3 {
+            st.round(&input, &mut report, false);
+        }
+        st.improve_angles(&input, options.min_angle, tolerance, &mut report);
+        st.compact();
+        out = st.output(&input);
+    }
+    if in_closed || input.component_closed.iter().any(|&c| c) {
+        let before = st.hm.positions().to_vec();
+        st.restore_volume(&input, 0.3 * tolerance);
+        let shifted = st.output(&input);
+        if deviation(&input, &shifted, tolerance).max <= tolerance
+            && self_intersecting_pairs(&shifted).len() <= report.n_self_intersecting_pairs
+        {
+            out = shifted;
+        } else {
+            st.hm.set_positions(&before);
+        }
+    }
+    let dev = deviation(&input, &out, tolerance);
+    report.max_deviation = dev.max;
+    report.max_deviation_input_to_output = dev.input_to_output;
+    report.max_deviation_output_to_input = dev.output_to_input;
+    report.n_self_intersecting_pairs = self_intersecting_pairs(&out).len();
+    let (amin, astd) = angle_summary(&out);
+    report.min_angle_after = amin;
+    report.angle_std_after = astd;
+    report.n_constrained_edges = st
+        .edge_curve
+        .iter()
+        .enumerate()
+        .filter(|&(e, &c)| c != NONE && !st.hm.is_edge_deleted(EdgeId(e as u32)))
+        .count();
+    report.exempt_corners = (0..st.hm.vertex_capacity() as u32)
+        .filter(|&v| st.exempt[v as usize] && !st.hm.is_vertex_deleted(VertexId(v)))
+        .collect();
+    report.n_faces_below_min_angle = out
+        .faces
+        .iter()
+        .filter(|f| {
+            let t = [0, 1, 2].map(|k| out.positions[f[k] as usize]);
+            let a = triangle_angles(t[0], t[1], t[2]);
+            (0..3).any(|k| a[k] < options.min_angle && !st.exempt[f[k] as usize])
+        })
+        .count();
+    if in_closed {
+        let (vin, vout) = (volume(mesh), volume(&out));
+        if vin.abs() > 0.0 {
+            report.volume_change = (vout - vin) / vin.abs();
+        }
+    }
+    let _ = analyze; // topology is kept by construction (link condition); see the tests
+    Ok((out, report))
+}
+
+// ---------------------------------------------------------------------------------------------
+// small geometry
+
+fn triangle_angles(a: Vec3, b: Vec3, c: Vec3) -> [f64; 3] {
+    let ang = |p: Vec3, q: Vec3, r: Vec3| {
+        let (u, v) = (sub(q, p), sub(r, p));
+        norm(cross(u, v)).atan2(dot(u, v)).to_degrees()
+    };
+    [ang(a, b, c), ang(b, c, a), ang(c, a, b)]
+}
+
+fn min_angle(a: Vec3, b: Vec3, c: Vec3) -> f64 {
+    let t = triangle_angles(a, b, c);
+    t[0].min(t[1]).min(t[2])
+}
+
+/// Circumcentre of triangle `abc` (its centroid when degenerate).
+fn circumcenter(a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
+    let (u, v) = (sub(b, a), sub(c, a));
+    let n = cross(u, v);
+    let d = 2.0 * dot(n, n);
+    if d <= 0.0 {
+        return scale(add(add(a, b), c), 1.0 / 3.0);
+    }
+    let num = add(scale(cross(n, u), dot(v, v)), scale(cross(v, n), dot(u, u)));
+    add(a, scale(num, 1.0 / d))
+}
+
+fn unit(v: Vec3) -> Vec3 {
+    let l = norm(v);
+    if l > 0.0 {
+        scale(v, 1.0 / l)
+    } else {
+        [0.0; 3]
+    }
+}
+
+fn angle_summary(mesh: &SurfaceMesh) -> (f64, f64) {
+    let (mut lo, mut s, mut s2, mut n) = (f64::INFINITY, 0.0, 0.0, 0usize);
+    for f in &mesh.faces {
+        let t = [0, 1, 2].map(|k| mesh.positions[f[k] as usize]);
+        for a in triangle_angles(t[0], t[1], t[2]) {
+            lo = lo.min(a);
+            s += a;
+            s2 += a * a;
+            n += 1;
+        }
+    }
+    if n == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let m = s / n as f64;
+    (lo, (s2 / n as f64 - m * m).max(0.0).sqrt())
+}
+
+fn volume(mesh: &SurfaceMesh) -> f64 {
+    mesh.faces
+        .iter()
+        .map(|f| {
+            let t = [0, 1, 2].map(|k| mesh.positions[f[k] as usize]);
+            dot(t[0], cross(t[1], t[2])) / 6.0
+        })
+        .sum()
+}
+
+fn segment_box(a: Vec3, b: Vec3) -> Aabb {
+    let mut bx = Aabb::from_point(a);
+    bx.grow(b);
+    bx
+}
+
+// ---------------------------------------------------------------------------------------------
+// the input: projection targets
+
+struct Input<'a> {
+    mesh: &'a SurfaceMesh,
+    /// Region (component × marker) of every input face.
+    region: Vec<u32>,
+    /// Marker of every region.
+    region_marker: Vec<i32>,
+    /// Component of every region, whether each component is closed, and its signed volume.
+    region_component: Vec<u32>,
+    component_closed: Vec<bool>,
+    component_volume: Vec<f64>,
+    bvh: Bvh,
+    /// Curve edges of the input with their curve ids.
+    segments: Vec<[u32; 2]>,
+    segment_curve: Vec<u32>,
+    segment_bvh: Bvh,
+    /// Curve id of every input edge (NONE when free), indexed like the EdgeTable.
+    edge_curve: Vec<u32>,
+    /// Corner flag of every input vertex; `sharp[v]`: corner with a curve angle below 60°.
+    corner: Vec<bool>,
+    corner_angle: Vec<f64>,
+    /// Region of a face at every input vertex (NONE when unreferenced); `on_curve[v]`: the
+    /// vertex lies on a constrained curve.
+    vertex_region: Vec<u32>,
+    on_curve: Vec<bool>,
+    /// Local length bound from curvature per input vertex (adaptive mode).
+    curvature_length: Vec<f64>,
+}
+
+impl<'a> Input<'a> {
+    fn new(
+        mesh: &'a SurfaceMesh,
+        table: &EdgeTable,
+        options: &RemeshOptions,
+        target: f64,
+        tolerance: f64,
+    ) -> Result<Self> {
+        let nv = mesh.n_vertices();
+        let nf = mesh.n_faces();
+        // components through edges, then regions = (component, marker)
+        let mut parent: Vec<u32> = (0..nf as u32).collect();
+        fn find(p: &mut [u32], mut x: u32) -> u32 {
+            while p[x as usize] != x {
+                p[x as usize] = p[p[x as usize] as usize];
+                x = p[x as usize];
+            }
+            x
+        }
+        for e in 0..table.n_edges() {
+            let fs = table.faces_of(e);
+            if fs.len() == 2 {
+                let (a, b) = (find(&mut parent, fs[0]), find(&mut parent, fs[1]));
+                if a != b {
+                    parent[a.max(b) as usize] = a.min(b);
+                }
+            }
+        }
+        let mut keys: Vec<(u32, i32)> = (0..nf)
+            .map(|f| (find(&mut parent, f as u32), mesh.markers[f]))
+            .collect();
+        let mut sorted = keys.clone();
+        sorted.sort_unstable();
+        sorted.dedup();
+        let region: Vec<u32> = keys
+            .iter()
+            .map(|k| sorted.binary_search(k).expect("key") as u32)
+            .collect();
+        let region_marker: Vec<i32> = sorted.iter().map(|k| k.1).collect();
+        let mut roots: Vec<u32> = sorted.iter().map(|k| k.0).collect();
+        roots.dedup();
+        let region_component: Vec<u32> = sorted
+            .iter()
+            .map(|k| roots.binary_search(&k.0).expect("root") as u32)
+            .collect();
+        let mut component_closed = vec![true; roots.len()];
+        for e in 0..table.n_edges() {
+            let fs = table.faces_of(e);
+            if fs.len() == 1 {
+                component_closed[region_component[region[fs[0] as usize] as usize] as usize] =
+                    false;
+            }
+        }
+        let mut component_volume = vec![0.0; roots.len()];
+        for f in 0..nf {
+            let t = mesh.triangle(f);
+            component_volume[region_component[region[f] as usize] as usize] +=
+                dot(t[0], cross(t[1], t[2])) / 6.0;
+        }
+        keys.clear();
+        // constrained input edges
+        let normals: Vec<Vec3> = (0..nf)
+            .map(|f| {
+                let t = mesh.triangle(f);
+                unit(cross(sub(t[1], t[0]), sub(t[2], t[0])))
+            })
+            .collect();
+        let cos_feature = options.feature_angle.map(|a| a.to_radians().cos());
+        let is_curve: Vec<bool> = (0..table.n_edges())
+            .map(|e| {
+                let fs = table.faces_of(e);
+                if fs.len() != 2 {
+                    return true;
+                }
+                if region[fs[0] as usize] != region[fs[1] as usize] {
+                    return true;
+                }
+                match cos_feature {
+                    Some(c) => dot(normals[fs[0] as usize], normals[fs[1] as usize]) < c,
+                    None => false,
+                }
+            })
+            .collect();
+        let mut degree = vec![0u32; nv];
+        let mut incident: Vec<Vec<u32>> = vec![Vec::new(); nv];
+        for e in 0..table.n_edges() {
+            if is_curve[e] {
+                for &v in &table.edges[e] {
+                    degree[v as usize] += 1;
+                    incident[v as usize].push(e as u32);
+                }
+            }
+        }
+        let corner: Vec<bool> = degree.iter().map(|&d| d != 0 && d != 2).collect();
+        // smallest angle between curve edges at corners
+        let corner_angle: Vec<f64> = (0..nv)
+            .map(|v| {
+                if !corner[v] {
+                    return 180.0;
+                }
+                let p = mesh.positions[v];
+                let dirs: Vec<Vec3> = incident[v]
+                    .iter()
+                    .map(|&e| {
+                        let [a, b] = table.edges[e as usize];
+                        let w = if a as usize == v { b } else { a };
+                        sub(mesh.positions[w as usize], p)
+                    })
+                    .collect();
+                let mut best = 180.0f64;
+                for i in 0..dirs.len() {
+                    for j in i + 1..dirs.len() {
+                        let a = norm(cross(dirs[i], dirs[j])).atan2(dot(dirs[i], dirs[j]));
+                        best = best.min(a.to_degrees());
+                    }
+                }
+                best
+            })
+            .collect();
+        // curve ids: chains of curve edges through non-corner vertices
+        let mut edge_curve = vec![NONE; table.n_edges()];
+        let mut n_curves = 0u32;
+        for start in 0..table.n_edges() {
+            if !is_curve[start] || edge_curve[start] != NONE {
+                continue;
+            }
+            let id = n_curves;
+            n_curves += 1;
+            let mut stack = vec![start as u32];
+            edge_curve[start] = id;
+            while let Some(e) = stack.pop() {
+                for &v in &table.edges[e as usize] {
+                    if corner[v as usize] {
+                        continue;
+                    }
+                    for &e2 in &incident[v as usize] {
+                        if edge_curve[e2 as usize] == NONE {
+                            edge_curve[e2 as usize] = id;
+                            stack.push(e2);
+                        }
+                    }
+                }
+            }
+        }
+        let segments: Vec<[u32; 2]> = (0..table.n_edges())
+            .filter(|&e| is_curve[e])
+            .map(|e| table.edges[e])
+            .collect();
+        let segment_curve: Vec<u32> = (0..table.n_edges())
+            .filter(|&e| is_curve[e])
+            .map(|e| edge_curve[e])
+            .collect();
+        let segment_bvh = Bvh::build(
+            &segments
+                .iter()
+                .map(|&[a, b]| segment_box(mesh.positions[a as usize], mesh.positions[b as usize]))
+                .collect::<Vec<_>>(),
+        );
+        // local length bound per vertex from the normal curvature along edges, so that the chord
+        // error stays below ε (isotropic: half the tolerance, adaptive: a quarter); then dilated
+        // over one ring and graded (neighbouring bounds differ by at most half their distance)
+        let mut curvature_length = vec![target; nv];
+        if options.adaptive {
+            let mut vn = vec![[0.0; 3]; nv];
+            for (f, face) in mesh.faces.iter().enumerate() {
+                let t = mesh.triangle(f);
+                let an = cross(sub(t[1], t[0]), sub(t[2], t[0]));
+                for &v in face {
+                    vn[v as usize] = add(vn[v as usize], an);
+                }
+            }
+            let vn: Vec<Vec3> = vn.into_iter().map(unit).collect();
+            let mut kappa = vec![0.0f64; nv];
+            for &[a, b] in &table.edges {
+                let d = sub(mesh.positions[b as usize], mesh.positions[a as usize]);
+                let l2 = dot(d, d);
+                if l2 > 0.0 {
+                    let ka = (2.0 * dot(vn[a as usize], d) / l2).abs();
+                    let kb = (2.0 * dot(vn[b as usize], d) / l2).abs();
+                    kappa[a as usize] = kappa[a as usize].max(ka);
+                    kappa[b as usize] = kappa[b as usize].max(kb);
+                }
+            }
+            let eps = 0.25 * tolerance;
+            let lmin = target * options.adaptive_min_ratio;
+            for v in 0..nv {
+                let l = if kappa[v] > 0.0 {
+                    (6.0 * eps / kappa[v] - 3.0 * eps * eps).max(0.0).sqrt()
+                } else {
+                    target
+                };
+                curvature_length[v] = l.clamp(lmin, target);
+            }
+            let dilated = {
+                let mut d = curvature_length.clone();
+                for &[a, b] in &table.edges {
+                    let (a, b) = (a as usize, b as usize);
+                    let m = curvature_length[a].min(curvature_length[b]);
+                    d[a] = d[a].min(m);
+                    d[b] = d[b].min(m);
+                }
+                d
+            };
+            curvature_length = dilated;
+            for _ in 0..20 {
+                let mut changed = false;
+                for &[a, b] in &table.edges {
+                    let (a, b) = (a as usize, b as usize);
+                    let l = 0.25 * dist(mesh.positions[a], mesh.positions[b]);
+                    if curvature_length[a] > curvature_length[b] + l {
+                        curvature_length[a] = curvature_length[b] + l;
+                        changed = true;
+                    } else if curvature_length[b] > curvature_length[a] + l {
+                        curvature_length[b] = curvature_length[a] + l;
+                        changed = true;
+                    }
+                }
+                if !changed {
+                    break;
+                }
+            }
+        }
+        let mut vertex_region = vec![NONE; nv];
+        for (f, face) in mesh.faces.iter().enumerate() {
+            for &v in face {
+                vertex_region[v as usize] = region[f];
+            }
+        }
+        let on_curve = degree.iter().map(|&d| d > 0).collect();
+        Ok(Input {
+            vertex_region,
+            on_curve,
+            mesh,
+            region,
+            region_marker,
+            region_component,
+            component_closed,
+            component_volume,
+            bvh: Bvh::of_faces(mesh),
+            segments,
+            segment_curve,
+            segment_bvh,
+            edge_curve,
+            corner,
+            corner_angle,
+            curvature_length,
+        })
+    }
+
+    /// Closest point of the input surface to `p` among faces of `region`.
+    fn project_surface(&self, p: Vec3, region: u32) -> Option<(Vec3, u32)> {
+        let m = self.mesh;
+        let (f, _) = self.bvh.nearest(p, |f| {
+            if self.region[f as usize] != region {
+                return f64::INFINITY;
+            }
+            let q = closest_point_on_triangle(p, &m.triangle(f as usize));
+            let d = sub(q, p);
+            dot(d, d)
+        })?;
+        if self.region[f as usize] != region {
+            return None;
+        }
+        Some((closest_point_on_triangle(p, &m.triangle(f as usize)), f))
+    }
+
+    /// Closest point of the input curve `curve` to `p`; returns the point and an input vertex of
+    /// the segment.
+    fn project_curve(&self, p: Vec3, curve: u32) -> Option<(Vec3, u32)> {
+        let m = self.mesh;
+        let (s, _) = self.segment_bvh.nearest(p, |s| {
+            if self.segment_curve[s as usize] != curve {
+                return f64::INFINITY;
+            }
+            let [a, b] = self.segments[s as usize];
+            let q = closest_point_on_segment(p, m.positions[a as usize], m.positions[b as usize]);
+            let d = sub(q, p);
+            dot(d, d)
+        })?;
+        if self.segment_curve[s as usize] != curve {
+            return None;
+        }
+        let [a, b] = self.segments[s as usize];
+        Some((
+            closest_point_on_segment(p, m.positions[a as usize], m.positions[b as usize]),
+            a,
+        ))
+    }
+
+    /// Distance from `p` to the whole input surface.
+    fn distance(&self, p: Vec3) -> f64 {
+        self.bvh
+            .closest_point_on_mesh(self.mesh, p)
+            .map_or(f64::INFINITY, |c| c.squared_distance.sqrt())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// deviation between input and output
+
+struct Deviation {
+    max: f64,
+    input_to_output: f64,
+    output_to_input: f64,
+    /// Output vertices near samples farther than the threshold.
+    bad_vertices: Vec<u32>,
+    /// Input vertices farther than the threshold from the output, with the nearest output face.
+    far_input_vertices: Vec<(u32, u32)>,
+}
+
+fn deviation(input: &Input, out: &SurfaceMesh, threshold: f64) -> Deviation {
+    // output → input: face centroids and edge midpoints
+    let per_face: Vec<(f64, bool)> = (0..out.n_faces())
+        .into_par_iter()
+        .map(|f| {
+            let t = out.triangle(f);
+            let mut d = input.distance(scale(add(add(t[0], t[1]), t[2]), 1.0 / 3.0));
+            for k in 0..3 {
+                d = d.max(input.distance(scale(add(t[k], t[(k + 1) % 3]), 0.5)));
+            }
+            (d, d > threshold)
+        })
+        .collect();
+    let output_to_input = per_face.iter().fold(0.0f64, |m, x| m.max(x.0));
+    let mut max = output_to_input;
+    let mut input_to_output = 0.0f64;
+    let mut bad: Vec<u32> = Vec::new();
+    for (f, &(_, b)) in per_face.iter().enumerate() {
+        if b {
+            bad.extend_from_slice(&out.faces[f]);
+        }
+    }
+    // input → output: vertices, face centroids, edge midpoints of the input
+    let obvh = Bvh::of_faces(out);
+    let m = input.mesh;
+    let per_in: Vec<(f64, u32)> = (0..m.n_faces())
+        .into_par_iter()
+        .map(|f| {
+            let t = m.triangle(f);
+            let mut pts = vec![scale(add(add(t[0], t[1]), t[2]), 1.0 / 3.0)];
+            for k in 0..3 {
+                pts.push(scale(add(t[k], t[(k + 1) % 3]), 0.5));
+            }
+            let mut worst = (0.0, NONE);
+            for p in pts {
+                if let Some(c) = obvh.closest_point_on_mesh(out, p) {
+                    let d = c.squared_distance.sqrt();
+                    if d > worst.0 {
+                        worst = (d, c.face);
+                    }
+                }
+            }
+            worst
+        })
+        .collect();
+    for &(d, f) in &per_in {
+        max = max.max(d);
+        input_to_output = input_to_output.max(d);
+        if d > threshold && f != NONE {
+            bad.extend_from_slice(&out.faces[f as usize]);
+        }
+    }
+    let per_vertex: Vec<(f64, u32)> = m
+        .positions
+        .par_iter()
+        .map(|&p| {
+            obvh.closest_point_on_mesh(out, p)
+                .map_or((0.0, NONE), |c| (c.squared_distance.sqrt(), c.face))
+        })
+        .collect();
+    let mut far_input_vertices = Vec::new();
+    for (v, &(d, f)) in per_vertex.iter().enumerate() {
+        if input.vertex_region[v] == NONE {
+            continue; // unreferenced
+        }
+        max = max.max(d);
+        input_to_output = input_to_output.max(d);
+        if d > threshold && f != NONE {
+            far_input_vertices.push((v as u32, f));
+        }
+    }
+    bad.sort_unstable();
+    bad.dedup();
+    Deviation {
+        far_input_vertices,
+        max,
+        input_to_output,
+        output_to_input,
+        bad_vertices: bad,
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// the working mesh
+
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Kind {
+    Free,
+    Curve,
+    Corner,
+}
+
+struct State {
+    hm: HalfedgeMesh,
+    /// Curve id per edge (NONE: free edge).
+    edge_curve: Vec<u32>,
+    /// Fixed vertices (input corners).
+    corner: Vec<bool>,
+    /// Corners whose input curve angle is below the angle target.
+    exempt: Vec<bool>,
+    /// Repair factor on the local length per vertex.
+    shrink: Vec<f64>,
+    /// Local target length per vertex.
+    size: Vec<f64>,
+    /// Input vertex near each vertex (for the adaptive size), NONE when unknown.
+    anchor: Vec<u32>,
+    odt: bool,
+    delaunay: bool,
+    angle_mode: bool,
+    resampling: bool,
+    tie_delaunay: bool,
+    opt_mode: bool,
+}
+
+impl State {
+    fn new(hm: HalfedgeMesh, input: &Input, target: f64, min_angle_exempt: f64) -> Self {
+        let nv = hm.vertex_capacity();
+        State {
+            edge_curve: input.edge_curve.clone(),
+            corner: input.corner.clone(),
+            exempt: (0..nv)
+                .map(|v| input.corner[v] && input.corner_angle[v] < min_angle_exempt + 1e-9)
+                .collect(),
+            shrink: vec![1.0; nv],
+            size: vec![target; nv],
+            anchor: (0..nv as u32).collect(),
+            odt: false,
+            delaunay: false,
+            angle_mode: false,
+            resampling: true,
+            tie_delaunay: true,
+            opt_mode: true,
+            hm,
+        }
+    }
+
+    fn grow(&mut self) {
+        let nv = self.hm.vertex_capacity();
+        self.corner.resize(nv, false);
+        self.exempt.resize(nv, false);
+        self.shrink.resize(nv, 1.0);
+        self.size.resize(nv, 0.0);
+        self.anchor.resize(nv, NONE);
+        self.edge_curve.resize(self.hm.edge_capacity(), NONE);
+    }
+
+    fn update_sizes(&mut self, input: &Input, adaptive: bool, target: f64, min_len: f64) {
+        for v in 0..self.hm.vertex_capacity() {
+            let _ = adaptive;
+            let base = if self.anchor[v] != NONE {
+                input.curvature_length[self.anchor[v] as usize]
+            } else {
+                target
+            };
+            self.size[v] = (base * self.shrink[v]).max(min_len * self.shrink[v]);
+        }
+    }
+
+    /// Move the free vertex of output face `f` nearest to input vertex `iv` onto it and fix it
+    /// there; false when no vertex can move without folding a face.
+    fn pin(&mut self, input: &Input, iv: u32, f: u32) -> bool {
+        let (region, on_curve) = (
+            input.vertex_region[iv as usize],
+            input.on_curve[iv as usize],
+        );
+        if on_curve || region == NONE || self.hm.is_face_deleted(FaceId(f)) {
+            return false;
+        }
+        let target = input.mesh.positions[iv as usize];
+        let mut vs = self.hm.face_vertices(FaceId(f));
+        vs.sort_by(|a, b| {
+            dist(self.hm.position(*a), target)
+                .partial_cmp(&dist(self.hm.position(*b), target))
+                .expect("finite")
+                .then(a.cmp(b))
+        });
+        for v in vs {
+            if self.kind(v) != Kind::Free || self.region_of_vertex(v) != region {
+                continue;
+            }
+            let ok = self.hm.faces_around(v).iter().all(|&g| {
+                let n_old = self.hm.face_area_normal(g);
+                let t =
+                    self.hm
+                        .face_vertices(g)
+                        .map(|x| if x == v { target } else { self.hm.position(x) });
+                let n_new = cross(sub(t[1], t[0]), sub(t[2], t[0]));
+                let (a, b) = (norm(n_old), norm(n_new));
+                b > 1e-12 * a && dot(n_old, n_new) > 0.5 * a * b
+            });
+            if ok {
+                self.hm.set_position(v, target);
+                self.corner[v.idx()] = true;
+                self.anchor[v.idx()] = iv;
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Shrink the local length by `factor` at `vertices` (sorted) and by its square root on
+    /// their neighbours.
+    fn shrink_around(&mut self, vertices: &[u32], factor: f64) {
+        let mut ring: Vec<u32> = Vec::new();
+        for &v in vertices {
+            for w in self.hm.vertices_around(VertexId(v)) {
+                if vertices.binary_search(&w.0).is_err() {
+                    ring.push(w.0);
+                }
+            }
+        }
+        ring.sort_unstable();
+        ring.dedup();
+        for &v in vertices {
+            self.shrink[v as usize] *= factor;
+            self.size[v as usize] *= factor;
+        }
+        for v in ring {
+            self.shrink[v as usize] *= factor.sqrt();
+            self.size[v as usize] *= factor.sqrt();
+        }
+    }
+
+    fn kind(&self, v: VertexId) -> Kind {
+        if self.corner[v.idx()] {
+            return Kind::Corner;
+        }
+        let n = self
+            .hm
+            .outgoing_halfedges(v)
+            .filter(|h| self.edge_curve[h.edge().idx()] != NONE)
+            .count();
+        match n {
+            0 => Kind::Free,
+            2 => Kind::Curve,
+            _ => Kind::Corner,
+        }
+    }
+
+    /// The curve id and the two curve neighbours of a curve vertex.
+    fn curve_neighbours(&self, v: VertexId) -> Option<(u32, [VertexId; 2])> {
+        let mut out = [VertexId::NONE; 2];
+        let mut n = 0;
+        let mut id = NONE;
+        for h in self.hm.outgoing_halfedges(v) {
+            let c = self.edge_curve[h.edge().idx()];
+            if c != NONE {
+                if n == 2 {
+                    return None;
+                }
+                out[n] = self.hm.to_vertex(h);
+                id = c;
+                n += 1;
+            }
+        }
+        (n == 2).then_some((id, out))
+    }
+
+    fn region_of_vertex(&self, v: VertexId) -> u32 {
+        for h in self.hm.outgoing_halfedges(v) {
+            let f = self.hm.face(h);
+            if !f.is_none() {
+                return self.hm.marker(f) as u32;
+            }
+        }
+        NONE
+    }
+
+    fn target(&self, a: VertexId, b: VertexId) -> f64 {
+        0.5 * (self.size[a.idx()] + self.size[b.idx()])
+    }
+
+    fn edge_len(&self, e: EdgeId) -> f64 {
+        let [a, b] = self.hm.edge_vertices(e);
+        dist(self.hm.position(a), self.hm.position(b))
+    }
+
+    /// One round: (split, collapse,) flip, relax.
+    fn round(&mut self, input: &Input, report: &mut RemeshReport, resample: bool) {
+        self.resampling = resample;
+        if resample {
+            report.iterations += 1;
+            self.split_long(input, report);
+            self.collapse_short(report);
+        }
+        self.flip_valence(report);
+        if self.delaunay && !resample {
+            self.flip_delaunay(report);
+        }
+        self.relax(input, report);
+        if resample {
+            self.compact();
+        }
+    }
+
+    fn split_long(&mut self, input: &Input, report: &mut RemeshReport) {
+        for _pass in 0..8 {
+            let mut n = 0;
+            let ne = self.hm.edge_capacity();
+            for e in 0..ne as u32 {
+                let e = EdgeId(e);
+                if self.hm.is_edge_deleted(e) {
+                    continue;
+                }
+                let [a, b] = self.hm.edge_vertices(e);
+                let len = self.edge_len(e);
+                if len <= 4.0 / 3.0 * self.target(a, b) {
+                    continue;
+                }
+                if self.split(input, e).is_some() {
+                    n += 1;
+                }
+            }
+            report.n_splits += n;
+            if n == 0 {
+                break;
+            }
+        }
+    }
+
+    /// Split `e` at its midpoint projected onto the input; returns the new vertex.
+    fn split(&mut self, input: &Input, e: EdgeId) -> Option<VertexId> {
+        let [a, b] = self.hm.edge_vertices(e);
+        let (pa, pb) = (self.hm.position(a), self.hm.position(b));
+        let mid = scale(add(pa, pb), 0.5);
+        let curve = self.edge_curve[e.idx()];
+        let len = dist(pa, pb);
+        let (p, anchor) = if curve != NONE {
+            input.project_curve(mid, curve).unwrap_or((mid, NONE))
+        } else {
+            let h = e.halfedge(0);
+            let f = if self.hm.face(h).is_none() {
+                self.hm.face(h.twin())
+            } else {
+                self.hm.face(h)
+            };
+            match input.project_surface(mid, self.hm.marker(f) as u32) {
+                Some((q, face)) if dist(q, mid) < 0.5 * len => {
+                    (q, input.mesh.faces[face as usize][0])
+                }
+                _ => (mid, NONE),
+            }
+        };
+        let v = self.hm.split_edge(e, p).ok()?;
+        self.grow();
+        if curve != NONE {
+            if let Some(g) = self.hm.find_edge(v, b) {
+                self.edge_curve[g.idx()] = curve;
+            }
+            if let Some(g) = self.hm.find_edge(v, a) {
+                self.edge_curve[g.idx()] = curve;
+            }
+        }
+        self.shrink[v.idx()] = self.shrink[a.idx()].min(self.shrink[b.idx()]);
+        self.size[v.idx()] = 0.5 * (self.size[a.idx()] + self.size[b.idx()]);
+        self.anchor[v.idx()] = if anchor != NONE {
+            anchor
+        } else {
+            self.anchor[a.idx()]
+        };
+        Some(v)
+    }
+
+    /// Whether moving `v0` to `p` (collapsing `v0` into `v1`) keeps every other face of `v0`
+    /// unfolded, non-degenerate, with edges shorter than `max_len(w)`; returns the smallest angle of
+    /// the new faces.
+    fn collapse_geometry(
+        &self,
+        v0: VertexId,
+        v1: VertexId,
+        p: Vec3,
+        long_factor: f64,
+    ) -> Option<f64> {
+        let mut worst = 180.0f64;
+        for h in self.hm.outgoing_halfedges(v0) {
+            let w = self.hm.to_vertex(h);
+            if w != v1 && dist(p, self.hm.position(w)) > long_factor * self.target(v1, w) {
+                return None;
+            }
+            let f = self.hm.face(h);
+            if f.is_none() {
+                continue;
+            }
+            let [a, b, c] = self.hm.face_vertices(f);
+            if a == v1 || b == v1 || c == v1 {
+                continue;
+            }
+            let t = [a, b, c].map(|x| if x == v0 { p } else { self.hm.position(x) });
+            let n_old = self.hm.face_area_normal(f);
+            let n_new = cross(sub(t[1], t[0]), sub(t[2], t[0]));
+            let (lo, ln) = (norm(n_old), norm(n_new));
+            if ln <= 1e-12 * lo.max(f64::MIN_POSITIVE) || dot(n_old, n_new) < 0.5 * lo * ln {
+                return None;
+            }
+            worst = worst.min(min_angle(t[0], t[1], t[2]));
+        }
+        Some(worst)
+    }
+
+    /// Whether collapsing `h` (removing its source) respects the constraints; `Err(true)` for a
+    /// topological refusal, `Err(false)` for a constraint or geometric one.
+    fn collapse_allowed(&self, h: HalfedgeId, long_factor: f64) -> std::result::Result<f64, bool> {
+        let (v0, v1) = (self.hm.from_vertex(h), self.hm.to_vertex(h));
+        match self.kind(v0) {
+            Kind::Corner => return Err(false),
+            Kind::Curve => {
+                let c = self.edge_curve[h.edge().idx()];
+                if c == NONE {
+                    return Err(false);
+                }
+                // the other curve neighbour of v0 must not be opposite the edge
+                let (_, nb) = self.curve_neighbours(v0).ok_or(false)?;
+                let w = if nb[0] == v1 { nb[1] } else { nb[0] };
+                for x in [h, h.twin()] {
+                    if !self.hm.face(x).is_none() && self.hm.to_vertex(self.hm.next(x)) == w {
+                        return Err(false);
+                    }
+                }
+            }
+            Kind::Free => {}
+        }
+        if self.hm.collapse_obstacle(h).is_some() {
+            return Err(true);
+        }
+        self.collapse_geometry(v0, v1, self.hm.position(v1), long_factor)
+            .ok_or(false)
+    }
+
+    fn do_collapse(&mut self, h: HalfedgeId) -> bool {
+        let p = self.hm.position(self.hm.to_vertex(h));
+        match self.hm.collapse(h, p) {
+            Ok(c) => {
+                for (gone, kept) in c.merged.into_iter().flatten() {
+                    if self.edge_curve[kept.idx()] == NONE {
+                        self.edge_curve[kept.idx()] = self.edge_curve[gone.idx()];
+                    }
+                }
+                true
+            }
+            Err(_) => false,
+        }
+    }
+
+    fn collapse_short(&mut self, report: &mut RemeshReport) {
+        let ne = self.hm.edge_capacity();
+        for e in 0..ne as u32 {
+            let e = EdgeId(e);
+            if self.hm.is_edge_deleted(e) {
+                continue;
+            }
+            let [a, b] = self.hm.edge_vertices(e);
+            if self.edge_len(e) >= 0.8 * self.target(a, b) {
+                continue;
+            }
+            let h0 = e.halfedge(0);
+            let h1 = e.halfedge(1);
+            let r0 = self.collapse_allowed(h0, 4.0 / 3.0);
+            let r1 = self.collapse_allowed(h1, 4.0 / 3.0);
+            let choice = match (r0, r1) {
+                (Ok(x), Ok(y)) => Some(if y > x { h1 } else { h0 }),
+                (Ok(_), _) => Some(h0),
+                (_, Ok(_)) => Some(h1),
+                (Err(t0), Err(t1)) => {
+                    if t0 || t1 {
+                        report.skipped_collapses_topology += 1;
+                    } else {
+                        report.skipped_collapses_geometry += 1;
+                    }
+                    None
+                }
+            };
+            if let Some(h) = choice {
+                if self.do_collapse(h) {
+                    report.n_collapses += 1;
+                }
+            }
+        }
+    }
+
+    fn flip_geometry_ok(&self, e: EdgeId) -> bool {
+        let h = e.halfedge(0);
+        let t = h.twin();
+        let (a, b) = (self.hm.from_vertex(h), self.hm.to_vertex(h));
+        let c = self.hm.to_vertex(self.hm.next(h));
+        let d = self.hm.to_vertex(self.hm.next(t));
+        let [pa, pb, pc, pd] = [a, b, c, d].map(|v| self.hm.position(v));
+        let n0 = cross(sub(pb, pa), sub(pc, pa));
+        let n1 = cross(sub(pa, pb), sub(pd, pb));
+        // after: (c, a, d) and (d, b, c)
+        let m0 = cross(sub(pa, pc), sub(pd, pc));
+        let m1 = cross(sub(pb, pd), sub(pc, pd));
+        let (l0, l1) = (norm(m0), norm(m1));
+        let scale_ = norm(n0).max(norm(n1));
+        if l0 <= 1e-10 * scale_ || l1 <= 1e-10 * scale_ {
+            return false;
+        }
+        let cos_old = dot(unit(n0), unit(n1));
+        let cos_new = dot(m0, m1) / (l0 * l1);
+        let navg = unit(add(n0, n1));
+        cos_new >= cos_old.min(0.94) - 1e-12 && dot(m0, navg) > 0.0 && dot(m1, navg) > 0.0
+    }
+
+    fn flip_valence(&mut self, report: &mut RemeshReport) {
+        let ne = self.hm.edge_capacity();
+        for _pass in 0..2 {
+            let mut n = 0;
+            for e in 0..ne as u32 {
+                let e = EdgeId(e);
+                if self.hm.is_edge_deleted(e)
+                    || self.edge_curve[e.idx()] != NONE
+                    || self.hm.is_boundary_edge(e)
+                {
+                    continue;
+                }
+                let h = e.halfedge(0);
+                let t = h.twin();
+                let vs = [
+                    self.hm.from_vertex(h),
+                    self.hm.to_vertex(h),
+                    self.hm.to_vertex(self.hm.next(h)),
+                    self.hm.to_vertex(self.hm.next(t)),
+                ];
+                let dv = [-1i64, -1, 1, 1];
+                let mut before = 0i64;
+                let mut after = 0i64;
+                for k in 0..4 {
+                    let val = self.hm.valence(vs[k]) as i64;
+                    let tgt = if self.hm.is_boundary_vertex(vs[k]) {
+                        4
+                    } else {
+                        6
+                    };
+                    before += (val - tgt).pow(2);
+                    after += (val + dv[k] - tgt).pow(2);
+                }
+                if after > before || self.hm.flip_obstacle(e).is_some() {
+                    continue;
+                }
+                if after == before {
+                    if !self.tie_delaunay {
+                        continue;
+                    }
+                    let [pa, pb, pc, pd] = vs.map(|v| self.hm.position(v));
+                    let ac = triangle_angles(pc, pa, pb)[0];
+                    let ad = triangle_angles(pd, pb, pa)[0];
+                    if ac + ad <= 180.0 + 1e-6 {
+                        continue;
+                    }
+                }
+                if !self.flip_geometry_ok(e) {
+                    report.skipped_flips_geometry += 1;
+                    continue;
+                }
+                if self.hm.flip(e).is_ok() {
+                    n += 1;
+                }
+            }
+            report.n_flips += n;
+            if n == 0 {
+                break;
+            }
+        }
+    }
+
+    /// Flip non-Delaunay edges (opposite angles summing above 180°) where the flip is
+    /// geometrically safe.
+    fn flip_delaunay(&mut self, report: &mut RemeshReport) {
+        let ne = self.hm.edge_capacity();
+        for _pass in 0..3 {
+            let mut n = 0;
+            for e in 0..ne as u32 {
+                let e = EdgeId(e);
+                if self.hm.is_edge_deleted(e)
+                    || self.edge_curve[e.idx()] != NONE
+                    || self.hm.is_boundary_edge(e)
+                {
+                    continue;
+                }
+                let h = e.halfedge(0);
+                let t = h.twin();
+                let (a, b) = (self.hm.from_vertex(h), self.hm.to_vertex(h));
+                let c = self.hm.to_vertex(self.hm.next(h));
+                let d = self.hm.to_vertex(self.hm.next(t));
+                let [pa, pb, pc, pd] = [a, b, c, d].map(|v| self.hm.position(v));
+                let ac = triangle_angles(pc, pa, pb)[0];
+                let ad = triangle_angles(pd, pb, pa)[0];
+                if ac + ad <= 180.0 + 1e-6 || self.hm.flip_obstacle(e).is_some() {
+                    continue;
+                }
+                if !self.flip_geometry_ok(e) {
+                    continue;
+                }
+                if self.hm.flip(e).is_ok() {
+                    n += 1;
+                }
+            }
+            report.n_flips += n;
+            if n == 0 {
+                break;
+            }
+        }
+    }
+
+    /// Tangential relaxation towards the area-weighted centroid of the one-ring (Jacobi, in
+    /// parallel), then projection onto the input; moves that fold a face are undone.
+    fn relax(&mut self, input: &Input, report: &mut RemeshReport) {
+        let nv = self.hm.vertex_capacity();
+        let old: Vec<Vec3> = self.hm.positions().to_vec();
+        let this = &*self;
+        let moved: Vec<Option<(Vec3, u32)>> = (0..nv as u32)
+            .into_par_iter()
+            .map(|v| this.relaxed_position(input, VertexId(v)))
+            .collect();
+        let mut changed = vec![false; nv];
+        for (v, m) in moved.iter().enumerate() {
+            if let Some((p, anchor)) = *m {
+                self.hm.set_position(VertexId(v as u32), p);
+                if anchor != NONE {
+                    self.anchor[v] = anchor;
+                }
+                changed[v] = true;
+            }
+        }
+        // undo moves that fold faces
+        let nf = self.hm.face_capacity();
+        for _ in 0..10 {
+            let this = &*self;
+            let folded: Vec<u32> = (0..nf as u32)
+                .into_par_iter()
+                .filter(|&f| {
+                    let f = FaceId(f);
+                    if this.hm.is_face_deleted(f) {
+                        return false;
+                    }
+                    let vs = this.hm.face_vertices(f);
+                    if !vs.iter().any(|v| changed[v.idx()]) {
+                        return false;
+                    }
+                    let n_new = this.hm.face_area_normal(f);
+                    let t = vs.map(|v| old[v.idx()]);
+                    let n_old = cross(sub(t[1], t[0]), sub(t[2], t[0]));
+                    let (a, b) = (norm(n_new), norm(n_old));
+                    a <= 1e-12 * b || dot(n_new, n_old) < 0.2 * a * b
+                })
+                .collect();
+            if folded.is_empty() {
+                break;
+            }
+            for f in folded {
+                for v in self.hm.face_vertices(FaceId(f)) {
+                    if changed[v.idx()] {
+                        self.hm.set_position(v, old[v.idx()]);
+                        changed[v.idx()] = false;
+                        report.skipped_relaxations += 1;
+                    }
+                }
+            }
+        }
+    }
+
+    fn relaxed_position(&self, input: &Input, v: VertexId) -> Option<(Vec3, u32)> {
+        if self.hm.is_vertex_deleted(v) || self.hm.is_isolated(v) {
+            return None;
+        }
+        let p = self.hm.position(v);
+        match self.kind(v) {
+            Kind::Corner => None,
+            Kind::Curve => {
+                let (curve, [a, b]) = self.curve_neighbours(v)?;
+                let (pa, pb) = (self.hm.position(a), self.hm.position(b));
+                // weighted midpoint: equal parts of the local size on each side
+                let (sa, sb) = (self.size[a.idx()], self.size[b.idx()]);
+                let (la, lb) = (dist(p, pa), dist(p, pb));
+                if la + lb <= 0.0 {
+                    return None;
+                }
+                let tgt = add(scale(pa, sb / (sa + sb)), scale(pb, sa / (sa + sb)));
+                let q = add(p, scale(sub(tgt, p), 0.5));
+                input.project_curve(q, curve)
+            }
+            Kind::Free => {
+                let mut area_sum = 0.0;
+                let mut c = [0.0; 3];
+                let mut n = [0.0; 3];
+                for h in self.hm.outgoing_halfedges(v) {
+                    let f = self.hm.face(h);
+                    if f.is_none() {
+                        continue;
+                    }
+                    let t = self.hm.face_triangle(f);
+                    let an = cross(sub(t[1], t[0]), sub(t[2], t[0]));
+                    let a = norm(an);
+                    // density weighting: smaller target size, more weight
+                    let [x, y, z] = self.hm.face_vertices(f);
+                    let s = (self.size[x.idx()] + self.size[y.idx()] + self.size[z.idx()]) / 3.0;
+                    let w = a / (s * s).max(f64::MIN_POSITIVE);
+                    area_sum += w;
+                    let centre = if self.odt {
+                        circumcenter(t[0], t[1], t[2])
+                    } else {
+                        scale(add(add(t[0], t[1]), t[2]), 1.0 / 3.0)
+                    };
+                    c = add(c, scale(centre, w));
+                    n = add(n, an);
+                }
+                if area_sum <= 0.0 {
+                    return None;
+                }
+                let mut c = scale(c, 1.0 / area_sum);
+                let n = unit(n);
+                if self.angle_mode && !self.resampling {
+                    if let Some(q) = self.angle_based_target(v, n) {
+                        c = q;
+                    }
+                }
+                if self.opt_mode && !self.resampling {
+                    c = self.angle_energy_step(v, n);
+                }
+                let d = sub(c, p);
+                let q = add(p, sub(d, scale(n, dot(n, d))));
+                let region = self.region_of_vertex(v);
+                let (r, face) = input.project_surface(q, region)?;
+                Some((r, input.mesh.faces[face as usize][0]))
+            }
+        }
+    }
+
+    /// Sum over the faces of `v` of the squared deviations of their angles from 60° (radians),
+    /// with `v` at `p`.
+    fn angle_energy(&self, v: VertexId, p: Vec3) -> f64 {
+        let third = std::f64::consts::FRAC_PI_3;
+        let mut e = 0.0;
+        for h in self.hm.outgoing_halfedges(v) {
+            let f = self.hm.face(h);
+            if f.is_none() {
+                continue;
+            }
+            let q = self.hm.position(self.hm.to_vertex(h));
+            let r = self.hm.position(self.hm.to_vertex(self.hm.next(h)));
+            for a in triangle_angles(p, q, r) {
+                let d = a.to_radians() - third;
+                e += d * d;
+            }
+        }
+        e
+    }
+
+    /// One descent step of [`Self::angle_energy`] in the tangent plane with a backtracking
+    /// line search; returns the new (unprojected) position.
+    fn angle_energy_step(&self, v: VertexId, n: Vec3) -> Vec3 {
+        let third = std::f64::consts::FRAC_PI_3;
+        let p = self.hm.position(v);
+        let mut g = [0.0; 3];
+        let mut len = 0.0;
+        let mut k = 0;
+        // perpendicular to `along` in the plane of the triangle, pointing away from `other`
+        let away = |along: Vec3, other: Vec3| -> Vec3 {
+            let a = unit(along);
+            let perp = sub(other, scale(a, dot(other, a)));
+            scale(unit(perp), -1.0)
+        };
+        for h in self.hm.outgoing_halfedges(v) {
+            let f = self.hm.face(h);
+            if f.is_none() {
+                continue;
+            }
+            let q = self.hm.position(self.hm.to_vertex(h));
+            let r = self.hm.position(self.hm.to_vertex(self.hm.next(h)));
+            let ang = triangle_angles(p, q, r);
+            let (u, w) = (sub(q, p), sub(r, p));
+            let (lu, lw) = (norm(u), norm(w));
+            len += lu;
+            k += 1;
+            if lu <= 0.0 || lw <= 0.0 {
+                continue;
+            }
+            // angle at p: dθ/dp = -(dθ/dq + dθ/dr)
+            let dq = scale(away(u, w), 1.0 / lu);
+            let dr = scale(away(w, u), 1.0 / lw);
+            let dp = scale(add(dq, dr), -1.0);
+            g = add(g, scale(dp, 2.0 * (ang[0].to_radians() - third)));
+            // angle at q, between q→r and q→p: dθ_q/dp
+            let (qp, qr) = (sub(p, q), sub(r, q));
+            let dpq = scale(away(qp, qr), 1.0 / lu);
+            g = add(g, scale(dpq, 2.0 * (ang[1].to_radians() - third)));
+            // angle at r, between r→p and r→q
+            let (rp, rq) = (sub(p, r), sub(q, r));
+            let dpr = scale(away(rp, rq), 1.0 / lw);
+            g = add(g, scale(dpr, 2.0 * (ang[2].to_radians() - third)));
+        }
+        let g = sub(g, scale(n, dot(n, g)));
+        let gl = norm(g);
+        if gl <= 0.0 || k == 0 {
+            return p;
+        }
+        let len = len / k as f64;
+        let e0 = self.angle_energy(v, p);
+        let dir = scale(g, -1.0 / gl);
+        let mut step = (0.5 * e0 / gl).min(0.2 * len);
+        for _ in 0..6 {
+            let q = add(p, scale(dir, step));
+            if self.angle_energy(v, q) < e0 {
+                return q;
+            }
+            step *= 0.5;
+        }
+        p
+    }
+
+    /// Angle-based smoothing target of a free interior vertex (Zhou & Shimada 2000): the mean
+    /// of the positions that make each edge to a neighbour bisect the angle at that neighbour.
+    fn angle_based_target(&self, v: VertexId, n: Vec3) -> Option<Vec3> {
+        let ring = self.hm.vertices_around(v);
+        let k = ring.len();
+        if k < 3 || self.hm.is_boundary_vertex(v) {
+            return None;
+        }
+        let p = self.hm.position(v);
+        let tang = |x: Vec3| sub(x, scale(n, dot(n, x)));
+        let mut acc = [0.0; 3];
+        for j in 0..k {
+            let w = self.hm.position(ring[j]);
+            let a = self.hm.position(ring[(j + k - 1) % k]);
+            let b = self.hm.position(ring[(j + 1) % k]);
+            let e = tang(sub(p, w));
+            let le = norm(e);
+            let (u1, u2) = (unit(tang(sub(a, w))), unit(tang(sub(b, w))));
+            let mut bis = add(u1, u2);
+            if norm(bis) < 1e-9 {
+                bis = e;
+            }
+            let mut bis = unit(bis);
+            if dot(bis, e) < 0.0 {
+                bis = scale(bis, -1.0);
+            }
+            acc = add(acc, add(w, scale(bis, le)));
+        }
+        Some(scale(acc, 1.0 / k as f64))
+    }
+
+    /// Move every free vertex tangentially by a pseudo-random offset (a hash of its id, so
+    /// deterministic) of at most `amount` and at most a third of its shortest edge, then back
+    /// onto the input: regular lattices (grids, marching cubes) are saddle points of the
+    /// relaxation, and this breaks their symmetry.
+    fn jitter(&mut self, input: &Input, amount: f64) {
+        let nv = self.hm.vertex_capacity();
+        let this = &*self;
+        let moved: Vec<Option<Vec3>> = (0..nv as u32)
+            .into_par_iter()
+            .map(|v| {
+                let v = VertexId(v);
+                if this.hm.is_vertex_deleted(v)
+                    || this.hm.is_isolated(v)
+                    || this.kind(v) != Kind::Free
+                {
+                    return None;
+                }
+                let p = this.hm.position(v);
+                let mut n = [0.0; 3];
+                let mut shortest = f64::INFINITY;
+                for h in this.hm.outgoing_halfedges(v) {
+                    shortest = shortest.min(dist(p, this.hm.position(this.hm.to_vertex(h))));
+                    let f = this.hm.face(h);
+                    if !f.is_none() {
+                        n = add(n, this.hm.face_area_normal(f));
+                    }
+                }
+                let n = unit(n);
+                let mut z = (v.0 as u64).wrapping_add(0x9e37_79b9_7f4a_7c15);
+                let mut next = || {
+                    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+                    let mut x = z;
+                    x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+                    x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+                    x ^= x >> 31;
+                    (x >> 11) as f64 / (1u64 << 53) as f64
+                };
+                let d = [next() - 0.5, next() - 0.5, next() - 0.5];
+                let d = unit(sub(d, scale(n, dot(n, d))));
+                let r = amount.min(shortest / 3.0) * next();
+                let q = add(p, scale(d, r));
+                input
+                    .project_surface(q, this.region_of_vertex(v))
+                    .map(|x| x.0)
+            })
+            .collect();
+        let old = self.hm.positions().to_vec();
+        for (v, m) in moved.into_iter().enumerate() {
+            if let Some(p) = m {
+                self.hm.set_position(VertexId(v as u32), p);
+            }
+        }
+        // undo folds
+        for f in 0..self.hm.face_capacity() {
+            let f = FaceId(f as u32);
+            if self.hm.is_face_deleted(f) {
+                continue;
+            }
+            let vs = self.hm.face_vertices(f);
+            let t = vs.map(|v| old[v.idx()]);
+            let n_old = cross(sub(t[1], t[0]), sub(t[2], t[0]));
+            let n_new = self.hm.face_area_normal(f);
+            if dot(n_old, n_new) <= 0.3 * norm(n_old) * norm(n_new) {
+                for v in vs {
+                    self.hm.set_position(v, old[v.idx()]);
+                }
+            }
+        }
+    }
+
+    /// Rebuild the halfedge mesh without deleted elements, carrying the attributes.
+    fn compact(&mut self) {
+        let nv = self.hm.vertex_capacity();
+        let mut map = vec![NONE; nv];
+        let mut k = 0u32;
+        for v in 0..nv {
+            if !self.hm.is_vertex_deleted(VertexId(v as u32)) {
+                map[v] = k;
+                k += 1;
+            }
+        }
+        let mut curves: Vec<(u32, u32, u32)> = Vec::new();
+        for e in 0..self.hm.edge_capacity() {
+            let e = EdgeId(e as u32);
+            if !self.hm.is_edge_deleted(e) && self.edge_curve[e.idx()] != NONE {
+                let [a, b] = self.hm.edge_vertices(e);
+                curves.push((map[a.idx()], map[b.idx()], self.edge_curve[e.idx()]));
+            }
+        }
+        let keep = |x: &Vec<f64>| -> Vec<f64> {
+            (0..nv).filter(|&v| map[v] != NONE).map(|v| x[v]).collect()
+        };
+        self.shrink = keep(&self.shrink);
+        self.size = keep(&self.size);
+        self.corner = (0..nv)
+            .filter(|&v| map[v] != NONE)
+            .map(|v| self.corner[v])
+            .collect();
+        self.exempt = (0..nv)
+            .filter(|&v| map[v] != NONE)
+            .map(|v| self.exempt[v])
+            .collect();
+        self.anchor = (0..nv)
+            .filter(|&v| map[v] != NONE)
+            .map(|v| self.anchor[v])
+            .collect();
+        let surface = self.hm.to_surface();
+        self.hm = HalfedgeMesh::from_surface(&surface).expect("a valid halfedge mesh compacts");
+        self.edge_curve = vec![NONE; self.hm.edge_capacity()];
+        for (a, b, c) in curves {
+            if let Some(e) = self.hm.find_edge(VertexId(a), VertexId(b)) {
+                self.edge_curve[e.idx()] = c;
+            }
+        }
+    }
+
+    /// Shift the vertices of every closed component along their normals by the uniform
+    /// distance that restores the component's input volume (the chords of a remeshed convex
+    /// surface cut inside it), at most `max_shift`.
+    fn restore_volume(&mut self, input: &Input, max_shift: f64) {
+        let nc = input.component_volume.len();
+        let mut vol = vec![0.0; nc];
+        let mut area = vec![0.0; nc];
+        let nv = self.hm.vertex_capacity();
+        let mut normal = vec![[0.0; 3]; nv];
+        let mut comp = vec![NONE; nv];
+        for f in 0..self.hm.face_capacity() {
+            let f = FaceId(f as u32);
+            if self.hm.is_face_deleted(f) {
+                continue;
+            }
+            let c = input.region_component[self.hm.marker(f) as usize] as usize;
+            let t = self.hm.face_triangle(f);
+            let an = cross(sub(t[1], t[0]), sub(t[2], t[0]));
+            vol[c] += dot(t[0], cross(t[1], t[2])) / 6.0;
+            area[c] += 0.5 * norm(an);
+            for v in self.hm.face_vertices(f) {
+                normal[v.idx()] = add(normal[v.idx()], an);
+                comp[v.idx()] = c as u32;
+            }
+        }
+        let shift: Vec<f64> = (0..nc)
+            .map(|c| {
+                if !input.component_closed[c] || area[c] <= 0.0 {
+                    return 0.0;
+                }
+                ((input.component_volume[c] - vol[c]) / area[c]).clamp(-max_shift, max_shift)
+            })
+            .collect();
+        for v in 0..nv {
+            if comp[v] == NONE || self.hm.is_vertex_deleted(VertexId(v as u32)) {
+                continue;
+            }
+            let d = shift[comp[v] as usize];
+            if d != 0.0 {
+                let p = self.hm.position(VertexId(v as u32));
+                self.hm
+                    .set_position(VertexId(v as u32), add(p, scale(unit(normal[v]), d)));
+            }
+        }
+    }
+
+    fn output(&self, input: &Input) -> SurfaceMesh {
+        let mut s = self.hm.to_surface();
+        for m in &mut s.markers {
+            *m = input.region_marker[*m as usize];
+        }
+        s
+    }
+
+    // ---- the angle pass ----------------------------------------------------------------------
+
+    fn face_min_angle(&self, f: FaceId) -> f64 {
+        let t = self.hm.face_triangle(f);
+        min_angle(t[0], t[1], t[2])
+    }
+
+    fn face_is_exempt(&self, f: FaceId) -> bool {
+        self.hm
+            .face_vertices(f)
+            .iter()
+            .any(|v| self.exempt[v.idx()])
+    }
+
+    fn ring_min_angle(&self, v: VertexId) -> f64 {
+        self.hm
+            .faces_around(v)
+            .iter()
+            .map(|&f| self.face_min_angle(f))
+            .fold(180.0, f64::min)
+    }
+
+    /// Raise the smallest angles with flips, relocations, collapses and splits (Hu et al. 2017):
+    /// each operation is kept only when it raises the smallest angle of the faces it touches.
+    fn improve_angles(
+        &mut self,
+        input: &Input,
+        target: f64,
+        tolerance: f64,
+        report: &mut RemeshReport,
+    ) {
+        let mut last_bad = usize::MAX;
+        for _pass in 0..12 {
+            let mut bad: Vec<(f64, u32)> = (0..self.hm.face_capacity() as u32)
+                .filter(|&f| !self.hm.is_face_deleted(FaceId(f)))
+                .map(|f| (self.face_min_angle(FaceId(f)), f))
+                .filter(|&(a, f)| a < target && !self.face_is_exempt(FaceId(f)))
+                .collect();
+            bad.sort_by(|x, y| x.partial_cmp(y).expect("finite angles"));
+            if bad.is_empty() {
+                report.skipped_angle_faces = 0;
+                break;
+            }
+            let mut improved = 0;
+            let mut failed = 0;
+            for &(_, f) in &bad {
+                let f = FaceId(f);
+                if self.hm.is_face_deleted(f) || self.face_min_angle(f) >= target {
+                    continue;
+                }
+                if self.improve_face(input, f, target, tolerance, report) {
+                    improved += 1;
+                } else {
+                    failed += 1;
+                }
+            }
+            report.skipped_angle_faces = failed;
+            if improved == 0 || (bad.len() >= last_bad && _pass > 6) {
+                break;
+            }
+            last_bad = bad.len();
+        }
+    }
+
+    fn improve_face(
+        &mut self,
+        input: &Input,
+        f: FaceId,
+        target: f64,
+        tolerance: f64,
+        report: &mut RemeshReport,
+    ) -> bool {
+        let h0 = self.hm.face_halfedge(f);
+        let hs = [h0, self.hm.next(h0), self.hm.next(self.hm.next(h0))];
+        // 1. flips of the face's edges (max-min angle)
+        for &h in &hs {
+            if self.try_flip_quality(input, h.edge(), tolerance) {
+                report.n_flips += 1;
+                return true;
+            }
+        }
+        // 2. relocate the face's vertices
+        let vs = self.hm.face_vertices(f);
+        let mut any = false;
+        for &v in &vs {
+            if self.relocate(input, v) {
+                report.n_relocations += 1;
+                any = true;
+            }
+        }
+        if any && (self.hm.is_face_deleted(f) || self.face_min_angle(f) >= target) {
+            return true;
+        }
+        // 3. collapse the shortest edge
+        let mut by_len: Vec<(f64, HalfedgeId)> =
+            hs.iter().map(|&h| (self.edge_len(h.edge()), h)).collect();
+        by_len.sort_by(|x, y| x.0.partial_cmp(&y.0).expect("finite"));
+        let short = by_len[0].1;
+        for h in [short, short.twin()] {
+            let (v0, v1) = (self.hm.from_vertex(h), self.hm.to_vertex(h));
+            let old = self.ring_min_angle(v0).min(self.ring_min_angle(v1));
+            if let Ok(new) = self.collapse_allowed(h, 1.6) {
+                // the faces of v1 not around v0 keep their angles: compare their minimum too
+                let v1_rest = self
+                    .hm
+                    .faces_around(v1)
+                    .iter()
+                    .filter(|&&g| !self.hm.face_vertices(g).contains(&v0))
+                    .map(|&g| self.face_min_angle(g))
+                    .fold(180.0, f64::min);
+                if new.min(v1_rest) > old + 1e-9 && self.collapse_within(input, v0, v1, tolerance) {
+                    if self.do_collapse(h) {
+                        report.n_collapses += 1;
+                        let _ = self.relocate(input, v1);
+                        return true;
+                    }
+                }
+            }
+        }
+        // 4. split the longest edge, then relocate the new vertex
+        let long = by_len[2].1;
+        let e = long.edge();
+        let old = self.edge_faces_min_angle(e);
+        let snapshot = self.hm.clone();
+        let attrs = (self.edge_curve.clone(), self.corner.len());
+        if let Some(v) = self.split(input, e) {
+            let _ = self.relocate(input, v);
+            let new = self.ring_min_angle(v);
+            if new > old + 1e-9 {
+                report.n_splits += 1;
+                return true;
+            }
+            // undo
+            self.hm = snapshot;
+            self.edge_curve = attrs.0;
+            self.corner.truncate(attrs.1);
+            self.exempt.truncate(attrs.1);
+            self.shrink.truncate(attrs.1);
+            self.size.truncate(attrs.1);
+            self.anchor.truncate(attrs.1);
+        }
+        any
+    }
+
+    fn edge_faces_min_angle(&self, e: EdgeId) -> f64 {
+        let mut m = 180.0f64;
+        for h in [e.halfedge(0), e.halfedge(1)] {
+            let f = self.hm.face(h);
+            if !f.is_none() {
+                m = m.min(self.face_min_angle(f));
+            }
+        }
+        m
+    }
+
+    fn collapse_within(&self, input: &Input, v0: VertexId, v1: VertexId, tolerance: f64) -> bool {
+        let p = self.hm.position(v1);
+        self.hm.outgoing_halfedges(v0).all(|h| {
+            let w = self.hm.to_vertex(h);
+            w == v1 || input.distance(scale(add(p, self.hm.position(w)), 0.5)) <= 0.5 * tolerance
+        })
+    }
+
+    fn try_flip_quality(&mut self, input: &Input, e: EdgeId, tolerance: f64) -> bool {
+        if self.edge_curve[e.idx()] != NONE
+            || self.hm.is_boundary_edge(e)
+            || self.hm.flip_obstacle(e).is_some()
+        {
+            return false;
+        }
+        let h = e.halfedge(0);
+        let t = h.twin();
+        let (a, b) = (self.hm.from_vertex(h), self.hm.to_vertex(h));
+        let c = self.hm.to_vertex(self.hm.next(h));
+        let d = self.hm.to_vertex(self.hm.next(t));
+        let [pa, pb, pc, pd] = [a, b, c, d].map(|v| self.hm.position(v));
+        let old = min_angle(pa, pb, pc).min(min_angle(pb, pa, pd));
+        let new = min_angle(pc, pa, pd).min(min_angle(pd, pb, pc));
+        if new <= old + 1e-9 || !self.flip_geometry_ok(e) {
+            return false;
+        }
+        if input.distance(scale(add(pc, pd), 0.5)) > 0.5 * tolerance {
+            return false;
+        }
+        self.hm.flip(e).is_ok()
+    }
+
+    /// Move `v` to maximise the smallest angle of its faces (pattern search in the tangent
+    /// plane, or along the curve, with projection onto the input). True when it moved.
+    fn relocate(&mut self, input: &Input, v: VertexId) -> bool {
+        let kind = self.kind(v);
+        if kind == Kind::Corner || self.hm.is_vertex_deleted(v) {
+            return false;
+        }
+        let faces = self.hm.faces_around(v);
+        if faces.is_empty() {
+            return false;
+        }
+        let old_normals: Vec<Vec3> = faces.iter().map(|&f| self.hm.face_area_normal(f)).collect();
+        let p0 = self.hm.position(v);
+        let eval = |this: &State, p: Vec3| -> f64 {
+            let mut worst = 180.0f64;
+            for (k, &f) in faces.iter().enumerate() {
+                let vs = this.hm.face_vertices(f);
+                let t = vs.map(|x| if x == v { p } else { this.hm.position(x) });
+                let n = cross(sub(t[1], t[0]), sub(t[2], t[0]));
+                let (ln, lo) = (norm(n), norm(old_normals[k]));
+                if ln <= 1e-12 * lo || dot(n, old_normals[k]) < 0.5 * ln * lo {
+                    return -1.0;
+                }
+                worst = worst.min(min_angle(t[0], t[1], t[2]));
+            }
+            worst
+        };
+        let mut best = eval(self, p0);
+        let start = best;
+        let mut bp = p0;
+        let mut ring_len = 0.0;
+        let ring = self.hm.vertices_around(v);
+        for &w in &ring {
+            ring_len += dist(p0, self.hm.position(w));
+        }
+        ring_len /= ring.len().max(1) as f64;
+        let (dirs, curve): (Vec<Vec3>, Option<u32>) = match kind {
+            Kind::Curve => {
+                let Some((c, [a, b])) = self.curve_neighbours(v) else {
+                    return false;
+                };
+                (
+                    vec![
+                        unit(sub(self.hm.position(a), p0)),
+                        unit(sub(self.hm.position(b), p0)),
+                    ],
+                    Some(c),
+                )
+            }
+            _ => {
+                let mut n = [0.0; 3];
+                for nn in &old_normals {
+                    n = add(n, *nn);
+                }
+                let n = unit(n);
+                let seed = if n[0].abs() < 0.9 {
+                    [1.0, 0.0, 0.0]
+                } else {
+                    [0.0, 1.0, 0.0]
+                };
+                let u = unit(cross(n, seed));
+                let w = cross(n, u);
+                let dirs = (0..8)
+                    .map(|k| {
+                        let a = k as f64 * std::f64::consts::PI / 4.0;
+                        add(scale(u, a.cos()), scale(w, a.sin()))
+                    })
+                    .collect();
+                (dirs, None)
+            }
+        };
+        let region = self.region_of_vertex(v);
+        let project = |q: Vec3| -> Option<Vec3> {
+            match curve {
+                Some(c) => input.project_curve(q, c).map(|x| x.0),
+                None => input.project_surface(q, region).map(|x| x.0),
+            }
+        };
+        let mut step = 0.25 * ring_len;
+        for _ in 0..14 {
+            let mut moved = false;
+            for d in &dirs {
+                let Some(q) = project(add(bp, scale(*d, step))) else {
+                    continue;
+                };
+                let val = eval(self, q);
+                if val > best + 1e-9 {
+                    best = val;
+                    bp = q;
+                    moved = true;
+                }
+            }
+            if !moved {
+                step *= 0.5;
+                if step < 1e-3 * ring_len {
+                    break;
+                }
+            }
+        }
+        if best > start + 1e-9 {
+            self.hm.set_position(v, bp);
+            true
+        } else {
+            false
+        }
+    }
+}

@@ -145,7 +145,9 @@ impl HalfedgeMesh {
             )));
         }
         if nv >= NONE as usize / 2 || nf >= NONE as usize / 4 {
-            return Err(Error::InvalidMesh("mesh too large for 32-bit halfedge ids".into()));
+            return Err(Error::InvalidMesh(
+                "mesh too large for 32-bit halfedge ids".into(),
+            ));
         }
         let table = EdgeTable::of(mesh);
         let ne = table.n_edges();
@@ -357,7 +359,11 @@ impl HalfedgeMesh {
     /// # Panics
     /// When `positions` does not have [`Self::vertex_capacity`] entries.
     pub fn set_positions(&mut self, positions: &[Vec3]) {
-        assert_eq!(positions.len(), self.positions.len(), "one position per vertex id");
+        assert_eq!(
+            positions.len(),
+            self.positions.len(),
+            "one position per vertex id"
+        );
         self.positions.copy_from_slice(positions);
     }
     #[inline]
@@ -411,7 +417,11 @@ impl HalfedgeMesh {
     #[inline]
     pub fn face_vertices(&self, f: FaceId) -> [VertexId; 3] {
         let h = self.face_halfedge(f);
-        [self.from_vertex(h), self.to_vertex(h), self.to_vertex(self.next(h))]
+        [
+            self.from_vertex(h),
+            self.to_vertex(h),
+            self.to_vertex(self.next(h)),
+        ]
     }
     /// Corner positions of `f` in the order of [`Self::face_vertices`].
     #[inline]
@@ -472,7 +482,9 @@ impl HalfedgeMesh {
     }
     /// The one-ring neighbours of `v`, in order around it.
     pub fn vertices_around(&self, v: VertexId) -> Vec<VertexId> {
-        self.outgoing_halfedges(v).map(|h| self.to_vertex(h)).collect()
+        self.outgoing_halfedges(v)
+            .map(|h| self.to_vertex(h))
+            .collect()
     }
     /// The faces around `v`, in order.
     pub fn faces_around(&self, v: VertexId) -> Vec<FaceId> {
@@ -531,7 +543,10 @@ impl HalfedgeMesh {
 
     fn check_edge(&self, e: EdgeId) -> Result<()> {
         if e.idx() >= self.edge_deleted.len() || self.edge_deleted[e.idx()] {
-            return Err(Error::InvalidArgument(format!("edge {} does not exist", e.0)));
+            return Err(Error::InvalidArgument(format!(
+                "edge {} does not exist",
+                e.0
+            )));
         }
         Ok(())
     }
@@ -567,16 +582,28 @@ impl HalfedgeMesh {
     /// valence 3. The mesh is unchanged then.
     pub fn flip(&mut self, e: EdgeId) -> Result<()> {
         if let Some(why) = self.flip_obstacle(e) {
-            return Err(Error::InvalidArgument(format!("cannot flip edge {}: {why}", e.0)));
+            return Err(Error::InvalidArgument(format!(
+                "cannot flip edge {}: {why}",
+                e.0
+            )));
         }
         let h = e.halfedge(0).0;
         let t = e.halfedge(1).0;
-        let (h1, h2) = (self.halfedge_next[h as usize], self.halfedge_prev[h as usize]);
-        let (t1, t2) = (self.halfedge_next[t as usize], self.halfedge_prev[t as usize]);
+        let (h1, h2) = (
+            self.halfedge_next[h as usize],
+            self.halfedge_prev[h as usize],
+        );
+        let (t1, t2) = (
+            self.halfedge_next[t as usize],
+            self.halfedge_prev[t as usize],
+        );
         let (a, b) = (self.halfedge_to[t as usize], self.halfedge_to[h as usize]);
         let c = self.halfedge_to[h1 as usize];
         let d = self.halfedge_to[t1 as usize];
-        let (f0, f1) = (self.halfedge_face[h as usize], self.halfedge_face[t as usize]);
+        let (f0, f1) = (
+            self.halfedge_face[h as usize],
+            self.halfedge_face[t as usize],
+        );
         // f0 = (c, a, d) with h: d → c; f1 = (d, b, c) with t: c → d
         self.halfedge_to[h as usize] = c;
         self.halfedge_to[t as usize] = d;
@@ -612,9 +639,18 @@ impl HalfedgeMesh {
         self.positions.push(position);
         self.vertex_deleted.push(false);
         self.vertex_outgoing.push(NONE);
-        let (hn, hp) = (self.halfedge_next[h as usize], self.halfedge_prev[h as usize]);
-        let (tn, tp) = (self.halfedge_next[t as usize], self.halfedge_prev[t as usize]);
-        let (f0, f1) = (self.halfedge_face[h as usize], self.halfedge_face[t as usize]);
+        let (hn, hp) = (
+            self.halfedge_next[h as usize],
+            self.halfedge_prev[h as usize],
+        );
+        let (tn, tp) = (
+            self.halfedge_next[t as usize],
+            self.halfedge_prev[t as usize],
+        );
+        let (f0, f1) = (
+            self.halfedge_face[h as usize],
+            self.halfedge_face[t as usize],
+        );
         // h: a → m, t: m → a, g: m → b, gt: b → m
         let g = self.new_edge(m, b);
         let gt = g ^ 1;
@@ -659,6 +695,180 @@ impl HalfedgeMesh {
         Ok(VertexId(m))
     }
 
+    /// Why [`Self::collapse`] refuses halfedge `h`, or `None` when the collapse is allowed.
+    ///
+    /// The test is the link condition of Dey et al. for triangle meshes: the vertices adjacent to
+    /// both ends must be exactly the vertices opposite the edge, an interior edge must not join two
+    /// boundary vertices, and no opposite vertex may drop below valence 3 (interior) or 2
+    /// (boundary). Together they keep the mesh a manifold with the same Euler characteristic and
+    /// never merge or empty a component (a tetrahedron cannot collapse).
+    pub fn collapse_obstacle(&self, h: HalfedgeId) -> Option<CollapseObstacle> {
+        if h.idx() >= self.halfedge_to.len() || self.edge_deleted[h.idx() >> 1] {
+            return Some(CollapseObstacle::Deleted);
+        }
+        let o = h.twin();
+        let (v0, v1) = (self.from_vertex(h), self.to_vertex(h));
+        let (fh, fo) = (self.face(h), self.face(o));
+        if !fh.is_none()
+            && !fo.is_none()
+            && self.is_boundary_vertex(v0)
+            && self.is_boundary_vertex(v1)
+        {
+            return Some(CollapseObstacle::BoundaryPinch);
+        }
+        let c = (!fh.is_none()).then(|| self.to_vertex(self.next(h)));
+        let d = (!fo.is_none()).then(|| self.to_vertex(self.next(o)));
+        for x in [c, d].into_iter().flatten() {
+            let need = if self.is_boundary_vertex(x) { 3 } else { 4 };
+            if self.valence(x) < need {
+                return Some(CollapseObstacle::LowValence);
+            }
+        }
+        // common neighbours of v0 and v1 other than c and d break the link condition
+        for h0 in self.outgoing_halfedges(v0) {
+            let w = self.to_vertex(h0);
+            if w == v1 || Some(w) == c || Some(w) == d {
+                continue;
+            }
+            if self
+                .outgoing_halfedges(w)
+                .any(|hw| self.to_vertex(hw) == v1)
+            {
+                return Some(CollapseObstacle::LinkCondition);
+            }
+        }
+        None
+    }
+
+    /// Collapse halfedge `h` (from `v0` to `v1`): `v0` is removed, its edges are reattached to
+    /// `v1`, which moves to `position`; the one or two faces on the edge disappear and in each of
+    /// them the two remaining edges merge into one. Surviving faces keep their ids and markers.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] when [`Self::collapse_obstacle`] refuses the collapse or
+    /// `position` is not finite. The mesh is unchanged then.
+    pub fn collapse(&mut self, h: HalfedgeId, position: Vec3) -> Result<Collapse> {
+        if let Some(why) = self.collapse_obstacle(h) {
+            return Err(Error::InvalidArgument(format!(
+                "cannot collapse halfedge {}: {why}",
+                h.0
+            )));
+        }
+        if position.iter().any(|x| !x.is_finite()) {
+            return Err(Error::InvalidArgument(format!(
+                "collapse position {position:?} is not finite"
+            )));
+        }
+        let h = h.0;
+        let o = h ^ 1;
+        let v0 = self.halfedge_to[o as usize];
+        let v1 = self.halfedge_to[h as usize];
+        let out0: Vec<u32> = self.outgoing_halfedges(VertexId(v0)).map(|x| x.0).collect();
+        for &x in &out0 {
+            self.halfedge_to[(x ^ 1) as usize] = v1;
+        }
+        let mut merged = [None, None];
+        let mut v1_out = NONE;
+        // the face (v0, v1, c): edge c–v0 merges into v1–c
+        let fh = self.halfedge_face[h as usize];
+        if fh == NONE {
+            let (p, n) = (
+                self.halfedge_prev[h as usize],
+                self.halfedge_next[h as usize],
+            );
+            self.link(p, n);
+            v1_out = n;
+        } else {
+            let h1 = self.halfedge_next[h as usize]; // v1 → c
+            let h2 = self.halfedge_next[h1 as usize]; // c → v0 (now c → v1)
+            let t2 = h2 ^ 1; // v0 → c, to be replaced by h1
+            let c = self.halfedge_to[h1 as usize];
+            self.replace_halfedge(t2, h1);
+            if self.vertex_outgoing[c as usize] == h2 {
+                self.vertex_outgoing[c as usize] = h1 ^ 1;
+            }
+            self.delete_face(fh);
+            self.delete_edge(h2 >> 1);
+            merged[0] = Some((EdgeId(h2 >> 1), EdgeId(h1 >> 1)));
+            if v1_out == NONE {
+                v1_out = h1;
+            }
+        }
+        // the face (v1, v0, d): edge v0–d merges into d–v1
+        let fo = self.halfedge_face[o as usize];
+        if fo == NONE {
+            let (p, n) = (
+                self.halfedge_prev[o as usize],
+                self.halfedge_next[o as usize],
+            );
+            self.link(p, n);
+            v1_out = n;
+        } else {
+            let o1 = self.halfedge_next[o as usize]; // v0 → d (now v1 → d)
+            let o2 = self.halfedge_next[o1 as usize]; // d → v1
+            let t1 = o1 ^ 1; // d → v0, to be replaced by o2
+            let d = self.halfedge_to[o1 as usize];
+            self.replace_halfedge(t1, o2);
+            if self.vertex_outgoing[d as usize] == t1 {
+                self.vertex_outgoing[d as usize] = o2;
+            }
+            self.delete_face(fo);
+            self.delete_edge(o1 >> 1);
+            merged[1] = Some((EdgeId(o1 >> 1), EdgeId(o2 >> 1)));
+            if v1_out == NONE {
+                v1_out = o2 ^ 1;
+            }
+        }
+        self.delete_edge(h >> 1);
+        self.vertex_deleted[v0 as usize] = true;
+        self.vertex_outgoing[v0 as usize] = NONE;
+        self.n_deleted_vertices += 1;
+        self.positions[v1 as usize] = position;
+        // a boundary vertex keeps a boundary outgoing halfedge
+        self.vertex_outgoing[v1 as usize] = v1_out;
+        if let Some(b) = self
+            .outgoing_halfedges(VertexId(v1))
+            .find(|&x| self.face(x).is_none())
+        {
+            self.vertex_outgoing[v1 as usize] = b.0;
+        }
+        debug_assert!(
+            self.check_local(&[v1]).is_ok(),
+            "{:?}",
+            self.check_local(&[v1])
+        );
+        Ok(Collapse {
+            removed: VertexId(v0),
+            kept: VertexId(v1),
+            merged,
+        })
+    }
+
+    /// Put halfedge `by` where `old` is in its face (or boundary loop); `old` is left dangling.
+    fn replace_halfedge(&mut self, old: u32, by: u32) {
+        let (p, n) = (
+            self.halfedge_prev[old as usize],
+            self.halfedge_next[old as usize],
+        );
+        let f = self.halfedge_face[old as usize];
+        self.link(p, by);
+        self.link(by, n);
+        self.halfedge_face[by as usize] = f;
+        if f != NONE && self.face_halfedge[f as usize] == old {
+            self.face_halfedge[f as usize] = by;
+        }
+    }
+
+    fn delete_face(&mut self, f: u32) {
+        self.face_deleted[f as usize] = true;
+        self.n_deleted_faces += 1;
+    }
+
+    fn delete_edge(&mut self, e: u32) {
+        self.edge_deleted[e as usize] = true;
+        self.n_deleted_edges += 1;
+    }
+
     /// Remove interior vertex `v` with its edges and faces, leaving a hole. Returns the hole's
     /// boundary loop: the former neighbours of `v` in order, such that the boundary halfedge
     /// `loop[i] → loop[i + 1]` is the side a face filling the hole must use (fill with
@@ -669,7 +879,10 @@ impl HalfedgeMesh {
     /// is on the boundary (the hole would touch the boundary at a vertex: non-manifold).
     pub fn remove_vertex(&mut self, v: VertexId) -> Result<Vec<VertexId>> {
         if v.idx() >= self.positions.len() || self.vertex_deleted[v.idx()] {
-            return Err(Error::InvalidArgument(format!("vertex {} does not exist", v.0)));
+            return Err(Error::InvalidArgument(format!(
+                "vertex {} does not exist",
+                v.0
+            )));
         }
         if self.is_boundary_vertex(v) {
             return Err(Error::InvalidArgument(format!(
@@ -689,7 +902,11 @@ impl HalfedgeMesh {
             )));
         }
         // outgoing halfedges come clockwise; the outer halfedges run counter-clockwise: reverse
-        let ring: Vec<u32> = out.iter().rev().map(|&h| self.halfedge_to[h as usize]).collect();
+        let ring: Vec<u32> = out
+            .iter()
+            .rev()
+            .map(|&h| self.halfedge_to[h as usize])
+            .collect();
         let n = ring.len();
         // outer halfedges: in the face of outgoing h (v → w), next(h) is w → w'
         let mut outer = vec![0u32; n];
@@ -774,7 +991,9 @@ impl HalfedgeMesh {
                     match diagonals.iter_mut().find(|d| (d.0, d.1) == key) {
                         Some(d) => {
                             if d.2 & dir != 0 {
-                                return bad(format!("diagonal {key:?} used twice in one direction"));
+                                return bad(format!(
+                                    "diagonal {key:?} used twice in one direction"
+                                ));
                             }
                             d.2 |= dir;
                         }
@@ -834,10 +1053,7 @@ impl HalfedgeMesh {
             let v = hole[i];
             let start = sides[i];
             self.vertex_outgoing[v.idx()] = start;
-            if let Some(b) = self
-                .outgoing_halfedges(v)
-                .find(|&h| self.face(h).is_none())
-            {
+            if let Some(b) = self.outgoing_halfedges(v).find(|&h| self.face(h).is_none()) {
                 self.vertex_outgoing[v.idx()] = b.0;
             }
         }
@@ -873,7 +1089,9 @@ impl HalfedgeMesh {
             if n == NONE || p == NONE || self.edge_deleted[n as usize / 2] {
                 return err(format!("halfedge {h} has a missing next/prev"));
             }
-            if self.halfedge_prev[n as usize] != h as u32 || self.halfedge_next[p as usize] != h as u32 {
+            if self.halfedge_prev[n as usize] != h as u32
+                || self.halfedge_next[p as usize] != h as u32
+            {
                 return err(format!("next/prev of halfedge {h} are not inverse"));
             }
             if self.halfedge_to[n as usize ^ 1] != to {
@@ -922,8 +1140,12 @@ impl HalfedgeMesh {
                 }
                 continue;
             }
-            if self.edge_deleted[start as usize / 2] || self.halfedge_to[start as usize ^ 1] != v as u32 {
-                return err(format!("outgoing halfedge of vertex {v} does not start there"));
+            if self.edge_deleted[start as usize / 2]
+                || self.halfedge_to[start as usize ^ 1] != v as u32
+            {
+                return err(format!(
+                    "outgoing halfedge of vertex {v} does not start there"
+                ));
             }
             let mut count = 0u32;
             let mut n_boundary = 0;
@@ -944,10 +1166,14 @@ impl HalfedgeMesh {
                 return err(format!("vertex {v} is not one fan (non-manifold)"));
             }
             if n_boundary > 1 {
-                return err(format!("vertex {v} has {n_boundary} boundary gaps (non-manifold)"));
+                return err(format!(
+                    "vertex {v} has {n_boundary} boundary gaps (non-manifold)"
+                ));
             }
             if n_boundary == 1 && self.halfedge_face[start as usize] != NONE {
-                return err(format!("boundary vertex {v} has an interior outgoing halfedge"));
+                return err(format!(
+                    "boundary vertex {v} has an interior outgoing halfedge"
+                ));
             }
             seen.sort_unstable();
             if seen.windows(2).any(|w| w[0] == w[1]) {
@@ -975,7 +1201,10 @@ impl HalfedgeMesh {
                 }
                 ring.push(self.to_vertex(h));
                 if ring.len() > self.halfedge_to.len() {
-                    return Err(Error::InvalidMesh(format!("ring of {} does not close", v.0)));
+                    return Err(Error::InvalidMesh(format!(
+                        "ring of {} does not close",
+                        v.0
+                    )));
                 }
             }
             ring.sort_unstable();
@@ -983,7 +1212,10 @@ impl HalfedgeMesh {
                 return Err(Error::InvalidMesh(format!("vertex {} non-manifold", v.0)));
             }
             if n_boundary == 1 && !self.is_boundary_vertex(v) {
-                return Err(Error::InvalidMesh(format!("vertex {} outgoing not boundary", v.0)));
+                return Err(Error::InvalidMesh(format!(
+                    "vertex {} outgoing not boundary",
+                    v.0
+                )));
             }
         }
         Ok(())
@@ -1010,6 +1242,43 @@ impl std::fmt::Display for FlipObstacle {
             FlipObstacle::Boundary => "it is a boundary edge",
             FlipObstacle::EdgeExists => "the opposite vertices are already connected",
             FlipObstacle::LowValence => "an end vertex would drop below valence 3",
+        })
+    }
+}
+
+/// What [`HalfedgeMesh::collapse`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Collapse {
+    /// The vertex that was removed (the source of the halfedge).
+    pub removed: VertexId,
+    /// The vertex that stays (the target of the halfedge), now at the requested position.
+    pub kept: VertexId,
+    /// For each face on the edge, `(deleted edge, edge it merged into)`.
+    pub merged: [Option<(EdgeId, EdgeId)>; 2],
+}
+
+/// Why an edge cannot be collapsed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CollapseObstacle {
+    /// The halfedge id is deleted or out of range.
+    Deleted,
+    /// An interior edge joins two boundary vertices: the collapse would pinch the surface.
+    BoundaryPinch,
+    /// A vertex opposite the edge would drop below valence 3 (2 on the boundary).
+    LowValence,
+    /// The ends share a neighbour that is not opposite the edge (the link condition fails).
+    LinkCondition,
+}
+
+impl std::fmt::Display for CollapseObstacle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            CollapseObstacle::Deleted => "the edge does not exist",
+            CollapseObstacle::BoundaryPinch => "an interior edge joins two boundary vertices",
+            CollapseObstacle::LowValence => "an opposite vertex would drop below valence 3",
+            CollapseObstacle::LinkCondition => {
+                "the end vertices share a neighbour off the edge (link condition)"
+            }
         })
     }
 }
