@@ -151,6 +151,16 @@ fn main() {
         {
             options.max_rounds = r.parse().unwrap();
         }
+        if let Some(t) = args
+            .iter()
+            .position(|a| a == "--tol")
+            .and_then(|i| args.get(i + 1))
+        {
+            options.contact_tolerance = t.parse().unwrap();
+        }
+        if args.iter().any(|a| a == "--meshlab") {
+            options.detection = cellmesh_core::algo::intersection_removal::Detection::MeshLab;
+        }
         let result = remove_self_intersections(&mesh, &options);
         let secs = t.elapsed().as_secs_f64();
         let (out, report) = match result {

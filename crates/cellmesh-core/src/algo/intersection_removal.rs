@@ -68,9 +68,13 @@ use crate::mesh::{SurfaceMesh, VertexFaces};
 pub enum Detection {
     /// Exactly the rules of [`crate::algo::intersection::self_intersecting_pairs`] (MeshLab's).
     MeshLab,
-    /// MeshLab's rules, plus faces sharing no vertex whose closed boxes only touch (e.g. two
-    /// coplanar faces in one axis-aligned plane) and whose closed triangles meet. TetGen rejects
-    /// those too. The default.
+    /// MeshLab's rules plus the contacts TetGen also rejects, with `t` =
+    /// [`IntersectionRemovalOptions::contact_tolerance`] times the longest edge of the two faces:
+    /// faces sharing no vertex that meet (exact test, also when their boxes only touch, e.g.
+    /// coplanar faces in one axis-aligned plane) or come closer than `t`; faces sharing one
+    /// vertex that lie in one plane (within `t`) with overlapping interiors; and faces sharing an
+    /// edge folded flat onto each other (the third corner of one within `t` of the other's plane,
+    /// on the same side of the edge). The default.
     #[default]
     Strict,
 }
@@ -104,6 +108,11 @@ pub struct IntersectionRemovalOptions {
     pub gap: f64,
     /// Default [`Detection::Strict`].
     pub detection: Detection,
+    /// Distance below which two faces count as touching under [`Detection::Strict`], as a
+    /// fraction of the longest edge of the two. Default 1e-9: on the MCell axon meshes (layers
+    /// of vertices 1e-6 nm apart, edges of 10–300 nm) it catches every contact TetGen 1.6
+    /// rejects, while larger values remove near-coplanar layers TetGen accepts.
+    pub contact_tolerance: f64,
     /// How removed regions are re-triangulated. Default: faired patches
     /// ([`PatchShape::Faired`]) taking the marker of the neighbouring faces
     /// ([`FillMarker::FromNeighbours`]).
@@ -120,6 +129,7 @@ impl Default for IntersectionRemovalOptions {
             contacts: ComponentContacts::Separate,
             gap: 0.1,
             detection: Detection::Strict,
+            contact_tolerance: 1e-9,
             fill: FillHolesOptions {
                 marker: FillMarker::FromNeighbours,
                 patch: PatchShape::Faired,
@@ -283,7 +293,7 @@ pub fn remove_self_intersections(
             before.n_inconsistently_oriented_edges
         )));
     }
-    let pairs = detect_all(&mesh.positions, &mesh.faces, options.detection);
+    let pairs = detect_all(&mesh.positions, &mesh.faces, Detector::of(options));
     let mut report = IntersectionRemovalReport {
         pairs_before: pairs.len(),
         faces_before: count_faces(&pairs),
@@ -314,6 +324,12 @@ fn check_options(options: &IntersectionRemovalOptions) -> Result<()> {
         return Err(Error::InvalidArgument(format!(
             "gap must be a finite non-negative fraction of the edge length, got {}",
             options.gap
+        )));
+    }
+    if !(options.contact_tolerance.is_finite() && options.contact_tolerance >= 0.0) {
+        return Err(Error::InvalidArgument(format!(
+            "contact_tolerance must be a finite non-negative fraction of the edge length, got {}",
+            options.contact_tolerance
         )));
     }
     if !(options.max_region_fraction > 0.0 && options.max_region_fraction <= 1.0) {
@@ -367,33 +383,230 @@ fn boxes_of(positions: &[Vec3], faces: &[[u32; 3]]) -> Vec<Aabb> {
         .collect()
 }
 
-/// Whether faces `i < j` intersect under `detection` (MeshLab's rules, or those plus touching
-/// closed boxes for faces sharing no vertex).
+/// The pair test in force: MeshLab's rules, or the strict rules with their tolerance.
+#[derive(Debug, Clone, Copy)]
+struct Detector {
+    strict: bool,
+    /// Contact tolerance as a fraction of the longest edge of the two faces.
+    tolerance: f64,
+}
+
+impl Detector {
+    fn of(options: &IntersectionRemovalOptions) -> Detector {
+        Detector {
+            strict: options.detection == Detection::Strict,
+            tolerance: options.contact_tolerance,
+        }
+    }
+
+    /// Exact face boxes, and the boxes the candidate pairs are searched with (grown by the
+    /// tolerance in strict mode).
+    fn boxes(&self, positions: &[Vec3], faces: &[[u32; 3]]) -> (Vec<Aabb>, Vec<Aabb>) {
+        let exact = boxes_of(positions, faces);
+        if !self.strict || self.tolerance == 0.0 {
+            return (exact.clone(), exact);
+        }
+        let grown = faces
+            .par_iter()
+            .zip(&exact)
+            .map(|(&f, b)| {
+                let r = self.tolerance * longest_edge(&corners(positions, f));
+                Aabb {
+                    min: [b.min[0] - r, b.min[1] - r, b.min[2] - r],
+                    max: [b.max[0] + r, b.max[1] + r, b.max[2] + r],
+                }
+            })
+            .collect();
+        (exact, grown)
+    }
+}
+
+fn longest_edge(t: &[Vec3; 3]) -> f64 {
+    dist(t[0], t[1]).max(dist(t[1], t[2])).max(dist(t[2], t[0]))
+}
+
+/// Whether faces `i < j` intersect under the detector (see [`Detection`]).
 fn pair_intersects(
     positions: &[Vec3],
     faces: &[[u32; 3]],
     boxes: &[Aabb],
     i: u32,
     j: u32,
-    detection: Detection,
+    detector: Detector,
 ) -> bool {
     let (bi, bj) = (&boxes[i as usize], &boxes[j as usize]);
     let (fi, fj) = (faces[i as usize], faces[j as usize]);
-    if bi.overlaps_interior(bj) {
-        return faces_intersect(positions, fi, fj);
+    if bi.overlaps_interior(bj) && faces_intersect(positions, fi, fj) {
+        return true;
     }
-    detection == Detection::Strict
-        && bi.overlaps(bj)
-        && !fi.iter().any(|v| fj.contains(v))
-        && triangles_intersect(&corners(positions, fi), &corners(positions, fj))
+    if !detector.strict {
+        return false;
+    }
+    let (ti, tj) = (corners(positions, fi), corners(positions, fj));
+    let eps = detector.tolerance * longest_edge(&ti).max(longest_edge(&tj));
+    let shared: Vec<(usize, usize)> = (0..3)
+        .flat_map(|a| (0..3).map(move |b| (a, b)))
+        .filter(|&(a, b)| fi[a] == fj[b])
+        .collect();
+    match shared.len() {
+        0 => (bi.overlaps(bj) && triangles_intersect(&ti, &tj)) || closer_than(&ti, &tj, eps),
+        1 => {
+            let (a, b) = shared[0];
+            coplanar_fans_overlap(&ti, a, &tj, b, eps)
+        }
+        2 => {
+            // The corners not on the shared edge.
+            let c = (0..3)
+                .find(|&a| shared.iter().all(|s| s.0 != a))
+                .unwrap_or(0);
+            let d = (0..3)
+                .find(|&b| shared.iter().all(|s| s.1 != b))
+                .unwrap_or(0);
+            folded_flat(ti[shared[0].0], ti[shared[1].0], ti[c], tj[d], eps)
+        }
+        _ => false,
+    }
+}
+
+/// Whether two faces on the edge `ab`, with third corners `c` and `d`, lie folded onto each
+/// other: `d` within `eps` of the plane of `abc` and on the same side of `ab` as `c`.
+fn folded_flat(a: Vec3, b: Vec3, c: Vec3, d: Vec3, eps: f64) -> bool {
+    let e = sub(b, a);
+    let nc = cross(e, sub(c, a));
+    let nd = cross(e, sub(d, a));
+    let l = norm(nc);
+    if l == 0.0 {
+        return false;
+    }
+    (dot(nc, sub(d, a)) / l).abs() <= eps && dot(nc, nd) > 0.0
+}
+
+/// Whether two faces sharing one vertex (corner `i` of `t0`, corner `j` of `t1`) lie in one
+/// plane (within `eps`) with overlapping interiors: their angular sectors at the shared vertex
+/// overlap.
+fn coplanar_fans_overlap(t0: &[Vec3; 3], i: usize, t1: &[Vec3; 3], j: usize, eps: f64) -> bool {
+    let v = t0[i];
+    let (a0, b0) = (sub(t0[(i + 1) % 3], v), sub(t0[(i + 2) % 3], v));
+    let (a1, b1) = (sub(t1[(j + 1) % 3], v), sub(t1[(j + 2) % 3], v));
+    let n = unit(cross(a0, b0));
+    if n == [0.0; 3] || dot(n, a1).abs() > eps || dot(n, b1).abs() > eps {
+        return false;
+    }
+    let e1 = unit(a0);
+    let e2 = cross(n, e1);
+    let flat = |x: Vec3| {
+        let (p, q) = (dot(x, e1), dot(x, e2));
+        let l = (p * p + q * q).sqrt();
+        if l > 0.0 {
+            [p / l, q / l]
+        } else {
+            [0.0, 0.0]
+        }
+    };
+    let cross2 = |u: [f64; 2], w: [f64; 2]| u[0] * w[1] - u[1] * w[0];
+    let cone = |u: [f64; 2], w: [f64; 2]| if cross2(u, w) < 0.0 { (w, u) } else { (u, w) };
+    let (u0, w0) = cone(flat(a0), flat(b0));
+    let (u1, w1) = cone(flat(a1), flat(b1));
+    const ANGLE: f64 = 1e-9;
+    let inside =
+        |d: [f64; 2], u: [f64; 2], w: [f64; 2]| cross2(u, d) > ANGLE && cross2(d, w) > ANGLE;
+    let same =
+        |p: [f64; 2], q: [f64; 2]| cross2(p, q).abs() <= ANGLE && p[0] * q[0] + p[1] * q[1] > 0.0;
+    inside(u1, u0, w0)
+        || inside(w1, u0, w0)
+        || inside(u0, u1, w1)
+        || inside(w0, u1, w1)
+        || (same(u0, u1) && same(w0, w1))
+}
+
+/// Whether two triangles sharing no vertex come closer than `eps` (and are not known to
+/// intersect: the exact test is done apart).
+fn closer_than(t0: &[Vec3; 3], t1: &[Vec3; 3], eps: f64) -> bool {
+    if eps <= 0.0 {
+        return false;
+    }
+    // Plane rejection: all corners of one triangle farther than eps on one side of the other.
+    let beyond = |s: &[Vec3; 3], t: &[Vec3; 3]| {
+        let n = unit(cross(sub(s[1], s[0]), sub(s[2], s[0])));
+        if n == [0.0; 3] {
+            return false;
+        }
+        let h: Vec<f64> = t.iter().map(|&p| dot(n, sub(p, s[0]))).collect();
+        h.iter().all(|&x| x > eps) || h.iter().all(|&x| x < -eps)
+    };
+    if beyond(t0, t1) || beyond(t1, t0) {
+        return false;
+    }
+    let eps2 = eps * eps;
+    let near = |p: Vec3, t: &[Vec3; 3]| {
+        let q = closest_point_on_triangle(p, t);
+        let d = sub(q, p);
+        dot(d, d) < eps2
+    };
+    if t0.iter().any(|&p| near(p, t1)) || t1.iter().any(|&p| near(p, t0)) {
+        return true;
+    }
+    for a in 0..3 {
+        for b in 0..3 {
+            let d2 = segment_distance_squared(t0[a], t0[(a + 1) % 3], t1[b], t1[(b + 1) % 3]);
+            if d2 < eps2 {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+/// Squared distance between the closed segments `[p0, p1]` and `[q0, q1]`.
+fn segment_distance_squared(p0: Vec3, p1: Vec3, q0: Vec3, q1: Vec3) -> f64 {
+    let d1 = sub(p1, p0);
+    let d2 = sub(q1, q0);
+    let r = sub(p0, q0);
+    let (a, e, f) = (dot(d1, d1), dot(d2, d2), dot(d2, r));
+    let (s, t);
+    if a <= f64::MIN_POSITIVE && e <= f64::MIN_POSITIVE {
+        return dot(r, r);
+    }
+    if a <= f64::MIN_POSITIVE {
+        s = 0.0;
+        t = (f / e).clamp(0.0, 1.0);
+    } else {
+        let c = dot(d1, r);
+        if e <= f64::MIN_POSITIVE {
+            t = 0.0;
+            s = (-c / a).clamp(0.0, 1.0);
+        } else {
+            let b = dot(d1, d2);
+            let denom = a * e - b * b;
+            let mut s0 = if denom > 0.0 {
+                ((b * f - c * e) / denom).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let mut t0 = (b * s0 + f) / e;
+            if t0 < 0.0 {
+                t0 = 0.0;
+                s0 = (-c / a).clamp(0.0, 1.0);
+            } else if t0 > 1.0 {
+                t0 = 1.0;
+                s0 = ((b - c) / a).clamp(0.0, 1.0);
+            }
+            s = s0;
+            t = t0;
+        }
+    }
+    let cp = add(p0, scale(d1, s));
+    let cq = add(q0, scale(d2, t));
+    let d = sub(cp, cq);
+    dot(d, d)
 }
 
 /// Every intersecting pair `[i, j]`, `i < j`, sorted.
-fn detect_all(positions: &[Vec3], faces: &[[u32; 3]], detection: Detection) -> Vec<[u32; 2]> {
-    let boxes = boxes_of(positions, faces);
-    let bvh = Bvh::build(&boxes);
+fn detect_all(positions: &[Vec3], faces: &[[u32; 3]], detector: Detector) -> Vec<[u32; 2]> {
+    let (boxes, search) = detector.boxes(positions, faces);
+    let bvh = Bvh::build(&search);
     bvh.self_overlaps(|i, j| {
-        pair_intersects(positions, faces, &boxes, i, j, detection).then_some([i, j])
+        pair_intersects(positions, faces, &boxes, i, j, detector).then_some([i, j])
     })
 }
 
@@ -402,7 +615,7 @@ fn local_pairs(
     positions: &[Vec3],
     faces: &[[u32; 3]],
     changed: &[bool],
-    detection: Detection,
+    detector: Detector,
 ) -> Vec<[u32; 2]> {
     let list: Vec<u32> = (0..faces.len() as u32)
         .filter(|&f| changed[f as usize])
@@ -410,18 +623,18 @@ fn local_pairs(
     if list.is_empty() {
         return Vec::new();
     }
-    let boxes = boxes_of(positions, faces);
-    let bvh = Bvh::build(&boxes);
+    let (boxes, search) = detector.boxes(positions, faces);
+    let bvh = Bvh::build(&search);
     let mut out: Vec<[u32; 2]> = list
         .par_iter()
         .flat_map_iter(|&c| {
             let mut found = Vec::new();
-            bvh.for_each_in_box(&boxes[c as usize], |g| {
+            bvh.for_each_in_box(&search[c as usize], |g| {
                 if g == c || (changed[g as usize] && g < c) {
                     return;
                 }
                 let (i, j) = if c < g { (c, g) } else { (g, c) };
-                if pair_intersects(positions, faces, &boxes, i, j, detection) {
+                if pair_intersects(positions, faces, &boxes, i, j, detector) {
                     found.push([i, j]);
                 }
             });
@@ -532,7 +745,7 @@ impl State {
                 if verified {
                     break;
                 }
-                pairs = detect_all(&self.positions, &self.faces, options.detection);
+                pairs = detect_all(&self.positions, &self.faces, Detector::of(options));
                 report.full_checks += 1;
                 verified = true;
                 if pairs.is_empty() {
@@ -621,7 +834,7 @@ impl State {
                 &self.positions,
                 &self.faces,
                 &changed,
-                options.detection,
+                Detector::of(options),
             ));
             next.sort_unstable();
             next.dedup();
@@ -629,7 +842,7 @@ impl State {
             verified = false;
         }
         if !verified {
-            pairs = detect_all(&self.positions, &self.faces, options.detection);
+            pairs = detect_all(&self.positions, &self.faces, Detector::of(options));
             report.full_checks += 1;
         }
         Ok(pairs)
