@@ -127,6 +127,10 @@ fn main() {
     println!("nonmanifold_edges_cut: {}", report.nonmanifold_edges_cut);
     println!("faces_flipped: {}", report.faces_flipped);
     println!(
+        "faces_flipped_after_intersection_removal: {}",
+        report.faces_flipped_after_intersection_removal
+    );
+    println!(
         "components_dropped: {} (area {:.6e})",
         report.components_dropped, report.area_dropped
     );

@@ -4,6 +4,7 @@
 
 use std::path::PathBuf;
 
+use cellmesh_core::algo::intersection::self_intersecting_faces;
 use cellmesh_core::algo::repair::{repair, OpenSheets, RepairOptions, RepairReport};
 use cellmesh_core::algo::validate::analyze;
 use cellmesh_core::geometry::{cross, dot, triangle_area};
@@ -649,6 +650,21 @@ fn real_meshes_become_closed_oriented_manifolds() {
         let (out, r) = run(&m);
         assert!(r.after.is_closed_oriented_manifold, "{name}: {:?}", r.after);
         assert!(r.after.betti.is_some(), "{name}");
+        for c in components(&out) {
+            assert!(signed_volume(&c) > 0.0, "{name}: a component is inside out");
+        }
+    }
+    // with the self-intersection removal: no intersection left (MeshLab's rules), every piece
+    // it cut off outward
+    for name in [
+        "mcellteam_mesh_tools/bad_mesh_too.obj",
+        "navis/hemibrain_722817260.ply",
+        "geometry-central/hourglass_ico.obj",
+    ] {
+        let m = cellmesh_core::io::read(&dir.join(name)).unwrap();
+        let (out, r) = repair(&m, &RepairOptions::default()).unwrap();
+        assert!(r.after.is_closed_oriented_manifold, "{name}: {:?}", r.after);
+        assert!(self_intersecting_faces(&out).is_empty(), "{name}");
         for c in components(&out) {
             assert!(signed_volume(&c) > 0.0, "{name}: a component is inside out");
         }

@@ -45,8 +45,9 @@
 //!    appended unchanged after the rest: they are not volumes, and cutting them out of the way
 //!    would remove the very surface the caller has to judge.
 //!
-//! Finally unreferenced vertices are dropped (the others keep their order) and the result is
-//! analysed ([`RepairReport::after`]).
+//! Then pieces are oriented outward again and tiny components dropped (the removal can cut a
+//! piece off). Finally unreferenced vertices are dropped (the others keep their order) and the
+//! result is analysed ([`RepairReport::after`]).
 //!
 //! # Conventions
 //! - Faces that survive keep their marker; faces made by splitting a face keep its marker and its
@@ -248,7 +249,10 @@ pub struct RepairReport {
     /// Faces of the output whose orientation is reversed with respect to the input face they
     /// come from.
     pub faces_flipped: usize,
-    /// Tiny components dropped, and their total area.
+    /// Faces reversed after the self-intersection removal (pieces it cut off inside out).
+    pub faces_flipped_after_intersection_removal: usize,
+    /// Tiny components dropped (before hole filling, and among pieces the self-intersection
+    /// removal cut off), and their total area.
     pub components_dropped: usize,
     pub area_dropped: f64,
     /// The hole filling (`None` when not run). Patches undone on open sheets still count here.
@@ -318,6 +322,7 @@ pub fn repair(mesh: &SurfaceMesh, options: &RepairOptions) -> Result<(SurfaceMes
         nonmanifold_vertices_split: 0,
         nonmanifold_edges_cut: 0,
         faces_flipped: 0,
+        faces_flipped_after_intersection_removal: 0,
         components_dropped: 0,
         area_dropped: 0.0,
         holes: None,
@@ -446,6 +451,18 @@ pub fn repair(mesh: &SurfaceMesh, options: &RepairOptions) -> Result<(SurfaceMes
             remove_self_intersections(&rest, &options.intersection_removal)?
         };
         report.self_intersections = Some(r);
+        // re-check: pieces the removal cut off are oriented outward, tiny ones dropped
+        let (untangled, orient_report) = orient(&untangled, &OrientOptions { outward: true })?;
+        report.faces_flipped_after_intersection_removal = orient_report.faces_flipped;
+        let untangled = if options.min_component_area > 0.0 {
+            let mut w = Work::new(&untangled);
+            let (dropped, area) = drop_tiny_components(&mut w, options.min_component_area);
+            report.components_dropped += dropped;
+            report.area_dropped += area;
+            w.into_mesh(&untangled.marker_table).0
+        } else {
+            untangled
+        };
         let first_sheet_face = untangled.n_faces() as u32;
         out = append(untangled, &sheets);
         let mut next = first_sheet_face;
