@@ -4,7 +4,9 @@
 //! The input is prepared with existing code first (the repair pipeline is separate): exact
 //! welding, faces repeating a vertex id and duplicate faces dropped, faces on non-manifold
 //! edges dropped (`--largest` also keeps only the largest component), orientation, hole
-//! filling. Figures and timings are printed, not checked.
+//! filling; or, with `--repair`, the repair pipeline (`algo::repair::repair`) without its
+//! last step. `--tol X` sets the contact tolerance, `--meshlab` MeshLab's rules, `--rounds N`
+//! the number of rounds. Figures and timings are printed, not checked.
 
 use std::collections::HashSet;
 use std::path::Path;
@@ -114,7 +116,7 @@ fn prepare(mut mesh: SurfaceMesh, largest: bool) -> SurfaceMesh {
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.len() < 3 {
-        eprintln!("usage: untangle_file IN OUT [--threads N] [--largest] [--prepared PATH]");
+        eprintln!("usage: untangle_file IN OUT [--threads N] [--largest] [--repair] [--prepared PATH] [--tol X] [--meshlab] [--rounds N]");
         std::process::exit(2);
     }
     let threads = args
@@ -135,7 +137,18 @@ fn main() {
     pool.install(|| {
         let raw = io::read(Path::new(&args[1])).unwrap();
         let t = Instant::now();
-        let mesh = prepare(raw, largest);
+        let mesh = if args.iter().any(|a| a == "--repair") {
+            // The repair pipeline without its last step (this one).
+            let options = cellmesh_core::algo::repair::RepairOptions {
+                remove_self_intersections: false,
+                ..Default::default()
+            };
+            cellmesh_core::algo::repair::repair(&raw, &options)
+                .unwrap()
+                .0
+        } else {
+            prepare(raw, largest)
+        };
         println!("prepared in {:.3} s", t.elapsed().as_secs_f64());
         if let Some(p) = prepared_path {
             io::write(&mesh, Path::new(p), &WriteOptions::default()).unwrap();

@@ -123,9 +123,6 @@ fn crossing_small_sphere_is_separated_nested_one_untouched() {
         (1, true)
     );
     // The small sphere now lies inside the big one: every one of its vertices within radius 1.
-    for &c in &a.vertex_component {
-        let _ = c;
-    }
     let comp1: Vec<usize> = (0..out.positions.len())
         .filter(|&v| a.vertex_component[v] == 1)
         .collect();
@@ -355,4 +352,62 @@ fn invalid_inputs_are_errors() {
     let mut bad_index = icosphere(1.0, 1);
     bad_index.faces[3][0] = 1000;
     assert!(remove_self_intersections(&bad_index, &o).is_err());
+}
+
+#[test]
+fn open_input_keeps_its_own_hole() {
+    // The spiked sphere with a hole cut at +x, far from the spike and from the bottom.
+    let mut mesh = spiked_sphere();
+    let keep: Vec<bool> = (0..mesh.n_faces())
+        .map(|f| {
+            let t = mesh.triangle(f);
+            (t[0][0] + t[1][0] + t[2][0]) / 3.0 < 0.9
+        })
+        .collect();
+    mesh.faces = mesh
+        .faces
+        .iter()
+        .zip(&keep)
+        .filter(|(_, &k)| k)
+        .map(|(f, _)| *f)
+        .collect();
+    mesh.markers = vec![0; mesh.faces.len()];
+    let before = analyze(&mesh).unwrap();
+    assert_eq!(before.n_boundary_loops, 1);
+    let (out, report) =
+        remove_self_intersections(&mesh, &IntersectionRemovalOptions::default()).unwrap();
+    assert_eq!(report.pairs_after, 0);
+    let after = analyze(&out).unwrap();
+    assert_eq!(after.n_boundary_loops, 1);
+    assert_eq!(after.n_boundary_edges, before.n_boundary_edges);
+    assert_eq!(after.n_nonmanifold_edges + after.n_nonmanifold_vertices, 0);
+    assert_eq!(after.betti, Ok([1, 0, 0]));
+    assert_eq!(report.holes_left_open, 0);
+}
+
+/// The MCell axon after meshheal (3 self-intersecting faces in MeshLab's count): fixed with a
+/// small local change. Skipped when the shared data is absent.
+#[test]
+fn mcell_axon_healed_is_fixed() {
+    let path = std::path::Path::new("/work/shared/data/mcellteam_mesh_tools/a001_axon_healed.obj");
+    if !path.exists() {
+        println!("skipped: {} is absent", path.display());
+        return;
+    }
+    let raw = cellmesh_core::io::read(path).unwrap();
+    let (positions, map) = cellmesh_core::mesh::weld::weld_exact(&raw.positions);
+    let mut mesh = raw.clone();
+    mesh.positions = positions;
+    cellmesh_core::mesh::weld::remap_faces(&mut mesh.faces, &map);
+    assert!(!self_intersecting_pairs(&mesh).is_empty());
+    let (out, report) =
+        remove_self_intersections(&mesh, &IntersectionRemovalOptions::default()).unwrap();
+    assert_eq!(report.pairs_after, 0);
+    assert!(self_intersecting_pairs(&out).is_empty());
+    let a = analyze(&out).unwrap();
+    assert!(a.is_closed_oriented_manifold());
+    assert_eq!(a.betti, Ok([1, 0, 1]));
+    let (v0, v1) = (report.volume_before.unwrap(), report.volume_after.unwrap());
+    assert!(((v1 - v0) / v0).abs() < 0.01, "volume {v0} -> {v1}");
+    assert!(report.faces_removed < 100);
 }

@@ -827,7 +827,7 @@ impl State {
                 .filter_map(|p| {
                     let (a, b) = (face_map[p[0] as usize], face_map[p[1] as usize]);
                     (a != NONE && b != NONE && !changed[a as usize] && !changed[b as usize])
-                        .then(|| if a < b { [a, b] } else { [b, a] })
+                        .then_some([a.min(b), a.max(b)])
                 })
                 .collect();
             next.extend(local_pairs(
@@ -979,7 +979,7 @@ impl State {
             } else {
                 (ca, cb)
             };
-            let other = CompQuery::build(self, vf, o);
+            let other = CompQuery::build(self, o);
             if !self.separations.contains_key(&key) {
                 let verts: Vec<u32> = (0..self.positions.len() as u32)
                     .filter(|&v| self.vertex_comp[v as usize] == m && !vf.of(v as usize).is_empty())
@@ -1045,7 +1045,7 @@ impl State {
             let mut moved_here = self.apply(&candidates, &targets);
             if escalation >= 1 {
                 // The other's vertices of the pair leave the mover too.
-                let mover = CompQuery::build(self, vf, m);
+                let mover = CompQuery::build(self, m);
                 let candidates = self.wrong_side_region(
                     vf,
                     &mover,
@@ -1139,8 +1139,8 @@ impl State {
             let mut grew = false;
             // Pinches at the rim.
             let mut rim: BTreeSet<u32> = BTreeSet::new();
-            for f in 0..nf {
-                if removed[f] {
+            for (f, &r) in removed.iter().enumerate() {
+                if r {
                     rim.extend(self.faces[f]);
                 }
             }
@@ -1220,7 +1220,7 @@ impl State {
         let mut source_ring: Vec<u32> = vec![0; nf];
         let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); max_ring + 1];
         let mut seeds: Vec<u32> = intra.iter().flatten().copied().collect();
-        seeds.extend(self.pending.drain(..));
+        seeds.append(&mut self.pending);
         seeds.sort_unstable();
         seeds.dedup();
         for &s in &seeds {
@@ -1468,12 +1468,10 @@ impl State {
             .count();
         report.vertices_moved = 0;
         report.max_displacement = 0.0;
-        for v in 0..n_in {
-            if new_id[v] != NONE && self.positions[v] != input.positions[v] {
+        for (v, &p) in input.positions.iter().enumerate() {
+            if new_id[v] != NONE && self.positions[v] != p {
                 report.vertices_moved += 1;
-                report.max_displacement = report
-                    .max_displacement
-                    .max(dist(self.positions[v], input.positions[v]));
+                report.max_displacement = report.max_displacement.max(dist(self.positions[v], p));
             }
         }
         report.separations = self
@@ -1569,8 +1567,7 @@ struct CompQuery {
 }
 
 impl CompQuery {
-    fn build(state: &State, vf: &VertexFaces, comp: u32) -> CompQuery {
-        let _ = vf;
+    fn build(state: &State, comp: u32) -> CompQuery {
         let faces: Vec<u32> = (0..state.faces.len() as u32)
             .filter(|&f| state.face_comp(f) == comp)
             .collect();
