@@ -4,11 +4,13 @@
 //! [--no-fill] [--drop-sheets] [--refined-patches] [--weld TOL] [--min-area FRACTION]`
 //!
 //! Prints the repair report, the number of self-intersecting faces (MeshLab's rules) before and
-//! after, and the time the repair took.
+//! after, the sampled distances between input and output surfaces, and the time the repair
+//! took.
 
 use std::path::Path;
 use std::time::Instant;
 
+use cellmesh_core::algo::distance::{bounding_box_diagonal, surface_distance};
 use cellmesh_core::algo::holes::PatchShape;
 use cellmesh_core::algo::intersection::self_intersecting_faces;
 use cellmesh_core::algo::repair::{repair, OpenSheets, RepairOptions, TopologySummary};
@@ -167,6 +169,16 @@ fn main() {
     match &report.self_intersections {
         Some(r) => println!("self_intersections: {r:?}"),
         None => println!("self_intersections: not removed"),
+    }
+    if let Ok(d) = surface_distance(&mesh, &out) {
+        let diagonal = bounding_box_diagonal(&mesh);
+        println!(
+            "distance (of the input's bounding-box diagonal {diagonal:.4e}): input->output max {:.3e} mean {:.3e}; output->input max {:.3e} mean {:.3e}",
+            d.a_to_b.max / diagonal,
+            d.a_to_b.mean / diagonal,
+            d.b_to_a.max / diagonal,
+            d.b_to_a.mean / diagonal
+        );
     }
     println!("time: {seconds:.3} s");
     if let Err(e) = io::write(&out, Path::new(&args[1]), &Default::default()) {

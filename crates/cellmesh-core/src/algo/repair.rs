@@ -26,14 +26,19 @@
 //! 4. **Non-manifold edges and vertices** are split by duplicating vertices (the faces around a
 //!    non-manifold edge are paired so that each pair bounds one wedge of solid, then every fan of
 //!    faces around a vertex gets its own vertex). Pieces are oriented (as [`orient`]) before the
-//!    pairing, which reads orientations, and after it.
+//!    pairing, which reads orientations, and after it. An edge that pairing leaves non-manifold
+//!    (a surface pinched onto itself along it) is cut: its faces are separated there (at most
+//!    [`MAX_CUT_ROUNDS`] rounds), and the boundary this makes is filled in step 7. Splitting a
+//!    pinched vertex can cut small closed pieces off a thin structure; step 6 drops those below
+//!    the area threshold.
 //! 5. **Orientation**: every piece consistently, closed pieces outward (positive signed volume).
 //!    A non-orientable piece (a Möbius strip) cannot become a closed oriented surface: that is an
 //!    error.
 //! 6. **Tiny components** (area below [`RepairOptions::min_component_area`] × the largest
 //!    component's area) are dropped.
 //! 7. **Holes** are filled with faired patches ([`crate::algo::holes::fill_holes`], options
-//!    [`RepairOptions::holes`]). An open component whose filled version is thin (volume / area
+//!    [`RepairOptions::holes`]); a hole whose rim lies in a plane (where the imaging volume cut
+//!    the object) gets a flat refined patch instead ([`RepairOptions::flat_planar_holes`]). An open component whose filled version is thin (volume / area
 //!    below [`RepairOptions::open_sheet_thickness`] mean edge lengths) and flat (sphericity below
 //!    [`RepairOptions::open_sheet_sphericity`]) is an *open sheet* (e.g. a disk whose patch
 //!    would lie on the sheet itself, a membrane layer): its patches are undone and it is kept
