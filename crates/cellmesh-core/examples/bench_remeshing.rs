@@ -25,6 +25,7 @@ fn main() {
             "torus-small" => shapes::torus(2.0, 0.7, 48, 16),
             "sphere-small" => shapes::icosphere(2.0, 4),
             "torus-mid" => shapes::torus(2.0, 0.7, 96, 32),
+            "torus-250k" => shapes::torus(2.0, 0.7, 625, 200),
             _ => shapes::torus(2.0, 0.7, 1250, 400),
         };
         println!("{shape}: {} faces built in {:.2} s, {threads} threads", m.n_faces(), t.elapsed().as_secs_f64());

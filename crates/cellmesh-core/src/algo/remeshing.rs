@@ -343,6 +343,39 @@ fn triangle_angles(a: Vec3, b: Vec3, c: Vec3) -> [f64; 3] {
     [ang(a, b, c), ang(b, c, a), ang(c, a, b)]
 }
 
+/// `atan2(y, x)` for `y ≥ 0` to about 1e-5 rad (a minimax polynomial on [0, 1]); used in the
+/// relaxation energy only, never for reported angles.
+#[inline]
+fn fast_atan2(y: f64, x: f64) -> f64 {
+    let ax = x.abs();
+    let (lo, hi) = if ax < y { (ax, y) } else { (y, ax) };
+    if hi == 0.0 {
+        return 0.0;
+    }
+    let a = lo / hi;
+    let s = a * a;
+    let mut r = ((-0.046_496_474_9 * s + 0.159_314_22) * s - 0.327_622_764) * s * a + a;
+    if y > ax {
+        r = std::f64::consts::FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = std::f64::consts::PI - r;
+    }
+    r
+}
+
+/// The three angles of triangle `abc` in radians, approximately (see [`fast_atan2`]).
+#[inline]
+fn fast_angles(a: Vec3, b: Vec3, c: Vec3) -> [f64; 3] {
+    let ang = |p: Vec3, q: Vec3, r: Vec3| {
+        let (u, v) = (sub(q, p), sub(r, p));
+        fast_atan2(norm(cross(u, v)), dot(u, v))
+    };
+    let x = ang(a, b, c);
+    let y = ang(b, c, a);
+    [x, y, std::f64::consts::PI - x - y]
+}
+
 fn min_angle(a: Vec3, b: Vec3, c: Vec3) -> f64 {
     let t = triangle_angles(a, b, c);
     t[0].min(t[1]).min(t[2])
@@ -432,6 +465,8 @@ struct Input<'a> {
     on_curve: Vec<bool>,
     /// Local length bound from curvature per input vertex (adaptive mode).
     curvature_length: Vec<f64>,
+    /// Slack added to the radius of [`Self::project_surface_near`] (covers the volume shift).
+    margin: f64,
 }
 
 impl<'a> Input<'a> {
@@ -664,6 +699,7 @@ impl<'a> Input<'a> {
         }
         let on_curve = degree.iter().map(|&d| d > 0).collect();
         Ok(Input {
+            margin: 0.35 * tolerance,
             vertex_region,
             on_curve,
             mesh,
@@ -698,6 +734,33 @@ impl<'a> Input<'a> {
             return None;
         }
         Some((closest_point_on_triangle(p, &m.triangle(f as usize)), f))
+    }
+
+    /// [`Self::project_surface`] for a point known to lie within `radius` of the input region
+    /// (a box query instead of a full descent; falls back to the full search otherwise).
+    fn project_surface_near(&self, p: Vec3, region: u32, radius: f64) -> Option<(Vec3, u32)> {
+        let r = radius + self.margin;
+        let bx = Aabb {
+            min: [p[0] - r, p[1] - r, p[2] - r],
+            max: [p[0] + r, p[1] + r, p[2] + r],
+        };
+        let m = self.mesh;
+        let mut best = (f64::INFINITY, NONE, p);
+        self.bvh.for_each_in_box(&bx, |f| {
+            if self.region[f as usize] != region {
+                return;
+            }
+            let q = closest_point_on_triangle(p, &m.triangle(f as usize));
+            let d = sub(q, p);
+            let d2 = dot(d, d);
+            if d2 < best.0 || (d2 == best.0 && f < best.1) {
+                best = (d2, f, q);
+            }
+        });
+        if best.1 == NONE || best.0 > r * r {
+            return self.project_surface(p, region);
+        }
+        Some((best.2, best.1))
     }
 
     /// Closest point of the input curve `curve` to `p`; returns the point and an input vertex of
@@ -856,6 +919,9 @@ struct State {
     resampling: bool,
     tie_delaunay: bool,
     opt_mode: bool,
+    main_opt: bool,
+    desc_steps: usize,
+    energy_flips: bool,
 }
 
 impl State {
@@ -876,6 +942,9 @@ impl State {
             resampling: true,
             tie_delaunay: true,
             opt_mode: true,
+            main_opt: true,
+            desc_steps: 2,
+            energy_flips: true,
             hm,
         }
     }
@@ -1080,7 +1149,7 @@ impl State {
             } else {
                 self.hm.face(h)
             };
-            match input.project_surface(mid, self.hm.marker(f) as u32) {
+            match input.project_surface_near(mid, self.hm.marker(f) as u32, 0.5 * len) {
                 Some((q, face)) if dist(q, mid) < 0.5 * len => {
                     (q, input.mesh.faces[face as usize][0])
                 }
@@ -1282,7 +1351,20 @@ impl State {
                 if after > before || self.hm.flip_obstacle(e).is_some() {
                     continue;
                 }
-                if after == before {
+                if after == before && self.energy_flips && !self.resampling {
+                    let [pa, pb, pc, pd] = vs.map(|v| self.hm.position(v));
+                    let en = |a: Vec3, b: Vec3, c: Vec3| {
+                        triangle_angles(a, b, c)
+                            .iter()
+                            .map(|x| (x - 60.0) * (x - 60.0))
+                            .sum::<f64>()
+                    };
+                    let old = en(pa, pb, pc) + en(pb, pa, pd);
+                    let new = en(pc, pa, pd) + en(pd, pb, pc);
+                    if new >= old - 1e-9 {
+                        continue;
+                    }
+                } else if after == before {
                     if !self.tie_delaunay {
                         continue;
                     }
@@ -1459,13 +1541,17 @@ impl State {
                         c = q;
                     }
                 }
-                if self.opt_mode && !self.resampling {
-                    c = self.angle_energy_step(v, n);
+                if self.opt_mode && (!self.resampling || self.main_opt) {
+                    let mut q = if self.resampling { c } else { p };
+                    for _ in 0..self.desc_steps {
+                        q = self.angle_energy_step(v, n, q);
+                    }
+                    c = q;
                 }
                 let d = sub(c, p);
                 let q = add(p, sub(d, scale(n, dot(n, d))));
                 let region = self.region_of_vertex(v);
-                let (r, face) = input.project_surface(q, region)?;
+                let (r, face) = input.project_surface_near(q, region, dist(q, p))?;
                 Some((r, input.mesh.faces[face as usize][0]))
             }
         }
@@ -1483,8 +1569,8 @@ impl State {
             }
             let q = self.hm.position(self.hm.to_vertex(h));
             let r = self.hm.position(self.hm.to_vertex(self.hm.next(h)));
-            for a in triangle_angles(p, q, r) {
-                let d = a.to_radians() - third;
+            for a in fast_angles(p, q, r) {
+                let d = a - third;
                 e += d * d;
             }
         }
@@ -1493,9 +1579,8 @@ impl State {
 
     /// One descent step of [`Self::angle_energy`] in the tangent plane with a backtracking
     /// line search; returns the new (unprojected) position.
-    fn angle_energy_step(&self, v: VertexId, n: Vec3) -> Vec3 {
+    fn angle_energy_step(&self, v: VertexId, n: Vec3, p: Vec3) -> Vec3 {
         let third = std::f64::consts::FRAC_PI_3;
-        let p = self.hm.position(v);
         let mut g = [0.0; 3];
         let mut len = 0.0;
         let mut k = 0;
@@ -1512,7 +1597,7 @@ impl State {
             }
             let q = self.hm.position(self.hm.to_vertex(h));
             let r = self.hm.position(self.hm.to_vertex(self.hm.next(h)));
-            let ang = triangle_angles(p, q, r);
+            let ang = fast_angles(p, q, r);
             let (u, w) = (sub(q, p), sub(r, p));
             let (lu, lw) = (norm(u), norm(w));
             len += lu;
@@ -1524,15 +1609,15 @@ impl State {
             let dq = scale(away(u, w), 1.0 / lu);
             let dr = scale(away(w, u), 1.0 / lw);
             let dp = scale(add(dq, dr), -1.0);
-            g = add(g, scale(dp, 2.0 * (ang[0].to_radians() - third)));
+            g = add(g, scale(dp, 2.0 * (ang[0] - third)));
             // angle at q, between q→r and q→p: dθ_q/dp
             let (qp, qr) = (sub(p, q), sub(r, q));
             let dpq = scale(away(qp, qr), 1.0 / lu);
-            g = add(g, scale(dpq, 2.0 * (ang[1].to_radians() - third)));
+            g = add(g, scale(dpq, 2.0 * (ang[1] - third)));
             // angle at r, between r→p and r→q
             let (rp, rq) = (sub(p, r), sub(q, r));
             let dpr = scale(away(rp, rq), 1.0 / lw);
-            g = add(g, scale(dpr, 2.0 * (ang[2].to_radians() - third)));
+            g = add(g, scale(dpr, 2.0 * (ang[2] - third)));
         }
         let g = sub(g, scale(n, dot(n, g)));
         let gl = norm(g);
@@ -1626,7 +1711,7 @@ impl State {
                 let r = amount.min(shortest / 3.0) * next();
                 let q = add(p, scale(d, r));
                 input
-                    .project_surface(q, this.region_of_vertex(v))
+                    .project_surface_near(q, this.region_of_vertex(v), r)
                     .map(|x| x.0)
             })
             .collect();
@@ -2013,17 +2098,17 @@ impl State {
             }
         };
         let region = self.region_of_vertex(v);
-        let project = |q: Vec3| -> Option<Vec3> {
+        let project = |q: Vec3, radius: f64| -> Option<Vec3> {
             match curve {
                 Some(c) => input.project_curve(q, c).map(|x| x.0),
-                None => input.project_surface(q, region).map(|x| x.0),
+                None => input.project_surface_near(q, region, radius).map(|x| x.0),
             }
         };
         let mut step = 0.25 * ring_len;
         for _ in 0..14 {
             let mut moved = false;
             for d in &dirs {
-                let Some(q) = project(add(bp, scale(*d, step))) else {
+                let Some(q) = project(add(bp, scale(*d, step)), step) else {
                     continue;
                 };
                 let val = eval(self, q);
