@@ -684,3 +684,52 @@ fn real_meshes_become_closed_oriented_manifolds() {
         Err(Error::InvalidMesh(_))
     ));
 }
+
+/// Random soups on a small integer grid (coincident, collinear and repeated vertices, duplicate
+/// and repeated-id faces, non-manifold edges galore): repair never panics, and without the
+/// self-intersection removal its output is always edge- and vertex-manifold and consistently
+/// oriented (or the input was refused as non-orientable).
+#[test]
+fn random_soups_come_out_manifold_and_oriented() {
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut next = |n: u64| {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state % n
+    };
+    let (mut refused, mut repaired) = (0, 0);
+    for _ in 0..300 {
+        let n_vertices = 4 + next(12) as usize;
+        let positions: Vec<[f64; 3]> = (0..n_vertices)
+            .map(|_| [next(3) as f64, next(3) as f64, next(3) as f64])
+            .collect();
+        let faces: Vec<[u32; 3]> = (0..1 + next(20))
+            .map(|_| [0, 1, 2].map(|_| next(n_vertices as u64) as u32))
+            .collect();
+        let m = SurfaceMesh::new(positions, faces).unwrap();
+        match repair(&m, &options()) {
+            Ok((out, r)) => {
+                repaired += 1;
+                let a = analyze(&out).unwrap();
+                assert_eq!(a.n_nonmanifold_edges, 0, "{m:?}");
+                assert_eq!(a.n_nonmanifold_vertices, 0, "{m:?}");
+                assert_eq!(a.n_degenerate_faces, 0, "{m:?}");
+                assert_eq!(a.n_inconsistently_oriented_edges, 0, "{m:?}");
+                assert!(a.is_orientable);
+                assert_eq!(r.after.n_faces, out.n_faces());
+                // the default (with the removal) must not panic either
+                let _ = repair(&m, &RepairOptions::default());
+            }
+            Err(Error::InvalidMesh(message)) => {
+                assert!(message.contains("not orientable"), "{message}");
+                refused += 1;
+            }
+            Err(e) => panic!("unexpected error {e}"),
+        }
+    }
+    assert!(
+        repaired > 100 && refused < 200,
+        "{repaired} repaired, {refused} refused"
+    );
+}
