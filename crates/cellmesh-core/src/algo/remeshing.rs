@@ -246,82 +246,72 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
 
     let in_closed = !table.edges.is_empty() && (0..table.n_edges()).all(|e| table.valence(e) == 2);
     let input_had_selfint = !self_intersecting_pairs(mesh).is_empty();
-    let mut out = st.output(&input);
-    for round in 0..options.repair_rounds {
-        let dev = deviation(&input, &out, tolerance * 0.8);
-        let pairs = self_intersecting_pairs(&out);
-        report.max_deviation = dev.max;
-        report.n_self_intersecting_pairs = pairs.len();
-        let mut bad_vertices: Vec<u32> = dev.bad_vertices;
+    // repair rounds: refine where the deviation or self-intersections are, keep the best output
+    let closed_any = input.component_closed.iter().any(|&c| c);
+    let mut best: Option<Candidate> = None;
+    for round in 0..=options.repair_rounds {
+        let cand = st.candidate(
+            &input,
+            closed_any,
+            tolerance,
+            options.min_angle,
+            input_had_selfint,
+        );
+        let done = cand.pairs.is_empty() || input_had_selfint;
+        let done = done && cand.deviation.max <= 0.8 * tolerance;
+        let far = cand.deviation.far_input_vertices.clone();
+        let mut bad_vertices = cand.deviation.bad_vertices.clone();
         if !input_had_selfint {
-            for p in &pairs {
+            for p in &cand.pairs {
                 for &f in p {
-                    bad_vertices.extend_from_slice(&out.faces[f as usize]);
+                    bad_vertices.extend_from_slice(&cand.mesh.faces[f as usize]);
                 }
             }
         }
-        for &(iv, of) in &dev.far_input_vertices {
-            match st.pin(&input, iv, of) {
-                true => report.n_pinned += 1,
-                false => bad_vertices.extend_from_slice(&out.faces[of as usize]),
+        let faces_of_far: Vec<[u32; 3]> = far
+            .iter()
+            .map(|&(_, f)| cand.mesh.faces[f as usize])
+            .collect();
+        if best.as_ref().is_none_or(|b| cand.score() < b.score()) {
+            best = Some(cand);
+        }
+        if done || round == options.repair_rounds {
+            break;
+        }
+        report.repair_rounds = round + 1;
+        for (k, &(iv, of)) in far.iter().enumerate() {
+            if st.pin(&input, iv, of) {
+                report.n_pinned += 1;
+            } else {
+                bad_vertices.extend_from_slice(&faces_of_far[k]);
             }
         }
         bad_vertices.sort_unstable();
         bad_vertices.dedup();
-        if bad_vertices.is_empty() && dev.far_input_vertices.is_empty() {
-            break;
-        }
-        report.repair_rounds = round + 1;
         st.shrink_around(&bad_vertices, 0.8);
-        for _ in 0..3 {
+        for _ in 0..4 {
             st.round(&input, &mut report, true);
             st.update_sizes(&input, options.adaptive, target, min_len);
         }
-        for _ in 0..3 {
+        for _ in 0..6 {
             st.round(&input, &mut report, false);
         }
         st.improve_angles(&input, options.min_angle, tolerance, &mut report);
         st.compact();
-        out = st.output(&input);
     }
-    if in_closed || input.component_closed.iter().any(|&c| c) {
-        let before = st.hm.positions().to_vec();
-        st.restore_volume(&input, 0.3 * tolerance);
-        let shifted = st.output(&input);
-        if deviation(&input, &shifted, tolerance).max <= tolerance
-            && self_intersecting_pairs(&shifted).len() <= report.n_self_intersecting_pairs
-        {
-            out = shifted;
-        } else {
-            st.hm.set_positions(&before);
-        }
-    }
-    let dev = deviation(&input, &out, tolerance);
+    let best = best.expect("at least one candidate");
+    let out = best.mesh;
+    let dev = best.deviation;
     report.max_deviation = dev.max;
     report.max_deviation_input_to_output = dev.input_to_output;
     report.max_deviation_output_to_input = dev.output_to_input;
-    report.n_self_intersecting_pairs = self_intersecting_pairs(&out).len();
+    report.n_self_intersecting_pairs = best.pairs.len();
+    report.n_constrained_edges = best.n_constrained_edges;
+    report.exempt_corners = best.exempt_corners;
+    report.n_faces_below_min_angle = best.n_below;
     let (amin, astd) = angle_summary(&out);
     report.min_angle_after = amin;
     report.angle_std_after = astd;
-    report.n_constrained_edges = st
-        .edge_curve
-        .iter()
-        .enumerate()
-        .filter(|&(e, &c)| c != NONE && !st.hm.is_edge_deleted(EdgeId(e as u32)))
-        .count();
-    report.exempt_corners = (0..st.hm.vertex_capacity() as u32)
-        .filter(|&v| st.exempt[v as usize] && !st.hm.is_vertex_deleted(VertexId(v)))
-        .collect();
-    report.n_faces_below_min_angle = out
-        .faces
-        .iter()
-        .filter(|f| {
-            let t = [0, 1, 2].map(|k| out.positions[f[k] as usize]);
-            let a = triangle_angles(t[0], t[1], t[2]);
-            (0..3).any(|k| a[k] < options.min_angle && !st.exempt[f[k] as usize])
-        })
-        .count();
     if in_closed {
         let (vin, vout) = (volume(mesh), volume(&out));
         if vin.abs() > 0.0 {
@@ -807,7 +797,7 @@ struct Deviation {
     far_input_vertices: Vec<(u32, u32)>,
 }
 
-fn deviation(input: &Input, out: &SurfaceMesh, threshold: f64) -> Deviation {
+fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64) -> Deviation {
     // output → input: face centroids and edge midpoints
     let per_face: Vec<(f64, bool)> = (0..out.n_faces())
         .into_par_iter()
@@ -886,6 +876,38 @@ fn deviation(input: &Input, out: &SurfaceMesh, threshold: f64) -> Deviation {
         input_to_output,
         output_to_input,
         bad_vertices: bad,
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// candidate outputs of the repair rounds
+
+struct Candidate {
+    mesh: SurfaceMesh,
+    deviation: Deviation,
+    pairs: Vec<[u32; 2]>,
+    n_below: usize,
+    angle_std: f64,
+    tolerance: f64,
+    n_constrained_edges: usize,
+    exempt_corners: Vec<u32>,
+    count_pairs: bool,
+}
+
+impl Candidate {
+    /// Lexicographic badness: self-intersections, deviation beyond the tolerance, faces below
+    /// the angle target, angle spread.
+    fn score(&self) -> (usize, u8, usize, f64) {
+        (
+            if self.count_pairs {
+                self.pairs.len()
+            } else {
+                0
+            },
+            u8::from(self.deviation.max > self.tolerance),
+            self.n_below,
+            self.angle_std,
+        )
     }
 }
 
@@ -990,7 +1012,10 @@ impl State {
                 .then(a.cmp(b))
         });
         for v in vs {
-            if self.kind(v) != Kind::Free || self.region_of_vertex(v) != region {
+            if self.kind(v) != Kind::Free
+                || self.region_of_vertex(v) != region
+                || dist(self.hm.position(v), target) > 0.5 * self.size[v.idx()]
+            {
                 continue;
             }
             let ok = self.hm.faces_around(v).iter().all(|&g| {
@@ -1828,6 +1853,68 @@ impl State {
                 self.hm
                     .set_position(VertexId(v as u32), add(p, scale(unit(normal[v]), d)));
             }
+        }
+    }
+
+    /// The current output with the volume restored (positions of `self` are left unchanged),
+    /// measured.
+    fn candidate(
+        &mut self,
+        input: &Input,
+        closed_any: bool,
+        tolerance: f64,
+        min_angle_target: f64,
+        input_had_selfint: bool,
+    ) -> Candidate {
+        let plain = self.output(input);
+        let mut mesh = plain.clone();
+        if closed_any {
+            let before = self.hm.positions().to_vec();
+            self.restore_volume(input, 0.3 * tolerance);
+            mesh = self.output(input);
+            self.hm.set_positions(&before);
+        }
+        let mut deviation = deviation_of(input, &mesh, 0.8 * tolerance);
+        let mut pairs = self_intersecting_pairs(&mesh);
+        if closed_any && (deviation.max > tolerance || !pairs.is_empty()) {
+            // the shift may be what breaks the bounds: measure the unshifted mesh too
+            let d0 = deviation_of(input, &plain, 0.8 * tolerance);
+            let p0 = self_intersecting_pairs(&plain);
+            if (p0.len(), d0.max > tolerance) < (pairs.len(), deviation.max > tolerance) {
+                mesh = plain;
+                deviation = d0;
+                pairs = p0;
+            }
+        }
+        let n_below = mesh
+            .faces
+            .iter()
+            .filter(|f| {
+                let t = [0, 1, 2].map(|k| mesh.positions[f[k] as usize]);
+                let a = triangle_angles(t[0], t[1], t[2]);
+                (0..3).any(|k| a[k] < min_angle_target && !self.exempt[f[k] as usize])
+            })
+            .count();
+        let (_, angle_std) = angle_summary(&mesh);
+        let n_constrained_edges = self
+            .edge_curve
+            .iter()
+            .enumerate()
+            .filter(|&(e, &c)| c != NONE && !self.hm.is_edge_deleted(EdgeId(e as u32)))
+            .count();
+        let exempt_corners = (0..self.hm.vertex_capacity() as u32)
+            .filter(|&v| self.exempt[v as usize] && !self.hm.is_vertex_deleted(VertexId(v)))
+            .collect();
+        Candidate {
+            mesh,
+            deviation,
+            pairs,
+            n_below,
+            angle_std,
+            tolerance,
+            n_constrained_edges,
+            exempt_corners,
+            count_pairs: !input_had_selfint,
         }
     }
 
