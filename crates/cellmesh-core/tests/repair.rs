@@ -536,6 +536,8 @@ fn markers_of_surviving_faces_are_kept() {
     let m = marked_defective_mesh();
     let (out, r) = run(&m);
     assert_eq!(out.marker_table, m.marker_table);
+    let (with_removal, _) = repair(&m, &RepairOptions::default()).unwrap();
+    assert_eq!(with_removal.marker_table, m.marker_table);
     assert_eq!(r.holes.as_ref().unwrap().holes_filled, 1);
     assert_closed_outward(&out, [4, 0, 4]);
     // every output face that is an input face (same corner positions) has the input's marker;

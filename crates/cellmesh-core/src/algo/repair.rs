@@ -470,6 +470,7 @@ pub fn repair(mesh: &SurfaceMesh, options: &RepairOptions) -> Result<(SurfaceMes
         };
         let first_sheet_face = untangled.n_faces() as u32;
         out = append(untangled, &sheets);
+        out.marker_table = mesh.marker_table.clone();
         let mut next = first_sheet_face;
         for s in &mut report.open_sheets {
             let n = s.faces.len() as u32;
