@@ -6,7 +6,10 @@ own flip/smooth optimization level 8/7, region attributes, surface kept) and not
 cellmesh uses its defaults (``pAq1.4/10YQ``, then its sliver removal). Printed per input: TetGen
 success, min dihedral, % of tets with radius ratio 3r/R > 1/3, tets, the largest relative error of
 region volumes vs the surfaces' enclosed volumes and of facet-tag areas vs surface-marker areas,
-and the time. Run: ``.venv/bin/python bench/bench_tetmesh.py [--quick]`` (``--quick`` skips mito11).
+and the time. Run: ``.venv/bin/python bench/bench_tetmesh.py [--quick] [--condition | --gamer]``
+(``--quick`` skips mito11; ``--condition`` conditions every surface with ``cellmesh.condition`` first,
+``--gamer`` with ``cellmesh.condition(recipe="gamer")``; a surface whose conditioning fails is
+used as it is, saying so).
 """
 
 from __future__ import annotations
@@ -49,6 +52,15 @@ def main() -> int:
         surfaces = [cellmesh.read(DATA / f) for f in files]
         if groups:
             surfaces[0] = cellmesh.apply_face_groups(surfaces[0], json.loads((DATA / groups).read_text()))
+        how = {} if "--condition" in sys.argv else {"recipe": "gamer"} if "--gamer" in sys.argv else None
+        if how is not None:
+            for i, s in enumerate(surfaces):
+                t = time.perf_counter()
+                try:
+                    surfaces[i] = cellmesh.condition(s, **how)[0]
+                    print(f"  conditioned {files[i]} in {time.perf_counter() - t:.1f} s: {s.n_faces} -> {surfaces[i].n_faces} faces")
+                except Exception as e:  # report and go on with the input as it is
+                    print(f"  conditioning {files[i]} failed ({type(e).__name__}: {e}); using it as it is")
         print(f"{name}: {sum(s.n_faces for s in surfaces)} input triangles")
         res = {}
         for label, kw in (("TetGen (GAMer switches)", {"switches": GAMER_SWITCHES, "optimize": False}),

@@ -148,7 +148,7 @@ def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_r
     dt = float(min_dihedral) + 2.0
     rt = max(float(min_ratio) * 1.08, 0.0)
     mind, ratio, vol = tet_min_dihedral_and_ratio(nodes[tets])
-    stats = {"flips23": 0, "flips32": 0, "flips44": 0, "vertex_moves": 0, "edge_splits": 0, "passes": 0,
+    stats = {"flips23": 0, "flips32": 0, "flips44": 0, "vertex_moves": 0, "edge_splits": 0, "passes": 0, "budget_exhausted": False,
              "min_dihedral_before": float(mind.min()) if len(mind) else float("nan"),
              "fraction_radius_ratio_above_third_before": float(np.mean(ratio > 1 / 3)) if len(ratio) else float("nan")}
     m = _Mesh(nodes, tets, regions, fixed_faces)
@@ -158,6 +158,7 @@ def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_r
     def vol_ok(vol, reg) -> bool:
         return float(np.max(vol)) <= min(bounds.get(int(reg), np.inf), gmax)
 
+    work = [0]
     cache: dict[int, tuple[float, float]] = {}  # tet id -> (min dihedral, radius ratio)
 
     def quality_of(ts):
@@ -293,6 +294,7 @@ def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_r
         star_tets = [m.T[s] for s in star]
 
         def evaluate(x):
+            work[0] += 1
             m.X[v] = x
             a_, r_, vol_ = tet_min_dihedral_and_ratio(m.pts(star_tets))
             if np.all(a_ > 0) and vol_ok(vol_, reg):
@@ -303,13 +305,14 @@ def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_r
             k = evaluate(x)
             if k is not None and _better(k, old) and (best is None or _better(k, best[0])):
                 best = (k, x)
-        if best is None and pattern:
+        misses = old[0] < float(min_dihedral) or old[1] < float(min_ratio)
+        if best is None and pattern and misses and work[0] < budget:
             # compass search: axis and face-normal directions, shrinking steps, greedy
             dirs = [np.array(d, float) for d in ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1))]
             dirs += [n, -n]
             cur, cur_k = x0.copy(), old
             step = 0.25 * h
-            for _ in range(24):
+            for _ in range(12):
                 moved = False
                 for d in dirs:
                     x = cur + step * d
@@ -353,7 +356,7 @@ def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_r
             new_ids.append(m.add(tuple(w if q == v else q for q in ot), reg))
             new_ids.append(m.add(tuple(w if q == u else q for q in ot), reg))
         for _ in range(3):
-            if not try_move(w, count=False):
+            if not try_move(w, count=False, pattern=False):
                 break
         star = sorted(m.vt(w))
         an, rn = quality_of(star)
@@ -368,13 +371,24 @@ def optimize_tets(nodes, tets, regions, fixed_faces, *, min_dihedral=10.0, min_r
         m._vt.pop(w, None)
         return False
 
+    history: list[int] = []
+    # a work budget (star evaluations of the vertex search), so that inputs whose surface makes
+    # the targets unreachable stop in bounded, deterministic time
+    budget = max(20000, 30 * int(np.sum((mind < dt) | (ratio < rt))))
     for _ in range(max_passes):
+        if work[0] >= budget:
+            stats["budget_exhausted"] = True
+            break
         stats["passes"] += 1
         alive = [i for i, t in enumerate(m.T) if t is not None]
         P = m.pts([m.T[i] for i in alive])
         a, r, _ = tet_min_dihedral_and_ratio(P)
         cache.clear()
         cache.update(zip(alive, zip(a.tolist(), r.tolist())))
+        hard = int(np.sum((a < float(min_dihedral)) | (r < float(min_ratio))))
+        history.append(hard)
+        if len(history) >= 4 and history[-1] >= history[-3]:
+            break  # two passes without progress on the tets that miss the targets
         badmask = (a < dt) | (r < rt)
         bad = [alive[i] for i in np.flatnonzero(badmask)[np.argsort(a[badmask], kind="stable")]]
         if not bad:
