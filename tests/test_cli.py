@@ -94,14 +94,19 @@ def test_demo_writes_every_output_and_keeps_markers(tmp_path, capsys):
 
     assert demo.main(["--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    for name in ("noisy_sphere.ply", "noisy_sphere.info.json", "noisy_sphere.obj", "noisy_sphere.off",
-                 "noisy_sphere.stl", "noisy_sphere.vtu"):
+    names = ["noisy_sphere.ply", "noisy_sphere.info.json", "noisy_sphere.conditioned.ply",
+             "noisy_sphere.condition.json"] + [f"noisy_sphere.conditioned.{e}" for e in ("obj", "off", "stl", "vtu")]
+    for name in names:
         assert (tmp_path / name).exists() and str(tmp_path / name) in out
-    src = cellmesh.read(tmp_path / "noisy_sphere.ply")
+    raw = cellmesh.read(tmp_path / "noisy_sphere.ply")
+    conditioned = cellmesh.read(tmp_path / "noisy_sphere.conditioned.ply")
+    assert cellmesh.validate(conditioned).ok
+    assert set(np.unique(conditioned.markers)) == set(np.unique(raw.markers)) == {0, 11}
     for ext in ("obj", "off", "stl", "vtu"):
-        m = cellmesh.read(tmp_path / f"noisy_sphere.{ext}")
-        assert np.array_equal(np.bincount(m.markers), np.bincount(src.markers))
+        m = cellmesh.read(tmp_path / f"noisy_sphere.conditioned.{ext}")
+        assert np.array_equal(np.bincount(m.markers), np.bincount(conditioned.markers))
     assert json.loads((tmp_path / "noisy_sphere.info.json").read_text())["markers"]["11"] > 0
+    assert json.loads((tmp_path / "noisy_sphere.condition.json").read_text())["verification"]["ok"] is True
 
 
 def test_unwritable_output_is_one_line(sphere_file, tmp_path, capsys):

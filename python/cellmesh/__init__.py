@@ -42,6 +42,9 @@ from .exceptions import (
     VerificationError,
 )
 from .io import read, write
+from .pipeline import PipelineReport
+from .remeshing import RemeshReport, remesh
+from .repairing import IntersectionRemovalReport, RepairReport, remove_self_intersections, repair
 from .mesh import Marker, MarkerTable, SurfaceMesh, TetMesh
 from .export import export as export_tetmesh, export_surface
 from .tetmesh import TetReport, apply_face_groups, tetmesh  # binds cellmesh.tetmesh to the function
@@ -87,6 +90,13 @@ __all__ = [
     "smooth_normals",
     "decimate",
     "condition",
+    "repair",
+    "remesh",
+    "remove_self_intersections",
+    "RepairReport",
+    "RemeshReport",
+    "IntersectionRemovalReport",
+    "PipelineReport",
     "orient",
     "CellmeshError",
     "MeshIOError",

@@ -349,18 +349,44 @@ def orient(mesh: SurfaceMesh, *, outward: bool = True) -> Conditioned:
     return _wrap(mesh, out, OrientReport)
 
 
-def condition(mesh: SurfaceMesh, *, recipe: str | None = None, on_step=None) -> Conditioned:
+def condition(
+    mesh: SurfaceMesh,
+    *,
+    recipe: str | None = None,
+    target_edge_length: float | None = None,
+    adaptive: bool = False,
+    tolerance: float | str | None = None,
+    repair_options: dict | None = None,
+    remesh_options: dict | None = None,
+    strict: bool = True,
+    on_stage=None,
+    on_step=None,
+) -> Conditioned:
     """Condition a mesh in one call.
 
-    ``recipe="gamer"`` runs BlendGAMer's recipe (see :mod:`cellmesh.recipes`) and returns a
-    :class:`~cellmesh.recipes.ConditionReport` with every step's report and time. The default
-    pipeline (repair → remesh → verify, ``recipe=None``) is not available in this version yet.
-    """
-    from .recipes import run_recipe
+    Without ``recipe``: the default pipeline repair → remesh → verify (:mod:`cellmesh.pipeline`).
+    ``target_edge_length`` (default: the repaired input's mean edge length), ``adaptive`` and
+    ``tolerance`` (a length, a percentage string such as ``"0.5%"`` of the bounding-box diagonal, or
+    ``None`` for 0.5%) go to :func:`~cellmesh.remesh`; ``repair_options`` / ``remesh_options`` are
+    further keyword options of :func:`~cellmesh.repair` / :func:`~cellmesh.remesh`. Returns the
+    surface and a :class:`~cellmesh.pipeline.PipelineReport` (the repaired input, both stage reports,
+    the verification, timings). With ``strict`` (default) a failed required check raises
+    :class:`~cellmesh.VerificationError` naming it. ``on_stage(i, n, name)`` is called before each
+    stage.
 
-    if recipe is None:
-        raise InvalidArgumentError(
-            "the default pipeline (repair → remesh → verify) is not available in this version yet; "
-            "pass recipe='gamer' (CLI: --recipe gamer)"
-        )
-    return run_recipe(mesh, recipe, on_step=on_step)
+    ``recipe="gamer"`` runs BlendGAMer's recipe (see :mod:`cellmesh.recipes`) instead and returns a
+    :class:`~cellmesh.recipes.ConditionReport` with every step's report and time; ``on_step(i, n,
+    step)`` is called before each step.
+    """
+    if recipe is not None:
+        from .recipes import run_recipe
+
+        if target_edge_length is not None or adaptive or tolerance is not None or repair_options or remesh_options:
+            raise InvalidArgumentError("target_edge_length, adaptive, tolerance, repair_options and remesh_options "
+                                       "belong to the default pipeline, not to a recipe")
+        return run_recipe(mesh, recipe, on_step=on_step)
+    from .pipeline import run_pipeline
+
+    return run_pipeline(mesh, target_edge_length=target_edge_length, adaptive=adaptive, tolerance=tolerance,
+                        repair_options=repair_options, remesh_options=remesh_options, strict=strict,
+                        on_stage=on_stage)

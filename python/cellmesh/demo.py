@@ -1,7 +1,10 @@
 """``make demo``: run the main job that exists on a mesh the project makes itself.
 
-For now the main job is ``cellmesh info`` and ``cellmesh convert`` on a noisy marching-cubes
-sphere (a stand-in for a raw segmentation mesh); later stages of the pipeline join as they land.
+The main job so far: ``cellmesh condition`` (repair → remesh → verify) turns a noisy marching-cubes
+sphere with a PSD cap (a stand-in for a raw segmentation mesh: staircases, floating voxel islands and a
+tunnel through the shell) into a simulation-ready surface; ``cellmesh info`` reports before and after, and
+``cellmesh convert`` shows the markers travelling through the formats. Later stages (tetrahedral meshes,
+exports, the report) join as they land.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
 
-    raw = datasets.noisy_sphere(radius=1.0, voxel_size=0.08, noise=0.25, seed=0)
+    raw = datasets.noisy_sphere(radius=1.0, voxel_size=0.08, noise=0.02, seed=0)
     # a "PSD" cap on top, so that the outputs show markers travelling through every format
     cap = raw.vertices[raw.faces].mean(axis=1)[:, 2] > 0.75
     raw = SurfaceMesh(raw.vertices, raw.faces, np.where(cap, 11, 0), {11: "PSD"})
@@ -37,18 +40,27 @@ def main(argv: list[str] | None = None) -> int:
     json_path = out / "noisy_sphere.info.json"
     json_path.write_text(json.dumps(info(raw).to_dict(), indent=1, allow_nan=False))
 
+    conditioned = out / "noisy_sphere.conditioned.ply"
+    report_path = out / "noisy_sphere.condition.json"
+    print(f"\n$ cellmesh condition {raw_path.name} {conditioned.name} --report {report_path.name}")
+    rc = cli_main(["condition", str(raw_path), str(conditioned), "--report", str(report_path)])
+    if rc:
+        return rc
+    print(f"\n$ cellmesh info {conditioned.name}")
+    cli_main(["info", str(conditioned)])
+
     conv = []
     for ext in ("obj", "off", "stl", "vtu"):
-        target = out / f"noisy_sphere.{ext}"
-        print(f"\n$ cellmesh convert {raw_path.name} {target.name}")
-        rc = cli_main(["convert", str(raw_path), str(target)])
+        target = out / f"noisy_sphere.conditioned.{ext}"
+        print(f"\n$ cellmesh convert {conditioned.name} {target.name}")
+        rc = cli_main(["convert", str(conditioned), str(target)])
         if rc:
             return rc
         conv.append(target)
     print(f"\n$ cellmesh info {conv[0].name}   # the markers survived the conversion")
     cli_main(["info", str(conv[0])])
     print("\n== outputs")
-    for p_ in [raw_path, json_path, *conv]:
+    for p_ in [raw_path, json_path, conditioned, report_path, *conv]:
         print(f"   {p_}")
     return 0
 

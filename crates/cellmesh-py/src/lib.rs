@@ -9,6 +9,7 @@ mod conditioning;
 mod convert;
 mod error;
 mod mesh;
+mod repairing;
 
 use pyo3::prelude::*;
 
@@ -35,5 +36,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(conditioning::decimate, m)?)?;
     m.add_function(wrap_pyfunction!(conditioning::orient, m)?)?;
     m.add_function(wrap_pyfunction!(conditioning::restore_volumes, m)?)?;
+    m.add_function(wrap_pyfunction!(repairing::repair, m)?)?;
+    m.add_function(wrap_pyfunction!(repairing::remove_self_intersections, m)?)?;
+    m.add_function(wrap_pyfunction!(repairing::remesh, m)?)?;
     Ok(())
 }

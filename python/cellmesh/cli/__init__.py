@@ -20,7 +20,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "smooth": ("cellmesh.cli.smooth", "angle-weighted smoothing with LST damping and edge flips (GAMer 2)"),
     "smooth-normals": ("cellmesh.cli.smooth_normals", "anisotropic normal smoothing with parameter K (GAMer 2)"),
     "decimate": ("cellmesh.cli.decimate", "decimate by vertex removal, keeping topology and markers (GAMer 2)"),
-    "condition": ("cellmesh.cli.condition", "condition a mesh in one command (--recipe gamer)"),
+    "condition": ("cellmesh.cli.condition", "repair → remesh → verify in one command (or --recipe gamer)"),
     "refine": ("cellmesh.cli.refine", "split faces 1→4 or long edges, new vertices on a smooth surface"),
     "fill-holes": ("cellmesh.cli.fill_holes", "close boundary loops with faired patches"),
     "tetmesh": ("cellmesh.cli.tetmesh", "tetrahedralize nested surfaces (TetGen) with region/boundary markers; export for FEniCSx, Gmsh, VTK, DOLFIN"),

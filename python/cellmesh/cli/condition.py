@@ -1,8 +1,14 @@
-"""Condition a surface mesh for simulation in one command.
+"""Condition a surface mesh for simulation in one command: repair → remesh → verify.
 
---recipe gamer runs BlendGAMer's recipe: smooth 15; decimate by edge length (rate 1.5, 5
-iterations); smooth 15; decimate (rate 1.0, 5 iterations); smooth 20; normal smoothing K=1. The
-default pipeline (repair → remesh → verify) comes in a later version.
+Without --recipe this runs the default pipeline: repair (weld, stitch, remove degenerate and duplicate
+faces, split non-manifold edges and vertices, orient outward, drop tiny components, fill holes, remove
+self-intersections), remesh within --tolerance of the repaired input (isotropic at --target-edge, or
+curvature-adaptive with --adaptive) and verify (closed, oriented, no self-intersections, Betti numbers
+and markers kept; quality bar reported). If a required check fails nothing is written and the message
+says which check failed and why. A non-orientable input is refused.
+
+--recipe gamer runs BlendGAMer's recipe instead: smooth 15; decimate by edge length (rate 1.5, 5
+iterations); smooth 15; decimate (rate 1.0, 5 iterations); smooth 20; normal smoothing K=1.
 """
 
 from __future__ import annotations
@@ -11,33 +17,61 @@ import argparse
 import json
 from pathlib import Path
 
+#: inputs with more faces than this show a progress display
+PROGRESS_FACES = 100_000
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from ..recipes import RECIPES
 
     p.add_argument("input", metavar="IN", help="input surface mesh")
     p.add_argument("output", metavar="OUT", help="output surface mesh; its extension picks the format")
-    p.add_argument("--recipe", choices=sorted(RECIPES), help="run a named recipe of conditioning steps")
-    p.add_argument("--report", metavar="JSON", help="write the step-by-step report as JSON")
+    p.add_argument("--recipe", choices=sorted(RECIPES), help="run a named recipe of conditioning steps instead")
+    p.add_argument("--target-edge", metavar="L", type=float,
+                   help="target edge length in mesh units (default: the repaired input's mean edge length)")
+    p.add_argument("--tolerance", metavar="T",
+                   help="largest allowed distance from the repaired input: a length, or a percentage of the "
+                        "bounding-box diagonal such as 0.5%% (default 0.5%%)")
+    p.add_argument("--adaptive", action="store_true",
+                   help="curvature-adaptive edge lengths (smaller where the surface bends)")
+    p.add_argument("--drop-open-sheets", action="store_true",
+                   help="drop open components that enclose no volume instead of refusing the mesh")
+    p.add_argument("--report", metavar="JSON", help="write the full report (every stage and check) as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress, no summary")
 
 
-def run(args: argparse.Namespace) -> int:
-    import os
+def _progress(show: bool, n_faces: int):
+    """A rich progress display over the pipeline's stages when ``show``, else a no-op."""
+    import contextlib
+
+    if not show:
+        return contextlib.nullcontext(lambda i, n, name: None)
+    from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+    progress = Progress(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                        TimeElapsedColumn(), transient=True)
+
+    @contextlib.contextmanager
+    def run():
+        with progress:
+            task = progress.add_task(f"conditioning {n_faces} faces", total=3)
+
+            def on_stage(i, n, name):
+                progress.update(task, completed=i, total=n, description=f"{name} ({n_faces} faces in)")
+
+            yield on_stage
+            progress.update(task, completed=3)
+
+    return run()
+
+
+def _run_recipe(args, mesh) -> int:
     import sys
 
-    from .. import condition, info, read, write
-    from ..exceptions import InvalidArgumentError
+    from .. import condition, info, write
     from ..io.atomic import atomic_path
     from ._common import format_report, report_dict
 
-    if os.path.abspath(args.input) == os.path.abspath(args.output):
-        raise InvalidArgumentError(f"{args.output}: output is the input; give another OUT so the input is kept")
-    if args.recipe is None:
-        raise InvalidArgumentError(
-            "the default pipeline (repair → remesh → verify) is not available in this version yet; "
-            "use --recipe gamer")
-    mesh = read(args.input)
     show = not args.quiet and sys.stderr.isatty()
 
     def on_step(i, n, step):
@@ -61,6 +95,62 @@ def run(args: argparse.Namespace) -> int:
         print(f"  angles: min {before.angle_min_deg:.1f}° → {after.angle_min_deg:.1f}°, "
               f"std {before.angle_std_deg:.1f}° → {after.angle_std_deg:.1f}°; "
               f"Betti {before.betti} → {after.betti}; self-intersecting faces {after.n_self_intersecting_faces}")
+    return 0
+
+
+def pipeline_report_dict(report) -> dict:
+    """The default pipeline's report as plain JSON-ready data."""
+    from ._common import report_dict
+
+    v = report.verification
+    return {
+        "target_edge_length": report.target_edge_length,
+        "tolerance": report.tolerance,
+        "seconds": report.seconds,
+        "repair": report_dict(report.repair),
+        "remesh": report_dict(report.remesh),
+        "verification": {"ok": v.ok, "quality_ok": v.quality_ok, "figures": v.figures,
+                         "checks": [{"name": c.name, "passed": c.passed, "required": c.required, "detail": c.detail}
+                                    for c in v.checks]},
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    import os
+    import sys
+
+    from .. import condition, read, write
+    from ..exceptions import InvalidArgumentError
+    from ..io.atomic import atomic_path
+
+    if os.path.abspath(args.input) == os.path.abspath(args.output):
+        raise InvalidArgumentError(f"{args.output}: output is the input; give another OUT so the input is kept")
+    mesh = read(args.input)
+    if args.recipe is not None:
+        if args.target_edge is not None or args.tolerance is not None or args.adaptive or args.drop_open_sheets:
+            raise InvalidArgumentError("--target-edge, --tolerance, --adaptive and --drop-open-sheets belong to the default pipeline, "
+                                       "not to --recipe")
+        return _run_recipe(args, mesh)
+    show = not args.quiet and sys.stderr.isatty() and mesh.n_faces > PROGRESS_FACES
+    with _progress(show, mesh.n_faces) as on_stage:
+        out, report = condition(mesh, target_edge_length=args.target_edge, tolerance=args.tolerance,
+                                adaptive=args.adaptive, on_stage=on_stage,
+                                repair_options={"open_sheets": "drop"} if args.drop_open_sheets else None)
+    write(out, args.output)
+    if args.report:
+        with atomic_path(Path(args.report)) as tmp:
+            tmp.write_text(json.dumps(pipeline_report_dict(report), indent=1, default=str))
+    if not args.quiet:
+        f = report.verification.figures
+        print(f"wrote {args.output}: {out.n_vertices} vertices, {out.n_faces} faces "
+              f"({mesh.n_vertices}, {mesh.n_faces} before) in {report.total_seconds:.2f} s "
+              f"(repair {report.seconds['repair']:.2f}, remesh {report.seconds['remesh']:.2f}, "
+              f"verify {report.seconds['verify']:.2f})")
+        print(f"  target edge length {report.target_edge_length:.4g}, tolerance {report.tolerance:.4g}")
+        for c in report.verification.checks:
+            print(f"  {c}")
+        if f.get("betti") is not None:
+            print(f"  Betti numbers {f['betti']}")
     return 0
 
 

@@ -1,0 +1,59 @@
+"""Benchmark: the default `condition` pipeline on a large (≈1M-face) raw-like input: wall time and peak
+memory, in a fresh process so the peak is the pipeline's own.
+
+The input is a jagged marching-cubes surface of a noisy voxelised ball (cellmesh.datasets.noisy_sphere)
+at a voxel size that gives about --faces faces, like a raw segmentation mesh. Target: under 60 s on
+2 cores and under 2 GB peak resident memory.
+
+    python bench/bench_condition_large.py [--faces 1000000] [--repeat 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+
+CHILD = r"""
+import json, resource, sys, time
+import cellmesh
+from cellmesh import datasets
+voxel = float(sys.argv[1])
+m = datasets.noisy_sphere(1.0, voxel_size=voxel, noise=0.25, seed=1)
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+t = time.perf_counter()
+out, report = cellmesh.condition(m)
+dt = time.perf_counter() - t
+print(json.dumps({"faces_in": int(m.n_faces), "faces_out": int(out.n_faces), "seconds": dt,
+                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                  "rss_before_mb": base / 1024, "ok": report.verification.ok,
+                  "steps": {k: round(v, 3) for k, v in report.seconds.items()}}))
+"""
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--faces", type=int, default=1_000_000)
+    ap.add_argument("--repeat", type=int, default=1)
+    a = ap.parse_args(argv)
+    # marching cubes of a ball of radius 1 gives about 6.0 · 4πr²/voxel² faces (measured)
+    voxel = (6.0 * 4 * 3.14159 / a.faces) ** 0.5
+    runs = []
+    for _ in range(a.repeat):
+        p = subprocess.run([sys.executable, "-c", CHILD, str(voxel)], capture_output=True, text=True)
+        if p.returncode:
+            print(p.stderr[-2000:])
+            raise SystemExit(1)
+        runs.append(json.loads(p.stdout.strip().splitlines()[-1]))
+        print(json.dumps(runs[-1]))
+    med = statistics.median(r["seconds"] for r in runs)
+    peak = max(r["peak_rss_mb"] for r in runs)
+    print(f"condition on {runs[0]['faces_in']} faces → {runs[0]['faces_out']}: median {med:.1f} s "
+          f"(target < 60 s), peak RSS {peak:.0f} MB including the input's construction (target < 2048 MB), "
+          f"verification {'passed' if all(r['ok'] for r in runs) else 'FAILED'}")
+
+
+if __name__ == "__main__":
+    main()

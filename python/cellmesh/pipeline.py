@@ -1,0 +1,149 @@
+"""The default one-shot pipeline: repair → remesh → verify.
+
+:func:`condition` (without ``recipe``) turns a raw segmentation mesh into a simulation-ready surface:
+
+1. :func:`~cellmesh.repair` welds, stitches, removes degenerate and duplicate faces, splits
+   non-manifold edges and vertices, orients outward, drops tiny components, fills holes and removes
+   self-intersections. Its output is *the repaired input*, the reference for everything after.
+2. :func:`~cellmesh.remesh` remeshes it isotropically (or curvature-adaptively) within a distance
+   tolerance of the repaired input, keeping marker boundaries, and raises the minimum angle.
+3. :func:`~cellmesh.verify` checks the result: closed 2-manifold, consistently oriented, no
+   self-intersections, Betti numbers and markers of the repaired input kept (required), and the
+   quality bar (minimum angle, angle spread, volume, distance; reported).
+
+A non-orientable input (a Möbius strip) cannot become a closed oriented surface and is refused by the
+repair step with one clear message.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from .exceptions import InvalidArgumentError, InvalidMeshError
+from .mesh import SurfaceMesh
+from .verification import Verification, verify
+
+__all__ = ["PipelineReport", "run_pipeline", "resolve_tolerance", "STAGES"]
+
+STAGES = ("repair", "remesh", "verify")
+
+
+@dataclass(frozen=True)
+class PipelineReport:
+    """What :func:`cellmesh.condition` did (default pipeline).
+
+    Attributes
+    ----------
+    repaired : SurfaceMesh
+        The repaired input: the reference the remeshed surface is verified against.
+    repair, remesh : RepairReport, RemeshReport
+        The reports of the two stages.
+    verification : Verification
+        Every check, passed or failed, in plain words.
+    target_edge_length, tolerance : float
+        The values used (mesh length units).
+    seconds : dict[str, float]
+        Wall time per stage.
+    """
+
+    repaired: SurfaceMesh
+    repair: Any
+    remesh: Any
+    verification: Verification
+    target_edge_length: float
+    tolerance: float
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def total_seconds(self) -> float:
+        return sum(self.seconds.values())
+
+
+def _diagonal(mesh: SurfaceMesh) -> float:
+    if mesh.n_faces == 0:
+        return 0.0
+    used = mesh.vertices[np.unique(mesh.faces)]
+    return float(np.linalg.norm(used.max(0) - used.min(0)))
+
+
+def resolve_tolerance(tolerance: float | str | None, mesh: SurfaceMesh) -> float:
+    """An absolute tolerance from ``tolerance``: a length, a string ``"0.5%"`` (percent of the
+    bounding-box diagonal of ``mesh``), or ``None`` (0.5% of the diagonal)."""
+    if tolerance is None:
+        return 0.005 * _diagonal(mesh)
+    if isinstance(tolerance, str):
+        s = tolerance.strip()
+        try:
+            if s.endswith("%"):
+                value = float(s[:-1]) / 100.0 * _diagonal(mesh)
+            else:
+                value = float(s)
+        except ValueError:
+            raise InvalidArgumentError(
+                f"tolerance {tolerance!r} is neither a length nor a percentage like '0.5%'") from None
+    else:
+        value = float(tolerance)
+    if not np.isfinite(value) or value <= 0:
+        raise InvalidArgumentError(f"tolerance must be positive, got {tolerance!r}")
+    return value
+
+
+def run_pipeline(
+    mesh: SurfaceMesh,
+    *,
+    target_edge_length: float | None = None,
+    adaptive: bool = False,
+    tolerance: float | str | None = None,
+    repair_options: dict[str, Any] | None = None,
+    remesh_options: dict[str, Any] | None = None,
+    strict: bool = True,
+    on_stage: Callable[[int, int, str], None] | None = None,
+):
+    """The default pipeline behind :func:`cellmesh.condition`; see the module documentation."""
+    from .conditioning import Conditioned
+    from .remeshing import remesh
+    from .repairing import repair
+
+    seconds: dict[str, float] = {}
+
+    def stage(i: int, name: str) -> float:
+        if on_stage:
+            on_stage(i, len(STAGES), name)
+        return time.perf_counter()
+
+    t = stage(0, "repair")
+    repaired, repair_report = repair(mesh, **(repair_options or {}))
+    seconds["repair"] = time.perf_counter() - t
+    sheets = [s for s in repair_report.open_sheets if not s["dropped"]]
+    if sheets:
+        big = max(sheets, key=lambda s: s["area"])
+        raise InvalidMeshError(
+            f"{len(sheets)} open sheet(s) enclose no volume (the largest: {big['n_faces']} faces, area "
+            f"{big['area']:.4g}), so no closed surface can be made from them without inventing a volume; "
+            "drop them with repair_options={'open_sheets': 'drop'} (CLI: --drop-open-sheets)")
+
+    t = stage(1, "remesh")
+    tol = resolve_tolerance(tolerance, repaired)
+    out, remesh_report = remesh(repaired, target_edge_length=target_edge_length, adaptive=adaptive,
+                                tolerance=tol, **(remesh_options or {}))
+    seconds["remesh"] = time.perf_counter() - t
+
+    t = stage(2, "verify")
+    diag = _diagonal(repaired)
+    verification = verify(
+        out, repaired,
+        max_angle_std_deg=None if adaptive else 6.0,
+        max_hausdorff_pct=100.0 * tol / diag if diag > 0 else None,
+        exempt_vertices=getattr(remesh_report, "exempt_vertices", None),
+    )
+    seconds["verify"] = time.perf_counter() - t
+    report = PipelineReport(repaired, repair_report, remesh_report, verification,
+                            float(getattr(remesh_report, "target_edge_length", target_edge_length or 0.0)),
+                            tol, seconds)
+    if strict:
+        verification.raise_if_failed()
+    return Conditioned(out, report)

@@ -1,0 +1,109 @@
+"""Isotropic and curvature-adaptive remeshing with a bounded deviation and a minimum-angle pass.
+
+:func:`remesh` rebuilds the triangulation of an oriented 2-manifold with edges near a target length
+(split, collapse with the link condition, valence flips, tangential relaxation, projection back onto
+the input surface), keeps marker boundaries and open boundaries (and, optionally, sharp creases) as
+constrained curves, keeps the two-sided distance to the input within ``tolerance``, and finally raises
+the smallest angles with local operations that stay inside the tolerance (Hu et al. 2017).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from . import _core
+from .conditioning import Conditioned
+from .mesh import SurfaceMesh
+
+__all__ = ["RemeshReport", "remesh"]
+
+
+@dataclass(frozen=True)
+class RemeshReport:
+    """What :func:`remesh` did and measured.
+
+    Counts of local operations (``n_splits``, ``n_collapses``, ``n_flips``, ``n_relocations``) and of
+    refused ones (``skipped_*``: a collapse would change the topology or fold a face, ...); quality
+    before and after (degrees); ``max_deviation`` (sampled two-sided distance to the input) and the
+    ``tolerance`` it must respect; ``volume_change`` (relative, closed components);
+    ``exempt_corners``: output vertices at corners of constrained curves sharper than ``min_angle``
+    in the input (their angles are exempt from the bar).
+    """
+
+    target_edge_length: float
+    tolerance: float
+    iterations: int
+    n_splits: int
+    n_collapses: int
+    n_flips: int
+    n_relocations: int
+    skipped_collapses_topology: int
+    skipped_collapses_geometry: int
+    skipped_flips_geometry: int
+    skipped_relaxations: int
+    skipped_angle_faces: int
+    repair_rounds: int
+    min_angle_before: float
+    angle_std_before: float
+    min_angle_after: float
+    angle_std_after: float
+    max_deviation: float
+    volume_change: float
+    n_constrained_edges: int
+    exempt_corners: list
+    n_faces_below_min_angle: int
+    n_self_intersecting_pairs: int
+
+    @property
+    def exempt_vertices(self) -> np.ndarray:
+        """``exempt_corners`` as an int64 array (for :func:`cellmesh.verify`)."""
+        return np.asarray(self.exempt_corners, dtype=np.int64)
+
+
+def remesh(
+    mesh: SurfaceMesh,
+    *,
+    target_edge_length: float | None = None,
+    adaptive: bool = False,
+    tolerance: float | None = None,
+    iterations: int | None = None,
+    min_angle: float | None = None,
+    feature_angle: float | None = None,
+    adaptive_min_ratio: float | None = None,
+    smoothing_iterations: int | None = None,
+    repair_rounds: int | None = None,
+) -> Conditioned:
+    """Remesh a surface with edges near ``target_edge_length`` within ``tolerance`` of it.
+
+    Parameters
+    ----------
+    target_edge_length : float, optional
+        Target edge length L (default: the input's mean edge length); in adaptive mode the length on
+        flat parts.
+    adaptive : bool
+        Shrink edges where the surface bends so the chord error stays below a quarter of the tolerance
+        (down to ``adaptive_min_ratio`` × L, default 0.2).
+    tolerance : float, optional
+        Largest two-sided distance to the input, in mesh units (default 0.5% of the bounding-box diagonal).
+    iterations, smoothing_iterations, repair_rounds : int, optional
+        Main split/collapse/flip/relax rounds (default 10), relaxation-only rounds (default 8), local
+        refinement rounds where the deviation or a self-intersection needs it (default 8).
+    min_angle : float, optional
+        Target of the final angle pass, degrees (default 30).
+    feature_angle : float, optional
+        Edges whose faces' normals differ by more than this (degrees) are kept as sharp creases
+        (default: none; marker boundaries and open boundaries are always kept).
+
+    Needs an oriented, edge- and vertex-manifold mesh (run :func:`cellmesh.repair` first).
+    """
+    v, f, m, d = _core.remesh(
+        mesh.vertices, mesh.faces, mesh.markers,
+        target_edge_length=target_edge_length, adaptive=adaptive, tolerance=tolerance, iterations=iterations,
+        min_angle=min_angle, feature_angle=feature_angle, adaptive_min_ratio=adaptive_min_ratio,
+        smoothing_iterations=smoothing_iterations, repair_rounds=repair_rounds,
+    )
+    names = {fl.name for fl in fields(RemeshReport)}
+    report = RemeshReport(**{k: val for k, val in d.items() if k in names})
+    return Conditioned(SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy()), report)

@@ -1,0 +1,177 @@
+"""The default pipeline: repair → remesh → verify (`cellmesh.condition`, `cellmesh condition IN OUT`).
+
+Each conditioned surface is checked by cellmesh's own exact check (verify), by pymeshlab's
+self-intersection selection and topology measures (an independent oracle), and TetGen must
+tetrahedralize it. The representative subset of ../shared/data covers raw, holed, non-manifold,
+self-intersecting inputs, a soup and clean ones; the full sweep is bench/sweep_condition.py.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+
+import numpy as np
+import pytest
+
+import cellmesh
+from cellmesh import datasets
+from cellmesh.cli import main as cli_main
+
+from .conftest import shared_path
+
+# file → (kind of input, is the acceptance bar expected to hold on it?)
+SUBSET = [
+    "mcellteam_mesh_tools/d000_dendrite_soup.obj",  # soup: weld → closed
+    "pmp-library/hole_capsule.off",  # holes
+    "trimesh/joined_tetrahedra.obj",  # non-manifold
+    "geometry-central/hourglass_ico.obj",  # non-manifold vertex
+    "trimesh/wallhole.obj",  # panels with T-junctions, degenerate faces, self-intersections
+    "mcellteam_mesh_tools/a001_axon_raw.obj",  # raw EM: non-manifold vertices, holes, self-intersections
+    "rangamani_StochasticSpineSimulations/mushroom_PM_idealized.stl",  # clean
+    "rangamani_spatial_mito_model/mito5_IMM_OMM.obj",  # nested pair with markers
+    "libigl-tutorial-data/3holes.off",  # genus 3
+]
+
+
+def pymeshlab_oracle(mesh: cellmesh.SurfaceMesh) -> tuple[int, dict]:
+    import pymeshlab
+
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=mesh.vertices, face_matrix=mesh.faces.astype(np.int32)))
+    topo = ms.get_topological_measures()
+    ms.compute_selection_by_self_intersections_per_face()
+    return int(ms.current_mesh().selected_face_number()), topo
+
+
+def tetgen_accepts(mesh: cellmesh.SurfaceMesh) -> int:
+    import tetgen
+
+    here = os.getcwd()
+    with tempfile.TemporaryDirectory() as scratch:
+        os.chdir(scratch)
+        try:
+            _nodes, elems = tetgen.TetGen(mesh.vertices, mesh.faces.astype(np.int32)).tetrahedralize(
+                switches="pq1.3/10YQ")[:2]
+        finally:
+            os.chdir(here)
+    return len(elems)
+
+
+def assert_fem_ready(out: cellmesh.SurfaceMesh, report) -> None:
+    v = report.verification
+    assert v.ok, [str(c) for c in v.failed]
+    n_si, topo = pymeshlab_oracle(out)
+    assert n_si == 0
+    assert topo["boundary_edges"] == 0 and topo["non_two_manifold_edges"] == 0
+    assert topo["non_two_manifold_vertices"] == 0
+    assert tetgen_accepts(out) > 0
+
+
+@pytest.mark.parametrize("rel", SUBSET)
+def test_condition_makes_fem_ready_surfaces(rel):
+    mesh = cellmesh.read(shared_path(rel))
+    before = mesh.vertices.copy()
+    out, report = cellmesh.condition(mesh)
+    np.testing.assert_array_equal(mesh.vertices, before)  # input untouched
+    assert_fem_ready(out, report)
+    f = report.verification.figures
+    # the acceptance bar, against the repaired input
+    assert f["angle_min_checked_deg"] >= 30.0
+    assert f["angle_std_deg"] <= 6.0
+    if f.get("volume_change_pct") is not None:
+        assert abs(f["volume_change_pct"]) <= 1.0
+    assert f["hausdorff_pct"] <= 0.5 + 1e-9
+    assert cellmesh.info(out).betti == cellmesh.info(report.repaired).betti
+
+
+def test_condition_keeps_markers_and_their_areas():
+    mesh = cellmesh.read(shared_path("rangamani_spatial_mito_model/mito5_IMM_OMM.obj"))
+    out, report = cellmesh.condition(mesh)
+    assert {m.name for m in out.marker_table} == {m.name for m in mesh.marker_table}
+
+    def areas(m):
+        t = m.vertices[m.faces]
+        a = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+        return {int(k): float(a[m.markers == k].sum()) for k in np.unique(m.markers)}
+
+    a0, a1 = areas(report.repaired), areas(out)
+    assert set(a0) == set(a1)
+    for k in a0:
+        assert abs(a1[k] - a0[k]) <= 0.02 * a0[k], (k, a0[k], a1[k])
+
+
+def test_condition_of_a_raw_marching_cubes_ball():
+    # jagged staircase, floating voxel islands and non-manifold vertices, like a raw segmentation
+    mesh = datasets.noisy_sphere(1.0, voxel_size=0.08, noise=0.02, seed=0)
+    out, report = cellmesh.condition(mesh)
+    assert_fem_ready(out, report)
+    # two floating voxel islands dropped; the one tunnel the noise made through the shell is kept
+    assert report.repair.components_dropped == 2
+    assert cellmesh.info(out).betti == [1, 2, 1]
+    # the ball of radius 1 is kept within the tolerance plus the staircase's depth
+    r = np.linalg.norm(out.vertices, axis=1)
+    assert abs(r.mean() - 1.0) < 0.05
+
+
+def test_condition_is_deterministic():
+    mesh = datasets.noisy_sphere(1.0, voxel_size=0.15, noise=0.02, seed=1)
+    a, _ = cellmesh.condition(mesh)
+    b, _ = cellmesh.condition(mesh)
+    np.testing.assert_array_equal(a.vertices, b.vertices)
+    np.testing.assert_array_equal(a.faces, b.faces)
+
+
+def test_moebius_is_refused_in_one_line_and_nothing_is_written(tmp_path, capsys):
+    src = shared_path("geometry-central/moebius.obj")
+    with pytest.raises(cellmesh.InvalidMeshError, match="orientable"):
+        cellmesh.condition(cellmesh.read(src))
+    out = tmp_path / "out.ply"
+    assert cli_main(["condition", str(src), str(out)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "orientable" in err
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_cli_condition_writes_surface_and_report(tmp_path):
+    src = tmp_path / "ball.ply"
+    cellmesh.write(datasets.noisy_sphere(1.0, voxel_size=0.15, noise=0.02, seed=2), src)
+    out, rep = tmp_path / "ball.out.obj", tmp_path / "report.json"
+    assert cli_main(["condition", str(src), str(out), "--tolerance", "0.5%", "--report", str(rep), "--quiet"]) == 0
+    m = cellmesh.read(out)
+    assert cellmesh.validate(m).ok
+    d = json.loads(rep.read_text())
+    assert d["verification"]["ok"] is True
+    assert {c["name"] for c in d["verification"]["checks"]} >= {"closed", "oriented", "self_intersections",
+                                                               "topology", "markers", "min_angle"}
+    assert d["tolerance"] > 0 and d["remesh"]["max_deviation"] <= d["tolerance"] * (1 + 1e-9)
+
+
+def test_tolerance_forms():
+    from cellmesh.pipeline import resolve_tolerance
+
+    m = datasets.icosphere(1.0, 2)
+    diag = float(np.linalg.norm(m.vertices.max(0) - m.vertices.min(0)))
+    assert resolve_tolerance(None, m) == pytest.approx(0.005 * diag)
+    assert resolve_tolerance("1%", m) == pytest.approx(0.01 * diag)
+    assert resolve_tolerance("0.02", m) == pytest.approx(0.02)
+    for bad in ("-1", "abc%", 0.0, "nan"):
+        with pytest.raises(cellmesh.InvalidArgumentError):
+            resolve_tolerance(bad, m)
+
+
+def test_recipe_and_pipeline_options_do_not_mix():
+    with pytest.raises(cellmesh.InvalidArgumentError):
+        cellmesh.condition(datasets.icosphere(1.0, 2), recipe="gamer", tolerance="1%")
+
+
+def test_verify_names_what_failed():
+    m = datasets.icosphere(1.0, 2)
+    holed = cellmesh.SurfaceMesh(m.vertices, m.faces[1:])
+    v = cellmesh.verify(holed, m)
+    assert not v.ok
+    failed = {c.name for c in v.failed if c.required}
+    assert "closed" in failed and "topology" in failed
+    with pytest.raises(cellmesh.VerificationError, match="closed: 3 boundary edges in 1 holes"):
+        v.raise_if_failed()
