@@ -102,6 +102,9 @@ pub struct IntersectionRemovalOptions {
     pub max_ring: usize,
     /// A region may remove at most this fraction of its component's faces. Default 0.25.
     pub max_region_fraction: f64,
+    /// Over all rounds, at most this fraction of a component's faces (counted in the input) is
+    /// removed; regions beyond it are left. Default 0.5.
+    pub max_removed_fraction: f64,
     /// Default [`ComponentContacts::Separate`].
     pub contacts: ComponentContacts,
     /// Gap between separated components as a fraction of the local mean edge length. Default 0.1.
@@ -126,6 +129,7 @@ impl Default for IntersectionRemovalOptions {
             initial_ring: 1,
             max_ring: 8,
             max_region_fraction: 0.25,
+            max_removed_fraction: 0.5,
             contacts: ComponentContacts::Separate,
             gap: 0.1,
             detection: Detection::Strict,
@@ -160,8 +164,11 @@ pub struct ComponentSeparation {
 /// Why an intersection was left.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub enum UnresolvedReason {
-    /// Removing the region needed would take more than `max_region_fraction` of the component.
+    /// Removing the region needed would take more than `max_region_fraction` of the component,
+    /// or more than `max_removed_fraction` over all rounds.
     RegionTooLarge,
+    /// A contact with an open component (inside and outside undefined): not moved apart.
+    OpenComponent,
     /// Contacts between components are kept ([`ComponentContacts::Keep`]).
     ContactsKept,
     /// Moving vertices apart did not separate the components.
@@ -307,7 +314,12 @@ pub fn remove_self_intersections(
         report.volume_after = report.volume_before;
         return Ok((mesh.clone(), report));
     }
-    let mut state = State::new(mesh, &before.face_component, before.n_components);
+    let mut state = State::new(
+        mesh,
+        &before.face_component,
+        before.n_components,
+        options.max_removed_fraction,
+    );
     let pairs_after = state.run(pairs, options, &mut report)?;
     let out = state.finish(mesh, &pairs_after, options, &mut report);
     let after = analyze(&out)?;
@@ -336,6 +348,12 @@ fn check_options(options: &IntersectionRemovalOptions) -> Result<()> {
         return Err(Error::InvalidArgument(format!(
             "max_region_fraction must be in (0, 1], got {}",
             options.max_region_fraction
+        )));
+    }
+    if !(options.max_removed_fraction > 0.0 && options.max_removed_fraction <= 1.0) {
+        return Err(Error::InvalidArgument(format!(
+            "max_removed_fraction must be in (0, 1], got {}",
+            options.max_removed_fraction
         )));
     }
     if options.initial_ring > options.max_ring {
@@ -671,6 +689,12 @@ struct State {
     comp_sign: Vec<f64>,
     /// Boundary edges of the input (its own holes are not filled).
     input_boundary: HashSet<u64>,
+    /// Vertices on the input's boundary: regions do not grow over them.
+    boundary_vertex: Vec<bool>,
+    /// Whether each input component is closed.
+    comp_closed: Vec<bool>,
+    /// Faces each component may still lose (budget of `max_removed_fraction`).
+    comp_budget: Vec<f64>,
     /// Position of a vertex before its first separation move.
     first_position: HashMap<u32, Vec3>,
     /// Faces whose region was too large to remove: their pairs are left.
@@ -682,7 +706,12 @@ struct State {
 }
 
 impl State {
-    fn new(mesh: &SurfaceMesh, face_component: &[u32], n_components: usize) -> State {
+    fn new(
+        mesh: &SurfaceMesh,
+        face_component: &[u32],
+        n_components: usize,
+        max_removed_fraction: f64,
+    ) -> State {
         let nv = mesh.positions.len();
         let mut vertex_comp = vec![NONE; nv];
         for (f, face) in mesh.faces.iter().enumerate() {
@@ -708,6 +737,20 @@ impl State {
             .filter(|&e| edges.is_boundary(e))
             .map(|e| edge_key(edges.edges[e][0], edges.edges[e][1]))
             .collect();
+        let mut boundary_vertex = vec![false; nv];
+        let mut comp_closed = vec![true; n_components];
+        for e in 0..edges.n_edges() {
+            if edges.is_boundary(e) {
+                let [a, b] = edges.edges[e];
+                boundary_vertex[a as usize] = true;
+                boundary_vertex[b as usize] = true;
+                comp_closed[vertex_comp[a as usize] as usize] = false;
+            }
+        }
+        let mut comp_budget = vec![0.0; n_components];
+        for &c in face_component {
+            comp_budget[c as usize] += max_removed_fraction;
+        }
         State {
             positions: mesh.positions.clone(),
             faces: mesh.faces.clone(),
@@ -717,6 +760,9 @@ impl State {
             ring: vec![0; nv],
             comp_sign,
             input_boundary,
+            boundary_vertex,
+            comp_closed,
+            comp_budget,
             first_position: HashMap::new(),
             given_up: vec![false; mesh.faces.len()],
             blocked_pair: BTreeMap::new(),
@@ -780,8 +826,12 @@ impl State {
                     if !(self.given_up[p[0] as usize] || self.given_up[p[1] as usize]) {
                         intra.push(p);
                     }
-                } else if tangled.contains(&ca) || tangled.contains(&cb) {
-                    // Inside and outside of a self-intersecting surface are undefined.
+                } else if tangled.contains(&ca)
+                    || tangled.contains(&cb)
+                    || !self.comp_closed[ca as usize]
+                    || !self.comp_closed[cb as usize]
+                {
+                    // Inside and outside of a self-intersecting or open surface are undefined.
                 } else if repairing.contains(&ca) || repairing.contains(&cb) {
                     // Separate once both surfaces are free of self-intersections (their
                     // inside and outside are only meaningful then); the pair carries over.
@@ -1238,6 +1288,14 @@ impl State {
                     continue;
                 }
                 for &v in &self.faces[f as usize] {
+                    if self
+                        .boundary_vertex
+                        .get(v as usize)
+                        .copied()
+                        .unwrap_or(false)
+                    {
+                        continue;
+                    }
                     for &g in vf.of(v as usize) {
                         if budget[g as usize] < b as i64 - 1 {
                             budget[g as usize] = b as i64 - 1;
@@ -1289,6 +1347,33 @@ impl State {
             }
             if attempt == 0 {
                 self.clean_region(&mut removed, vf);
+            }
+        }
+        // The budget over all rounds, region by region in order.
+        let regions = vertex_pieces(&self.faces, &removed, self.positions.len());
+        let mut size: BTreeMap<u32, usize> = BTreeMap::new();
+        for f in 0..nf {
+            if removed[f] {
+                *size.entry(regions[f]).or_default() += 1;
+            }
+        }
+        let mut refused: BTreeSet<u32> = BTreeSet::new();
+        for (&r, &n) in &size {
+            let c = self.face_comp(r) as usize;
+            if n as f64 <= self.comp_budget[c] {
+                self.comp_budget[c] -= n as f64;
+            } else {
+                refused.insert(r);
+            }
+        }
+        if !refused.is_empty() {
+            for f in 0..nf {
+                if removed[f] && refused.contains(&regions[f]) {
+                    removed[f] = false;
+                    if seed_set.contains(&(f as u32)) {
+                        self.given_up[f] = true;
+                    }
+                }
             }
         }
         if !removed.iter().any(|&r| r) {
@@ -1523,6 +1608,8 @@ impl State {
                     UnresolvedReason::ContactsKept
                 } else if tangled.contains(&ca) || tangled.contains(&cb) {
                     UnresolvedReason::ComponentSelfIntersecting
+                } else if !self.comp_closed[ca as usize] || !self.comp_closed[cb as usize] {
+                    UnresolvedReason::OpenComponent
                 } else {
                     self.blocked_pair
                         .get(&(ca.min(cb), ca.max(cb)))
