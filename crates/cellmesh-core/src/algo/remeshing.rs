@@ -59,7 +59,7 @@ pub struct RemeshOptions {
     /// Smallest local length relative to L in adaptive mode. Default 0.2.
     pub adaptive_min_ratio: f64,
     /// Relaxation-only rounds (with valence flips) after the main rounds, which even out the
-    /// angles. Default 8.
+    /// angles. Default 12.
     pub smoothing_iterations: usize,
     /// Rounds of local refinement where the deviation exceeds the tolerance or faces
     /// self-intersect. Default 8.
@@ -76,7 +76,7 @@ impl Default for RemeshOptions {
             min_angle: 30.0,
             feature_angle: None,
             adaptive_min_ratio: 0.2,
-            smoothing_iterations: 8,
+            smoothing_iterations: 12,
             repair_rounds: 8,
         }
     }
@@ -272,7 +272,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             .iter()
             .map(|&(_, f)| cand.mesh.faces[f as usize])
             .collect();
-        if best.as_ref().is_none_or(|b| cand.score() < b.score()) {
+        if best.as_ref().map_or(true, |b| cand.score() < b.score()) {
             best = Some(cand);
         }
         if done || round == options.repair_rounds {
@@ -544,8 +544,8 @@ impl<'a> Input<'a> {
             .collect();
         let mut degree = vec![0u32; nv];
         let mut incident: Vec<Vec<u32>> = vec![Vec::new(); nv];
-        for e in 0..table.n_edges() {
-            if is_curve[e] {
+        for (e, _) in is_curve.iter().enumerate().filter(|(_, &c)| c) {
+            {
                 for &v in &table.edges[e] {
                     degree[v as usize] += 1;
                     incident[v as usize].push(e as u32);
@@ -1528,7 +1528,13 @@ impl State {
                     return None;
                 }
                 let tgt = add(scale(pa, sb / (sa + sb)), scale(pb, sa / (sa + sb)));
-                let q = add(p, scale(sub(tgt, p), 0.5));
+                let mut q = add(p, scale(sub(tgt, p), 0.5));
+                if self.opt_mode {
+                    let t = unit(sub(pb, pa));
+                    for _ in 0..self.desc_steps {
+                        q = self.angle_energy_step(v, [0.0; 3], q, Some(t));
+                    }
+                }
                 input.project_curve(q, curve)
             }
             Kind::Free => {
@@ -1569,7 +1575,7 @@ impl State {
                 if self.opt_mode && (!self.resampling || self.main_opt) {
                     let mut q = if self.resampling { c } else { p };
                     for _ in 0..self.desc_steps {
-                        q = self.angle_energy_step(v, n, q);
+                        q = self.angle_energy_step(v, n, q, None);
                     }
                     c = q;
                 }
@@ -1604,7 +1610,7 @@ impl State {
 
     /// One descent step of [`Self::angle_energy`] in the tangent plane with a backtracking
     /// line search; returns the new (unprojected) position.
-    fn angle_energy_step(&self, v: VertexId, n: Vec3, p: Vec3) -> Vec3 {
+    fn angle_energy_step(&self, v: VertexId, n: Vec3, p: Vec3, line: Option<Vec3>) -> Vec3 {
         let third = std::f64::consts::FRAC_PI_3;
         let mut g = [0.0; 3];
         let mut len = 0.0;
@@ -1644,7 +1650,10 @@ impl State {
             let dpr = scale(away(rp, rq), 1.0 / lw);
             g = add(g, scale(dpr, 2.0 * (ang[2] - third)));
         }
-        let g = sub(g, scale(n, dot(n, g)));
+        let g = match line {
+            Some(t) => scale(t, dot(t, g)),
+            None => sub(g, scale(n, dot(n, g))),
+        };
         let gl = norm(g);
         if gl <= 0.0 || k == 0 {
             return p;
@@ -1769,9 +1778,9 @@ impl State {
         let nv = self.hm.vertex_capacity();
         let mut map = vec![NONE; nv];
         let mut k = 0u32;
-        for v in 0..nv {
+        for (v, slot) in map.iter_mut().enumerate() {
             if !self.hm.is_vertex_deleted(VertexId(v as u32)) {
-                map[v] = k;
+                *slot = k;
                 k += 1;
             }
         }
@@ -2036,12 +2045,13 @@ impl State {
                     .filter(|&&g| !self.hm.face_vertices(g).contains(&v0))
                     .map(|&g| self.face_min_angle(g))
                     .fold(180.0, f64::min);
-                if new.min(v1_rest) > old + 1e-9 && self.collapse_within(input, v0, v1, tolerance) {
-                    if self.do_collapse(h) {
-                        report.n_collapses += 1;
-                        let _ = self.relocate(input, v1);
-                        return true;
-                    }
+                if new.min(v1_rest) > old + 1e-9
+                    && self.collapse_within(input, v0, v1, tolerance)
+                    && self.do_collapse(h)
+                {
+                    report.n_collapses += 1;
+                    let _ = self.relocate(input, v1);
+                    return true;
                 }
             }
         }
