@@ -12,7 +12,12 @@
 //!    triangulation, refinement to the surrounding edge length and bi-Laplacian fairing), which
 //!    meet the surface with continuous tangent planes. Each vertex remembers the ring size last
 //!    used around it; a region that still intersects (or whose hole could not be filled) is
-//!    removed again with one ring more, up to `max_ring`. A removed region is a topological disk
+//!    removed again with one ring more, up to `max_ring`. Regions are grown until removing them
+//!    pinches no vertex and cuts off no island (a remaining piece at most a quarter of the
+//!    largest one), do not grow over the input's own boundary, and are left (reported) when one
+//!    would take more than `max_region_fraction` of its component (after falling back to the
+//!    intersecting faces alone) or the removals more than `max_removed_fraction` over all
+//!    rounds. A removed region is a topological disk
 //!    in the common case, so the topology is kept; when it is not (it wraps a handle, or two
 //!    sheets of a thin part) the filled surface may have other Betti numbers, which the report
 //!    gives before and after.
@@ -23,7 +28,9 @@
 //!    shrinks there) until they lie on their side of `A` at least `gap` local edge lengths away
 //!    (sphere tracing with the signed distance to `A`). When a pair still meets in a later
 //!    round, `A`'s vertices of the pair are pushed out of `B` too and the gap grows by 1.5 per
-//!    round. Components that do not meet are never touched, nested or not.
+//!    round. Components that do not meet are never touched, nested or not. Pairs are separated
+//!    only once both components are free of self-intersections, and never when one of them is
+//!    open (inside and outside are undefined then).
 //! 3. **Local re-check**: only faces created or moved in a round are tested against the mesh
 //!    (BVH box queries with the exact pair test); pairs between untouched faces carry over.
 //!    When the local checks find nothing, one full exact check confirms it.
