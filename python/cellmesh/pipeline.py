@@ -116,7 +116,7 @@ def run_pipeline(
         return time.perf_counter()
 
     t = stage(0, "repair")
-    repaired, repair_report = repair(mesh, **(repair_options or {}))
+    repaired, repair_report = repair(mesh, **{"open_sheets": "drop", **(repair_options or {})})
     seconds["repair"] = time.perf_counter() - t
     sheets = [s for s in repair_report.open_sheets if not s["dropped"]]
     if sheets:
@@ -124,7 +124,10 @@ def run_pipeline(
         raise InvalidMeshError(
             f"{len(sheets)} open sheet(s) enclose no volume (the largest: {big['n_faces']} faces, area "
             f"{big['area']:.4g}), so no closed surface can be made from them without inventing a volume; "
-            "drop them with repair_options={'open_sheets': 'drop'} (CLI: --drop-open-sheets)")
+            "leave open_sheets='drop' (the default) to drop them and condition the rest")
+    if repaired.n_faces == 0:
+        raise InvalidMeshError("nothing is left after repair: the input has no closed surface (only open sheets "
+                               "that enclose no volume, or components too small to keep)")
 
     t = stage(1, "remesh")
     tol = resolve_tolerance(tolerance, repaired)

@@ -5,7 +5,8 @@ faces, split non-manifold edges and vertices, orient outward, drop tiny componen
 self-intersections), remesh within --tolerance of the repaired input (isotropic at --target-edge, or
 curvature-adaptive with --adaptive) and verify (closed, oriented, no self-intersections, Betti numbers
 and markers kept; quality bar reported). If a required check fails nothing is written and the message
-says which check failed and why. A non-orientable input is refused.
+says which check failed and why. A non-orientable input is refused; open sheets that enclose no
+volume are dropped and reported (--refuse-open-sheets refuses them).
 
 --recipe gamer runs BlendGAMer's recipe instead: smooth 15; decimate by edge length (rate 1.5, 5
 iterations); smooth 15; decimate (rate 1.0, 5 iterations); smooth 20; normal smoothing K=1.
@@ -34,8 +35,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "bounding-box diagonal such as 0.5%% (default 0.5%%)")
     p.add_argument("--adaptive", action="store_true",
                    help="curvature-adaptive edge lengths (smaller where the surface bends)")
-    p.add_argument("--drop-open-sheets", action="store_true",
-                   help="drop open components that enclose no volume instead of refusing the mesh")
+    p.add_argument("--refuse-open-sheets", action="store_true",
+                   help="refuse a mesh with open components that enclose no volume instead of dropping them "
+                        "(they are always reported)")
     p.add_argument("--report", metavar="JSON", help="write the full report (every stage and check) as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress, no summary")
 
@@ -127,15 +129,15 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidArgumentError(f"{args.output}: output is the input; give another OUT so the input is kept")
     mesh = read(args.input)
     if args.recipe is not None:
-        if args.target_edge is not None or args.tolerance is not None or args.adaptive or args.drop_open_sheets:
-            raise InvalidArgumentError("--target-edge, --tolerance, --adaptive and --drop-open-sheets belong to the default pipeline, "
+        if args.target_edge is not None or args.tolerance is not None or args.adaptive or args.refuse_open_sheets:
+            raise InvalidArgumentError("--target-edge, --tolerance, --adaptive and --refuse-open-sheets belong to the default pipeline, "
                                        "not to --recipe")
         return _run_recipe(args, mesh)
     show = not args.quiet and sys.stderr.isatty() and mesh.n_faces > PROGRESS_FACES
     with _progress(show, mesh.n_faces) as on_stage:
         out, report = condition(mesh, target_edge_length=args.target_edge, tolerance=args.tolerance,
                                 adaptive=args.adaptive, on_stage=on_stage,
-                                repair_options={"open_sheets": "drop"} if args.drop_open_sheets else None)
+                                repair_options={"open_sheets": "keep"} if args.refuse_open_sheets else None)
     write(out, args.output)
     if args.report:
         with atomic_path(Path(args.report)) as tmp:
@@ -147,6 +149,11 @@ def run(args: argparse.Namespace) -> int:
               f"(repair {report.seconds['repair']:.2f}, remesh {report.seconds['remesh']:.2f}, "
               f"verify {report.seconds['verify']:.2f})")
         print(f"  target edge length {report.target_edge_length:.4g}, tolerance {report.tolerance:.4g}")
+        changes = report.repair.changes
+        if changes:
+            print("  repair: " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in changes.items()))
+        for s in report.repair.open_sheets:
+            print(f"  dropped an open sheet that encloses no volume: {s['n_faces']} faces, area {s['area']:.4g}")
         for c in report.verification.checks:
             print(f"  {c}")
         if f.get("betti") is not None:
