@@ -59,7 +59,7 @@ pub struct RemeshOptions {
     /// Smallest local length relative to L in adaptive mode. Default 0.2.
     pub adaptive_min_ratio: f64,
     /// Relaxation-only rounds (with valence flips) after the main rounds, which even out the
-    /// angles. Default 12.
+    /// angles. Default 8.
     pub smoothing_iterations: usize,
     /// Rounds of local refinement where the deviation exceeds the tolerance or faces
     /// self-intersect. Default 8.
@@ -76,7 +76,7 @@ impl Default for RemeshOptions {
             min_angle: 30.0,
             feature_angle: None,
             adaptive_min_ratio: 0.2,
-            smoothing_iterations: 12,
+            smoothing_iterations: 8,
             repair_rounds: 8,
         }
     }
