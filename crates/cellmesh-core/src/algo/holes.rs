@@ -51,7 +51,7 @@
 //! - L. Kobbelt, S. Campagna, J. Vorsatz, H.-P. Seidel, "Interactive multi-resolution modeling on
 //!   arbitrary meshes", SIGGRAPH 1998 (fairing by the discrete bi-Laplacian).
 
-use std::collections::{HashMap, HashSet};
+use std::collections::{BTreeSet, BinaryHeap, HashMap, HashSet};
 
 use crate::algo::quality::angle_between;
 use crate::error::{Error, Result};
@@ -66,6 +66,14 @@ const TANGENTIAL_ITERATIONS: usize = 5;
 /// Loops with more edges than this are triangulated by valence balancing instead of the
 /// (cubic-time, quadratic-memory) dynamic programme.
 pub const MAX_DP_EDGES: usize = 1000;
+
+/// Planar loops longer than this are triangulated in their plane instead of by the dynamic
+/// programme.
+pub const PLANAR_DP_EDGES: usize = 64;
+
+/// A loop is planar when no rim vertex is farther than this times the loop's diameter from its
+/// best-fit plane.
+pub const PLANAR_TOLERANCE: f64 = 1e-3;
 
 /// Marker of the faces that fill a hole.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -212,23 +220,46 @@ pub fn fill_holes(
         }
         if let Some(limit) = options.max_loop_edges {
             if n_edges > limit {
-                report.holes_skipped.push(skip(SkipReason::TooManyEdges { limit }));
+                report
+                    .holes_skipped
+                    .push(skip(SkipReason::TooManyEdges { limit }));
                 continue;
             }
         }
         if let Some(limit) = options.max_hole_diameter {
             if diameter > limit {
-                report.holes_skipped.push(skip(SkipReason::TooWide { limit }));
+                report
+                    .holes_skipped
+                    .push(skip(SkipReason::TooWide { limit }));
                 continue;
             }
         }
-        let triangles = if n_edges <= MAX_DP_EDGES {
+        let rim: Vec<Vec3> = hole
+            .vertices
+            .iter()
+            .map(|&v| mesh.positions[v as usize])
+            .collect();
+        let plane_normal = polygon_normal(&rim);
+        let planar = distance_from_plane(&rim, plane_normal) <= PLANAR_TOLERANCE * diameter;
+        let in_plane = if n_edges > MAX_DP_EDGES || (planar && n_edges > PLANAR_DP_EDGES) {
+            triangulate_in_plane(mesh, &hole, plane_normal, &edge_set)
+        } else {
+            None
+        };
+        // a planar patch triangulated in its plane must not fold: checked after fairing
+        let fold_check =
+            (planar && in_plane.is_some()).then(|| scale(plane_normal, 1.0 / norm(plane_normal)));
+        let triangles = if in_plane.is_some() {
+            in_plane
+        } else if n_edges <= MAX_DP_EDGES {
             triangulate(mesh, &hole, &edge_set)
         } else {
             triangulate_by_valence(mesh, &hole, &edge_set, &adjacency)
         };
         let Some(triangles) = triangles else {
-            report.holes_skipped.push(skip(SkipReason::NoManifoldTriangulation));
+            report
+                .holes_skipped
+                .push(skip(SkipReason::NoManifoldTriangulation));
             continue;
         };
         let mut patch = Patch::default();
@@ -247,25 +278,74 @@ pub fn fill_holes(
                 .collect();
             refine_patch(&mut patch, &mut out.positions, &mut sigma, &mut edge_set);
             if options.patch == PatchShape::Faired && out.positions.len() > first_new_vertex {
+                let refined = fold_check.map(|_| {
+                    (
+                        patch.faces.clone(),
+                        out.positions[first_new_vertex..].to_vec(),
+                    )
+                });
                 fair_patch(&patch, &mut out.positions, first_new_vertex, &adjacency);
                 relax(&mut patch, &out.positions, &mut edge_set);
                 for _ in 0..TANGENTIAL_ITERATIONS {
                     smooth_tangentially(&patch, &mut out.positions, first_new_vertex);
                     relax(&mut patch, &out.positions, &mut edge_set);
                 }
+                if let (Some(n), Some((faces, positions))) = (fold_check, refined) {
+                    if folds(&patch.faces, &out.positions, n) {
+                        // back to the flat refined patch
+                        for t in &patch.faces {
+                            for i in 0..3 {
+                                edge_set.remove(&key(t[i], t[(i + 1) % 3]));
+                            }
+                        }
+                        for t in &faces {
+                            for i in 0..3 {
+                                edge_set.insert(key(t[i], t[(i + 1) % 3]));
+                            }
+                        }
+                        for e in &hole_rim_keys(&hole) {
+                            edge_set.insert(*e);
+                        }
+                        patch = Patch::default();
+                        for t in faces {
+                            patch.push(t);
+                        }
+                        out.positions.truncate(first_new_vertex);
+                        out.positions.extend_from_slice(&positions);
+                    }
+                }
             }
         }
         let marker = match options.marker {
             FillMarker::Fixed(m) => m,
-            FillMarker::FromNeighbours => majority(hole.rim_faces.iter().map(|&f| mesh.markers[f as usize])),
+            FillMarker::FromNeighbours => {
+                majority(hole.rim_faces.iter().map(|&f| mesh.markers[f as usize]))
+            }
         };
         report.holes_filled += 1;
         report.faces_added += patch.faces.len();
-        out.markers.extend(std::iter::repeat(marker).take(patch.faces.len()));
+        out.markers
+            .extend(std::iter::repeat(marker).take(patch.faces.len()));
         out.faces.extend_from_slice(&patch.faces);
     }
     report.vertices_added = out.positions.len() - mesh.positions.len();
     Ok((out, report))
+}
+
+/// True when a patch face's normal points against `n` (or vanishes).
+fn folds(faces: &[[u32; 3]], positions: &[Vec3], n: Vec3) -> bool {
+    faces.iter().any(|t| {
+        let [a, b, c] = t.map(|v| positions[v as usize]);
+        !(dot(cross(sub(b, a), sub(c, a)), n) > 0.0)
+    })
+}
+
+/// Keys of the rim edges of a hole (edges of the surface).
+fn hole_rim_keys(hole: &Hole) -> Vec<u64> {
+    let n = hole.vertices.len();
+    (0..n)
+        .map(|i| key(hole.vertices[i], hole.vertices[(i + 1) % n]))
+        .collect()
 }
 
 #[inline]
@@ -280,7 +360,10 @@ fn majority(markers: impl Iterator<Item = i32>) -> i32 {
     let mut best = (0usize, 0i32);
     let mut i = 0;
     while i < all.len() {
-        let j = all[i..].iter().position(|&m| m != all[i]).map_or(all.len(), |k| i + k);
+        let j = all[i..]
+            .iter()
+            .position(|&m| m != all[i])
+            .map_or(all.len(), |k| i + k);
         if j - i > best.0 {
             best = (j - i, all[i]);
         }
@@ -387,7 +470,10 @@ fn trace_loops(mesh: &SurfaceMesh, edges: &EdgeTable) -> Vec<Hole> {
             continue;
         }
         let f = edges.faces_of(e)[0];
-        let Some(c) = edges.face_edges[f as usize].iter().position(|&x| x as usize == e) else {
+        let Some(c) = edges.face_edges[f as usize]
+            .iter()
+            .position(|&x| x as usize == e)
+        else {
             continue;
         };
         let t = mesh.faces[f as usize];
@@ -608,9 +694,21 @@ fn triangulate(mesh: &SurfaceMesh, hole: &Hole, edge_set: &HashSet<u64>) -> Opti
                 }
                 let c = cross(sub(p[m], p[i]), sub(p[k], p[i]));
                 let l = norm(c);
-                let nt = if l > 0.0 && l.is_finite() { scale(c, 1.0 / l) } else { [0.0; 3] };
-                let nl = if m == i + 1 { rim_normal[i] } else { normal[idx(i, m)] };
-                let nr = if k == m + 1 { rim_normal[m] } else { normal_t[idx(k, m)] };
+                let nt = if l > 0.0 && l.is_finite() {
+                    scale(c, 1.0 / l)
+                } else {
+                    [0.0; 3]
+                };
+                let nl = if m == i + 1 {
+                    rim_normal[i]
+                } else {
+                    normal[idx(i, m)]
+                };
+                let nr = if k == m + 1 {
+                    rim_normal[m]
+                } else {
+                    normal_t[idx(k, m)]
+                };
                 let mut d = wl
                     .dihedral
                     .max(wr.dihedral)
@@ -726,6 +824,296 @@ fn triangulate_by_valence(
 }
 
 // ---------------------------------------------------------------------------------------------
+// Polygons in a plane (long and planar loops; also used by the OBJ reader)
+
+/// Twice the vector area of a closed polygon (Newell's normal): its direction is the normal of
+/// the best-fit plane, oriented so the polygon runs counter-clockwise around it.
+pub(crate) fn polygon_normal(p: &[Vec3]) -> Vec3 {
+    let mut n = [0.0; 3];
+    let Some(&o) = p.first() else {
+        return n;
+    };
+    for i in 0..p.len() {
+        let (a, b) = (sub(p[i], o), sub(p[(i + 1) % p.len()], o));
+        n = add(n, cross(a, b));
+    }
+    n
+}
+
+/// The polygon projected onto the plane through its centroid normal to `n`, in coordinates
+/// `(u, w)` with `u × w = n/|n|` (a polygon counter-clockwise around `n` stays counter-clockwise),
+/// or `None` when `n` is zero or not finite.
+pub(crate) fn project_to_plane(p: &[Vec3], n: Vec3) -> Option<Vec<[f64; 2]>> {
+    let l = norm(n);
+    if !(l > 0.0 && l.is_finite()) || p.is_empty() {
+        return None;
+    }
+    let n = scale(n, 1.0 / l);
+    // the axis least aligned with n gives a well-conditioned first tangent
+    let k = (0..3)
+        .min_by(|&i, &j| n[i].abs().total_cmp(&n[j].abs()))
+        .unwrap_or(0);
+    let mut e = [0.0; 3];
+    e[k] = 1.0;
+    let u = sub(e, scale(n, dot(e, n)));
+    let u = scale(u, 1.0 / norm(u));
+    let w = cross(n, u);
+    let c = scale(
+        p.iter().fold([0.0; 3], |s, &x| add(s, x)),
+        1.0 / p.len() as f64,
+    );
+    let out: Vec<[f64; 2]> = p
+        .iter()
+        .map(|&x| {
+            let d = sub(x, c);
+            [dot(d, u), dot(d, w)]
+        })
+        .collect();
+    out.iter().flatten().all(|x| x.is_finite()).then_some(out)
+}
+
+#[inline]
+fn orient(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> f64 {
+    use robust::{orient2d, Coord};
+    orient2d(
+        Coord { x: a[0], y: a[1] },
+        Coord { x: b[0], y: b[1] },
+        Coord { x: c[0], y: c[1] },
+    )
+}
+
+/// Closed segments `ab` and `cd` share a point (exact predicates).
+fn segments_touch(a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]) -> bool {
+    let on = |p: [f64; 2], q: [f64; 2], r: [f64; 2]| {
+        r[0] >= p[0].min(q[0])
+            && r[0] <= p[0].max(q[0])
+            && r[1] >= p[1].min(q[1])
+            && r[1] <= p[1].max(q[1])
+    };
+    let (o1, o2, o3, o4) = (
+        orient(a, b, c),
+        orient(a, b, d),
+        orient(c, d, a),
+        orient(c, d, b),
+    );
+    if o1 * o2 < 0.0 && o3 * o4 < 0.0 {
+        return true;
+    }
+    (o1 == 0.0 && on(a, b, c))
+        || (o2 == 0.0 && on(a, b, d))
+        || (o3 == 0.0 && on(c, d, a))
+        || (o4 == 0.0 && on(c, d, b))
+}
+
+/// True when the closed polygon is simple: no repeated points, no two edges meeting except
+/// consecutive ones at their shared corner, and consecutive edges not doubling back. Edges are
+/// swept in order of their smallest x, so the cost is O(n log n) plus the pairs whose x ranges
+/// overlap.
+pub(crate) fn is_simple_polygon(p: &[[f64; 2]]) -> bool {
+    let n = p.len();
+    if n < 3 {
+        return false;
+    }
+    let seg = |i: usize| (p[i], p[(i + 1) % n]);
+    let mut order: Vec<usize> = (0..n).collect();
+    let xmin = |i: usize| p[i][0].min(p[(i + 1) % n][0]);
+    order.sort_by(|&i, &j| xmin(i).total_cmp(&xmin(j)).then(i.cmp(&j)));
+    for (oi, &i) in order.iter().enumerate() {
+        let (a, b) = seg(i);
+        if a == b {
+            return false;
+        }
+        let xmax = a[0].max(b[0]);
+        let (ylo, yhi) = (a[1].min(b[1]), a[1].max(b[1]));
+        for &j in &order[oi + 1..] {
+            if xmin(j) > xmax {
+                break;
+            }
+            let (c, d) = seg(j);
+            if c[1].max(d[1]) < ylo || c[1].min(d[1]) > yhi {
+                continue;
+            }
+            let adjacent = (i + 1) % n == j || (j + 1) % n == i;
+            if adjacent && n > 3 || n == 3 {
+                // shared corner s, other ends x (of i) and y (of j)
+                let (s, x, y) = if (i + 1) % n == j {
+                    (b, a, d)
+                } else {
+                    (a, b, c)
+                };
+                if orient(s, x, y) == 0.0 && dot2(sub2(x, s), sub2(y, s)) > 0.0 {
+                    return false;
+                }
+                if n == 3 {
+                    continue;
+                }
+                // the far ends must not touch the other segment
+                if segments_touch(x, x, c, d) || segments_touch(y, y, a, b) {
+                    return false;
+                }
+                continue;
+            }
+            if segments_touch(a, b, c, d) {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+#[inline]
+fn sub2(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    [a[0] - b[0], a[1] - b[1]]
+}
+
+#[inline]
+fn dot2(a: [f64; 2], b: [f64; 2]) -> f64 {
+    a[0] * b[0] + a[1] * b[1]
+}
+
+/// Ear clipping of a simple polygon, counter-clockwise in the plane (positive area). Among the
+/// ears the best-shaped one (largest `4√3·area / Σ edge²`, ties: the smaller index) is cut first
+/// (a heap with lazy invalidation); an ear is a strictly convex corner whose triangle holds no
+/// other remaining corner (only non-convex corners need testing) and whose diagonal is not
+/// `forbidden`. Returns triangles as corner indices in polygon order (counter-clockwise), or
+/// `None` when the polygon is not simple, has no positive area, or gets stuck (every remaining
+/// ear forbidden). O(n·r) time for `r` non-convex corners.
+pub(crate) fn ear_clip(
+    p: &[[f64; 2]],
+    forbidden: impl Fn(usize, usize) -> bool,
+) -> Option<Vec<[usize; 3]>> {
+    let n = p.len();
+    if n < 3 || !is_simple_polygon(p) {
+        return None;
+    }
+    let area2: f64 = (0..n)
+        .map(|i| {
+            let (a, b) = (p[i], p[(i + 1) % n]);
+            a[0] * b[1] - a[1] * b[0]
+        })
+        .sum();
+    if !(area2 > 0.0) {
+        return None;
+    }
+    let mut prev: Vec<usize> = (0..n).map(|i| (i + n - 1) % n).collect();
+    let mut next: Vec<usize> = (0..n).map(|i| (i + 1) % n).collect();
+    let mut alive = vec![true; n];
+    let mut version = vec![0u32; n];
+    let convex =
+        |i: usize, prev: &[usize], next: &[usize]| orient(p[prev[i]], p[i], p[next[i]]) > 0.0;
+    let mut nonconvex: std::collections::BTreeSet<usize> =
+        (0..n).filter(|&i| !convex(i, &prev, &next)).collect();
+    let ear_quality = |i: usize,
+                       prev: &[usize],
+                       next: &[usize],
+                       nonconvex: &std::collections::BTreeSet<usize>|
+     -> Option<f64> {
+        let (a, b, c) = (prev[i], i, next[i]);
+        if orient(p[a], p[b], p[c]) <= 0.0 || forbidden(a, c) {
+            return None;
+        }
+        for &q in nonconvex {
+            if q == a || q == c {
+                continue;
+            }
+            let x = p[q];
+            if orient(p[a], p[b], x) >= 0.0
+                && orient(p[b], p[c], x) >= 0.0
+                && orient(p[c], p[a], x) >= 0.0
+            {
+                return None;
+            }
+        }
+        let (u, v, w) = (sub2(p[b], p[a]), sub2(p[c], p[b]), sub2(p[a], p[c]));
+        let s = dot2(u, u) + dot2(v, v) + dot2(w, w);
+        let area = 0.5 * (u[0] * (-w[1]) - u[1] * (-w[0])).abs();
+        let q = 4.0 * 3f64.sqrt() * area / s;
+        Some(if q.is_finite() { q.max(0.0) } else { 0.0 })
+    };
+    let mut heap: BinaryHeap<(u64, std::cmp::Reverse<usize>, u32)> = BinaryHeap::new();
+    for i in 0..n {
+        if let Some(q) = ear_quality(i, &prev, &next, &nonconvex) {
+            heap.push((q.to_bits(), std::cmp::Reverse(i), 0));
+        }
+    }
+    let mut out = Vec::with_capacity(n - 2);
+    let mut remaining = n;
+    while remaining > 3 {
+        let (_, std::cmp::Reverse(i), ver) = heap.pop()?;
+        if !alive[i] || ver != version[i] {
+            continue;
+        }
+        let (a, c) = (prev[i], next[i]);
+        out.push([a, i, c]);
+        alive[i] = false;
+        nonconvex.remove(&i);
+        next[a] = c;
+        prev[c] = a;
+        remaining -= 1;
+        for j in [a, c] {
+            version[j] += 1;
+            if convex(j, &prev, &next) {
+                nonconvex.remove(&j);
+            } else {
+                nonconvex.insert(j);
+            }
+        }
+        // the ear status of corners near the cut may change too: neighbours of a and c
+        for j in [prev[a], a, c, next[c]] {
+            if !alive[j] {
+                continue;
+            }
+            if j != a && j != c {
+                version[j] += 1;
+            }
+            if let Some(q) = ear_quality(j, &prev, &next, &nonconvex) {
+                heap.push((q.to_bits(), std::cmp::Reverse(j), version[j]));
+            }
+        }
+    }
+    let a = (0..n).find(|&i| alive[i])?;
+    let (b, c) = (next[a], next[next[a]]);
+    out.push([a, b, c]);
+    Some(out)
+}
+
+/// Largest distance of a rim vertex from the plane through the rim's centroid normal to `n`.
+fn distance_from_plane(p: &[Vec3], n: Vec3) -> f64 {
+    let l = norm(n);
+    if !(l > 0.0 && l.is_finite()) || p.is_empty() {
+        return f64::INFINITY;
+    }
+    let n = scale(n, 1.0 / l);
+    let c = scale(
+        p.iter().fold([0.0; 3], |s, &x| add(s, x)),
+        1.0 / p.len() as f64,
+    );
+    p.iter()
+        .map(|&x| dot(sub(x, c), n).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Triangulation of the loop projected onto its best-fit plane (Newell normal), by ear
+/// clipping; `None` when the projection is not a simple polygon or every remaining ear would
+/// use an existing edge as diagonal.
+fn triangulate_in_plane(
+    mesh: &SurfaceMesh,
+    hole: &Hole,
+    normal: Vec3,
+    edge_set: &HashSet<u64>,
+) -> Option<Vec<[u32; 3]>> {
+    let v = &hole.vertices;
+    let p: Vec<Vec3> = v.iter().map(|&i| mesh.positions[i as usize]).collect();
+    let q = project_to_plane(&p, normal)?;
+    let tris = ear_clip(&q, |i, j| edge_set.contains(&key(v[i], v[j])))?;
+    Some(
+        tris.into_iter()
+            .map(|[a, b, c]| [v[a], v[b], v[c]])
+            .collect(),
+    )
+}
+
+// ---------------------------------------------------------------------------------------------
 // Refinement and relaxation of a patch
 
 /// The faces of one patch with a directed-edge index.
@@ -764,11 +1152,27 @@ fn third(t: [u32; 3], a: u32, b: u32) -> u32 {
 
 /// Flip patch edges until every interior patch edge is locally Delaunay (opposite angles sum to at
 /// most π), skipping flips that would create an existing edge or fold the surface.
-fn relax(patch: &mut Patch, positions: &[Vec3], edge_set: &mut HashSet<u64>) -> usize {
+///
+/// Sweeps over the patch faces in index order, but only over *dirty* faces: the faces in `seeds`
+/// and afterwards those changed by a flip or next to one (a face whose edges and neighbours did
+/// not change since its last examination cannot flip). A face dirtied ahead of the current one is
+/// visited in the same sweep, one behind in the next, so the flips are those of full sweeps, at a
+/// cost proportional to the work done. At most 100 sweeps.
+fn relax_faces(
+    patch: &mut Patch,
+    positions: &[Vec3],
+    edge_set: &mut HashSet<u64>,
+    seeds: impl IntoIterator<Item = usize>,
+) -> usize {
+    let mut current: BTreeSet<usize> = seeds.into_iter().collect();
+    let mut next: BTreeSet<usize> = BTreeSet::new();
     let mut total = 0;
     for _ in 0..100 {
-        let mut flips = 0;
-        for f1 in 0..patch.faces.len() {
+        if current.is_empty() {
+            break;
+        }
+        while let Some(f1) = current.pop_first() {
+            let mut flipped = false;
             for i in 0..3 {
                 let t1 = patch.faces[f1];
                 let (a, b) = (t1[i], t1[(i + 1) % 3]);
@@ -790,10 +1194,7 @@ fn relax(patch: &mut Patch, positions: &[Vec3], edge_set: &mut HashSet<u64>) -> 
                 if !(angle_c + angle_d > std::f64::consts::PI + 1e-9) {
                     continue;
                 }
-                let n_old = add(
-                    unit_normal(p(a), p(b), p(c)),
-                    unit_normal(p(b), p(a), p(d)),
-                );
+                let n_old = add(unit_normal(p(a), p(b), p(c)), unit_normal(p(b), p(a), p(d)));
                 let n1 = unit_normal(p(a), p(d), p(c));
                 let n2 = unit_normal(p(d), p(b), p(c));
                 if dot(n1, n2) <= 0.0 || dot(n1, n_old) <= 0.0 || dot(n2, n_old) <= 0.0 {
@@ -803,18 +1204,41 @@ fn relax(patch: &mut Patch, positions: &[Vec3], edge_set: &mut HashSet<u64>) -> 
                 patch.set(f2, [d, b, c]);
                 edge_set.remove(&key(a, b));
                 edge_set.insert(key(c, d));
-                flips += 1;
+                total += 1;
+                flipped = true;
+                // f2 and the faces across the four outer edges see a new configuration
+                let mut touched = vec![f2];
+                for (x, y) in [(a, d), (d, b), (b, c), (c, a)] {
+                    if let Some(&g) = patch.half.get(&(y, x)) {
+                        touched.push(g);
+                    }
+                }
+                for g in touched {
+                    if g > f1 {
+                        current.insert(g);
+                    } else if g != f1 {
+                        next.insert(g);
+                    }
+                }
+            }
+            if flipped {
+                next.insert(f1);
             }
         }
-        total += flips;
-        if flips == 0 {
-            break;
-        }
+        std::mem::swap(&mut current, &mut next);
     }
     total
 }
 
-/// Liepa's refinement: centroid splits until the patch density matches the rim's, with relaxation.
+/// [`relax_faces`] over the whole patch.
+fn relax(patch: &mut Patch, positions: &[Vec3], edge_set: &mut HashSet<u64>) -> usize {
+    let n = patch.faces.len();
+    relax_faces(patch, positions, edge_set, 0..n)
+}
+
+/// Liepa's refinement: centroid splits until the patch density matches the rim's, with relaxation
+/// after every round (of the faces the splits changed and their neighbours; only faces changed
+/// since the previous round can split).
 fn refine_patch(
     patch: &mut Patch,
     positions: &mut Vec<Vec3>,
@@ -823,17 +1247,20 @@ fn refine_patch(
 ) {
     let alpha = std::f64::consts::SQRT_2;
     relax(patch, positions, edge_set);
+    let mut candidates: Vec<usize> = (0..patch.faces.len()).collect();
     for _ in 0..64 {
-        let mut split = 0;
-        let n_faces = patch.faces.len();
-        for f in 0..n_faces {
+        let mut dirty: BTreeSet<usize> = BTreeSet::new();
+        for &f in &candidates {
             let t = patch.faces[f];
-            let q = [positions[t[0] as usize], positions[t[1] as usize], positions[t[2] as usize]];
+            let q = [
+                positions[t[0] as usize],
+                positions[t[1] as usize],
+                positions[t[2] as usize],
+            ];
             let s = [sigma[&t[0]], sigma[&t[1]], sigma[&t[2]]];
             let centre = scale(add(add(q[0], q[1]), q[2]), 1.0 / 3.0);
             let s_c = (s[0] + s[1] + s[2]) / 3.0;
-            let dense_enough =
-                (0..3).any(|m| !(alpha * dist(centre, q[m]) > s_c.max(s[m])));
+            let dense_enough = (0..3).any(|m| !(alpha * dist(centre, q[m]) > s_c.max(s[m])));
             if dense_enough {
                 continue;
             }
@@ -841,17 +1268,38 @@ fn refine_patch(
             positions.push(centre);
             sigma.insert(x, s_c);
             patch.set(f, [t[0], t[1], x]);
+            dirty.insert(f);
+            dirty.insert(patch.faces.len());
             patch.push([t[1], t[2], x]);
+            dirty.insert(patch.faces.len());
             patch.push([t[2], t[0], x]);
             for &v in &t {
                 edge_set.insert(key(v, x));
             }
-            split += 1;
         }
-        if split == 0 {
+        if dirty.is_empty() {
             break;
         }
-        relax(patch, positions, edge_set);
+        // neighbours across the split faces' outer edges
+        let split: Vec<usize> = dirty.iter().copied().collect();
+        for &f in &split {
+            let t = patch.faces[f];
+            for i in 0..3 {
+                if let Some(&g) = patch.half.get(&(t[(i + 1) % 3], t[i])) {
+                    dirty.insert(g);
+                }
+            }
+        }
+        // faces changed by this round's splits and flips are the candidates of the next round
+        let before: Vec<[u32; 3]> = patch.faces.clone();
+        let n_old = before.len();
+        relax_faces(patch, positions, edge_set, dirty.iter().copied());
+        candidates = split
+            .into_iter()
+            .chain((0..n_old).filter(|&f| before[f] != patch.faces[f]))
+            .collect();
+        candidates.sort_unstable();
+        candidates.dedup();
     }
 }
 
@@ -900,7 +1348,10 @@ fn fair_patch(patch: &Patch, positions: &mut [Vec3], first_new: usize, adjacency
     let mut nbrs: Vec<Vec<usize>> = Vec::new();
     for k in 0..ni {
         let v = ids[k];
-        let list: Vec<usize> = patch_nbrs[&v].iter().map(|&u| intern(u, &mut ids)).collect();
+        let list: Vec<usize> = patch_nbrs[&v]
+            .iter()
+            .map(|&u| intern(u, &mut ids))
+            .collect();
         nbrs.push(list);
     }
     let n_ring = ids.len();
@@ -1028,7 +1479,11 @@ fn smooth_tangentially(patch: &Patch, positions: &mut [Vec3], first_new: usize) 
         let mut count = 0.0;
         for &f in faces {
             let t = patch.faces[f];
-            let [a, b, c] = [positions[t[0] as usize], positions[t[1] as usize], positions[t[2] as usize]];
+            let [a, b, c] = [
+                positions[t[0] as usize],
+                positions[t[1] as usize],
+                positions[t[2] as usize],
+            ];
             normal = add(normal, cross(sub(b, a), sub(c, a)));
             // each neighbour appears in two faces around an interior vertex: weight 1/2 each
             for &u in &t {
