@@ -849,3 +849,153 @@ proptest! {
         check_no_panic(&bytes, format, name);
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// OBJ polygons: concave ones are cut by ear clipping, never fanned into overlapping faces
+
+fn tri_area(m: &SurfaceMesh, f: usize) -> f64 {
+    let [a, b, c] = m.triangle(f);
+    let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+    let n = [
+        u[1] * v[2] - u[2] * v[1],
+        u[2] * v[0] - u[0] * v[2],
+        u[0] * v[1] - u[1] * v[0],
+    ];
+    0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt()
+}
+
+/// Signed normal of a face (not normalised).
+fn face_normal(m: &SurfaceMesh, f: usize) -> [f64; 3] {
+    let [a, b, c] = m.triangle(f);
+    let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+    [
+        u[1] * v[2] - u[2] * v[1],
+        u[2] * v[0] - u[0] * v[2],
+        u[0] * v[1] - u[1] * v[0],
+    ]
+}
+
+#[test]
+fn obj_concave_polygons_are_ear_clipped() {
+    // an arrow-head quad with a reflex corner at (1, 1): the fan from its first corner (2, 0)
+    // goes outside the quad; and an L-shaped hexagon whose third corner is reflex
+    let text = b"v 0 0 0\nv 2 0 0\nv 1 1 0\nv 1 3 0\n\
+        g quad\nf 2 3 4 1\n\
+        v 0 0 5\nv 1 0 5\nv 1 1 5\nv 3 1 5\nv 3 3 5\nv 0 3 5\n\
+        g ell\nf 5 6 7 8 9 10\n\
+        g convex\nf 1 2 4\n";
+    let mut m = ok(text, Format::Obj, "concave.obj");
+    assert_eq!(m.n_faces(), 2 + 4 + 1);
+    assert_eq!(m.markers, vec![1, 1, 2, 2, 2, 2, 3]);
+    // polygon areas by the shoelace formula
+    let quad = [[2.0, 0.0], [1.0, 1.0], [1.0, 3.0], [0.0, 0.0]];
+    let shoelace = |p: &[[f64; 2]]| {
+        (0..p.len())
+            .map(|i| {
+                let (a, b) = (p[i], p[(i + 1) % p.len()]);
+                a[0] * b[1] - a[1] * b[0]
+            })
+            .sum::<f64>()
+            .abs()
+            / 2.0
+    };
+    let quad_area = shoelace(&quad);
+    let got: f64 = (0..2).map(|f| tri_area(&m, f)).sum();
+    assert!(
+        (got - quad_area).abs() < 1e-12,
+        "quad: triangles {got} vs polygon {quad_area}"
+    );
+    let ell = [
+        [0.0, 0.0],
+        [1.0, 0.0],
+        [1.0, 1.0],
+        [3.0, 1.0],
+        [3.0, 3.0],
+        [0.0, 3.0],
+    ];
+    let ell_area = shoelace(&ell);
+    let got: f64 = (2..6).map(|f| tri_area(&m, f)).sum();
+    assert!(
+        (got - ell_area).abs() < 1e-12,
+        "ell: triangles {got} vs polygon {ell_area}"
+    );
+    // every triangle keeps the polygon's orientation (+z here) and uses only its corners
+    for f in 0..6 {
+        assert!(
+            face_normal(&m, f)[2] > 0.0,
+            "face {f} {:?} is flipped",
+            m.faces[f]
+        );
+    }
+    assert!(m.faces[..2].iter().flatten().all(|&v| v < 4));
+    assert!(m.faces[2..6]
+        .iter()
+        .flatten()
+        .all(|&v| (4..10).contains(&v)));
+    assert_eq!(m.faces[6], [0, 1, 3]);
+    // no two faces of one polygon overlap (exact test, MeshLab's rules)
+    m.faces.truncate(6);
+    m.markers.truncate(6);
+    assert!(cellmesh_core::algo::intersection::self_intersecting_faces(&m).is_empty());
+}
+
+#[test]
+fn obj_convex_polygons_keep_the_fan() {
+    let text = b"v 0 0 0\nv 1 0 0\nv 2 1 0\nv 1 2 0\nv 0 1 0\nf 1 2 3 4 5\n";
+    let m = ok(text, Format::Obj, "convex.obj");
+    assert_eq!(m.faces, vec![[0, 1, 2], [0, 2, 3], [0, 3, 4]]);
+    // a self-crossing "bow tie" keeps the fan too (there is no proper triangulation)
+    let text = b"v 0 0 0\nv 1 1 0\nv 1 0 0\nv 0 1 0\nf 1 2 3 4\n";
+    let m = ok(text, Format::Obj, "bowtie.obj");
+    assert_eq!(m.faces, vec![[0, 1, 2], [0, 2, 3]]);
+    // forward references: the polygon is triangulated once its corners are known
+    let text = b"f 2 3 4 1\nv 0 0 0\nv 2 0 0\nv 1 1 0\nv 1 3 0\n";
+    let m = ok(text, Format::Obj, "forward.obj");
+    let got: f64 = (0..2).map(|f| tri_area(&m, f)).sum();
+    assert!((got - 2.0).abs() < 1e-12, "{got}");
+}
+
+#[test]
+fn obj_wallhole_polygons_do_not_overlap() {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/trimesh/wallhole.obj");
+    if !p.exists() {
+        eprintln!("skipping: {} not found", p.display());
+        return;
+    }
+    let m = io::read(&p).unwrap();
+    let bytes = std::fs::read(&p).unwrap();
+    // continuation lines joined
+    let text = String::from_utf8_lossy(&bytes)
+        .replace("\\\r\n", " ")
+        .replace("\\\n", " ");
+    // the area of each polygon (half the length of its Newell normal) is the sum of its triangles
+    let mut f = 0;
+    for line in text.lines() {
+        let mut tok = line.split_whitespace();
+        if tok.next() != Some("f") {
+            continue;
+        }
+        let corners: Vec<usize> = tok
+            .map(|t| t.split('/').next().unwrap().parse::<usize>().unwrap() - 1)
+            .collect();
+        let mut n = [0.0; 3];
+        for i in 0..corners.len() {
+            let a = m.positions[corners[i]];
+            let b = m.positions[corners[(i + 1) % corners.len()]];
+            n[0] += a[1] * b[2] - a[2] * b[1];
+            n[1] += a[2] * b[0] - a[0] * b[2];
+            n[2] += a[0] * b[1] - a[1] * b[0];
+        }
+        let polygon_area = 0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+        let k = corners.len() - 2;
+        let sum: f64 = (f..f + k).map(|g| tri_area(&m, g)).sum();
+        assert!(
+            (sum - polygon_area).abs() <= 1e-9 * polygon_area.max(1.0),
+            "polygon {corners:?}: triangles {sum} vs polygon {polygon_area}"
+        );
+        f += k;
+    }
+    assert_eq!(f, m.n_faces());
+}

@@ -872,8 +872,9 @@ pub(crate) fn project_to_plane(p: &[Vec3], n: Vec3) -> Option<Vec<[f64; 2]>> {
     out.iter().flatten().all(|x| x.is_finite()).then_some(out)
 }
 
+/// Orientation of `abc` in the plane (exact sign): positive when counter-clockwise.
 #[inline]
-fn orient(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> f64 {
+pub(crate) fn orient(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> f64 {
     use robust::{orient2d, Coord};
     orient2d(
         Coord { x: a[0], y: a[1] },

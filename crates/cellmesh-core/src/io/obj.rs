@@ -4,7 +4,16 @@
 //! - `v x y z [w | r g b]`: the first three numbers are the position.
 //! - `f` takes `i`, `i/t`, `i//n` and `i/t/n`; only the vertex index `i` is used. Indices start
 //!   at 1; negative ones count back from the last vertex defined so far (`-1` is the latest).
-//!   Faces with more than three vertices are triangulated as a fan `(v0, vk, vk+1)`.
+//!   Faces with more than three vertices are triangulated in the plane of the polygon (the plane
+//!   normal to its Newell normal, through its centroid): when the fan `(v0, vk, vk+1)` is a
+//!   triangulation of the projected polygon (every fan triangle counter-clockwise, the angles at
+//!   `v0` summing to less than a full turn, the polygon simple: e.g. every convex polygon) the fan
+//!   is kept; otherwise a concave simple polygon is cut by ear clipping (best-shaped ear first,
+//!   see `algo/holes.rs`), so its triangles cover it without overlapping. Polygons whose
+//!   projection is not simple (self-crossing, repeated corners) keep the fan. Either way a
+//!   polygon of `k` corners gives `k − 2` consecutive faces with the polygon's marker, in the
+//!   polygon's place in the face order. Corners may refer to vertices defined later in the file:
+//!   polygons are triangulated once all vertices are read.
 //! - A line ending in `\` continues on the next one. `#` starts a comment at the start of a
 //!   line or after a blank. `vt`, `vn`, `s`, `mtllib`, `l`, `p` and every other statement are
 //!   ignored.
@@ -23,6 +32,7 @@ use std::path::Path;
 
 use super::groups::{self, Groups};
 use super::text::{self, Chunked, Lines, Tokens};
+use crate::algo::holes;
 use crate::error::{Error, Location, Result};
 use crate::mesh::SurfaceMesh;
 
@@ -83,6 +93,8 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<SurfaceMesh> {
     // face number, line). OBJ allows using a vertex defined later, so it is checked at the end.
     let mut forward: Option<(u64, i64, usize, usize)> = None;
     let mut polygon: Vec<u32> = Vec::new();
+    // polygons with more than three corners: (index of their first face, corners)
+    let mut polygons: Vec<(usize, Vec<u32>)> = Vec::new();
 
     let mut lines = Lines::new(bytes);
     while let Some((line_no, raw)) = lines.next() {
@@ -207,6 +219,9 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<SurfaceMesh> {
                     groups.mark_used(current);
                     current_used = true;
                 }
+                if polygon.len() > 3 {
+                    polygons.push((faces.len(), polygon.clone()));
+                }
                 for k in 1..polygon.len() - 1 {
                     faces.push([polygon[0], polygon[k], polygon[k + 1]]);
                     handles.push(current);
@@ -239,6 +254,11 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<SurfaceMesh> {
             ));
         }
     }
+    for (first, corners) in &polygons {
+        if let Some(tris) = triangulate_polygon(&positions, corners) {
+            faces[*first..*first + tris.len()].copy_from_slice(&tris);
+        }
+    }
     let (markers, marker_table) = groups.resolve(&handles);
     Ok(SurfaceMesh {
         positions,
@@ -246,6 +266,38 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<SurfaceMesh> {
         markers,
         marker_table,
     })
+}
+
+/// True when the fan from corner 0 triangulates the projected polygon `q`.
+fn fan_is_valid(q: &[[f64; 2]]) -> bool {
+    let mut turn = 0.0;
+    for k in 1..q.len() - 1 {
+        if !(holes::orient(q[0], q[k], q[k + 1]) > 0.0) {
+            return false;
+        }
+        let (u, v) = (
+            [q[k][0] - q[0][0], q[k][1] - q[0][1]],
+            [q[k + 1][0] - q[0][0], q[k + 1][1] - q[0][1]],
+        );
+        turn += (u[0] * v[1] - u[1] * v[0]).atan2(u[0] * v[0] + u[1] * v[1]);
+    }
+    turn < 2.0 * std::f64::consts::PI - 1e-9
+}
+
+/// The triangles of a polygon with more than three corners when they differ from the fan (see
+/// the module documentation), `None` to keep the fan.
+fn triangulate_polygon(positions: &[[f64; 3]], corners: &[u32]) -> Option<Vec<[u32; 3]>> {
+    let p: Vec<[f64; 3]> = corners
+        .iter()
+        .map(|&v| positions.get(v as usize).copied())
+        .collect::<Option<_>>()?;
+    let q = holes::project_to_plane(&p, holes::polygon_normal(&p))?;
+    if !holes::is_simple_polygon(&q) || fan_is_valid(&q) {
+        return None;
+    }
+    let tris = holes::ear_clip(&q, |_, _| false)?;
+    (tris.len() == corners.len() - 2)
+        .then(|| tris.into_iter().map(|t| t.map(|i| corners[i])).collect())
 }
 
 /// Write an OBJ file: `# cellmesh-marker <id> <name>` comments for the table, `v` lines, then
