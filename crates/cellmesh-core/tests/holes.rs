@@ -3,7 +3,9 @@
 
 use std::path::PathBuf;
 
-use cellmesh_core::algo::holes::{fill_holes, FillHolesOptions, FillMarker, PatchShape, SkipReason};
+use cellmesh_core::algo::holes::{
+    fill_holes, FillHolesOptions, FillMarker, PatchShape, SkipReason,
+};
 use cellmesh_core::algo::intersection::self_intersecting_faces;
 use cellmesh_core::algo::quality::{angle_stats, face_angles};
 use cellmesh_core::algo::validate::{analyze, Analysis};
@@ -80,7 +82,10 @@ fn one_ring_hole_in_icosphere_is_filled_like_a_sphere() {
             (vol - v_full).abs() / v_full,
             min_angle
         );
-        assert!((vol - v_full).abs() / v_full < 2e-3, "volume {vol} vs {v_full}");
+        assert!(
+            (vol - v_full).abs() / v_full < 2e-3,
+            "volume {vol} vs {v_full}"
+        );
         assert!(min_angle > 15.0);
         assert!(self_intersecting_faces(&filled).is_empty());
         if rings >= 2 {
@@ -118,7 +123,11 @@ fn fairing_beats_the_flat_triangulation() {
 fn two_separate_holes_and_markers() {
     let mut sphere = shapes::icosphere(1.0, 2);
     for (f, m) in sphere.markers.iter_mut().enumerate() {
-        *m = if f % 2 == 0 { 5 } else { 5 + (f % 7 == 1) as i32 };
+        *m = if f % 2 == 0 {
+            5
+        } else {
+            5 + (f % 7 == 1) as i32
+        };
     }
     sphere.marker_table.insert(5, "membrane", None);
     let north = faces_around(&sphere, 0, 1);
@@ -146,7 +155,9 @@ fn two_separate_holes_and_markers() {
             FillMarker::Fixed(m) => m,
             FillMarker::FromNeighbours => 5,
         };
-        assert!(filled.markers[holed.n_faces()..].iter().all(|&m| m == expected));
+        assert!(filled.markers[holed.n_faces()..]
+            .iter()
+            .all(|&m| m == expected));
         assert_eq!(&filled.markers[..holed.n_faces()], &holed.markers[..]);
     }
 }
@@ -169,7 +180,10 @@ fn limits_leave_holes_and_report_them() {
     assert_eq!((rep.holes_found, rep.holes_filled), (2, 1));
     assert_eq!(rep.holes_skipped.len(), 1);
     assert!(rep.holes_skipped[0].n_edges > 5);
-    assert_eq!(rep.holes_skipped[0].reason, SkipReason::TooManyEdges { limit: 5 });
+    assert_eq!(
+        rep.holes_skipped[0].reason,
+        SkipReason::TooManyEdges { limit: 5 }
+    );
     let a = analyze(&m).unwrap();
     assert_eq!(a.n_boundary_loops, 1);
 
@@ -183,13 +197,19 @@ fn limits_leave_holes_and_report_them() {
     )
     .unwrap();
     assert_eq!(rep.holes_filled, 1);
-    assert!(matches!(rep.holes_skipped[0].reason, SkipReason::TooWide { .. }));
+    assert!(matches!(
+        rep.holes_skipped[0].reason,
+        SkipReason::TooWide { .. }
+    ));
 
     let bad = FillHolesOptions {
         max_hole_diameter: Some(f64::NAN),
         ..Default::default()
     };
-    assert!(matches!(fill_holes(&holed, &bad), Err(Error::InvalidArgument(_))));
+    assert!(matches!(
+        fill_holes(&holed, &bad),
+        Err(Error::InvalidArgument(_))
+    ));
 }
 
 #[test]
@@ -210,12 +230,22 @@ fn open_cone_and_torus_holes() {
     assert_eq!(a.betti, Ok([1, 0, 1]));
     // the base is a crease: the faired patch bulges a little but stays near z = 0 and does not
     // cut the cone
-    let z: Vec<f64> = m.positions[cone.n_vertices()..].iter().map(|p| p[2]).collect();
-    let (zmin, zmax) = z.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+    let z: Vec<f64> = m.positions[cone.n_vertices()..]
+        .iter()
+        .map(|p| p[2])
+        .collect();
+    let (zmin, zmax) = z
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
     eprintln!("cone base patch: z in [{zmin:.3}, {zmax:.3}]");
     assert!(zmin > -0.5 && zmax < 0.5);
     assert!(self_intersecting_faces(&m).is_empty());
-    eprintln!("cone base: patch min angle {:.1}°", patch_min_angle(&m, cone.n_faces()));
+    eprintln!(
+        "cone base: patch min angle {:.1}°",
+        patch_min_angle(&m, cone.n_faces())
+    );
 
     let torus = shapes::torus(2.0, 0.7, 32, 16);
     let holed = without_faces(&torus, &[0, 1, 2, 3, 40, 41]);
@@ -229,13 +259,20 @@ fn open_cone_and_torus_holes() {
 fn hole_pinched_at_a_vertex_is_split_into_two_loops() {
     // remove two faces of the icosahedron that share only vertex 0
     let m = shapes::icosphere(1.0, 1);
-    let around: Vec<usize> = (0..m.n_faces()).filter(|&f| m.faces[f].contains(&0)).collect();
+    let around: Vec<usize> = (0..m.n_faces())
+        .filter(|&f| m.faces[f].contains(&0))
+        .collect();
     // pick two faces at 0 sharing no edge
     let f0 = around[0];
     let f1 = *around
         .iter()
         .find(|&&g| {
-            g != f0 && m.faces[g].iter().filter(|v| m.faces[f0].contains(v)).count() == 1
+            g != f0
+                && m.faces[g]
+                    .iter()
+                    .filter(|v| m.faces[f0].contains(v))
+                    .count()
+                    == 1
         })
         .unwrap();
     let holed = without_faces(&m, &[f0, f1]);
@@ -269,7 +306,12 @@ fn hole_around_a_floating_triangle_is_filled_by_sectors() {
 fn existing_edge_is_never_used_as_a_diagonal() {
     // a square triangulated along a–c, facing down: its one hole is the square again, and the
     // only manifold fill uses the other diagonal b–d
-    let p = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]];
+    let p = vec![
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [0.0, 1.0, 0.0],
+    ];
     let m = SurfaceMesh::new(p, vec![[2, 1, 0], [0, 3, 2]]).unwrap();
     for patch in [PatchShape::Triangulation, PatchShape::Faired] {
         let (filled, rep) = fill_holes(
@@ -287,7 +329,9 @@ fn existing_edge_is_never_used_as_a_diagonal() {
         assert_closed_oriented(&a);
         assert_eq!(a.betti, Ok([1, 0, 1]));
         let has = |x: u32, y: u32| {
-            filled.faces[2..].iter().any(|f| f.contains(&x) && f.contains(&y))
+            filled.faces[2..]
+                .iter()
+                .any(|f| f.contains(&x) && f.contains(&y))
         };
         assert!(has(1, 3) && !has(0, 2));
     }
@@ -303,7 +347,11 @@ fn long_loop_uses_valence_balanced_triangulation() {
     assert_closed_oriented(&a);
     assert_eq!(a.betti, Ok([1, 0, 1]));
     let exact = std::f64::consts::PI / 3.0;
-    eprintln!("cone with {n} rim edges: volume {:.4} (cone {exact:.4}), +{} vertices", a.volume().unwrap(), rep.vertices_added);
+    eprintln!(
+        "cone with {n} rim edges: volume {:.4} (cone {exact:.4}), +{} vertices",
+        a.volume().unwrap(),
+        rep.vertices_added
+    );
     assert!(a.volume().unwrap() > 0.9 * exact);
 }
 
@@ -311,7 +359,9 @@ fn long_loop_uses_valence_balanced_triangulation() {
 // Real meshes
 
 fn data(rel: &str) -> Option<SurfaceMesh> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data").join(rel);
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data")
+        .join(rel);
     if !p.exists() {
         eprintln!("skipping: {} not found", p.display());
         return None;
@@ -378,7 +428,10 @@ fn real_nmj() {
     let (before, after, _) = report_real("nmj_opt", &m);
     assert_eq!(before.n_boundary_edges, 628);
     assert_eq!(after.n_boundary_edges, 0);
-    assert_eq!(after.n_inconsistently_oriented_edges, before.n_inconsistently_oriented_edges);
+    assert_eq!(
+        after.n_inconsistently_oriented_edges,
+        before.n_inconsistently_oriented_edges
+    );
 }
 
 mod properties {
@@ -427,6 +480,131 @@ mod properties {
                 // every hole filled by a disc: χ rises by one per hole
                 prop_assert_eq!(a.euler_characteristic, before.euler_characteristic + rep.holes_filled as i64);
             }
+        }
+    }
+}
+
+/// A prism with a square-ish cross-section (`n` sides) whose top face, at z = 1, has a
+/// star-shaped hole of `n` rim edges (radius 0.5 + 0.3·cos 9θ: strongly non-convex). The top
+/// face is made of `rings` rings of quads between the star and the prism's rim.
+fn prism_with_star_hole(n: usize, rings: usize) -> (SurfaceMesh, f64) {
+    let tau = std::f64::consts::TAU;
+    let star = |i: usize| {
+        let t = tau * i as f64 / n as f64;
+        let r = 0.5 + 0.3 * (9.0 * t).cos();
+        [r * t.cos(), r * t.sin()]
+    };
+    let square = |i: usize| {
+        let t = tau * i as f64 / n as f64;
+        let (c, s) = (t.cos(), t.sin());
+        let k = 1.2 / c.abs().max(s.abs());
+        [k * c, k * s]
+    };
+    let mut positions = Vec::new();
+    // top rings 0 (star) ..= rings (outer rim), then the bottom ring, then the bottom centre
+    for k in 0..=rings {
+        let w = k as f64 / rings as f64;
+        for i in 0..n {
+            let (a, b) = (star(i), square(i));
+            positions.push([
+                (1.0 - w) * a[0] + w * b[0],
+                (1.0 - w) * a[1] + w * b[1],
+                1.0,
+            ]);
+        }
+    }
+    let bottom = positions.len() as u32;
+    for i in 0..n {
+        let b = square(i);
+        positions.push([b[0], b[1], -1.0]);
+    }
+    let centre = positions.len() as u32;
+    positions.push([0.0, 0.0, -1.0]);
+    let at = |k: usize, i: usize| (k * n + i % n) as u32;
+    let mut faces = Vec::new();
+    for k in 0..rings {
+        for i in 0..n {
+            faces.push([at(k, i), at(k + 1, i), at(k + 1, i + 1)]);
+            faces.push([at(k, i), at(k + 1, i + 1), at(k, i + 1)]);
+        }
+    }
+    for i in 0..n {
+        let (o0, o1) = (at(rings, i), at(rings, i + 1));
+        let (b0, b1) = (bottom + i as u32, bottom + ((i + 1) % n) as u32);
+        faces.push([o0, b0, b1]);
+        faces.push([o0, b1, o1]);
+        faces.push([centre, b1, b0]);
+    }
+    // area of the star polygon (shoelace)
+    let area = (0..n)
+        .map(|i| {
+            let (a, b) = (star(i), star(i + 1));
+            a[0] * b[1] - a[1] * b[0]
+        })
+        .sum::<f64>()
+        / 2.0;
+    (SurfaceMesh::new(positions, faces).unwrap(), area)
+}
+
+#[test]
+fn large_planar_star_hole_is_filled_flat_without_folds() {
+    for (n, rings) in [(300usize, 2usize), (1500, 4)] {
+        let (m, star_area) = prism_with_star_hole(n, rings);
+        let before = analyze(&m).unwrap();
+        assert_eq!(before.n_boundary_edges, n);
+        assert_eq!(before.n_boundary_loops, 1);
+        for patch in [
+            PatchShape::Triangulation,
+            PatchShape::Refined,
+            PatchShape::Faired,
+        ] {
+            let t = std::time::Instant::now();
+            let (filled, rep) = fill_holes(
+                &m,
+                &FillHolesOptions {
+                    patch,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            let dt = t.elapsed();
+            assert_eq!((rep.holes_found, rep.holes_filled), (1, 1));
+            let a = analyze(&filled).unwrap();
+            assert_closed_oriented(&a);
+            assert_eq!(a.betti, Ok([1, 0, 1]));
+            // flat: the new vertices stay in the plane of the rim
+            for p in &filled.positions[m.n_vertices()..] {
+                assert!(
+                    (p[2] - 1.0).abs() < 1e-9,
+                    "{patch:?}: vertex off the plane: {p:?}"
+                );
+            }
+            // no face folds (all face +z, like the top face around them) and they tile the star
+            // exactly: unsigned areas sum to the polygon's area, so nothing overlaps
+            let mut sum = 0.0;
+            let mut min_nz = f64::INFINITY;
+            for f in m.n_faces()..filled.n_faces() {
+                let [a, b, c] = filled.triangle(f);
+                let nz = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+                min_nz = min_nz.min(nz);
+                sum += nz.abs() / 2.0;
+            }
+            assert!(
+                min_nz > 0.0,
+                "{patch:?}: a patch face folds (n_z = {min_nz:e})"
+            );
+            assert!(
+                (sum - star_area).abs() < 1e-9 * star_area,
+                "{patch:?}: patch area {sum} vs star {star_area}"
+            );
+            assert_eq!(rep.faces_added, n - 2 + 2 * rep.vertices_added);
+            assert!(self_intersecting_faces(&filled).is_empty());
+            eprintln!(
+                "star hole with {n} rim edges, {patch:?}: +{} faces, +{} vertices, patch min angle {:.1}°, {dt:.2?}",
+                rep.faces_added,
+                rep.vertices_added,
+                patch_min_angle(&filled, m.n_faces())
+            );
         }
     }
 }
