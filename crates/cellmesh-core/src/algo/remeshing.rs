@@ -141,6 +141,26 @@ pub struct RemeshReport {
     /// Self-intersecting face pairs left in the output (0 unless the input had some or repair
     /// rounds ran out).
     pub n_self_intersecting_pairs: usize,
+    /// Whether `max_deviation <= tolerance`. When false, the bounds below (size floor, face
+    /// cap, repair rounds) stopped the refinement: the output is the best mesh found and
+    /// `max_deviation_at`, `n_output_faces_over_tolerance` and
+    /// `n_input_samples_over_tolerance` say where and how much it misses.
+    pub tolerance_met: bool,
+    /// The sample (a point of the input or the output) where `max_deviation` was measured.
+    pub max_deviation_at: [f64; 3],
+    /// Output faces with a sample (centroid or edge midpoint) farther than the tolerance from
+    /// the input.
+    pub n_output_faces_over_tolerance: usize,
+    /// Input samples (vertices, face centroids, edge midpoints) farther than the tolerance
+    /// from the output.
+    pub n_input_samples_over_tolerance: usize,
+    /// Smallest local edge length allowed (the global part of the floor, `L / 8`).
+    pub min_edge_length_floor: f64,
+    /// Hard bound on the number of output faces used:
+    /// `8 × max(input faces, faces of an equilateral tiling of the input area at L)`.
+    pub max_faces: usize,
+    /// Whether a split was refused because the mesh reached `max_faces`.
+    pub face_cap_reached: bool,
 }
 
 const NONE: u32 = u32::MAX;
@@ -230,6 +250,41 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     let hm = HalfedgeMesh::from_surface(&regioned)?;
     drop(regioned);
     let mut st = State::new(hm, &input, target, options.min_angle);
+    // hard bounds: a floor on the local length (L / 8, and a fifth of the mean input edge length
+    // around each input vertex, never above L) and a cap on the number of faces
+    let global_floor = target / 8.0;
+    {
+        let mut sum = vec![0.0f64; mesh.n_vertices()];
+        let mut cnt = vec![0u32; mesh.n_vertices()];
+        for &[a, b] in &table.edges {
+            let l = dist(mesh.positions[a as usize], mesh.positions[b as usize]);
+            for v in [a, b] {
+                sum[v as usize] += l;
+                cnt[v as usize] += 1;
+            }
+        }
+        st.floor = (0..mesh.n_vertices())
+            .map(|v| {
+                let local = if cnt[v] > 0 {
+                    0.2 * sum[v] / cnt[v] as f64
+                } else {
+                    0.0
+                };
+                global_floor.max(local).min(target)
+            })
+            .collect();
+    }
+    let area: f64 = (0..mesh.n_faces())
+        .map(|f| {
+            let t = mesh.triangle(f);
+            0.5 * norm(cross(sub(t[1], t[0]), sub(t[2], t[0])))
+        })
+        .sum();
+    let tiling = area / (0.25 * 3f64.sqrt() * target * target);
+    let max_faces = (8.0 * tiling.min(1e9).max(mesh.n_faces() as f64)) as usize;
+    st.max_faces = max_faces.max(64);
+    report.min_edge_length_floor = global_floor;
+    report.max_faces = st.max_faces;
     let min_len = target * options.adaptive_min_ratio;
     st.update_sizes(&input, options.adaptive, target, min_len);
 
@@ -249,6 +304,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     // repair rounds: refine where the deviation or self-intersections are, keep the best output
     let closed_any = input.component_closed.iter().any(|&c| c);
     let mut best: Option<Candidate> = None;
+    let mut stalls = 0;
     for round in 0..=options.repair_rounds {
         let cand = st.candidate(
             &input,
@@ -272,10 +328,16 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             .iter()
             .map(|&(_, f)| cand.mesh.faces[f as usize])
             .collect();
+        // a round that neither removes self-intersections nor lowers the deviation by 5 % of
+        // the best one is a stall; two stalls (or the face cap) end the repair rounds
+        let progress = best.as_ref().map_or(true, |b| {
+            cand.pairs.len() < b.pairs.len() || cand.deviation.max < 0.95 * b.deviation.max
+        });
+        stalls = if progress { 0 } else { stalls + 1 };
         if best.as_ref().map_or(true, |b| cand.score() < b.score()) {
             best = Some(cand);
         }
-        if done || round == options.repair_rounds {
+        if done || round == options.repair_rounds || stalls >= 2 || st.cap_reached {
             break;
         }
         report.repair_rounds = round + 1;
@@ -306,6 +368,11 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     report.max_deviation_input_to_output = dev.input_to_output;
     report.max_deviation_output_to_input = dev.output_to_input;
     report.n_self_intersecting_pairs = best.pairs.len();
+    report.tolerance_met = dev.max <= tolerance;
+    report.max_deviation_at = dev.worst_at;
+    report.n_output_faces_over_tolerance = dev.n_output_faces_over;
+    report.n_input_samples_over_tolerance = dev.n_input_samples_over;
+    report.face_cap_reached = st.cap_reached;
     report.n_constrained_edges = best.n_constrained_edges;
     report.exempt_corners = best.exempt_corners;
     report.n_faces_below_min_angle = best.n_below;
@@ -795,26 +862,49 @@ struct Deviation {
     bad_vertices: Vec<u32>,
     /// Input vertices farther than the threshold from the output, with the nearest output face.
     far_input_vertices: Vec<(u32, u32)>,
+    /// The sample where `max` was measured.
+    worst_at: Vec3,
+    /// Output faces with a sample farther than the tolerance from the input.
+    n_output_faces_over: usize,
+    /// Input samples (face samples and vertices) farther than the tolerance from the output.
+    n_input_samples_over: usize,
 }
 
-fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64) -> Deviation {
+fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64) -> Deviation {
     // output → input: face centroids and edge midpoints
-    let per_face: Vec<(f64, bool)> = (0..out.n_faces())
+    let per_face: Vec<(f64, bool, Vec3)> = (0..out.n_faces())
         .into_par_iter()
         .map(|f| {
             let t = out.triangle(f);
-            let mut d = input.distance(scale(add(add(t[0], t[1]), t[2]), 1.0 / 3.0));
+            let c = scale(add(add(t[0], t[1]), t[2]), 1.0 / 3.0);
+            let (mut d, mut at) = (input.distance(c), c);
             for k in 0..3 {
-                d = d.max(input.distance(scale(add(t[k], t[(k + 1) % 3]), 0.5)));
+                let m = scale(add(t[k], t[(k + 1) % 3]), 0.5);
+                let dm = input.distance(m);
+                if dm > d {
+                    (d, at) = (dm, m);
+                }
             }
-            (d, d > threshold)
+            (d, d > threshold, at)
         })
         .collect();
-    let output_to_input = per_face.iter().fold(0.0f64, |m, x| m.max(x.0));
+    let mut n_output_faces_over = 0;
+    let mut output_to_input = 0.0f64;
+    let mut worst_at = [0.0; 3];
+    for x in &per_face {
+        if x.0 > tolerance {
+            n_output_faces_over += 1;
+        }
+        if x.0 > output_to_input {
+            output_to_input = x.0;
+            worst_at = x.2;
+        }
+    }
     let mut max = output_to_input;
+    let mut n_input_samples_over = 0;
     let mut input_to_output = 0.0f64;
     let mut bad: Vec<u32> = Vec::new();
-    for (f, &(_, b)) in per_face.iter().enumerate() {
+    for (f, &(_, b, _)) in per_face.iter().enumerate() {
         if b {
             bad.extend_from_slice(&out.faces[f]);
         }
@@ -822,7 +912,7 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64) -> Deviation {
     // input → output: vertices, face centroids, edge midpoints of the input
     let obvh = Bvh::of_faces(out);
     let m = input.mesh;
-    let per_in: Vec<(f64, u32)> = (0..m.n_faces())
+    let per_in: Vec<(f64, u32, Vec3)> = (0..m.n_faces())
         .into_par_iter()
         .map(|f| {
             let t = m.triangle(f);
@@ -830,19 +920,25 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64) -> Deviation {
             for k in 0..3 {
                 pts.push(scale(add(t[k], t[(k + 1) % 3]), 0.5));
             }
-            let mut worst = (0.0, NONE);
+            let mut worst = (0.0, NONE, [0.0; 3]);
             for p in pts {
                 if let Some(c) = obvh.closest_point_on_mesh(out, p) {
                     let d = c.squared_distance.sqrt();
                     if d > worst.0 {
-                        worst = (d, c.face);
+                        worst = (d, c.face, p);
                     }
                 }
             }
             worst
         })
         .collect();
-    for &(d, f) in &per_in {
+    for &(d, f, p) in &per_in {
+        if d > max {
+            worst_at = p;
+        }
+        if d > tolerance {
+            n_input_samples_over += 1;
+        }
         max = max.max(d);
         input_to_output = input_to_output.max(d);
         if d > threshold && f != NONE {
@@ -862,6 +958,12 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64) -> Deviation {
         if input.vertex_region[v] == NONE {
             continue; // unreferenced
         }
+        if d > max {
+            worst_at = m.positions[v];
+        }
+        if d > tolerance {
+            n_input_samples_over += 1;
+        }
         max = max.max(d);
         input_to_output = input_to_output.max(d);
         if d > threshold && f != NONE {
@@ -871,6 +973,9 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64) -> Deviation {
     bad.sort_unstable();
     bad.dedup();
     Deviation {
+        worst_at,
+        n_output_faces_over,
+        n_input_samples_over,
         far_input_vertices,
         max,
         input_to_output,
@@ -944,6 +1049,12 @@ struct State {
     main_opt: bool,
     desc_steps: usize,
     energy_flips: bool,
+    /// Smallest local length per input vertex (see `size_floor` in [`remesh`]).
+    floor: Vec<f64>,
+    /// Hard bound on the number of faces; splits stop there.
+    max_faces: usize,
+    /// Whether a split was refused by `max_faces`.
+    cap_reached: bool,
 }
 
 impl State {
@@ -967,6 +1078,9 @@ impl State {
             main_opt: true,
             desc_steps: 2,
             energy_flips: true,
+            floor: Vec::new(),
+            max_faces: usize::MAX,
+            cap_reached: false,
             hm,
         }
     }
@@ -989,7 +1103,14 @@ impl State {
             } else {
                 target
             };
-            self.size[v] = (base * self.shrink[v]).max(min_len * self.shrink[v]);
+            let floor = if self.anchor[v] != NONE {
+                self.floor[self.anchor[v] as usize]
+            } else {
+                target / 8.0
+            };
+            self.size[v] = (base * self.shrink[v])
+                .max(min_len * self.shrink[v])
+                .max(floor);
         }
     }
 
@@ -1051,13 +1172,26 @@ impl State {
         }
         ring.sort_unstable();
         ring.dedup();
+        let apply = |this: &mut Self, v: usize, f: f64| {
+            let floor = if this.anchor[v] != NONE {
+                this.floor[this.anchor[v] as usize]
+            } else {
+                0.0
+            };
+            if this.size[v] * f >= floor {
+                this.shrink[v] *= f;
+                this.size[v] *= f;
+            } else if this.size[v] > floor {
+                let g = floor / this.size[v];
+                this.shrink[v] *= g;
+                this.size[v] = floor;
+            }
+        };
         for &v in vertices {
-            self.shrink[v as usize] *= factor;
-            self.size[v as usize] *= factor;
+            apply(self, v as usize, factor);
         }
         for v in ring {
-            self.shrink[v as usize] *= factor.sqrt();
-            self.size[v as usize] *= factor.sqrt();
+            apply(self, v as usize, factor.sqrt());
         }
     }
 
@@ -1147,6 +1281,10 @@ impl State {
                 if len <= 4.0 / 3.0 * self.target(a, b) {
                     continue;
                 }
+                if self.hm.n_faces() + 2 > self.max_faces {
+                    self.cap_reached = true;
+                    break;
+                }
                 if self.split(input, e).is_some() {
                     n += 1;
                 }
@@ -1156,6 +1294,30 @@ impl State {
                 break;
             }
         }
+    }
+
+    /// Whether splitting `e` at `q` creates no edge longer than the edges it replaces: the two
+    /// halves stay below 3/4 of the edge, the spokes to the opposite vertices below the longer
+    /// of that face's other two edges. Splits at the midpoint always satisfy this, so repeated
+    /// splitting shortens edges (a projection across a thin part could otherwise create ever
+    /// longer edges and split without end).
+    fn split_point_ok(&self, e: EdgeId, q: Vec3) -> bool {
+        let [a, b] = self.hm.edge_vertices(e);
+        let (pa, pb) = (self.hm.position(a), self.hm.position(b));
+        let len = dist(pa, pb);
+        if dist(q, pa) > 0.75 * len || dist(q, pb) > 0.75 * len {
+            return false;
+        }
+        for h in [e.halfedge(0), e.halfedge(1)] {
+            if self.hm.face(h).is_none() {
+                continue;
+            }
+            let pc = self.hm.position(self.hm.to_vertex(self.hm.next(h)));
+            if dist(q, pc) > dist(pa, pc).max(dist(pb, pc)) {
+                return false;
+            }
+        }
+        true
     }
 
     /// Split `e` at its midpoint projected onto the input; returns the new vertex.
@@ -1175,7 +1337,7 @@ impl State {
                 self.hm.face(h)
             };
             match input.project_surface_near(mid, self.hm.marker(f) as u32, 0.5 * len) {
-                Some((q, face)) if dist(q, mid) < 0.5 * len => {
+                Some((q, face)) if dist(q, mid) < 0.5 * len && self.split_point_ok(e, q) => {
                     (q, input.mesh.faces[face as usize][0])
                 }
                 _ => (mid, NONE),
@@ -1883,11 +2045,11 @@ impl State {
             mesh = self.output(input);
             self.hm.set_positions(&before);
         }
-        let mut deviation = deviation_of(input, &mesh, 0.8 * tolerance);
+        let mut deviation = deviation_of(input, &mesh, 0.8 * tolerance, tolerance);
         let mut pairs = self_intersecting_pairs(&mesh);
         if closed_any && (deviation.max > tolerance || !pairs.is_empty()) {
             // the shift may be what breaks the bounds: measure the unshifted mesh too
-            let d0 = deviation_of(input, &plain, 0.8 * tolerance);
+            let d0 = deviation_of(input, &plain, 0.8 * tolerance, tolerance);
             let p0 = self_intersecting_pairs(&plain);
             if (p0.len(), d0.max > tolerance) < (pairs.len(), deviation.max > tolerance) {
                 mesh = plain;
@@ -2056,6 +2218,10 @@ impl State {
             }
         }
         // 4. split the longest edge, then relocate the new vertex
+        if self.hm.n_faces() + 2 > self.max_faces {
+            self.cap_reached = true;
+            return any;
+        }
         let long = by_len[2].1;
         let e = long.edge();
         let old = self.edge_faces_min_angle(e);
