@@ -354,3 +354,162 @@ fn link_condition_refuses_a_pinch() {
     assert!(h.collapse(HalfedgeId(0), [0.0; 3]).is_err());
     let _ = VertexId(0);
 }
+
+/// The staircase surface of the voxels of edge `h` whose centres satisfy `inside`, on the grid
+/// `[-n, n)³`: every voxel face between an inside and an outside voxel, split into two
+/// triangles, counter-clockwise seen from outside (what marching over a segmentation gives).
+fn voxel_surface(n: i32, h: f64, inside: impl Fn([f64; 3]) -> bool) -> SurfaceMesh {
+    use std::collections::HashMap;
+    let centre = |i: [i32; 3]| i.map(|x| (x as f64 + 0.5) * h);
+    let inn = |i: [i32; 3]| i.iter().all(|&x| (-n..n).contains(&x)) && inside(centre(i));
+    let mut ids: HashMap<[i32; 3], u32> = HashMap::new();
+    let mut positions = Vec::new();
+    let mut faces = Vec::new();
+    let mut id = |c: [i32; 3], positions: &mut Vec<[f64; 3]>| {
+        *ids.entry(c).or_insert_with(|| {
+            positions.push(c.map(|x| x as f64 * h));
+            (positions.len() - 1) as u32
+        })
+    };
+    for i in -n..n {
+        for j in -n..n {
+            for k in -n..n {
+                let v = [i, j, k];
+                if !inn(v) {
+                    continue;
+                }
+                for a in 0..3 {
+                    let (b, c) = ((a + 1) % 3, (a + 2) % 3);
+                    for s in [1, -1] {
+                        let mut w = v;
+                        w[a] += s;
+                        if inn(w) {
+                            continue;
+                        }
+                        let mut base = v;
+                        if s == 1 {
+                            base[a] += 1;
+                        }
+                        let corner = |db: i32, dc: i32| {
+                            let mut q = base;
+                            q[b] += db;
+                            q[c] += dc;
+                            q
+                        };
+                        let mut quad = [corner(0, 0), corner(1, 0), corner(1, 1), corner(0, 1)];
+                        if s == -1 {
+                            quad.reverse();
+                        }
+                        let q = quad.map(|x| id(x, &mut positions));
+                        faces.push([q[0], q[1], q[2]]);
+                        faces.push([q[0], q[2], q[3]]);
+                    }
+                }
+            }
+        }
+    }
+    SurfaceMesh::new(positions, faces).unwrap()
+}
+
+/// A bumpy ball voxelised at 0.15 (like `noisy_sphere_g0_repaired.ply`): the default tolerance
+/// (0.5 % of the diagonal) is far below the staircase depth, so it cannot be met; remesh must
+/// stop within its bounds and say so.
+fn bumpy_voxel_ball() -> SurfaceMesh {
+    voxel_surface(9, 0.15, |p| {
+        let r = norm(p);
+        r < 1.0 + 0.12 * (3.0 * p[0]).sin() * (2.0 * p[1]).cos() * (2.5 * p[2] + 0.3).sin()
+    })
+}
+
+#[test]
+fn voxel_staircase_stays_bounded_and_reports_the_miss() {
+    let ball = bumpy_voxel_ball();
+    HalfedgeMesh::from_surface(&ball).expect("the voxel ball is manifold");
+    assert_eq!(analyze(&ball).unwrap().betti, Ok([1, 0, 1]));
+    let t = std::time::Instant::now();
+    let (out, report) = remesh(&ball, &RemeshOptions::default()).unwrap();
+    assert!(t.elapsed().as_secs_f64() < 60.0, "took {:?}", t.elapsed());
+    assert!(out.n_faces() <= report.max_faces);
+    assert!(report.max_faces <= 8 * 64 * ball.n_faces());
+    let a = analyze(&out).unwrap();
+    assert_eq!(a.n_boundary_edges, 0);
+    assert_eq!(a.betti, Ok([1, 0, 1]));
+    assert_eq!(
+        report.tolerance_met,
+        report.max_deviation <= report.tolerance
+    );
+    assert!(report.max_deviation.is_finite());
+    if !report.tolerance_met {
+        assert!(report.n_output_faces_over_tolerance + report.n_input_samples_over_tolerance > 0);
+        let r = norm(report.max_deviation_at);
+        assert!(r > 0.5 && r < 1.5, "{:?}", report.max_deviation_at);
+    }
+    // a tolerance of half a voxel is met on the same staircase
+    let options = RemeshOptions {
+        tolerance: Some(0.075),
+        ..Default::default()
+    };
+    let (_, report) = remesh(&ball, &options).unwrap();
+    assert!(report.tolerance_met, "{report:?}");
+}
+
+#[test]
+fn impossible_tolerance_hits_the_bounds_not_the_memory() {
+    let ball = bumpy_voxel_ball();
+    let options = RemeshOptions {
+        tolerance: Some(1e-6),
+        ..Default::default()
+    };
+    let t = std::time::Instant::now();
+    let (out, report) = remesh(&ball, &options).unwrap();
+    assert!(t.elapsed().as_secs_f64() < 120.0, "took {:?}", t.elapsed());
+    assert!(!report.tolerance_met);
+    assert!(
+        out.n_faces() <= report.max_faces,
+        "{} > {}",
+        out.n_faces(),
+        report.max_faces
+    );
+    assert!(report.repair_rounds <= RemeshOptions::default().repair_rounds);
+    let table = cellmesh_core::mesh::EdgeTable::of(&out);
+    let shortest = table
+        .edges
+        .iter()
+        .map(|&[a, b]| norm(sub(out.positions[a as usize], out.positions[b as usize])))
+        .fold(f64::INFINITY, f64::min);
+    assert!(shortest > 0.0);
+    assert_eq!(analyze(&out).unwrap().betti, Ok([1, 0, 1]));
+}
+
+#[test]
+fn repro_raw_meshes_stay_bounded() {
+    let dir = std::path::Path::new("/work/notes/repro");
+    let names = [
+        "noisy_sphere_g0_repaired.ply",
+        "noisy_sphere_repaired_remesh_oom.ply",
+    ];
+    if !dir.exists() {
+        eprintln!("skipping: {} is absent", dir.display());
+        return;
+    }
+    for name in names {
+        let path = dir.join(name);
+        let Ok(mesh) = cellmesh_core::io::read(&path) else {
+            eprintln!("skipping {name}: not readable");
+            continue;
+        };
+        let t = std::time::Instant::now();
+        let (out, report) = remesh(&mesh, &RemeshOptions::default()).unwrap();
+        assert!(
+            t.elapsed().as_secs_f64() < 60.0,
+            "{name} took {:?}",
+            t.elapsed()
+        );
+        assert!(out.n_faces() <= report.max_faces);
+        assert_eq!(
+            analyze(&out).unwrap().betti,
+            analyze(&mesh).unwrap().betti,
+            "{name}"
+        );
+    }
+}
