@@ -28,22 +28,42 @@
 //!    surface faces on the rim —, total area). A diagonal that is already an edge of the mesh is
 //!    never used (it would make a non-manifold edge); the programme takes the best triangulation
 //!    without such diagonals, and the hole is skipped when there is none. O(n³) time and O(n²)
-//!    memory in the loop size `n`. Loops longer than [`MAX_DP_EDGES`] are triangulated like
-//!    GAMer's vertex-removal holes instead: recursively connect the loop vertex of lowest valence
-//!    (edges in the mesh plus diagonals made so far) to the admissible vertex of lowest valence
-//!    (not a loop neighbour, no existing edge; ties: the nearer one), splitting the loop in two,
-//!    until triangles remain. Either way the refinement and fairing below shape the patch.
+//!    memory in the loop size `n`. Loops that are long — more than [`MAX_DP_EDGES`] edges — or
+//!    planar — no rim vertex farther than [`PLANAR_TOLERANCE`] times the loop's diameter from
+//!    its best-fit plane — and longer than [`PLANAR_DP_EDGES`] edges are triangulated in their
+//!    best-fit plane instead: the rim is projected onto the plane normal to its Newell normal
+//!    (the polygon then runs counter-clockwise, so triangles in polygon order are oriented like
+//!    the surface) and, when the projection is a simple polygon, cut by ear clipping (exact
+//!    orientation predicates; the best-shaped ear first — largest `4√3·area / Σ edge²` —; an
+//!    ear is a strictly convex corner whose triangle holds no other remaining corner and whose
+//!    diagonal is not an edge of the mesh). No triangle of it folds against the plane. O(n·r)
+//!    for `r` non-convex corners, plus an O(n log n) sweep for the simplicity test. When the
+//!    projection is not simple (or ear clipping gets stuck on existing edges), short loops go to
+//!    the dynamic programme and long ones are triangulated like GAMer's vertex-removal holes:
+//!    recursively connect the loop vertex of lowest valence (edges in the mesh plus diagonals
+//!    made so far) to the admissible vertex of lowest valence (not a loop neighbour, no existing
+//!    edge; ties: the nearer one), splitting the loop in two, until triangles remain; this
+//!    ignores the geometry and may fold. Either way the refinement and fairing below shape the
+//!    patch.
 //! 2. Refinement (Liepa): every rim vertex gets the scale σ = mean length of its edges in the
 //!    surface; a patch triangle is split at its centroid `c` (σ_c the mean of its corners) when
 //!    `√2·|c − vᵢ| > max(σ_c, σ(vᵢ))` for all three corners, and patch edges are relaxed by flips
 //!    (flip when the two opposite angles sum to more than π, the new edge does not exist yet and
-//!    the flip folds nothing), until no triangle is split.
+//!    the flip folds nothing), until no triangle is split. Relaxation sweeps the patch faces in
+//!    index order but visits only faces changed by a split or flip or next to one (the others
+//!    cannot flip, unless a flip elsewhere freed the very edge theirs would create), and each round of splits tests only the faces changed since the previous
+//!    one: the result is (up to that case) that of full sweeps at a cost proportional to the changes. Splits and
+//!    flips keep a planar patch planar and unfolded.
 //! 3. Fairing: the positions of the new interior vertices solve the bi-Laplace equation
 //!    `(L²x)ᵢ = 0` with the combinatorial graph Laplacian `L` of the mesh and everything outside
 //!    the patch interior fixed. This is the discrete thin-plate condition: the patch meets the
 //!    surface with continuous tangent planes. `(L²)` restricted to the interior is symmetric
 //!    positive definite, and the system is solved by conjugate gradients (three right-hand sides
-//!    at once, matrix-free). Patch edges are relaxed once more afterwards.
+//!    at once, matrix-free). Patch edges are relaxed once more afterwards, then the new vertices
+//!    are moved tangentially towards their neighbours' centroid (five rounds, each followed by
+//!    relaxation). A planar loop triangulated in its plane whose faired patch has a face facing
+//!    against the plane (fairing bends the patch to meet the surrounding surface tangentially,
+//!    e.g. at a cut through a closed surface) keeps its flat refined patch instead.
 //!
 //! # References
 //! - P. Liepa, "Filling holes in meshes", Eurographics Symposium on Geometry Processing, 2003
@@ -93,7 +113,8 @@ impl Default for FillMarker {
 /// How far a patch is processed after triangulating the hole.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum PatchShape {
-    /// The minimum-dihedral triangulation of the rim only (no new vertices).
+    /// The triangulation of the rim only (no new vertices): minimum-dihedral, or in the plane
+    /// for long and planar loops (see the module documentation).
     Triangulation,
     /// Triangulated, then refined to the surrounding edge length, vertices left on the
     /// triangulation.
@@ -336,7 +357,8 @@ pub fn fill_holes(
 fn folds(faces: &[[u32; 3]], positions: &[Vec3], n: Vec3) -> bool {
     faces.iter().any(|t| {
         let [a, b, c] = t.map(|v| positions[v as usize]);
-        !(dot(cross(sub(b, a), sub(c, a)), n) > 0.0)
+        let d = dot(cross(sub(b, a), sub(c, a)), n);
+        d.is_nan() || d <= 0.0
     })
 }
 
@@ -993,7 +1015,7 @@ pub(crate) fn ear_clip(
             a[0] * b[1] - a[1] * b[0]
         })
         .sum();
-    if !(area2 > 0.0) {
+    if area2.is_nan() || area2 <= 0.0 {
         return None;
     }
     let mut prev: Vec<usize> = (0..n).map(|i| (i + n - 1) % n).collect();

@@ -272,7 +272,8 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<SurfaceMesh> {
 fn fan_is_valid(q: &[[f64; 2]]) -> bool {
     let mut turn = 0.0;
     for k in 1..q.len() - 1 {
-        if !(holes::orient(q[0], q[k], q[k + 1]) > 0.0) {
+        let o = holes::orient(q[0], q[k], q[k + 1]);
+        if o.is_nan() || o <= 0.0 {
             return false;
         }
         let (u, v) = (
