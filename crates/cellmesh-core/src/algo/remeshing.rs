@@ -165,6 +165,14 @@ pub struct RemeshReport {
 
 const NONE: u32 = u32::MAX;
 
+/// A run with the default target that misses the tolerance is repeated with a shorter target
+/// until its estimated deviation is below this fraction of the tolerance (the estimate samples
+/// less densely than an independent check).
+const RETRY_MARGIN: f64 = 0.9;
+
+/// Feature angle (degrees) of the retries when the first run rounded off sharp input edges.
+const RETRY_FEATURE_ANGLE: f64 = 60.0;
+
 /// Remesh `mesh` isotropically (or adaptively) with bounded deviation; see the module docs.
 ///
 /// # Errors
@@ -243,7 +251,91 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     report.min_angle_before = amin;
     report.angle_std_before = astd;
 
-    let input = Input::new(mesh, &table, options, target, tolerance)?;
+    let in_closed = !table.edges.is_empty() && (0..table.n_edges()).all(|e| table.valence(e) == 2);
+    let input_had_selfint = !self_intersecting_pairs(mesh).is_empty();
+    // When the caller gives no target and the mean input edge length misses the tolerance, the
+    // run is repeated with a shorter length (the chord error scales with L², so L shrinks by
+    // sqrt(tolerance / deviation), between 0.4 and 0.8), at most twice; the best run is kept.
+    // When input samples stay far from the output (sharp rims and cut ends that the smooth
+    // output rounds off) and no feature angle was given, the retries also keep creases sharper
+    // than `RETRY_FEATURE_ANGLE` as constrained curves.
+    let mut target = target;
+    let mut run_options = options.clone();
+    let mut chosen: Option<(Candidate, bool, f64)> = None;
+    let retries = if options.target_edge_length.is_none() {
+        2
+    } else {
+        0
+    };
+    for retry in 0..=retries {
+        let (cand, cap) = attempt(
+            mesh,
+            &table,
+            &run_options,
+            target,
+            tolerance,
+            input_had_selfint,
+            &mut report,
+        )?;
+        let dev = cand.deviation.max;
+        let far_input = cand.deviation.input_to_output > RETRY_MARGIN * tolerance;
+        let better = chosen.as_ref().map_or(true, |c| cand.score() < c.0.score());
+        if better {
+            chosen = Some((cand, cap, target));
+        }
+        // the first run is kept when it meets the tolerance; retries aim below the margin
+        let aim = if retry == 0 { 1.0 } else { RETRY_MARGIN };
+        if dev <= aim * tolerance || retry == retries || cap {
+            break;
+        }
+        if far_input && options.feature_angle.is_none() {
+            run_options.feature_angle = Some(RETRY_FEATURE_ANGLE);
+        }
+        target *= (RETRY_MARGIN * tolerance / dev).sqrt().clamp(0.4, 0.8);
+    }
+    let (best, cap_reached, used_target) = chosen.expect("at least one run");
+    report.target_edge_length = used_target;
+    report.min_edge_length_floor = used_target / 8.0;
+    let out = best.mesh;
+    let dev = best.deviation;
+    report.max_deviation = dev.max;
+    report.max_deviation_input_to_output = dev.input_to_output;
+    report.max_deviation_output_to_input = dev.output_to_input;
+    report.n_self_intersecting_pairs = best.pairs.len();
+    report.tolerance_met = dev.max <= tolerance;
+    report.max_deviation_at = dev.worst_at;
+    report.n_output_faces_over_tolerance = dev.n_output_faces_over;
+    report.n_input_samples_over_tolerance = dev.n_input_samples_over;
+    report.face_cap_reached = cap_reached;
+    report.n_constrained_edges = best.n_constrained_edges;
+    report.exempt_corners = best.exempt_corners;
+    report.n_faces_below_min_angle = best.n_below;
+    let (amin, astd) = angle_summary(&out);
+    report.min_angle_after = amin;
+    report.angle_std_after = astd;
+    if in_closed {
+        let (vin, vout) = (volume(mesh), volume(&out));
+        if vin.abs() > 0.0 {
+            report.volume_change = (vout - vin) / vin.abs();
+        }
+    }
+    let _ = analyze; // topology is kept by construction (link condition); see the tests
+    Ok((out, report))
+}
+
+/// One remeshing run at target length `target`: main rounds, smoothing, the angle pass and the
+/// repair rounds; returns the best candidate and whether the face cap was reached.
+#[allow(clippy::too_many_arguments)]
+fn attempt(
+    mesh: &SurfaceMesh,
+    table: &EdgeTable,
+    options: &RemeshOptions,
+    target: f64,
+    tolerance: f64,
+    input_had_selfint: bool,
+    report: &mut RemeshReport,
+) -> Result<(Candidate, bool)> {
+    let input = Input::new(mesh, table, options, target, tolerance)?;
     // the working mesh carries region ids as face markers
     let mut regioned = mesh.clone();
     regioned.markers = input.region.iter().map(|&r| r as i32).collect();
@@ -290,17 +382,15 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
 
     st.jitter(&input, 0.3 * target);
     for _ in 0..options.iterations {
-        st.round(&input, &mut report, true);
+        st.round(&input, report, true);
         st.update_sizes(&input, options.adaptive, target, min_len);
     }
     for _ in 0..options.smoothing_iterations {
-        st.round(&input, &mut report, false);
+        st.round(&input, report, false);
     }
-    st.improve_angles(&input, options.min_angle, tolerance, &mut report);
+    st.improve_angles(&input, options.min_angle, tolerance, report);
     st.compact();
 
-    let in_closed = !table.edges.is_empty() && (0..table.n_edges()).all(|e| table.valence(e) == 2);
-    let input_had_selfint = !self_intersecting_pairs(mesh).is_empty();
     // repair rounds: refine where the deviation or self-intersections are, keep the best output
     let closed_any = input.component_closed.iter().any(|&c| c);
     let mut best: Option<Candidate> = None;
@@ -352,41 +442,17 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         bad_vertices.dedup();
         st.shrink_around(&bad_vertices, 0.8);
         for _ in 0..4 {
-            st.round(&input, &mut report, true);
+            st.round(&input, report, true);
             st.update_sizes(&input, options.adaptive, target, min_len);
         }
         for _ in 0..6 {
-            st.round(&input, &mut report, false);
+            st.round(&input, report, false);
         }
-        st.improve_angles(&input, options.min_angle, tolerance, &mut report);
+        st.improve_angles(&input, options.min_angle, tolerance, report);
         st.compact();
     }
     let best = best.expect("at least one candidate");
-    let out = best.mesh;
-    let dev = best.deviation;
-    report.max_deviation = dev.max;
-    report.max_deviation_input_to_output = dev.input_to_output;
-    report.max_deviation_output_to_input = dev.output_to_input;
-    report.n_self_intersecting_pairs = best.pairs.len();
-    report.tolerance_met = dev.max <= tolerance;
-    report.max_deviation_at = dev.worst_at;
-    report.n_output_faces_over_tolerance = dev.n_output_faces_over;
-    report.n_input_samples_over_tolerance = dev.n_input_samples_over;
-    report.face_cap_reached = st.cap_reached;
-    report.n_constrained_edges = best.n_constrained_edges;
-    report.exempt_corners = best.exempt_corners;
-    report.n_faces_below_min_angle = best.n_below;
-    let (amin, astd) = angle_summary(&out);
-    report.min_angle_after = amin;
-    report.angle_std_after = astd;
-    if in_closed {
-        let (vin, vout) = (volume(mesh), volume(&out));
-        if vin.abs() > 0.0 {
-            report.volume_change = (vout - vin) / vin.abs();
-        }
-    }
-    let _ = analyze; // topology is kept by construction (link condition); see the tests
-    Ok((out, report))
+    Ok((best, st.cap_reached))
 }
 
 // ---------------------------------------------------------------------------------------------
