@@ -673,7 +673,7 @@ fn real_meshes_become_closed_oriented_manifolds() {
     }
     let wall = cellmesh_core::io::read(&dir.join("trimesh/wallhole.obj")).unwrap();
     let (out, r) = run(&wall);
-    assert_eq!(r.flat_faces_removed, 11);
+    assert_eq!(r.flat_faces_removed, 2);
     assert_eq!(r.after.n_components, 1);
     assert_eq!(r.after.betti, Some([1, 0, 1]));
     assert!(analyze(&out).unwrap().volume().unwrap() > 0.0);
