@@ -47,7 +47,12 @@ def test_inside_out_component_is_flipped_outward():
     out, report = cellmesh.repair(inv)
     assert report.faces_flipped == 320
     assert cellmesh.info(out).volume > 0
-    np.testing.assert_array_equal(out.faces, sphere.faces)
+    # the same triangles in the same cyclic order (each may start at another corner)
+    def canonical(f):
+        k = np.argmin(f, axis=1)
+        return np.array([np.roll(r, -i) for r, i in zip(f, k)])
+
+    np.testing.assert_array_equal(canonical(out.faces), canonical(sphere.faces))
 
 
 def test_tiny_components_are_dropped_and_reported():

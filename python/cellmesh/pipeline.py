@@ -59,6 +59,12 @@ class PipelineReport:
     seconds: dict[str, float] = field(default_factory=dict)
 
     @property
+    def repaired_betti(self):
+        """Betti numbers of the repaired input (``None`` when undefined)."""
+        b = self.repair.after.get("betti")
+        return None if b is None else list(b)
+
+    @property
     def total_seconds(self) -> float:
         return sum(self.seconds.values())
 

@@ -55,6 +55,9 @@ class RemeshReport:
     exempt_corners: list
     n_faces_below_min_angle: int
     n_self_intersecting_pairs: int
+    n_pinned: int = 0
+    max_deviation_input_to_output: float = 0.0
+    max_deviation_output_to_input: float = 0.0
 
     @property
     def exempt_vertices(self) -> np.ndarray:

@@ -96,6 +96,9 @@ class RepairReport:
     self_intersections: Any
     before: dict
     after: dict
+    nonmanifold_edges_cut: int = 0
+    faces_flipped_after_intersection_removal: int = 0
+    planar_holes_filled_flat: int = 0
 
     @property
     def changes(self) -> dict[str, int]:
