@@ -178,8 +178,8 @@ def test_gamer_recipe_on_mushroom_spine_beats_pygamer_figures(tmp_path, capsys):
     assert after.angle_min_deg >= 25.8 and after.angle_std_deg <= 14.5
     assert after.betti == before.betti and after.n_self_intersecting_faces == 0
     assert abs(after.volume - before.volume) / before.volume <= 0.02
-    assert main(["condition", str(src), str(tmp_path / "d.ply")]) == 1
-    assert "--recipe gamer" in capsys.readouterr().err
+    assert main(["condition", str(src), str(tmp_path / "d.ply"), "--quiet"]) == 0  # the default pipeline
+    assert cellmesh.validate(cellmesh.read(tmp_path / "d.ply")).ok
 
 
 def test_recipe_output_is_byte_identical_for_1_and_2_threads(tmp_path):

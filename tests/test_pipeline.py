@@ -117,12 +117,12 @@ def test_condition_keeps_markers_and_their_areas():
 
 def test_condition_of_a_raw_marching_cubes_ball():
     # jagged staircase, floating voxel islands and non-manifold vertices, like a raw segmentation
-    mesh = datasets.noisy_sphere(1.0, voxel_size=0.08, noise=0.02, seed=0)
+    mesh = datasets.noisy_sphere(1.0, voxel_size=0.08, noise=0.03, seed=0)
     out, report = cellmesh.condition(mesh)
     assert_fem_ready(out, report)
-    # two floating voxel islands dropped; the one tunnel the noise made through the shell is kept
-    assert report.repair.components_dropped == 2
-    assert cellmesh.info(out).betti == [1, 2, 1]
+    # three floating voxel islands dropped; the two tunnels the noise made through the shell are kept
+    assert report.repair.components_dropped == 3
+    assert cellmesh.info(out).betti == [1, 4, 1]
     # the ball of radius 1 is kept within the tolerance plus the staircase's depth
     r = np.linalg.norm(out.vertices, axis=1)
     assert abs(r.mean() - 1.0) < 0.05
