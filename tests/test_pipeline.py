@@ -42,14 +42,32 @@ QUALITY_SUBSET = [
 ]
 
 
-def pymeshlab_oracle(mesh: cellmesh.SurfaceMesh) -> tuple[int, dict]:
-    import pymeshlab
+_ORACLE = r"""
+import json, sys
+import numpy as np
+import pymeshlab
+d = np.load(sys.argv[1])
+ms = pymeshlab.MeshSet()
+ms.add_mesh(pymeshlab.Mesh(vertex_matrix=d["v"], face_matrix=d["f"]))
+topo = ms.get_topological_measures()
+ms.compute_selection_by_self_intersections_per_face()
+print(json.dumps({"si": int(ms.current_mesh().selected_face_number()), "topo": {k: int(v) for k, v in topo.items()}}))
+"""
 
-    ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=mesh.vertices, face_matrix=mesh.faces.astype(np.int32)))
-    topo = ms.get_topological_measures()
-    ms.compute_selection_by_self_intersections_per_face()
-    return int(ms.current_mesh().selected_face_number()), topo
+
+def pymeshlab_oracle(mesh: cellmesh.SurfaceMesh) -> tuple[int, dict]:
+    """pymeshlab's self-intersection count and topology, in a fresh process: its floating-point
+    self-intersection test gives different answers on near-contacts once TetGen has run in the same
+    process (seen here: 0 vs 4 faces on the same arrays)."""
+    import subprocess
+    import sys
+
+    with tempfile.TemporaryDirectory() as scratch:
+        path = os.path.join(scratch, "mesh.npz")
+        np.savez(path, v=mesh.vertices, f=mesh.faces.astype(np.int32))
+        r = subprocess.run([sys.executable, "-c", _ORACLE, path], capture_output=True, text=True, check=True)
+    d = json.loads(r.stdout.strip().splitlines()[-1])
+    return d["si"], d["topo"]
 
 
 def tetgen_accepts(mesh: cellmesh.SurfaceMesh) -> int:
