@@ -273,6 +273,13 @@ class SurfaceDistance:
 def surface_distance(a: SurfaceMesh, b: SurfaceMesh) -> SurfaceDistance:
     """Distances between two surfaces, both ways (exact point–triangle distances through a BVH)."""
     d = _core.surface_distance(a.vertices, a.faces, a.markers, b.vertices, b.faces, b.markers)
-    used = a.vertices[np.unique(a.faces)] if a.n_faces else np.zeros((0, 3))
-    diag = float(np.linalg.norm(used.max(0) - used.min(0))) if len(used) else 0.0
-    return SurfaceDistance(d["a_to_b"]["max"], d["a_to_b"]["mean"], d["b_to_a"]["max"], d["b_to_a"]["mean"], diag)
+    return SurfaceDistance(d["a_to_b"]["max"], d["a_to_b"]["mean"], d["b_to_a"]["max"], d["b_to_a"]["mean"],
+                           bounding_box_diagonal(a))
+
+
+def bounding_box_diagonal(mesh: SurfaceMesh) -> float:
+    """Diagonal of the bounding box of the vertices faces use (0 without faces)."""
+    if mesh.n_faces == 0:
+        return 0.0
+    used = mesh.vertices[np.unique(mesh.faces)]
+    return float(np.linalg.norm(used.max(0) - used.min(0)))

@@ -23,6 +23,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .algorithms import bounding_box_diagonal
 from .exceptions import InvalidArgumentError, InvalidMeshError
 from .mesh import SurfaceMesh
 from .verification import Verification, verify
@@ -69,23 +70,16 @@ class PipelineReport:
         return sum(self.seconds.values())
 
 
-def _diagonal(mesh: SurfaceMesh) -> float:
-    if mesh.n_faces == 0:
-        return 0.0
-    used = mesh.vertices[np.unique(mesh.faces)]
-    return float(np.linalg.norm(used.max(0) - used.min(0)))
-
-
 def resolve_tolerance(tolerance: float | str | None, mesh: SurfaceMesh) -> float:
     """An absolute tolerance from ``tolerance``: a length, a string ``"0.5%"`` (percent of the
     bounding-box diagonal of ``mesh``), or ``None`` (0.5% of the diagonal)."""
     if tolerance is None:
-        return 0.005 * _diagonal(mesh)
+        return 0.005 * bounding_box_diagonal(mesh)
     if isinstance(tolerance, str):
         s = tolerance.strip()
         try:
             if s.endswith("%"):
-                value = float(s[:-1]) / 100.0 * _diagonal(mesh)
+                value = float(s[:-1]) / 100.0 * bounding_box_diagonal(mesh)
             else:
                 value = float(s)
         except ValueError:
@@ -142,7 +136,7 @@ def run_pipeline(
     seconds["remesh"] = time.perf_counter() - t
 
     t = stage(2, "verify")
-    diag = _diagonal(repaired)
+    diag = bounding_box_diagonal(repaired)
     verification = verify(
         out, repaired,
         max_angle_std_deg=None if adaptive else 6.0,

@@ -9,12 +9,12 @@ the smallest angles with local operations that stay inside the tolerance (Hu et 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
 from . import _core
-from .conditioning import Conditioned
+from .conditioning import Conditioned, _report
 from .mesh import SurfaceMesh
 
 __all__ = ["RemeshReport", "remesh"]
@@ -107,6 +107,4 @@ def remesh(
         min_angle=min_angle, feature_angle=feature_angle, adaptive_min_ratio=adaptive_min_ratio,
         smoothing_iterations=smoothing_iterations, repair_rounds=repair_rounds,
     )
-    names = {fl.name for fl in fields(RemeshReport)}
-    report = RemeshReport(**{k: val for k, val in d.items() if k in names})
-    return Conditioned(SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy()), report)
+    return Conditioned(SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy()), _report(RemeshReport, d))

@@ -20,19 +20,14 @@ Markers of surviving faces are kept; hole patches take the most common marker ar
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 from . import _core
-from .conditioning import Conditioned
+from .conditioning import Conditioned, _report
 from .mesh import SurfaceMesh
 
 __all__ = ["RepairReport", "IntersectionRemovalReport", "repair", "remove_self_intersections"]
-
-
-def _build(cls, d: dict):
-    names = {f.name for f in fields(cls)}
-    return cls(**{k: v for k, v in d.items() if k in names})
 
 
 @dataclass(frozen=True)
@@ -160,7 +155,7 @@ def repair(
         remove_self_intersections=remove_self_intersections, separate_components=separate_components, gap=gap,
     )
     v, f, m, d = out
-    return Conditioned(SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy()), _build(RepairReport, d))
+    return Conditioned(SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy()), _report(RepairReport, d))
 
 
 def remove_self_intersections(
@@ -183,4 +178,4 @@ def remove_self_intersections(
         separate_components=separate_components, gap=gap, max_rounds=max_rounds, patch_marker=patch_marker,
     )
     v, f, m, d = out
-    return Conditioned(SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy()), _build(IntersectionRemovalReport, d))
+    return Conditioned(SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy()), _report(IntersectionRemovalReport, d))
