@@ -19,6 +19,7 @@ import cellmesh
 from cellmesh import datasets
 from cellmesh.cli import main as cli_main
 
+from . import exact_oracle
 from .conftest import shared_path
 
 # raw, holed, non-manifold, self-intersecting inputs, a soup, and clean ones
@@ -51,14 +52,15 @@ ms = pymeshlab.MeshSet()
 ms.add_mesh(pymeshlab.Mesh(vertex_matrix=d["v"], face_matrix=d["f"]))
 topo = ms.get_topological_measures()
 ms.compute_selection_by_self_intersections_per_face()
-print(json.dumps({"si": int(ms.current_mesh().selected_face_number()), "topo": {k: int(v) for k, v in topo.items()}}))
+sel = np.flatnonzero(ms.current_mesh().face_selection_array()).tolist()
+print(json.dumps({"si": sel, "topo": {k: int(v) for k, v in topo.items()}}))
 """
 
 
-def pymeshlab_oracle(mesh: cellmesh.SurfaceMesh) -> tuple[int, dict]:
-    """pymeshlab's self-intersection count and topology, in a fresh process: its floating-point
-    self-intersection test gives different answers on near-contacts once TetGen has run in the same
-    process (seen here: 0 vs 4 faces on the same arrays)."""
+def pymeshlab_oracle(mesh: cellmesh.SurfaceMesh) -> tuple[list[int], dict]:
+    """The faces pymeshlab finds self-intersecting, and its topology, in a fresh process: its
+    floating-point self-intersection test gives different answers on near-contacts once TetGen has
+    run in the same process (seen here: 0 vs 4 faces on the same arrays)."""
     import subprocess
     import sys
 
@@ -87,8 +89,14 @@ def tetgen_accepts(mesh: cellmesh.SurfaceMesh) -> int:
 def assert_fem_ready(out: cellmesh.SurfaceMesh, report) -> None:
     v = report.verification
     assert v.ok, [str(c) for c in v.failed]
-    n_si, topo = pymeshlab_oracle(out)
-    assert n_si == 0
+    flagged, topo = pymeshlab_oracle(out)
+    if flagged:
+        # pymeshlab's float test (Moller) also flags disjoint, nearly coplanar faces of flat
+        # facets (seen on hourglass_ico: two faces of one icosahedron facet 0.23 apart); every
+        # face it flags must then be cleared by the exact rational oracle, pair by pair
+        assert len(flagged) <= 8, f"pymeshlab finds {len(flagged)} self-intersecting faces"
+        confirmed = exact_oracle.faces_intersecting_candidates(out.vertices, out.faces, flagged)
+        assert not confirmed, f"self-intersecting pairs {sorted(confirmed)[:5]}"
     assert topo["boundary_edges"] == 0 and topo["non_two_manifold_edges"] == 0
     assert topo["non_two_manifold_vertices"] == 0
     assert tetgen_accepts(out) > 0

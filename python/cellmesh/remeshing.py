@@ -58,6 +58,21 @@ class RemeshReport:
     n_pinned: int = 0
     max_deviation_input_to_output: float = 0.0
     max_deviation_output_to_input: float = 0.0
+    #: whether ``max_deviation`` is within ``tolerance``
+    tolerance_met: bool = True
+    #: where the largest deviation was measured (x, y, z)
+    max_deviation_at: tuple = (0.0, 0.0, 0.0)
+    n_output_faces_over_tolerance: int = 0
+    n_input_samples_over_tolerance: int = 0
+    #: shortest edge the remesher creates (target / 8)
+    min_edge_length_floor: float = 0.0
+    #: face budget of the run (8x the larger of input and target-implied counts)
+    max_faces: int = 0
+    #: whether the face budget stopped refinement
+    face_cap_reached: bool = False
+    #: faces cut out / filled in by the last-resort self-intersection removal
+    untangled_faces_removed: int = 0
+    untangled_faces_added: int = 0
 
     @property
     def exempt_vertices(self) -> np.ndarray:

@@ -463,7 +463,12 @@ fn impossible_tolerance_hits_the_bounds_not_the_memory() {
     let t = std::time::Instant::now();
     let (out, report) = remesh(&ball, &options).unwrap();
     assert!(t.elapsed().as_secs_f64() < 120.0, "took {:?}", t.elapsed());
-    assert!(!report.tolerance_met);
+    // met only by keeping the voxel creases as constrained curves (the far retries), else the
+    // report says where the bounds stopped it
+    assert_eq!(report.tolerance_met, report.max_deviation <= 1e-6);
+    if report.tolerance_met {
+        assert!(report.n_constrained_edges > 0);
+    }
     assert!(
         out.n_faces() <= report.max_faces,
         "{} > {}",

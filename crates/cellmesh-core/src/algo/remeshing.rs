@@ -27,6 +27,9 @@ use rayon::prelude::*;
 
 use crate::algo::bvh::{closest_point_on_segment, closest_point_on_triangle, Aabb, Bvh};
 use crate::algo::intersection::self_intersecting_pairs;
+use crate::algo::intersection_removal::{
+    remove_self_intersections, ComponentContacts, IntersectionRemovalOptions,
+};
 use crate::algo::validate::analyze;
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dist, dot, norm, scale, sub, Vec3};
@@ -141,6 +144,11 @@ pub struct RemeshReport {
     /// Self-intersecting face pairs left in the output (0 unless the input had some or repair
     /// rounds ran out).
     pub n_self_intersecting_pairs: usize,
+    /// Faces cut out and faces filled in by the last-resort self-intersection removal (0 when the
+    /// repair rounds left no self-intersection). The deviation figures are those of the mesh
+    /// before this step; the refilled patches are faired and local.
+    pub untangled_faces_removed: usize,
+    pub untangled_faces_added: usize,
     /// Whether `max_deviation <= tolerance`. When false, the bounds below (size floor, face
     /// cap, repair rounds) stopped the refinement: the output is the best mesh found and
     /// `max_deviation_at`, `n_output_faces_over_tolerance` and
@@ -169,9 +177,17 @@ const NONE: u32 = u32::MAX;
 /// until its estimated deviation is below this fraction of the tolerance (the estimate samples
 /// less densely than an independent check).
 const RETRY_MARGIN: f64 = 0.9;
+/// Most retries with a shorter target length (see [`remesh`]); runs beyond the second happen only
+/// while the best output has at most `SMALL_RETRY_FACES` faces.
+const MAX_RETRIES: usize = 5;
+const SMALL_RETRY_FACES: usize = 50_000;
+/// Guarded relaxation rounds after each angle pass (see `State::polish`).
+const POLISH_ROUNDS: usize = 4;
 
 /// Feature angle (degrees) of the retries when the first run rounded off sharp input edges.
 const RETRY_FEATURE_ANGLE: f64 = 60.0;
+/// Crease angle of the later far retries (an icosahedron's edges turn by 41.8°).
+const RETRY_FEATURE_ANGLE_FLAT: f64 = 35.0;
 
 /// Remesh `mesh` isotropically (or adaptively) with bounded deviation; see the module docs.
 ///
@@ -255,15 +271,17 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     let input_had_selfint = !self_intersecting_pairs(mesh).is_empty();
     // When the caller gives no target and the mean input edge length misses the tolerance, the
     // run is repeated with a shorter length (the chord error scales with L², so L shrinks by
-    // sqrt(tolerance / deviation), between 0.4 and 0.8), at most twice; the best run is kept.
+    // sqrt(tolerance / deviation), between 0.4 and 0.8), at most twice for large outputs and
+    // up to MAX_RETRIES times for small ones; the best run is kept.
     // When input samples stay far from the output (sharp rims and cut ends that the smooth
     // output rounds off) and no feature angle was given, the retries also keep creases sharper
     // than `RETRY_FEATURE_ANGLE` as constrained curves.
     let mut target = target;
     let mut run_options = options.clone();
     let mut chosen: Option<(Candidate, bool, f64)> = None;
+    // small inputs (whose runs are cheap) get up to MAX_RETRIES retries, large ones two
     let retries = if options.target_edge_length.is_none() {
-        2
+        MAX_RETRIES
     } else {
         0
     };
@@ -285,30 +303,71 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         }
         // the first run is kept when it meets the tolerance; retries aim below the margin
         let aim = if retry == 0 { 1.0 } else { RETRY_MARGIN };
-        if dev <= aim * tolerance || retry == retries || cap {
+        // (a run that reached the face cap is retried too: the cap grows as L shrinks)
+        let large = chosen.as_ref().map_or(0, |c| c.0.mesh.n_faces()) > SMALL_RETRY_FACES;
+        if dev <= aim * tolerance || retry == retries || (retry >= 2 && large) {
             break;
         }
         if far_input && options.feature_angle.is_none() {
-            run_options.feature_angle = Some(RETRY_FEATURE_ANGLE);
+            // a second far run also keeps the flatter creases of faceted (polyhedral) inputs
+            run_options.feature_angle = Some(match run_options.feature_angle {
+                None => RETRY_FEATURE_ANGLE,
+                Some(_) => RETRY_FEATURE_ANGLE_FLAT,
+            });
         }
         target *= (RETRY_MARGIN * tolerance / dev).sqrt().clamp(0.4, 0.8);
     }
     let (best, cap_reached, used_target) = chosen.expect("at least one run");
     report.target_edge_length = used_target;
     report.min_edge_length_floor = used_target / 8.0;
-    let out = best.mesh;
+    let mut out = best.mesh;
+    let mut exempt_corners = best.exempt_corners;
+    let mut pairs_left = best.pairs.len();
+    // last resort: self-intersections the repair rounds left (the face cap or the round budget
+    // stopped them) are cut out and refilled locally, when that keeps the topology
+    if pairs_left > 0 && !input_had_selfint {
+        let opts = IntersectionRemovalOptions {
+            contacts: ComponentContacts::Separate,
+            ..IntersectionRemovalOptions::default()
+        };
+        if let Ok((fixed, rep)) = remove_self_intersections(&out, &opts) {
+            if rep.pairs_after == 0
+                && rep.holes_left_open == 0
+                && rep.betti_after == rep.betti_before
+            {
+                // exempt corners are output vertices: find them again by position
+                let at: std::collections::HashMap<[u64; 3], u32> = fixed
+                    .positions
+                    .iter()
+                    .enumerate()
+                    .map(|(i, p)| (p.map(f64::to_bits), i as u32))
+                    .collect();
+                exempt_corners = exempt_corners
+                    .iter()
+                    .filter_map(|&v| {
+                        at.get(&out.positions[v as usize].map(f64::to_bits))
+                            .copied()
+                    })
+                    .collect();
+                report.untangled_faces_removed = rep.faces_removed;
+                report.untangled_faces_added = rep.faces_added;
+                out = fixed;
+                pairs_left = self_intersecting_pairs(&out).len();
+            }
+        }
+    }
     let dev = best.deviation;
     report.max_deviation = dev.max;
     report.max_deviation_input_to_output = dev.input_to_output;
     report.max_deviation_output_to_input = dev.output_to_input;
-    report.n_self_intersecting_pairs = best.pairs.len();
+    report.n_self_intersecting_pairs = pairs_left;
     report.tolerance_met = dev.max <= tolerance;
     report.max_deviation_at = dev.worst_at;
     report.n_output_faces_over_tolerance = dev.n_output_faces_over;
     report.n_input_samples_over_tolerance = dev.n_input_samples_over;
     report.face_cap_reached = cap_reached;
     report.n_constrained_edges = best.n_constrained_edges;
-    report.exempt_corners = best.exempt_corners;
+    report.exempt_corners = exempt_corners;
     report.n_faces_below_min_angle = best.n_below;
     let (amin, astd) = angle_summary(&out);
     report.min_angle_after = amin;
@@ -389,6 +448,7 @@ fn attempt(
         st.round(&input, report, false);
     }
     st.improve_angles(&input, options.min_angle, tolerance, report);
+    st.polish(&input, options.min_angle, POLISH_ROUNDS, report);
     st.compact();
 
     // repair rounds: refine where the deviation or self-intersections are, keep the best output
@@ -449,6 +509,7 @@ fn attempt(
             st.round(&input, report, false);
         }
         st.improve_angles(&input, options.min_angle, tolerance, report);
+        st.polish(&input, options.min_angle, POLISH_ROUNDS, report);
         st.compact();
     }
     let best = best.expect("at least one candidate");
@@ -561,6 +622,49 @@ fn segment_box(a: Vec3, b: Vec3) -> Aabb {
 
 // ---------------------------------------------------------------------------------------------
 // the input: projection targets
+
+/// Per input vertex: half the distance to the nearest point of a facing sheet within 2 L, where
+/// a facing sheet is a face whose normal opposes the vertex normal (cosine below -0.5): the far
+/// wall of a thin part (behind the vertex) or the other side of a narrow gap (in front of it).
+/// `target` where there is none; never below `target / 4`.
+fn thin_part_lengths(mesh: &SurfaceMesh, bvh: &Bvh, vn: &[Vec3], target: f64) -> Vec<f64> {
+    let radius = 2.0 * target;
+    (0..mesh.n_vertices())
+        .into_par_iter()
+        .map(|v| {
+            let n = vn[v];
+            if dot(n, n) == 0.0 {
+                return target;
+            }
+            let p = mesh.positions[v];
+            let r = [radius; 3];
+            let query = Aabb {
+                min: sub(p, r),
+                max: add(p, r),
+            };
+            let mut best = radius;
+            bvh.for_each_in_box(&query, |f| {
+                let face = mesh.faces[f as usize];
+                if face.contains(&(v as u32)) {
+                    return;
+                }
+                let t = mesh.triangle(f as usize);
+                let nf = unit(cross(sub(t[1], t[0]), sub(t[2], t[0])));
+                if dot(nf, n) > -0.5 {
+                    return;
+                }
+                let q = closest_point_on_triangle(p, &t);
+                let d = dist(p, q);
+                // the facing point must lie across the sheet, not beside the vertex in its
+                // own surface (the chord to it is mostly along the normal)
+                if d < best && dot(sub(q, p), n).abs() > 0.7 * d {
+                    best = d;
+                }
+            });
+            (0.5 * best).clamp(0.25 * target, target)
+        })
+        .collect()
+}
 
 struct Input<'a> {
     mesh: &'a SurfaceMesh,
@@ -754,16 +858,16 @@ impl<'a> Input<'a> {
         // error stays below ε (isotropic: half the tolerance, adaptive: a quarter); then dilated
         // over one ring and graded (neighbouring bounds differ by at most half their distance)
         let mut curvature_length = vec![target; nv];
-        if options.adaptive {
-            let mut vn = vec![[0.0; 3]; nv];
-            for (f, face) in mesh.faces.iter().enumerate() {
-                let t = mesh.triangle(f);
-                let an = cross(sub(t[1], t[0]), sub(t[2], t[0]));
-                for &v in face {
-                    vn[v as usize] = add(vn[v as usize], an);
-                }
+        let mut vn = vec![[0.0; 3]; nv];
+        for (f, face) in mesh.faces.iter().enumerate() {
+            let t = mesh.triangle(f);
+            let an = cross(sub(t[1], t[0]), sub(t[2], t[0]));
+            for &v in face {
+                vn[v as usize] = add(vn[v as usize], an);
             }
-            let vn: Vec<Vec3> = vn.into_iter().map(unit).collect();
+        }
+        let vn: Vec<Vec3> = vn.into_iter().map(unit).collect();
+        if options.adaptive {
             let mut kappa = vec![0.0f64; nv];
             for &[a, b] in &table.edges {
                 let d = sub(mesh.positions[b as usize], mesh.positions[a as usize]);
@@ -785,6 +889,21 @@ impl<'a> Input<'a> {
                 };
                 curvature_length[v] = l.clamp(lmin, target);
             }
+        }
+        // thin parts and narrow gaps: the local length stays below half the distance to the
+        // nearest facing sheet (the opposite wall of a thin tube or the other side of a narrow
+        // gap), so that a thin neurite keeps about six edges around and the two sides of a gap
+        // do not cross; bounded below by a quarter of L
+        let bvh = Bvh::of_faces(mesh);
+        let thin = thin_part_lengths(mesh, &bvh, &vn, target);
+        let mut bounded = false;
+        for v in 0..nv {
+            if thin[v] < curvature_length[v] {
+                curvature_length[v] = thin[v];
+                bounded = true;
+            }
+        }
+        if options.adaptive || bounded {
             let dilated = {
                 let mut d = curvature_length.clone();
                 for &[a, b] in &table.edges {
@@ -831,7 +950,7 @@ impl<'a> Input<'a> {
             region_component,
             component_closed,
             component_volume,
-            bvh: Bvh::of_faces(mesh),
+            bvh,
             segments,
             segment_curve,
             segment_bvh,
@@ -1115,6 +1234,9 @@ struct State {
     main_opt: bool,
     desc_steps: usize,
     energy_flips: bool,
+    /// During the polish rounds: a relaxation move or flip may not take a face's smallest angle
+    /// below this (degrees) unless it already was.
+    guard_angle: Option<f64>,
     /// Smallest local length per input vertex (see `size_floor` in [`remesh`]).
     floor: Vec<f64>,
     /// Hard bound on the number of faces; splits stop there.
@@ -1144,6 +1266,7 @@ impl State {
             main_opt: true,
             desc_steps: 2,
             energy_flips: true,
+            guard_angle: None,
             floor: Vec::new(),
             max_faces: usize::MAX,
             cap_reached: false,
@@ -1628,6 +1751,14 @@ impl State {
                         continue;
                     }
                 }
+                if let Some(g) = self.guard_angle {
+                    let [pa, pb, pc, pd] = vs.map(|v| self.hm.position(v));
+                    let after = min_angle(pc, pa, pd).min(min_angle(pd, pb, pc));
+                    let before = min_angle(pa, pb, pc).min(min_angle(pb, pa, pd));
+                    if after < g && after < before {
+                        continue;
+                    }
+                }
                 if !self.flip_geometry_ok(e) {
                     report.skipped_flips_geometry += 1;
                     continue;
@@ -1721,7 +1852,16 @@ impl State {
                     let t = vs.map(|v| old[v.idx()]);
                     let n_old = cross(sub(t[1], t[0]), sub(t[2], t[0]));
                     let (a, b) = (norm(n_new), norm(n_old));
-                    a <= 1e-12 * b || dot(n_new, n_old) < 0.2 * a * b
+                    if a <= 1e-12 * b || dot(n_new, n_old) < 0.2 * a * b {
+                        return true;
+                    }
+                    match this.guard_angle {
+                        Some(g) => {
+                            let now = this.face_min_angle(f);
+                            now < g && now < min_angle(t[0], t[1], t[2])
+                        }
+                        None => false,
+                    }
                 })
                 .collect();
             if folded.is_empty() {
@@ -2183,6 +2323,16 @@ impl State {
             .iter()
             .map(|&f| self.face_min_angle(f))
             .fold(180.0, f64::min)
+    }
+
+    /// Relaxation rounds after the angle pass that even out the angles (lower their spread)
+    /// without taking any face below `min_angle` that was above it.
+    fn polish(&mut self, input: &Input, min_angle: f64, rounds: usize, report: &mut RemeshReport) {
+        self.guard_angle = Some(min_angle);
+        for _ in 0..rounds {
+            self.round(input, report, false);
+        }
+        self.guard_angle = None;
     }
 
     /// Raise the smallest angles with flips, relocations, collapses and splits (Hu et al. 2017):
