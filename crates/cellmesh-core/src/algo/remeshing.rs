@@ -275,10 +275,13 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     // up to MAX_RETRIES times for small ones; the best run is kept.
     // When input samples stay far from the output (sharp rims and cut ends that the smooth
     // output rounds off) and no feature angle was given, the retries also keep creases sharper
-    // than `RETRY_FEATURE_ANGLE` as constrained curves.
+    // than `RETRY_FEATURE_ANGLE` as constrained curves (then `RETRY_FEATURE_ANGLE_FLAT`), unless
+    // such a run crosses itself or leaves more thin faces: then the creases are noise and the
+    // later retries only shorten L.
     let mut target = target;
     let mut run_options = options.clone();
     let mut chosen: Option<(Candidate, bool, f64)> = None;
+    let (mut retry_creases, mut creases_off) = (false, false);
     // small inputs (whose runs are cheap) get up to MAX_RETRIES retries, large ones two
     let retries = if options.target_edge_length.is_none() {
         MAX_RETRIES
@@ -297,6 +300,12 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         )?;
         let dev = cand.deviation.max;
         let far_input = cand.deviation.input_to_output > RETRY_MARGIN * tolerance;
+        // a run with retry creases that crosses itself or leaves more thin faces than the best
+        // run so far (the creases of a raw mesh are noise, not features) turns them off again
+        let creases_hurt = retry_creases
+            && chosen
+                .as_ref()
+                .is_some_and(|c| cand.pairs.len() > c.0.pairs.len() || cand.n_below > c.0.n_below);
         let better = chosen.as_ref().map_or(true, |c| cand.score() < c.0.score());
         if better {
             chosen = Some((cand, cap, target));
@@ -305,15 +314,21 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         let aim = if retry == 0 { 1.0 } else { RETRY_MARGIN };
         // (a run that reached the face cap is retried too: the cap grows as L shrinks)
         let large = chosen.as_ref().map_or(0, |c| c.0.mesh.n_faces()) > SMALL_RETRY_FACES;
-        if dev <= aim * tolerance || retry == retries || (retry >= 2 && large) {
+        let best_dev = chosen.as_ref().map_or(dev, |c| c.0.deviation.max);
+        if best_dev <= aim * tolerance || retry == retries || (retry >= 2 && large) {
             break;
         }
-        if far_input && options.feature_angle.is_none() {
+        if creases_hurt {
+            run_options.feature_angle = None;
+            retry_creases = false;
+            creases_off = true;
+        } else if far_input && options.feature_angle.is_none() && !creases_off {
             // a second far run also keeps the flatter creases of faceted (polyhedral) inputs
             run_options.feature_angle = Some(match run_options.feature_angle {
                 None => RETRY_FEATURE_ANGLE,
                 Some(_) => RETRY_FEATURE_ANGLE_FLAT,
             });
+            retry_creases = true;
         }
         target *= (RETRY_MARGIN * tolerance / dev).sqrt().clamp(0.4, 0.8);
     }
