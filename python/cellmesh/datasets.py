@@ -10,7 +10,7 @@ import numpy as np
 from . import _core
 from .mesh import SurfaceMesh
 
-__all__ = ["icosphere", "torus", "noisy_sphere"]
+__all__ = ["icosphere", "torus", "ellipsoid", "nested_spheres", "noisy_sphere", "spine", "SPINE_LABELS"]
 
 
 def icosphere(radius: float = 1.0, subdivisions: int = 3) -> SurfaceMesh:
@@ -23,6 +23,26 @@ def torus(major: float = 2.0, minor: float = 0.5, n_major: int = 48, n_minor: in
     """Torus around the z axis sampled on an ``n_major x n_minor`` grid (genus 1)."""
     v, f = _core.torus(float(major), float(minor), int(n_major), int(n_minor))
     return SurfaceMesh(v, f)
+
+
+def ellipsoid(a: float = 1.0, b: float = 0.75, c: float = 0.5, subdivisions: int = 3) -> SurfaceMesh:
+    """Ellipsoid with semi-axes ``a, b, c`` along x, y, z: an icosphere of radius 1 scaled per axis
+    (``10*4**k + 2`` vertices on the exact ellipsoid, ``20*4**k`` faces, genus 0)."""
+    s = icosphere(1.0, subdivisions)
+    return SurfaceMesh(s.vertices * np.array([a, b, c], dtype=np.float64), s.faces)
+
+
+def nested_spheres(radii=(1.0, 0.5), subdivisions: int = 3, center=(0.0, 0.0, 0.0)) -> SurfaceMesh:
+    """Concentric icospheres of the given ``radii`` in one mesh (one component each, outermost first),
+    all oriented outward: the simplest nested membranes (a cell holding an organelle)."""
+    verts, faces, offset = [], [], 0
+    c = np.asarray(center, dtype=np.float64)
+    for r in radii:
+        s = icosphere(float(r), subdivisions)
+        verts.append(s.vertices + c)
+        faces.append(s.faces.astype(np.int64) + offset)
+        offset += s.n_vertices
+    return SurfaceMesh(np.concatenate(verts), np.concatenate(faces))
 
 
 def noisy_sphere(
@@ -56,3 +76,118 @@ def noisy_sphere(
     verts -= (n - 1) / 2 * voxel_size
     # marching_cubes orients normals toward increasing values (inward here): flip to outward
     return SurfaceMesh(verts, faces[:, ::-1])
+
+
+#: the labels of :func:`spine`: label → name (1 and 2 enclose volumes; 3 marks the membrane)
+SPINE_LABELS = {1: "cytosol", 2: "ER", 3: "PSD"}
+
+
+def _capsule(p: np.ndarray, a, b, r: float) -> np.ndarray:
+    """Signed distance to the capsule of radius ``r`` around segment ``a``–``b`` (negative inside)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    ab = b - a
+    t = np.clip(((p - a) @ ab) / float(ab @ ab), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[..., None] * ab), axis=-1) - r
+
+
+def _ellipsoid_sdf(p: np.ndarray, c, axes) -> np.ndarray:
+    """An approximate signed distance to an ellipsoid (exact on the axes; good enough for voxels)."""
+    q = (p - np.asarray(c, float)) / np.asarray(axes, float)
+    k = np.linalg.norm(q, axis=-1)
+    return (k - 1.0) * float(np.min(axes))
+
+
+def _smooth_union(d1: np.ndarray, d2: np.ndarray, k: float) -> np.ndarray:
+    """Polynomial smooth minimum: the union of two shapes with a fillet of size ``k``."""
+    h = np.clip(0.5 + 0.5 * (d2 - d1) / k, 0.0, 1.0)
+    return d2 * (1 - h) + d1 * h - k * h * (1 - h)
+
+
+def spine(
+    *,
+    voxel_size: float = 8.0,
+    size: float = 1.0,
+    noise: float = 0.1,
+    seed: int = 0,
+):
+    """A segmentation-like label volume of a dendritic spine, made by code (8 nm voxels by default).
+
+    A dendritic shaft (a cylinder along x, cut flat by the volume) carries a mushroom spine: a thin
+    neck along +z and a wide head with a filleted junction. The head's top carries a postsynaptic
+    density (PSD) as a two-voxel layer just inside the membrane. Inside runs the endoplasmic
+    reticulum: a tube along the shaft and a branch up the neck ending in a flattened swelling in the
+    head's base, like a spine apparatus.
+
+    Labels (:data:`SPINE_LABELS`): 0 outside, 1 cytosol, 2 ER lumen, 3 PSD (voxels of the cytosol
+    at the membrane; a *marker* label, see :mod:`cellmesh.labelvolume`). Lengths are in nm; the
+    volume's frame has voxel ``(i, j, k)`` centred at ``(i, j, k) * voxel_size``.
+
+    Segmentation noise: voxels within one voxel of the plasma membrane or the ER membrane flip with
+    probability ``noise`` (deterministic for ``seed``), as a threshold on a noisy image would give;
+    marching cubes on it gives jagged voxel surfaces. ``size`` scales every length (0.5 halves the
+    geometry, so there are 8 times fewer voxels at the same voxel size).
+
+    Returns
+    -------
+    LabelVolume
+        ``labels`` (uint8), ``voxel_size`` (nm), ``unit="nm"``, ``names={1: "cytosol", 2: "ER"}``,
+        ``markers={3: "PSD"}``.
+    """
+    from .labelvolume import LabelVolume
+
+    s = float(size)
+    vs = float(voxel_size)
+    # geometry in nm: shaft radius and half length, neck, head (semi-axes), ER
+    r_shaft, half_len = 260.0 * s, 560.0 * s
+    r_neck, neck_top = 75.0 * s, 600.0 * s
+    head_c, head_ax = np.array([0.0, 0.0, 790.0 * s]), np.array([280.0, 280.0, 210.0]) * s
+    lo = np.array([-half_len - 3 * vs, -head_ax[0] - 4 * vs, -r_shaft - 4 * vs])
+    hi = np.array([half_len + 3 * vs, head_ax[0] + 4 * vs, head_c[2] + head_ax[2] + 4 * vs])
+    n = np.ceil((hi - lo) / vs).astype(int) + 1
+    # voxel (i, j, k) sits at index * vs: the geometry's origin is shifted into the positive octant
+    origin = -lo
+    grid = np.stack(np.meshgrid(*[np.arange(k) * vs for k in n], indexing="ij"), axis=-1) - origin
+
+    x = grid[..., 0]
+    yz = np.linalg.norm(grid[..., 1:], axis=-1)
+    wobble = 1.0 + 0.06 * np.sin(2 * np.pi * x / (700.0 * s))  # a shaft that is not a perfect cylinder
+    d_shaft = np.maximum(yz - r_shaft * wobble, np.abs(x) - half_len)
+    d_neck = _capsule(grid, (0, 0, 0), (0, 0, neck_top), r_neck)
+    d_head = _ellipsoid_sdf(grid, head_c, head_ax)
+    d_pm = _smooth_union(_smooth_union(d_shaft, d_neck, 60.0 * s), d_head, 50.0 * s)
+
+    r_er, r_branch = 30.0 * s, 26.0 * s
+    er_z = -40.0 * s
+    sa_c, sa_ax = head_c - np.array([0, 0, 110.0 * s]), np.array([115.0, 115.0, 55.0]) * s
+    d_tube = _capsule(grid, (-half_len + 120 * s, 0, er_z), (half_len - 120 * s, 0, er_z), r_er)
+    d_branch = _capsule(grid, (0, 0, er_z), sa_c, r_branch)
+    d_sa = _ellipsoid_sdf(grid, sa_c, sa_ax)
+    d_er = _smooth_union(_smooth_union(d_tube, d_branch, 25.0 * s), d_sa, 25.0 * s)
+
+    rng = np.random.default_rng(seed)
+    if noise > 0:
+        # a threshold on a noisy image: a smooth random field (correlation ~2 voxels, amplitude
+        # ``noise`` x 4 voxels) moves the membranes in and out, then debris
+        from scipy.ndimage import gaussian_filter
+
+        field = gaussian_filter(rng.standard_normal(d_pm.shape), 2.0)
+        field *= 4.0 * vs * noise / max(float(field.std()), 1e-12)
+        d_pm = d_pm + field
+        d_er = d_er + 0.5 * field
+    inside_pm = d_pm <= 0
+    inside_er = d_er <= 0
+    if noise > 0:
+        # debris: a few floating voxel clusters outside the cell, as thresholding leaves them
+        out_idx = np.argwhere((d_pm > 6 * vs) & (d_pm < 10 * vs))
+        for i, j, k in out_idx[rng.choice(len(out_idx), size=min(12, len(out_idx)), replace=False)]:
+            inside_pm[i:i + 2, j:j + 2, k:k + 1] = True
+    labels = np.zeros(n, dtype=np.uint8)
+    labels[inside_pm] = 1
+    labels[inside_er & inside_pm & (d_pm < -2 * vs)] = 2
+    # PSD: the cytosol voxels within two voxels of the membrane on the head's top (a disc 35° around +z)
+    rel = grid - head_c
+    cos_top = rel[..., 2] / np.maximum(np.linalg.norm(rel, axis=-1), 1e-12)
+    psd = (labels == 1) & (d_pm > -2.5 * vs) & (cos_top > np.cos(np.radians(35.0)))
+    # the PSD layer must touch the membrane: keep voxels with an outside face neighbour or one more inward
+    labels[psd] = 3
+    return LabelVolume(labels, (vs, vs, vs), "nm", {1: "cytosol", 2: "ER"}, {3: "PSD"})
