@@ -44,7 +44,7 @@ __all__ = ["export", "export_surface", "marker_table_path", "marker_table", "FOR
 class ExportFormat:
     name: str
     extensions: tuple[str, ...]
-    writer: Callable[[TetMesh, Path], list[Path]]
+    writer: Callable[..., list[Path]]  #: ``writer(mesh, path, provenance=None) -> files``
     description: str
 
 
@@ -129,32 +129,38 @@ def _write_marker_table(mesh, path: Path, files: list[Path]) -> Path:
     return out
 
 
-def export(mesh: TetMesh, path: str | os.PathLike, *, format: str | None = None) -> list[Path]:
+def export(mesh: TetMesh, path: str | os.PathLike, *, format: str | None = None,
+           provenance: str | None = None) -> list[Path]:
     """Write ``mesh`` in the format of ``path``'s extension (or ``format``) plus its marker table.
 
     Returns every file written (the main file first, the JSON marker table last). Markers must be
-    non-negative (legacy DOLFIN stores them unsigned).
+    non-negative (legacy DOLFIN stores them unsigned). ``provenance`` (a JSON string) is embedded
+    where the format has room for it: an ``Information`` element named ``provenance`` in XDMF, a
+    ``$Comments`` section in MSH (Gmsh ignores unknown sections), an XML comment in DOLFIN XML, a
+    root attribute ``provenance`` in SMART HDF5; VTU carries none.
     """
     if not isinstance(mesh, TetMesh):
         raise InvalidArgumentError(f"export writes a TetMesh; use export_surface for a {type(mesh).__name__}")
     p = Path(path)
     fmt = format_of(p, format)
-    files = fmt.writer(mesh, p)
+    files = fmt.writer(mesh, p, provenance=provenance)
     files.append(_write_marker_table(mesh, p, files))
     return files
 
 
-def export_surface(mesh: SurfaceMesh, path: str | os.PathLike, *, format: str | None = None) -> list[Path]:
+def export_surface(mesh: SurfaceMesh, path: str | os.PathLike, *, format: str | None = None,
+                   provenance: str | None = None) -> list[Path]:
     """Write a surface mesh with its face markers (and marker names) plus its JSON marker table.
 
     ``.xdmf`` gives an XDMF + HDF5 triangle mesh with ``cell_tags`` = face markers (dolfinx reads
-    it as a 2D manifold in 3D); every other extension goes to :func:`cellmesh.write`.
+    it as a 2D manifold in 3D), with ``provenance`` embedded as in :func:`export`; every other
+    extension goes to :func:`cellmesh.write` (no provenance embedded).
     """
     p = Path(path)
     if (format or p.suffix.lstrip(".")).lower() == "xdmf":
         from . import xdmf
 
-        files = xdmf.write_surface(mesh, p)
+        files = xdmf.write_surface(mesh, p, provenance=provenance)
     else:
         from ..io import write
 

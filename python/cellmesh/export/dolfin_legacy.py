@@ -60,11 +60,18 @@ def _facet_values(mesh: TetMesh, facets: np.ndarray) -> np.ndarray:
     return vals
 
 
-def write_xml(mesh: TetMesh, path: Path) -> list[Path]:
+def _xml_comment(provenance: str | None) -> list[str]:
+    if provenance is None:
+        return []
+    return ["<!-- cellmesh provenance (JSON):\n", provenance.replace("--", "- -"), "\n-->\n"]
+
+
+def write_xml(mesh: TetMesh, path: Path, provenance: str | None = None) -> list[Path]:
     _check_unsigned(mesh)
     t = np.sort(mesh.tets.astype(np.int64), axis=1)
     v = mesh.vertices
-    out = ['<?xml version="1.0" encoding="UTF-8"?>\n', '<dolfin xmlns:dolfin="http://fenicsproject.org">\n',
+    out = ['<?xml version="1.0" encoding="UTF-8"?>\n', *_xml_comment(provenance),
+           '<dolfin xmlns:dolfin="http://fenicsproject.org">\n',
            '  <mesh celltype="tetrahedron" dim="3">\n', f'    <vertices size="{len(v)}">\n']
     out += [f'      <vertex index="{i}" x="{x!r}" y="{y!r}" z="{z!r}" />\n' for i, (x, y, z) in enumerate(v.tolist())]
     out += ["    </vertices>\n", f'    <cells size="{len(t)}">\n']
@@ -99,7 +106,7 @@ def write_xml(mesh: TetMesh, path: Path) -> list[Path]:
     return [path, cpath, fpath]
 
 
-def write_h5(mesh: TetMesh, path: Path) -> list[Path]:
+def write_h5(mesh: TetMesh, path: Path, provenance: str | None = None) -> list[Path]:
     import h5py
 
     _check_unsigned(mesh)
@@ -108,6 +115,8 @@ def write_h5(mesh: TetMesh, path: Path) -> list[Path]:
     t = np.sort(mesh.tets.astype(np.uint64), axis=1)
     with atomic_path(path) as tmp:
         with h5py.File(tmp, "w") as f:
+            if provenance is not None:
+                f.attrs["provenance"] = provenance
             f.create_dataset("/mesh/coordinates", data=mesh.vertices.astype(np.float64))
             top = f.create_dataset("/mesh/topology", data=t)
             top.attrs["celltype"] = np.bytes_("tetrahedron")

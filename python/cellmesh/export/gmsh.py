@@ -28,7 +28,7 @@ def _quote(name: str) -> str:
     return '"' + name.replace('"', "'") + '"'
 
 
-def write_tet(mesh: TetMesh, path: Path) -> list[Path]:
+def write_tet(mesh: TetMesh, path: Path, provenance: str | None = None) -> list[Path]:
     regions = sorted(int(r) for r in np.unique(mesh.regions))
     markers = sorted(int(m) for m in np.unique(mesh.boundary_markers))
     if any(r <= 0 for r in regions) or any(m <= 0 for m in markers):
@@ -37,6 +37,9 @@ def write_tet(mesh: TetMesh, path: Path) -> list[Path]:
     tets = mesh.tets.astype(np.int64) + 1
     tris = mesh.boundary_faces.astype(np.int64) + 1
     lines: list[str] = ["$MeshFormat", "4.1 0 8", "$EndMeshFormat"]
+    if provenance is not None:  # Gmsh skips sections it does not know
+        body = [ln for ln in provenance.splitlines() if not ln.lstrip().startswith("$")]
+        lines += ["$Comments", "cellmesh provenance (JSON):", *body, "$EndComments"]
     names = [(2, m, mesh.boundary_table.name_of(m) or f"boundary_{m}") for m in markers]
     names += [(3, r, mesh.region_table.name_of(r) or f"region_{r}") for r in regions]
     lines += ["$PhysicalNames", str(len(names))]

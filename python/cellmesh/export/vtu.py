@@ -12,7 +12,7 @@ from ..io.atomic import atomic_path
 from ..mesh import TetMesh
 
 
-def write_tet(mesh: TetMesh, path: Path) -> list[Path]:
+def write_tet(mesh: TetMesh, path: Path, provenance: str | None = None) -> list[Path]:  # noqa: ARG001 (no room)
     import meshio
 
     cells = [("tetra", mesh.tets.astype(np.int64)), ("triangle", mesh.boundary_faces.astype(np.int64))]

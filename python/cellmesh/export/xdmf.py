@@ -47,7 +47,16 @@ def _grid_tags(h5: str, name: str, ents: np.ndarray) -> str:
     )
 
 
-def _write(path: Path, vertices, cells, tags: dict[str, tuple[np.ndarray, np.ndarray]]) -> list[Path]:
+def _information(provenance: str | None) -> str:
+    """An XDMF ``Information`` element holding ``provenance`` (JSON) as CDATA; '' for none."""
+    if provenance is None:
+        return ""
+    body = provenance.replace("]]>", "]]]]><![CDATA[>")
+    return f'    <Information Name="provenance"><![CDATA[{body}]]></Information>\n'
+
+
+def _write(path: Path, vertices, cells, tags: dict[str, tuple[np.ndarray, np.ndarray]],
+           provenance: str | None = None) -> list[Path]:
     import h5py
 
     h5path = path.with_suffix(".h5")
@@ -60,6 +69,7 @@ def _write(path: Path, vertices, cells, tags: dict[str, tuple[np.ndarray, np.nda
                 f.create_dataset(f"/MeshTags/{name}/Values", data=np.ascontiguousarray(np.asarray(vals, np.int32).reshape(-1, 1)))
     xml = ['<?xml version="1.0"?>\n<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>\n',
            '<Xdmf Version="3.0" xmlns:xi="https://www.w3.org/2001/XInclude">\n  <Domain>\n',
+           _information(provenance),
            _grid_mesh(h5path.name, np.asarray(cells), len(vertices))]
     for name, (ents, _vals) in tags.items():
         xml.append(_grid_tags(h5path.name, name, np.asarray(ents)))
@@ -69,7 +79,7 @@ def _write(path: Path, vertices, cells, tags: dict[str, tuple[np.ndarray, np.nda
     return [path, h5path]
 
 
-def write_tet(mesh: TetMesh, path: Path) -> list[Path]:
+def write_tet(mesh: TetMesh, path: Path, provenance: str | None = None) -> list[Path]:
     return _write(
         path,
         mesh.vertices,
@@ -78,8 +88,9 @@ def write_tet(mesh: TetMesh, path: Path) -> list[Path]:
             "cell_tags": (mesh.tets, mesh.regions),
             "facet_tags": (mesh.boundary_faces, mesh.boundary_markers),
         },
+        provenance,
     )
 
 
-def write_surface(mesh: SurfaceMesh, path: Path) -> list[Path]:
-    return _write(path, mesh.vertices, mesh.faces, {"cell_tags": (mesh.faces, mesh.markers)})
+def write_surface(mesh: SurfaceMesh, path: Path, provenance: str | None = None) -> list[Path]:
+    return _write(path, mesh.vertices, mesh.faces, {"cell_tags": (mesh.faces, mesh.markers)}, provenance)
