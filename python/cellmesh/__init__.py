@@ -13,7 +13,7 @@ The heavy lifting is in a Rust core (``cellmesh._core``, private); this package 
 
 from __future__ import annotations
 
-from . import _core, datasets
+from . import _core, datasets, select
 from .algorithms import (
     MeshInfo,
     TetQuality,
@@ -46,6 +46,7 @@ from .pipeline import PipelineReport
 from .remeshing import RemeshReport, remesh
 from .repairing import IntersectionRemovalReport, RepairReport, remove_self_intersections, repair
 from .mesh import Marker, MarkerTable, SurfaceMesh, TetMesh
+from .marking import MarkReport, RegionStats, mark, marker_regions
 from .export import export as export_tetmesh, export_surface
 from .tetmesh import TetReport, apply_face_groups, tetmesh  # binds cellmesh.tetmesh to the function
 from .verification import Check, Verification, verify
@@ -82,6 +83,11 @@ __all__ = [
     "export_tetmesh",
     "export_surface",
     "datasets",
+    "select",
+    "mark",
+    "MarkReport",
+    "RegionStats",
+    "marker_regions",
     "Conditioned",
     "refine",
     "fill_holes",

@@ -8,6 +8,7 @@ mod algo;
 mod conditioning;
 mod convert;
 mod error;
+mod marking;
 mod mesh;
 mod repairing;
 
@@ -39,5 +40,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(repairing::repair, m)?)?;
     m.add_function(wrap_pyfunction!(repairing::remove_self_intersections, m)?)?;
     m.add_function(wrap_pyfunction!(repairing::remesh, m)?)?;
+    m.add_function(wrap_pyfunction!(marking::closest_points_on_patch, m)?)?;
     Ok(())
 }

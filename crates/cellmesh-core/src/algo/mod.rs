@@ -8,6 +8,7 @@ pub mod holes;
 pub mod intersection;
 pub mod intersection_removal;
 pub mod lst;
+pub mod marking;
 pub mod quality;
 pub mod refinement;
 pub mod remeshing;
