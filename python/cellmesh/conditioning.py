@@ -11,7 +11,7 @@ number of threads.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -46,14 +46,21 @@ class Conditioned(NamedTuple):
     report: Any
 
 
-def _report(cls, d: dict):
+def _report(cls, d: dict, before: SurfaceMesh | None = None, after: SurfaceMesh | None = None):
+    """``cls`` from the fields of ``d`` it has; with ``before``/``after`` meshes, also their
+    marked regions (``marker_regions_before`` / ``marker_regions_after``) when ``cls`` has them."""
     names = {f.name for f in fields(cls)}
+    if before is not None and after is not None and "marker_regions_before" in names:
+        from .marking import marker_regions
+
+        d = {**d, "marker_regions_before": marker_regions(before), "marker_regions_after": marker_regions(after)}
     return cls(**{k: v for k, v in d.items() if k in names})
 
 
 def _wrap(mesh: SurfaceMesh, out, cls) -> Conditioned:
     v, f, m, d = out
-    return Conditioned(SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy()), _report(cls, d))
+    result = SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy())
+    return Conditioned(result, _report(cls, d, mesh, result))
 
 
 def _mask(mask, n: int, what: str):
@@ -202,6 +209,8 @@ class SmoothReport:
     max_volume_change: float = 0.0
     volume_corrections_skipped: int = 0
     skipped_angle: int = 0
+    marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
+    marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 
 
 def smooth(

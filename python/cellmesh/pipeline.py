@@ -66,6 +66,16 @@ class PipelineReport:
         return None if b is None else list(b)
 
     @property
+    def marker_regions_before(self) -> dict:
+        """``{id: RegionStats}`` of the input (before repair): faces, area, boundary length."""
+        return self.repair.marker_regions_before
+
+    @property
+    def marker_regions_after(self) -> dict:
+        """``{id: RegionStats}`` of the conditioned surface."""
+        return self.remesh.marker_regions_after
+
+    @property
     def total_seconds(self) -> float:
         return sum(self.seconds.values())
 

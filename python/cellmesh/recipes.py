@@ -58,6 +58,8 @@ class ConditionReport:
 
     recipe: str
     steps: list[StepRecord]
+    marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
+    marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 
     @property
     def seconds(self) -> float:
@@ -76,10 +78,13 @@ def run_recipe(
     except KeyError:
         raise InvalidArgumentError(f"unknown recipe {recipe!r}; known: {', '.join(RECIPES)}") from None
     records = []
+    start = mesh
     for i, step in enumerate(steps):
         if on_step:
             on_step(i, len(steps), step)
         t = time.perf_counter()
         mesh, report = getattr(conditioning, step.operation)(mesh, **step.options)
         records.append(StepRecord(step.operation, dict(step.options), report, time.perf_counter() - t))
-    return Conditioned(mesh, ConditionReport(recipe, records))
+    from .marking import marker_regions
+
+    return Conditioned(mesh, ConditionReport(recipe, records, marker_regions(start), marker_regions(mesh)))

@@ -9,7 +9,7 @@ the smallest angles with local operations that stay inside the tolerance (Hu et 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -58,6 +58,8 @@ class RemeshReport:
     n_pinned: int = 0
     max_deviation_input_to_output: float = 0.0
     max_deviation_output_to_input: float = 0.0
+    marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
+    marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 
     @property
     def exempt_vertices(self) -> np.ndarray:
@@ -107,4 +109,5 @@ def remesh(
         min_angle=min_angle, feature_angle=feature_angle, adaptive_min_ratio=adaptive_min_ratio,
         smoothing_iterations=smoothing_iterations, repair_rounds=repair_rounds,
     )
-    return Conditioned(SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy()), _report(RemeshReport, d))
+    result = SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy())
+    return Conditioned(result, _report(RemeshReport, d, mesh, result))

@@ -20,7 +20,7 @@ Markers of surviving faces are kept; hole patches take the most common marker ar
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from . import _core
@@ -94,6 +94,8 @@ class RepairReport:
     nonmanifold_edges_cut: int = 0
     faces_flipped_after_intersection_removal: int = 0
     planar_holes_filled_flat: int = 0
+    marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
+    marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 
     @property
     def changes(self) -> dict[str, int]:
@@ -155,7 +157,8 @@ def repair(
         remove_self_intersections=remove_self_intersections, separate_components=separate_components, gap=gap,
     )
     v, f, m, d = out
-    return Conditioned(SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy()), _report(RepairReport, d))
+    result = SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy())
+    return Conditioned(result, _report(RepairReport, d, mesh, result))
 
 
 def remove_self_intersections(

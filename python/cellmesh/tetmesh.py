@@ -41,6 +41,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .exceptions import InvalidArgumentError, InvalidMeshError, MissingDependencyError
+from .marking import region_stats
 from .mesh import MarkerTable, SurfaceMesh, TetMesh
 
 __all__ = ["tetmesh", "TetReport", "TetSurface", "TETGEN_LOCK", "winding_numbers", "apply_face_groups"]
@@ -101,6 +102,10 @@ class TetReport:
     optimization: dict[str, Any] = field(default_factory=dict)
     tetgen_seconds: float = 0.0
     seconds: float = 0.0
+    #: ``{marker: RegionStats}`` of the input surfaces (after default markers) and of the output
+    #: boundary triangles: faces, area, boundary length of every boundary marker
+    marker_regions_before: dict = field(default_factory=dict)
+    marker_regions_after: dict = field(default_factory=dict)
 
     @property
     def max_relative_volume_error(self) -> float:
@@ -115,7 +120,7 @@ class TetReport:
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         for k in ("region_names", "boundary_names", "region_volumes", "expected_region_volumes",
-                  "boundary_areas", "expected_boundary_areas"):
+                  "boundary_areas", "expected_boundary_areas", "marker_regions_before", "marker_regions_after"):
             d[k] = {str(i): v for i, v in d[k].items()}
         d["max_relative_volume_error"] = self.max_relative_volume_error
         d["max_relative_area_error"] = self.max_relative_area_error
@@ -899,6 +904,8 @@ def tetmesh(
         optimization=opt,
         tetgen_seconds=t_tetgen,
         seconds=time.perf_counter() - t_start,
+        marker_regions_before=region_stats(plc_v, plc_f, plc_m, btable),
+        marker_regions_after=region_stats(nodes, bfaces, bmarks, btable),
     )
     return mesh, report
 
