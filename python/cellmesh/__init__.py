@@ -42,6 +42,7 @@ from .exceptions import (
     VerificationError,
 )
 from .io import read, write
+from .job import JobResult, mesh_job
 from .pipeline import PipelineReport
 from .remeshing import RemeshReport, remesh
 from .repairing import IntersectionRemovalReport, RepairReport, remove_self_intersections, repair
@@ -83,6 +84,8 @@ __all__ = [
     "export_tetmesh",
     "export_surface",
     "datasets",
+    "mesh_job",
+    "JobResult",
     "select",
     "mark",
     "MarkReport",

@@ -1,23 +1,42 @@
-"""``make demo``: run the main job that exists on a mesh the project makes itself.
+"""``make demo``: the main job on a segmentation the project makes itself.
 
-The main job so far: ``cellmesh condition`` (repair → remesh → verify) turns a noisy marching-cubes
-sphere with a PSD cap (a stand-in for a raw segmentation mesh: staircases, floating voxel islands and a
-tunnel through the shell) into a simulation-ready surface; ``cellmesh info`` reports before and after, and
-``cellmesh convert`` shows the markers travelling through the formats. Later stages (tetrahedral meshes,
-exports, the report) join as they land.
+:func:`cellmesh.datasets.spine` builds a label volume like a segmented electron tomogram of a
+dendritic spine (8 nm voxels; labels 1 cytosol, 2 ER with a spine-apparatus-like swelling, 3 a PSD
+layer under the head's membrane; jagged voxel surfaces, segmentation noise and floating debris).
+The demo saves it as ``.npy`` with a TOML options file and runs
+
+    cellmesh mesh spine_labels.npy --config spine.toml -o spine
+
+which makes one closed surface per label by marching cubes, conditions them, marks the PSD on the
+plasma membrane from label 3, tetrahedralizes (regions cytosol and ER, facet tags cytosol, ER and
+PSD), writes every export, report.html and provenance.json. It prints where they are.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import time
 from pathlib import Path
 
-import numpy as np
-
-from . import datasets, info, write
-from .mesh import SurfaceMesh
+from . import datasets
 from .cli import main as cli_main
+
+SPINE_TOML = """\
+# cellmesh mesh options for the bundled spine (cellmesh mesh --print-config lists every option)
+[input]
+unit = "nm"                 # the label volume's voxel size is in nanometres
+
+[labels]
+voxel_size = [8.0, 8.0, 8.0]
+surfaces = {1 = "cytosol", 2 = "ER"}
+markers = {3 = "PSD"}       # label 3 marks the plasma membrane (face marker 3 = PSD)
+
+[output]
+unit = "um"                 # every output in micrometres
+
+[condition]
+target_edge_length = 0.02   # um: 2.5 voxels
+"""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -27,41 +46,30 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
 
-    raw = datasets.noisy_sphere(radius=1.0, voxel_size=0.08, noise=0.02, seed=0)
-    # a "PSD" cap on top, so that the outputs show markers travelling through every format
-    cap = raw.vertices[raw.faces].mean(axis=1)[:, 2] > 0.75
-    raw = SurfaceMesh(raw.vertices, raw.faces, np.where(cap, 11, 0), {11: "PSD"})
-    raw_path = out / "noisy_sphere.ply"
-    write(raw, raw_path)
-    print(f"== made a noisy marching-cubes sphere with a PSD cap (marker 11): {raw_path}\n")
+    t = time.perf_counter()
+    vol = datasets.spine()
+    npy = vol.save(out / "spine_labels.npy")
+    toml = out / "spine.toml"
+    toml.write_text(SPINE_TOML)
+    counts = {name: int((vol.labels == k).sum()) for k, name in {**vol.names, **vol.markers}.items()}
+    print(f"== made a spine label volume {vol.labels.shape} at {vol.voxel_size[0]:g} nm voxels in "
+          f"{time.perf_counter() - t:.1f} s: {npy}")
+    print("   voxels per label: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+    print(f"   options: {toml}\n")
 
-    print("$ cellmesh info", raw_path.name)
-    cli_main(["info", str(raw_path)])
-    json_path = out / "noisy_sphere.info.json"
-    json_path.write_text(json.dumps(info(raw).to_dict(), indent=1, allow_nan=False))
-
-    conditioned = out / "noisy_sphere.conditioned.ply"
-    report_path = out / "noisy_sphere.condition.json"
-    print(f"\n$ cellmesh condition {raw_path.name} {conditioned.name} --report {report_path.name}")
-    rc = cli_main(["condition", str(raw_path), str(conditioned), "--report", str(report_path)])
+    mesh_dir = out / "spine"
+    cmd = ["mesh", str(npy), "--config", str(toml), "-o", str(mesh_dir), "--overwrite"]
+    print("$ cellmesh " + " ".join(cmd), flush=True)
+    t = time.perf_counter()
+    rc = cli_main(cmd)
+    seconds = time.perf_counter() - t
     if rc:
         return rc
-    print(f"\n$ cellmesh info {conditioned.name}")
-    cli_main(["info", str(conditioned)])
-
-    conv = []
-    for ext in ("obj", "off", "stl", "vtu"):
-        target = out / f"noisy_sphere.conditioned.{ext}"
-        print(f"\n$ cellmesh convert {conditioned.name} {target.name}")
-        rc = cli_main(["convert", str(conditioned), str(target)])
-        if rc:
-            return rc
-        conv.append(target)
-    print(f"\n$ cellmesh info {conv[0].name}   # the markers survived the conversion")
-    cli_main(["info", str(conv[0])])
-    print("\n== outputs")
-    for p_ in [raw_path, json_path, conditioned, report_path, *conv]:
-        print(f"   {p_}")
+    print(f"\n== cellmesh mesh took {seconds:.1f} s")
+    print(f"   tet mesh   {mesh_dir / 'dolfinx' / 'mesh.xdmf'}  (dolfinx: cellmesh.fenicsx.read_xdmf)")
+    print(f"   report     {mesh_dir / 'report.html'}")
+    print(f"   provenance {mesh_dir / 'provenance.json'}")
+    print(f"   rerun it   cellmesh mesh --reproduce {mesh_dir / 'provenance.json'} -o {out / 'spine_again'}")
     return 0
 
 

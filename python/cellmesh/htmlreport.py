@@ -55,7 +55,6 @@ def _marker_colors(markers: np.ndarray, table) -> tuple[np.ndarray, list[tuple[s
 
     ids = sorted(set(np.unique(markers).tolist()))
     colors, legend = {}, []
-    k = 0
     for i in ids:
         m = table[i] if i in table else None
         if m is not None and m.color is not None:
@@ -63,8 +62,7 @@ def _marker_colors(markers: np.ndarray, table) -> tuple[np.ndarray, list[tuple[s
         elif i == 0:
             c = UNMARKED
         else:
-            c = PALETTE[k % len(PALETTE)]
-            k += 1
+            c = PALETTE[(i - 1) % len(PALETTE)]  # by id, so one marker has one colour in every figure
         colors[i] = c
         name = table.name_of(i) if i in table else None
         legend.append((("unmarked" if i == 0 else f"marker {i}") + (f": {name}" if name else ""), c))
