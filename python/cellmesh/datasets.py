@@ -112,7 +112,7 @@ def spine(
 ):
     """A segmentation-like label volume of a dendritic spine, made by code (8 nm voxels by default).
 
-    A dendritic shaft (a cylinder along x, cut flat by the volume) carries a mushroom spine: a thin
+    A dendritic shaft (a slightly wavy tube along x with rounded ends) carries a mushroom spine: a thin
     neck along +z and a wide head with a filleted junction. The head's top carries a postsynaptic
     density (PSD) as a two-voxel layer just inside the membrane. Inside runs the endoplasmic
     reticulum: a tube along the shaft and a branch up the neck ending in a flattened swelling in the
@@ -149,9 +149,9 @@ def spine(
     grid = np.stack(np.meshgrid(*[np.arange(k) * vs for k in n], indexing="ij"), axis=-1) - origin
 
     x = grid[..., 0]
-    yz = np.linalg.norm(grid[..., 1:], axis=-1)
     wobble = 1.0 + 0.06 * np.sin(2 * np.pi * x / (700.0 * s))  # a shaft that is not a perfect cylinder
-    d_shaft = np.maximum(yz - r_shaft * wobble, np.abs(x) - half_len)
+    # rounded ends (a capsule): the remesher keeps sharp creases poorly (see /work/notes/repro/spine_vs12_*)
+    d_shaft = _capsule(grid, (-half_len + r_shaft, 0, 0), (half_len - r_shaft, 0, 0), 0.0) - r_shaft * wobble
     d_neck = _capsule(grid, (0, 0, 0), (0, 0, neck_top), r_neck)
     d_head = _ellipsoid_sdf(grid, head_c, head_ax)
     d_pm = _smooth_union(_smooth_union(d_shaft, d_neck, 60.0 * s), d_head, 50.0 * s)

@@ -506,7 +506,8 @@ def mesh_job(
                 after, rep = condition(s.before, target_edge_length=_auto_target(s, cfg), tolerance=_tolerance(cfg),
                                        adaptive=cfg["condition"]["adaptive"])
             except CellmeshError as e:
-                raise type(e)(f"{s.source} ({s.name}): {e}") from None
+                raise type(e)(f"{s.source} ({s.name}): {e}; cellmesh mesh needs closed membranes "
+                              f"(cellmesh info {Path(s.source).name} shows what is wrong)") from None
             s.after, s.report, s.repaired = after, rep, rep.repaired
 
         step("mark")

@@ -68,7 +68,7 @@ def _merge(base: dict, over: dict) -> dict:
 
 
 class _Progress:
-    """Rich progress over the job's steps on a terminal; one line per step otherwise; nothing if quiet."""
+    """Rich progress over the job's steps when stderr is a terminal (and not quiet); else nothing."""
 
     def __init__(self, quiet: bool):
         self.quiet = quiet
@@ -92,9 +92,7 @@ class _Progress:
                  "mark": "marking from labels", "tetmesh": "tetrahedralizing", "export": "writing exports",
                  "report": "writing report.html"}
         if self.progress is not None:
-            self.progress.update(self.task, completed=i, total=n, description=words.get(step, step))
-        elif not self.quiet:
-            print(f"[{i + 1}/{n}] {words.get(step, step)}", file=sys.stderr, flush=True)
+            self.progress.update(self.task, completed=i, total=n, description=f"[{i + 1}/{n}] {words.get(step, step)}")
 
     def __exit__(self, *exc):
         if self.progress is not None:
