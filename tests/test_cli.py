@@ -89,26 +89,6 @@ def test_console_script_runs(sphere_file):
     assert json.loads(r.stdout)["n_vertices"] == 162
 
 
-def test_demo_writes_every_output_and_keeps_markers(tmp_path, capsys):
-    from cellmesh import demo
-
-    assert demo.main(["--out", str(tmp_path)]) == 0
-    out = capsys.readouterr().out
-    names = ["noisy_sphere.ply", "noisy_sphere.info.json", "noisy_sphere.conditioned.ply",
-             "noisy_sphere.condition.json"] + [f"noisy_sphere.conditioned.{e}" for e in ("obj", "off", "stl", "vtu")]
-    for name in names:
-        assert (tmp_path / name).exists() and str(tmp_path / name) in out
-    raw = cellmesh.read(tmp_path / "noisy_sphere.ply")
-    conditioned = cellmesh.read(tmp_path / "noisy_sphere.conditioned.ply")
-    assert cellmesh.validate(conditioned).ok
-    assert set(np.unique(conditioned.markers)) == set(np.unique(raw.markers)) == {0, 11}
-    for ext in ("obj", "off", "stl", "vtu"):
-        m = cellmesh.read(tmp_path / f"noisy_sphere.conditioned.{ext}")
-        assert np.array_equal(np.bincount(m.markers), np.bincount(conditioned.markers))
-    assert json.loads((tmp_path / "noisy_sphere.info.json").read_text())["markers"]["11"] > 0
-    assert json.loads((tmp_path / "noisy_sphere.condition.json").read_text())["verification"]["ok"] is True
-
-
 def test_unwritable_output_is_one_line(sphere_file, tmp_path, capsys):
     target = tmp_path / "no" / "such" / "dir" / "out.vtu"
     assert main(["convert", str(sphere_file), str(target)]) == 1

@@ -330,14 +330,21 @@ def test_report_verb_before_after_and_tet_mesh(surface_job, tmp_path, capsys):
 # ------------------------------------------------------------------ the spine: label volume → dolfinx with a PSD tag
 @pytest.fixture(scope="module")
 def spine_job(tmp_path_factory):
+    """``make demo`` (python -m cellmesh.demo) on a smaller spine: 12 nm voxels, 0.8 x the geometry."""
+    from cellmesh import demo
+
     d = tmp_path_factory.mktemp("spine")
-    vol = datasets.spine(voxel_size=12.0, size=0.8)
-    vol.save(d / "spine.npy")
-    (d / "spine.toml").write_text('[input]\nunit = "nm"\n[labels]\nvoxel_size = [12.0, 12.0, 12.0]\n'
-                                  'surfaces = {1 = "cytosol", 2 = "ER"}\nmarkers = {3 = "PSD"}\n[output]\nunit = "um"\n')
-    out = d / "out"
-    assert cli(["mesh", str(d / "spine.npy"), "--config", str(d / "spine.toml"), "-o", str(out), "--quiet"]) == 0
-    return vol, out
+    cap = io.StringIO()
+    import contextlib
+
+    with contextlib.redirect_stdout(cap):
+        assert demo.main(["--out", str(d), "--voxel-size", "12", "--size", "0.8"]) == 0
+    printed = cap.getvalue()
+    out = d / "spine"
+    for p in (out / "dolfinx" / "mesh.xdmf", out / "report.html", out / "provenance.json"):
+        assert p.is_file() and str(p) in printed  # the demo prints where the outputs are
+    assert np.array_equal(np.load(d / "spine_labels.npy"), datasets.spine(voxel_size=12.0, size=0.8).labels)
+    return datasets.spine(voxel_size=12.0, size=0.8), out
 
 
 def test_spine_tet_mesh_in_dolfinx_has_regions_and_psd(spine_job):

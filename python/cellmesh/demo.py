@@ -27,30 +27,32 @@ SPINE_TOML = """\
 unit = "nm"                 # the label volume's voxel size is in nanometres
 
 [labels]
-voxel_size = [8.0, 8.0, 8.0]
-surfaces = {1 = "cytosol", 2 = "ER"}
-markers = {3 = "PSD"}       # label 3 marks the plasma membrane (face marker 3 = PSD)
+voxel_size = [{vs}, {vs}, {vs}]
+surfaces = {{1 = "cytosol", 2 = "ER"}}
+markers = {{3 = "PSD"}}       # label 3 marks the plasma membrane (face marker 3 = PSD)
 
 [output]
 unit = "um"                 # every output in micrometres
 
 [condition]
-target_edge_length = 0.02   # um: 2.5 voxels
+target_edge_length = 0.0    # automatic: 2.5 voxels ({edge:g} um here)
 """
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m cellmesh.demo", description=__doc__.splitlines()[0])
     p.add_argument("--out", default="demo-output", help="output folder (default: %(default)s)")
+    p.add_argument("--voxel-size", type=float, default=8.0, help="voxel size in nm (default: %(default)s)")
+    p.add_argument("--size", type=float, default=1.0, help="scale of the spine's geometry (default: %(default)s)")
     args = p.parse_args(argv)
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
 
     t = time.perf_counter()
-    vol = datasets.spine()
+    vol = datasets.spine(voxel_size=args.voxel_size, size=args.size)
     npy = vol.save(out / "spine_labels.npy")
     toml = out / "spine.toml"
-    toml.write_text(SPINE_TOML)
+    toml.write_text(SPINE_TOML.format(vs=float(args.voxel_size), edge=2.5 * args.voxel_size / 1000))
     counts = {name: int((vol.labels == k).sum()) for k, name in {**vol.names, **vol.markers}.items()}
     print(f"== made a spine label volume {vol.labels.shape} at {vol.voxel_size[0]:g} nm voxels in "
           f"{time.perf_counter() - t:.1f} s: {npy}")
