@@ -359,7 +359,8 @@ def test_spine_tet_mesh_in_dolfinx_has_regions_and_psd(spine_job):
     dmesh, ct, ft, table = read_xdmf(out / "dolfinx" / "mesh.xdmf")
     assert sorted(np.unique(ct.values).tolist()) == [1, 2]
     names = marker_names(table)
-    assert names["PSD"] == 3 and marker_names(table, "regions") == {"cytosol": 1, "ER": 2}
+    assert names == {"PM": 1, "ER membrane": 2, "PSD": 3}  # boundary_names from the demo's TOML
+    assert marker_names(table, "regions") == {"cytosol": 1, "ER": 2}
     n_psd = int((ft.values == 3).sum())
     assert n_psd == table["boundaries"]["3"]["n_faces"] > 20
     one = dolfinx.fem.Constant(dmesh, 1.0)

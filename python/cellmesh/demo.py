@@ -8,8 +8,8 @@ The demo saves it as ``.npy`` with a TOML options file and runs
     cellmesh mesh spine_labels.npy --config spine.toml -o spine
 
 which makes one closed surface per label by marching cubes, conditions them, marks the PSD on the
-plasma membrane from label 3, tetrahedralizes (regions cytosol and ER, facet tags cytosol, ER and
-PSD), writes every export, report.html and provenance.json. It prints where they are.
+plasma membrane from label 3, tetrahedralizes (regions cytosol and ER, facet tags PM, ER membrane
+and PSD), writes every export, report.html and provenance.json. It prints where they are.
 """
 
 from __future__ import annotations
@@ -30,6 +30,9 @@ unit = "nm"                 # the label volume's voxel size is in nanometres
 voxel_size = [{vs}, {vs}, {vs}]
 surfaces = {{1 = "cytosol", 2 = "ER"}}
 markers = {{3 = "PSD"}}       # label 3 marks the plasma membrane (face marker 3 = PSD)
+
+[tetmesh]
+boundary_names = {{1 = "PM", 2 = "ER membrane"}}   # the automatic markers of the two surfaces
 
 [output]
 unit = "um"                 # every output in micrometres

@@ -83,6 +83,7 @@ OPTIONS: tuple[Option, ...] = (
     Option("tetmesh", "min_dihedral", 10.0, "target minimum dihedral angle of the tets, degrees"),
     Option("tetmesh", "radius_edge", 1.4, "TetGen's bound on circumradius / shortest edge (0 = no refinement)"),
     Option("tetmesh", "max_volume", 0.0, "largest tet volume in output.unit^3 (0 = no bound)"),
+    Option("tetmesh", "boundary_names", {}, "marker id = name of boundary markers, e.g. {1 = \"PM\"} (a surface's unmarked faces get the smallest ids no face uses, in surface order, named after the surface)"),
     Option("tetmesh", "enclose", "", "add an outer boundary so the outside is meshed too: \"\", \"box\" or \"sphere\"", ("", "box", "sphere")),
     Option("output", "unit", "", "length unit of every output: nm or um (\"\" = input.unit)", ("", "nm", "um")),
     Option("output", "name", "mesh", "base name of the tet-mesh files"),
@@ -196,14 +197,14 @@ def resolve_config(config: Mapping[str, Any] | None = None, *, where: str = "") 
     if len(vs) != 3 or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not x > 0 for x in vs):
         raise InvalidArgumentError(f"{where}labels.voxel_size = {vs!r}: give three positive lengths x, y, z")
     cfg["labels"]["voxel_size"] = [float(x) for x in vs]
-    for k in ("surfaces", "markers"):
+    for sec, k in (("labels", "surfaces"), ("labels", "markers"), ("tetmesh", "boundary_names")):
         table = {}
-        for lab, name in cfg["labels"][k].items():
+        for lab, name in cfg[sec][k].items():
             try:
                 table[str(int(lab))] = str(name)
             except ValueError:
-                raise InvalidArgumentError(f"{where}labels.{k}: {lab!r} is not an integer label") from None
-        cfg["labels"][k] = table
+                raise InvalidArgumentError(f"{where}{sec}.{k}: {lab!r} is not an integer id") from None
+        cfg[sec][k] = table
     for f in cfg["output"]["formats"]:
         if f not in EXPORT_FOLDERS:
             raise InvalidArgumentError(f"{where}output.formats: unknown format {f!r}; known: {', '.join(EXPORT_FOLDERS)}")
@@ -532,7 +533,8 @@ def mesh_job(
         tc = cfg["tetmesh"]
         tet, tet_report = tetmesh([s.after for s in surfaces], names=[s.name for s in surfaces],
                                   min_dihedral=tc["min_dihedral"], radius_edge=tc["radius_edge"],
-                                  max_volume=tc["max_volume"] or None, enclose=tc["enclose"] or None)
+                                  max_volume=tc["max_volume"] or None, enclose=tc["enclose"] or None,
+                                  boundary_names={int(k): v for k, v in tc["boundary_names"].items()} or None)
 
         step("export")
         tmp.mkdir()
@@ -551,7 +553,7 @@ def mesh_job(
                     files.setdefault("surfaces", []).extend(
                         export_surface(s.after, folder / f"{s.name}.{fmt}", provenance=embedded))
 
-        checks = _job_checks(surfaces, tet, tet_report)
+        checks = _job_checks(surfaces, tet, tet_report, min_dihedral=tc["min_dihedral"])
         step("report")
         if cfg["output"]["report"]:
             from .htmlreport import job_report_html
@@ -576,7 +578,7 @@ def mesh_job(
     return JobResult(out, files, surfaces, tet, tet_report, record, checks, seconds)
 
 
-def _job_checks(surfaces: list[JobSurface], tet: TetMesh, rep) -> list[dict[str, Any]]:
+def _job_checks(surfaces: list[JobSurface], tet: TetMesh, rep, *, min_dihedral: float) -> list[dict[str, Any]]:
     """Every check of the job, in plain words: the surfaces' verification and the tet mesh's."""
     checks = []
     for s in surfaces:
@@ -597,14 +599,14 @@ def _job_checks(surfaces: list[JobSurface], tet: TetMesh, rep) -> list[dict[str,
     checks.append({"stage": "tet mesh", "name": "boundary", "passed": aerr <= 1e-6, "required": True,
                    "detail": f"boundary areas equal the surfaces' per marker to {aerr:.1e} (relative); markers "
                              + ", ".join(f"{k} {v}" for k, v in rep.boundary_names.items())})
-    target = rep.optimization.get("min_dihedral_target") if isinstance(rep.optimization, dict) else None
     checks.append({"stage": "tet mesh", "name": "min_dihedral", "passed": rep.n_tets_below_min_dihedral == 0, "required": False,
                    "detail": f"smallest dihedral angle {rep.min_dihedral_deg:.1f}°; {rep.n_tets_below_min_dihedral} tets below "
-                             f"the target{'' if target is None else f' {target}°'}"})
+                             f"the target {min_dihedral:g}°"})
+    n_low = int(round((1.0 - rep.fraction_radius_ratio_above_third) * rep.n_tets))
     checks.append({"stage": "tet mesh", "name": "radius_ratio", "passed": rep.fraction_radius_ratio_above_third >= 0.99,
                    "required": False,
-                   "detail": f"{100 * rep.fraction_radius_ratio_above_third:.2f}% of tets have radius ratio 3r/R > 1/3 "
-                             f"(smallest {rep.radius_ratio_min:.3f})"})
+                   "detail": f"{n_low} of {rep.n_tets} tets have radius ratio 3r/R at most 1/3 (bar: under 1%; "
+                             f"smallest {rep.radius_ratio_min:.3f})"})
     return checks
 
 

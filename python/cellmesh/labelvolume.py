@@ -223,31 +223,11 @@ def mark_from_labels(
     name: str,
     id: int,
 ) -> SurfaceMesh:
-    """Mark the faces of ``mesh`` next to voxels of ``label`` with marker ``id`` named ``name``.
+    """Mark the faces of ``mesh`` next to voxels of ``label`` with marker ``id`` named ``name``:
+    :func:`cellmesh.mark` with ``labels=``; ``voxel_size`` is in the mesh's unit. Marking no face
+    is an error (:class:`~cellmesh.InvalidArgumentError`)."""
+    from .marking import mark
 
-    Uses :func:`cellmesh.mark` (``labels=`` selector) when this cellmesh has it; otherwise a face
-    is next to the label when its centroid lies within one voxel diagonal of a label voxel centre.
-    """
-    import cellmesh
-
-    if hasattr(cellmesh, "mark"):
-        marked = cellmesh.mark(mesh, labels=labels, label=int(label), voxel_size=tuple(_voxel_size(voxel_size)),
-                               name=name, id=int(id))
-        return marked[0] if isinstance(marked, tuple) else marked
-    from scipy.spatial import cKDTree
-
-    vs = _voxel_size(voxel_size)
-    idx = np.argwhere(np.asarray(labels) == label)
-    if len(idx) == 0:
-        raise InvalidArgumentError(f"label {label} has no voxels: nothing to mark")
-    tree = cKDTree(idx * vs)
-    centroids = mesh.vertices[mesh.faces].mean(axis=1)
-    d, _ = tree.query(centroids, distance_upper_bound=float(np.linalg.norm(vs)))
-    sel = np.isfinite(d)
-    if not sel.any():
-        raise InvalidArgumentError(f"no face of the surface lies next to voxels of label {label}: nothing marked")
-    markers = mesh.markers.copy()
-    markers[sel] = id
-    table = mesh.marker_table.copy()
-    table.set(int(id), name)
-    return SurfaceMesh(mesh.vertices, mesh.faces, markers, table)
+    marked, _report = mark(mesh, labels=np.asarray(labels), label=int(label), voxel_size=tuple(_voxel_size(voxel_size)),
+                           unit=None, name=str(name), id=int(id))
+    return marked
