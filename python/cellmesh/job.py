@@ -451,7 +451,8 @@ def mesh_job(
     config : mapping {section: {key: value}}, optional
         Options (:data:`OPTIONS`); missing ones take their defaults, unknown ones are an error.
     on_progress : callable(step, i, n), optional
-        Called before each step (``i`` of ``n``).
+        Called before each step (``i`` of ``n``); during ``"condition"`` also before each surface,
+        with ``step`` = ``"condition:<what>"``.
     command : list of str, optional
         The command line, recorded in the provenance.
 
@@ -502,7 +503,10 @@ def mesh_job(
         surfaces = _read_inputs(paths, cfg)
 
         step("condition")
-        for s in surfaces:
+        for k, s in enumerate(surfaces):
+            if on_progress:
+                on_progress(f"condition:{s.name} ({k + 1} of {len(surfaces)}, {s.before.n_faces} triangles)",
+                            steps.index("condition"), len(steps))
             try:
                 after, rep = condition(s.before, target_edge_length=_auto_target(s, cfg), tolerance=_tolerance(cfg),
                                        adaptive=cfg["condition"]["adaptive"])

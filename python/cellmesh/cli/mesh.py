@@ -91,8 +91,10 @@ class _Progress:
         words = {"read": "reading inputs", "condition": "conditioning surfaces (repair, remesh, verify)",
                  "mark": "marking from labels", "tetmesh": "tetrahedralizing", "export": "writing exports",
                  "report": "writing report.html"}
+        base, _, detail = step.partition(":")
+        text = words.get(base, base) + (f": {detail}" if detail else "")
         if self.progress is not None:
-            self.progress.update(self.task, completed=i, total=n, description=f"[{i + 1}/{n}] {words.get(step, step)}")
+            self.progress.update(self.task, completed=i, total=n, description=f"[{i + 1}/{n}] {text}")
 
     def __exit__(self, *exc):
         if self.progress is not None:
