@@ -389,3 +389,11 @@ def test_spine_report_and_units(spine_job):
     n_cell = int((vol.labels != 0).sum() - (vol.labels == 2).sum())
     total = table["regions"]["1"]["volume"]
     assert total == pytest.approx(n_cell * 0.012**3, rel=0.1)
+
+
+def test_spine_reproduce_is_byte_identical(spine_job, tmp_path):
+    _vol, out = spine_job
+    again = tmp_path / "again"
+    assert cli(["mesh", "--reproduce", str(out / "provenance.json"), "-o", str(again), "--quiet"]) == 0
+    a, b = _mesh_bytes(out), _mesh_bytes(again)
+    assert sorted(a) == sorted(b) and [k for k in a if a[k] != b[k]] == []

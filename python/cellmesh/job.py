@@ -309,9 +309,10 @@ def _counts(m: SurfaceMesh) -> dict[str, Any]:
     return {"n_vertices": i.n_vertices, "n_faces": i.n_faces, "area": i.area, "volume": i.volume, "betti": i.betti}
 
 
-def _read_inputs(paths: Sequence[Path], cfg) -> list[JobSurface]:
-    from .io import format_of, read
-    from .labelvolume import VOLUME_EXTENSIONS, is_label_volume, read_label_volume, surfaces_from_labels
+def _read_inputs(paths: Sequence[Path], cfg) -> tuple[list[JobSurface], np.ndarray | None]:
+    """The surfaces of the inputs (in the output unit) and the label volume, if one was given."""
+    from .io import read
+    from .labelvolume import is_label_volume, read_label_volume, surfaces_from_labels
     from .units import unit_factor
 
     f = cfg["input"]["scale"] * unit_factor(cfg["input"]["unit"], cfg["output"]["unit"])
@@ -320,6 +321,7 @@ def _read_inputs(paths: Sequence[Path], cfg) -> list[JobSurface]:
     if names and len(names) != len(surface_inputs):
         raise InvalidArgumentError(f"input.names has {len(names)} names for {len(surface_inputs)} surface file(s); give one per file")
     out: list[JobSurface] = []
+    labels = None
     k = 0
     for p in paths:
         if is_label_volume(p):
@@ -341,8 +343,7 @@ def _read_inputs(paths: Sequence[Path], cfg) -> list[JobSurface]:
         if s.name in seen:
             raise InvalidArgumentError(f"two surfaces are both named {s.name!r}; give input.names (or distinct file names)")
         seen.add(s.name)
-    _ = VOLUME_EXTENSIONS, format_of
-    return out
+    return out, labels
 
 
 def _scaled(mesh: SurfaceMesh, factor: float) -> SurfaceMesh:
@@ -469,7 +470,7 @@ def mesh_job(
     from . import condition, tetmesh
     from .export import export, export_surface
     from .io.atomic import atomic_path
-    from .labelvolume import is_label_volume, mark_from_labels, read_label_volume
+    from .labelvolume import mark_from_labels
     from .provenance import sha256_file, stable_part, to_json
     from .units import unit_factor
 
@@ -500,7 +501,7 @@ def mesh_job(
     shutil.rmtree(tmp, ignore_errors=True)
     try:
         step("read")
-        surfaces = _read_inputs(paths, cfg)
+        surfaces, labels = _read_inputs(paths, cfg)
 
         step("condition")
         for k, s in enumerate(surfaces):
@@ -516,11 +517,9 @@ def mesh_job(
             s.after, s.report, s.repaired = after, rep, rep.repaired
 
         step("mark")
-        vol_paths = [p for p in paths if is_label_volume(p)]
-        if vol_paths and cfg["labels"]["markers"]:
+        if labels is not None and cfg["labels"]["markers"]:
             from .labelvolume import marker_hosts
 
-            labels = read_label_volume(vol_paths[0])
             f = cfg["input"]["scale"] * unit_factor(cfg["input"]["unit"], cfg["output"]["unit"])
             vs = tuple(float(x) * f for x in cfg["labels"]["voxel_size"])
             markers = {int(k): v for k, v in cfg["labels"]["markers"].items()}
