@@ -42,6 +42,23 @@ target_edge_length = 0.0    # automatic: 2.5 voxels ({edge:g} um here)
 """
 
 
+def _dolfinx_check(xdmf: Path) -> None:
+    """Read the tet mesh back with dolfinx (when installed) and say what it sees."""
+    try:
+        import numpy as np
+
+        from .fenicsx import marker_names, read_xdmf
+
+        mesh, cell_tags, facet_tags, table = read_xdmf(xdmf)
+    except ImportError:
+        print("   (dolfinx is not installed: skipped reading the mesh back)")
+        return
+    cells = {name: int((cell_tags.values == k).sum()) for name, k in marker_names(table, "regions").items()}
+    facets = {name: int((facet_tags.values == k).sum()) for name, k in marker_names(table).items()}
+    print(f"   dolfinx reads it: {mesh.topology.index_map(3).size_local} tets in regions {cells}; "
+          f"facet tags {facets} (values {np.unique(facet_tags.values).tolist()})")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m cellmesh.demo", description=__doc__.splitlines()[0])
     p.add_argument("--out", default="demo-output", help="output folder (default: %(default)s)")
@@ -71,6 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     if rc:
         return rc
     print(f"\n== cellmesh mesh took {seconds:.1f} s")
+    _dolfinx_check(mesh_dir / "dolfinx" / "mesh.xdmf")
     print(f"   tet mesh   {mesh_dir / 'dolfinx' / 'mesh.xdmf'}  (dolfinx: cellmesh.fenicsx.read_xdmf)")
     print(f"   report     {mesh_dir / 'report.html'}")
     print(f"   provenance {mesh_dir / 'provenance.json'}")

@@ -53,16 +53,19 @@ def git_commit(start: str | os.PathLike | None = None) -> str | None:
     uncommitted changes to tracked files), or ``None`` when cellmesh is not run from a checkout."""
     here = Path(start) if start else Path(__file__).resolve().parent
     try:
-        top = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
+        top = subprocess.run(["git", "-C", str(here), "rev-parse", "--show-toplevel", "HEAD"], capture_output=True,
+                             text=True, timeout=5)
         if top.returncode != 0:
             return None
-        commit = top.stdout.strip()
+        root, commit = top.stdout.split()[:2]
+        if not (Path(root) / "crates" / "cellmesh-core").is_dir():  # installed inside someone else's repository
+            return None
         dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
                                capture_output=True, text=True, timeout=5)
         if dirty.returncode == 0 and dirty.stdout.strip():
             commit += "+dirty"
         return commit
-    except (OSError, subprocess.SubprocessError):
+    except (OSError, subprocess.SubprocessError, ValueError):
         return None
 
 
