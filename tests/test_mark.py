@@ -411,3 +411,26 @@ def test_rat_nmj_regions_json_marks_exactly_the_listed_faces(tmp_path):
     for i, st in rep.marker_regions_before.items():
         assert rep.marker_regions_after[i].name == st.name == fixed.marker_table.name_of(i)
         assert rep.marker_regions_after[i].area == pytest.approx(st.area, rel=1e-9)
+
+
+def test_dolfinx_facet_tags_of_the_marked_region_integrate_to_its_area(tmp_path):
+    pytest.importorskip("mpi4py.MPI")
+    dolfinx = pytest.importorskip("dolfinx")
+    pytest.importorskip("tetgen")
+    import dolfinx.fem
+    import ufl
+
+    from cellmesh.fenicsx import read_xdmf
+
+    s = icosphere(1.0, 3)
+    h = mean_edge(s)
+    marked, mrep = cellmesh.mark(s, name="PSD", id=11, near=cap_patch(1.0 + 0.5 * h, np.radians(35), h))
+    tets, trep = cellmesh.tetmesh([marked], names=["spine"])
+    dmesh, ct, ft, table = read_xdmf(cellmesh.export_tetmesh(tets, tmp_path / "spine.xdmf")[0])
+    assert table["boundaries"]["11"]["name"] == "PSD"
+    ds = ufl.Measure("ds", domain=dmesh, subdomain_data=ft)
+    one = dolfinx.fem.Constant(dmesh, 1.0)
+    area = float(dolfinx.fem.assemble_scalar(dolfinx.fem.form(one * ds(11))))
+    assert int((ft.values == 11).sum()) == mrep.n_faces
+    assert area == pytest.approx(mrep.area, rel=1e-9)
+    assert area == pytest.approx(trep.marker_regions_after[11].area, rel=1e-9)

@@ -24,7 +24,7 @@ from . import select as _sel
 from .exceptions import InvalidArgumentError
 from .mesh import MarkerTable, SurfaceMesh
 
-__all__ = ["RegionStats", "MarkReport", "mark", "marker_regions", "region_stats"]
+__all__ = ["RegionStats", "MarkReport", "mark", "marker_regions", "region_stats", "format_region_changes"]
 
 
 @dataclass(frozen=True)
@@ -78,6 +78,24 @@ def marker_regions(mesh: SurfaceMesh) -> dict[int, RegionStats]:
     """Every marked region of ``mesh`` (non-zero markers and ids of its marker table) by id:
     :class:`RegionStats` ``(name, faces, area, boundary_length)``."""
     return region_stats(mesh.vertices, mesh.faces, mesh.markers, mesh.marker_table)
+
+
+def format_region_changes(before: Mapping[int, RegionStats], after: Mapping[int, RegionStats]) -> list[str]:
+    """One line per marked region: faces, area and boundary length before → after (for summaries)."""
+    lines = []
+    for i in sorted(set(before) | set(after)):
+        b, a = before.get(i), after.get(i)
+        name = (a or b).name
+        head = f"marker {i}" + (f" ({name})" if name else "")
+        if b is None:
+            lines.append(f"{head}: new, {a.faces} faces, area {a.area:.4g}")
+        elif a is None or a.faces == 0:
+            lines.append(f"{head}: LOST, {b.faces} faces, area {b.area:.4g} → none" if b.faces else f"{head}: no faces")
+        else:
+            change = f" ({100 * (a.area / b.area - 1):+.2f}%)" if b.area > 0 else ""
+            lines.append(f"{head}: {b.faces} → {a.faces} faces, area {b.area:.4g} → {a.area:.4g}{change}, "
+                         f"boundary {b.boundary_length:.4g} → {a.boundary_length:.4g}")
+    return lines
 
 
 @dataclass(frozen=True)

@@ -72,6 +72,7 @@ def _run_recipe(args, mesh) -> int:
 
     from .. import condition, info, write
     from ..io.atomic import atomic_path
+    from ..marking import format_region_changes
     from ._common import format_report, report_dict
 
     show = not args.quiet and sys.stderr.isatty()
@@ -97,6 +98,8 @@ def _run_recipe(args, mesh) -> int:
         print(f"  angles: min {before.angle_min_deg:.1f}° → {after.angle_min_deg:.1f}°, "
               f"std {before.angle_std_deg:.1f}° → {after.angle_std_deg:.1f}°; "
               f"Betti {before.betti} → {after.betti}; self-intersecting faces {after.n_self_intersecting_faces}")
+        for line in format_region_changes(report.marker_regions_before, report.marker_regions_after):
+            print(f"  {line}")
     return 0
 
 
@@ -124,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
     from .. import condition, read, write
     from ..exceptions import InvalidArgumentError
     from ..io.atomic import atomic_path
+    from ..marking import format_region_changes
 
     if os.path.abspath(args.input) == os.path.abspath(args.output):
         raise InvalidArgumentError(f"{args.output}: output is the input; give another OUT so the input is kept")
@@ -154,6 +158,8 @@ def run(args: argparse.Namespace) -> int:
             print("  repair: " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in changes.items()))
         for s in report.repair.open_sheets:
             print(f"  dropped an open sheet that encloses no volume: {s['n_faces']} faces, area {s['area']:.4g}")
+        for line in format_region_changes(report.marker_regions_before, report.marker_regions_after):
+            print(f"  {line}")
         for c in report.verification.checks:
             print(f"  {c}")
         if f.get("betti") is not None:

@@ -18,7 +18,7 @@ name            extension        what
 ==============  ===============  ===============================================================
 
 Every export also writes a JSON marker table beside the output (``OUT.markers.json``: region and
-boundary names ↔ ids, tet and triangle counts, volumes and areas). All files are written
+boundary names ↔ ids, tet and triangle counts, volumes, areas, boundary lengths and colours). All files are written
 atomically. Surface meshes go through :func:`export_surface` (any surface format of
 :func:`cellmesh.write`, plus ``.xdmf``) with their face markers.
 """
@@ -35,6 +35,7 @@ import numpy as np
 
 from ..exceptions import InvalidArgumentError, UnsupportedFormatError
 from ..io.atomic import atomic_path
+from ..marking import region_stats
 from ..mesh import SurfaceMesh, TetMesh
 
 __all__ = ["export", "export_surface", "marker_table_path", "marker_table", "FORMATS", "ExportFormat"]
@@ -95,6 +96,16 @@ def _tri_areas(v: np.ndarray, f: np.ndarray) -> np.ndarray:
     return 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
 
 
+def _extra(stats: dict, table, b: int) -> dict:
+    """Boundary length (of marked regions) and colour (when set) of marker ``b``."""
+    out = {}
+    if b in stats:
+        out["boundary_length"] = stats[b].boundary_length
+    if b in table and table[b].color is not None:
+        out["color"] = list(table[b].color)
+    return out
+
+
 def marker_table(mesh: TetMesh | SurfaceMesh) -> dict:
     """The JSON-ready marker table of a mesh: names, counts, volumes and areas per id."""
     if isinstance(mesh, TetMesh):
@@ -106,17 +117,20 @@ def marker_table(mesh: TetMesh | SurfaceMesh) -> dict:
             regions[str(r)] = {"name": mesh.region_table.name_of(r), "n_tets": int(sel.sum()),
                                "volume": float(vol[sel].sum())}
         bnds = {}
+        stats = region_stats(mesh.vertices, mesh.boundary_faces, mesh.boundary_markers, mesh.boundary_table)
         for b in sorted(set(np.unique(mesh.boundary_markers).tolist()) | {m.id for m in mesh.boundary_table}):
             sel = mesh.boundary_markers == b
             bnds[str(b)] = {"name": mesh.boundary_table.name_of(b), "n_faces": int(sel.sum()),
-                            "area": float(area[sel].sum())}
+                            "area": float(area[sel].sum()), **_extra(stats, mesh.boundary_table, b)}
         return {"kind": "tet", "n_vertices": mesh.n_vertices, "n_tets": mesh.n_tets,
                 "regions": regions, "boundaries": bnds}
     area = _tri_areas(mesh.vertices, mesh.faces)
     bnds = {}
+    stats = region_stats(mesh.vertices, mesh.faces, mesh.markers, mesh.marker_table)
     for b in sorted(set(np.unique(mesh.markers).tolist()) | {m.id for m in mesh.marker_table}):
         sel = mesh.markers == b
-        bnds[str(b)] = {"name": mesh.marker_table.name_of(b), "n_faces": int(sel.sum()), "area": float(area[sel].sum())}
+        bnds[str(b)] = {"name": mesh.marker_table.name_of(b), "n_faces": int(sel.sum()), "area": float(area[sel].sum()),
+                        **_extra(stats, mesh.marker_table, b)}
     return {"kind": "surface", "n_vertices": mesh.n_vertices, "n_faces": mesh.n_faces, "boundaries": bnds}
 
 
