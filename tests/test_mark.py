@@ -244,6 +244,11 @@ def test_labels_marks_faces_next_to_the_label(labelled_ball, tmp_path):
     for name in ("seg.npy", "seg.tif"):
         f, _ = cellmesh.mark(mesh, name="PSD", id=11, labels=tmp_path / name, label=2, voxel_size=s)
         assert np.array_equal(f.markers, out.markers)
+    # a volume whose voxel (0,0,0) sits at origin: the shifted mesh marks the same faces
+    moved = SurfaceMesh(mesh.vertices + [3.0, -2.0, 0.5], mesh.faces)
+    o, _ = cellmesh.mark(moved, name="PSD", id=11, labels=vol, label=2, voxel_size=s * 1000, unit="nm",
+                         origin=(3000.0, -2000.0, 500.0))
+    assert np.array_equal(o.markers, out.markers)
     with pytest.raises(InvalidArgumentError, match="label 9 does not occur"):
         cellmesh.mark(mesh, name="PSD", id=11, labels=vol, label=9, voxel_size=s)
 
@@ -434,3 +439,15 @@ def test_dolfinx_facet_tags_of_the_marked_region_integrate_to_its_area(tmp_path)
     assert int((ft.values == 11).sum()) == mrep.n_faces
     assert area == pytest.approx(mrep.area, rel=1e-9)
     assert area == pytest.approx(trep.marker_regions_after[11].area, rel=1e-9)
+
+
+@pytest.mark.parametrize("ext", ["obj", "off", "ply"])
+def test_names_ids_and_colours_survive_files(tmp_path, ext):
+    s, _ = cellmesh.mark(icosphere(1.0, 2), name="PSD top", id=11, faces=[1, 2, 3], color="#d62728")
+    s, _ = cellmesh.mark(s, name="plain", id=7, faces=[20, 21])
+    cellmesh.write(s, tmp_path / f"m.{ext}")
+    back = cellmesh.read(tmp_path / f"m.{ext}")
+    assert [(m.id, m.name) for m in back.marker_table] == [(7, "plain"), (11, "PSD top")]
+    assert back.marker_table[11].color == pytest.approx((214 / 255, 39 / 255, 40 / 255, 1.0), abs=1e-7)
+    assert back.marker_table[7].color is None
+    assert np.array_equal(back.markers, s.markers)

@@ -88,6 +88,8 @@ class RefineReport:
     vertices_added: int
     rounds: int
     longest_edge: float
+    marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
+    marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 
 
 def refine(
@@ -125,6 +127,8 @@ class FillHolesReport:
     faces_added: int
     vertices_added: int
     holes_skipped: list
+    marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
+    marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 
 
 def fill_holes(
@@ -160,6 +164,8 @@ class FlipReport:
     skipped_feature: int
     skipped_nonmanifold: int
     skipped_fold_or_degenerate: int
+    marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
+    marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 
 
 def flip_edges(
@@ -292,6 +298,8 @@ class DecimateReport:
     skipped: dict
     volume_change_before_restore: float = 0.0
     max_volume_change: float = 0.0
+    marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
+    marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 
 
 def decimate(
@@ -346,6 +354,8 @@ class OrientReport:
     faces_flipped: int
     pieces: int
     non_orientable_pieces: int
+    marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
+    marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 
 
 def orient(mesh: SurfaceMesh, *, outward: bool = True) -> Conditioned:

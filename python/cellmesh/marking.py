@@ -50,27 +50,36 @@ def region_stats(vertices: np.ndarray, faces: np.ndarray, markers: np.ndarray,
         ids |= {m.id for m in table}
     if not ids:
         return {}
-    t = np.asarray(vertices, dtype=np.float64)[faces]
+    vertices = np.asarray(vertices, dtype=np.float64)
+    t = vertices[faces]
     area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
-    # undirected edges with the marker of the face on each corner
-    e = np.sort(np.stack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]], axis=1).reshape(-1, 2), axis=1)
+    # corners as undirected edges (one int64 key each), sorted so each edge's corners are a run
+    a = faces.ravel()
+    b = faces[:, [1, 2, 0]].ravel()
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
     em = np.repeat(markers, 3)
-    keep = e[:, 0] != e[:, 1]
-    e, em = e[keep], em[keep]
-    _, inv = np.unique(e, axis=0, return_inverse=True)
-    inv = inv.ravel()
-    n_e = int(inv.max()) + 1 if inv.size else 0
-    n_corners = np.bincount(inv, minlength=n_e)
-    lengths = np.zeros(n_e)
-    lengths[inv] = np.linalg.norm(np.asarray(vertices)[e[:, 1]] - np.asarray(vertices)[e[:, 0]], axis=1)
+    keep = lo != hi
+    lo, hi, em = lo[keep], hi[keep], em[keep]
+    key = lo * (int(hi.max(initial=0)) + 1) + hi
+    order = np.argsort(key, kind="stable")
+    key, lo, hi, em = key[order], lo[order], hi[order], em[order]
+    first = np.r_[True, key[1:] != key[:-1]] if key.size else np.zeros(0, bool)
+    starts = np.flatnonzero(first)
+    edge_of = np.cumsum(first) - 1
+    n_corners = np.diff(np.r_[starts, key.size])
+    # an edge is uniform when all its corners carry one marker and it has a face on both sides
+    mmin = np.minimum.reduceat(em, starts) if key.size else em
+    mmax = np.maximum.reduceat(em, starts) if key.size else em
+    split = (mmin != mmax) | (n_corners == 1)
+    lengths = np.linalg.norm(vertices[hi[starts]] - vertices[lo[starts]], axis=1)
     out: dict[int, RegionStats] = {}
     for i in sorted(ids):
         sel = markers == i
-        in_region = np.bincount(inv, weights=(em == i).astype(np.float64), minlength=n_e)
-        boundary = (in_region > 0) & ((in_region < n_corners) | (n_corners == 1))
+        touching = np.zeros(len(starts), dtype=bool)
+        touching[edge_of[em == i]] = True
         out[i] = RegionStats(
             None if table is None else table.name_of(i),
-            int(sel.sum()), float(area[sel].sum()), float(lengths[boundary].sum()))
+            int(sel.sum()), float(area[sel].sum()), float(lengths[touching & split].sum()))
     return out
 
 
@@ -231,7 +240,8 @@ def _color(color):
     return tuple(c)
 
 
-def _build_selector(near, distance, labels, label, voxel_size, unit, mesh_unit, inside, faces, select, combine):
+def _build_selector(near, distance, labels, label, voxel_size, unit, mesh_unit, origin, inside, faces, select,
+                    combine):
     parts: list[_sel.Selector] = []
     if select is not None:
         parts.append(_sel._check(select))
@@ -240,7 +250,8 @@ def _build_selector(near, distance, labels, label, voxel_size, unit, mesh_unit, 
     elif distance is not None:
         raise InvalidArgumentError("distance belongs to near=; give near= too")
     if labels is not None:
-        parts.append(_sel.labels(labels, label, voxel_size=voxel_size, unit=unit, mesh_unit=mesh_unit))
+        parts.append(_sel.labels(labels, label, voxel_size=voxel_size, unit=unit, mesh_unit=mesh_unit,
+                                 origin=origin))
     elif label is not None:
         raise InvalidArgumentError("label belongs to labels=; give labels= (a label volume) too")
     if inside is not None:
@@ -312,6 +323,7 @@ def mark(
     voxel_size=(1.0, 1.0, 1.0),
     unit: str | None = None,
     mesh_unit: str = "um",
+    origin=(0.0, 0.0, 0.0),
     inside=None,
     faces=None,
     combine: str = "and",
@@ -337,16 +349,17 @@ def mark(
         ``select.near(patch) | select.inside(sphere=((0, 0, 0), 1)) - select.faces([3])``.
     near, distance
         ``near``: a patch :class:`~cellmesh.SurfaceMesh` or mesh path; see :func:`cellmesh.select.near`.
-    labels, label, voxel_size, unit, mesh_unit
-        ``labels``: a 3-D integer array or a ``.npy``/TIFF path; see :func:`cellmesh.select.labels`.
+    labels, label, voxel_size, unit, mesh_unit, origin
+        ``labels``: a 3-D integer array or a ``.npy``/TIFF path; see :func:`cellmesh.select.labels`
+        (voxel ``(i, j, k)`` is centred at ``origin + (i, j, k) * voxel_size``).
     inside : str, dict or Selector, optional
         ``"sphere:x,y,z,r"``, ``"box:x0,y0,z0,x1,y1,z1"``, ``"plane:px,py,pz,nx,ny,nz"`` (the side the
         normal points to), or ``{"sphere": (centre, r)}`` etc.
     faces : indices, boolean mask, or mapping {name: indices}
         Explicit faces. A mapping marks every named region (as in a ``*.regions.json`` file);
         overlapping regions are an error naming them unless ``priority`` lists names, the earlier
-        winning (names not listed rank after those listed, in mapping order... but two unlisted
-        overlapping regions are still an error).
+        winning; names not listed rank after those listed, and two unlisted regions that overlap
+        are still an error.
     combine : {"and", "or"}
         How the keyword selectors (and ``select``) combine: intersection (default) or union.
     grow, shrink : int
@@ -395,8 +408,8 @@ def mark(
             raise InvalidArgumentError("mark: give name= and id= of the region")
         if priority is not None:
             raise InvalidArgumentError("priority applies to faces={name: indices} only")
-        expr = _build_selector(near, distance, labels, label, voxel_size, unit, mesh_unit, inside, faces, select,
-                               combine)
+        expr = _build_selector(near, distance, labels, label, voxel_size, unit, mesh_unit, origin, inside, faces,
+                               select, combine)
         counts: list = []
         m = expr._evaluate(mesh, counts)
         description = repr(expr)

@@ -60,6 +60,8 @@ class IntersectionRemovalReport:
     vertices_added: int = 0
     max_ring_used: int = 0
     holes_left_open: int = 0
+    marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
+    marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 
 
 @dataclass(frozen=True)
@@ -181,4 +183,5 @@ def remove_self_intersections(
         separate_components=separate_components, gap=gap, max_rounds=max_rounds, patch_marker=patch_marker,
     )
     v, f, m, d = out
-    return Conditioned(SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy()), _report(IntersectionRemovalReport, d))
+    result = SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy())
+    return Conditioned(result, _report(IntersectionRemovalReport, d, mesh, result))

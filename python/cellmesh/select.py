@@ -235,7 +235,8 @@ class _Labels(_Leaf):
         self.volume, self.label = volume, label
         self.voxel_size = _voxel_size(voxel_size, unit, mesh_unit)
         self.origin = _vec3(origin, "origin")
-        self._desc_unit = unit
+        if unit is not None:
+            self.origin = self.origin * UNITS[unit] / UNITS[mesh_unit]
         if label is None:
             raise InvalidArgumentError("labels: give the label to look for (label=K)")
         self.label_values = np.atleast_1d(np.asarray(label)).astype(np.int64).ravel()
@@ -299,8 +300,8 @@ def labels(volume, label, *, voxel_size=(1.0, 1.0, 1.0), unit: str | None = None
     ``volume`` is an integer array (axis 0 ↔ x, 1 ↔ y, 2 ↔ z, as ``skimage.measure.marching_cubes``
     returns vertices) or a path to ``.npy`` / TIFF. Mesh and volume share one frame: the centre of
     voxel ``(i, j, k)`` is ``origin + (i, j, k) * voxel_size``. ``voxel_size`` (one or three numbers)
-    is in ``unit`` (``"nm"`` or ``"um"``; ``None``: already in mesh units) and converted to
-    ``mesh_unit`` (default µm).
+    and ``origin`` are in ``unit`` (``"nm"`` or ``"um"``; ``None``: already in mesh units) and
+    converted to ``mesh_unit`` (default µm).
 
     The test: a face is next to label K when the voxel containing its centroid, or the voxel
     containing the point half a voxel width (measured along the face normal) inside or outside

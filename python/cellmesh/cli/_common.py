@@ -53,7 +53,8 @@ def report_dict(report) -> dict:
 
 def format_report(report) -> str:
     d = report_dict(report)
-    return ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in d.items() if not isinstance(v, (list, dict)) or v)
+    return ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in d.items()
+                     if (not isinstance(v, (list, dict)) or v) and not k.startswith("marker_regions_"))
 
 
 def run_transform(args: argparse.Namespace, operation, **options) -> int:
@@ -73,4 +74,9 @@ def run_transform(args: argparse.Namespace, operation, **options) -> int:
     if not args.quiet:
         print(f"wrote {args.output}: {out.n_vertices} vertices, {out.n_faces} faces ({mesh.n_faces} before)")
         print(f"  {format_report(report)}")
+        if getattr(report, "marker_regions_before", None) or getattr(report, "marker_regions_after", None):
+            from ..marking import format_region_changes
+
+            for line in format_region_changes(report.marker_regions_before, report.marker_regions_after):
+                print(f"  {line}")
     return 0

@@ -65,6 +65,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--voxel-size", metavar="X,Y,Z", default="1", help="voxel size for --labels (default: 1)")
     g.add_argument("--unit", choices=["nm", "um"], help="unit of --voxel-size (default: mesh units)")
     g.add_argument("--mesh-unit", choices=["nm", "um"], default="um", help="unit of the mesh (default: um)")
+    g.add_argument("--origin", metavar="X,Y,Z", default="0,0,0",
+                   help="centre of voxel (0,0,0) for --labels, in --unit (default: 0,0,0)")
     g.add_argument("--inside", metavar="SHAPE", action=_Term,
                    help="faces whose centroid is in sphere:x,y,z,r | box:x0,y0,z0,x1,y1,z1 | plane:px,py,pz,nx,ny,nz")
     g.add_argument("--faces", metavar="JSON", action=_Term,
@@ -116,7 +118,8 @@ def build_selector(args: argparse.Namespace):
         elif kind == "labels":
             if labels is None:
                 raise InvalidArgumentError("--labels needs --label K")
-            s = select.labels(value, labels, voxel_size=voxel_size, unit=args.unit, mesh_unit=args.mesh_unit)
+            s = select.labels(value, labels, voxel_size=voxel_size, unit=args.unit, mesh_unit=args.mesh_unit,
+                              origin=_floats(args.origin, (3,), "--origin"))
         elif kind == "inside":
             s = select.parse_shape(value)
         elif kind == "marker":

@@ -21,7 +21,8 @@
 //!   by one space) or `usemtl NAME`, whichever came last. Names become ids as described in
 //!   `io/groups.rs`: `# cellmesh-marker <id> <name>` comments fix a name's id, `marker_<int>`
 //!   means that integer, other names get 1, 2, 3 … in order of first use, and faces outside any
-//!   named group get 0.
+//!   named group get 0. `# cellmesh-marker-color <id> <r> <g> <b> <a>` gives an entry its
+//!   colour (RGBA in 0..1).
 //! - The writer emits the marker comments, the vertices, then the faces in mesh order with a
 //!   `g NAME` line wherever the marker changes (`NAME` from the table, else `marker_<id>`), so
 //!   faces, their order, markers and the table all round-trip.
@@ -86,6 +87,7 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<SurfaceMesh> {
     let mut faces: Vec<[u32; 3]> = Vec::new();
     let mut handles: Vec<u32> = Vec::new();
     let mut groups = Groups::default();
+    let mut colors = Vec::new();
     let mut current: u32 = 0;
     let mut current_used = false;
     let mut n_face_statements: usize = 0;
@@ -236,6 +238,8 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<SurfaceMesh> {
                 let p = line.iter().position(|&b| b == b'#').unwrap_or(0);
                 if let Some((id, name)) = text::parse_marker_comment(&line[p + 1..]) {
                     groups.add_explicit(id, name);
+                } else if let Some(c) = text::parse_marker_color_comment(&line[p + 1..]) {
+                    colors.push(c);
                 }
             }
             _ => {}
@@ -259,7 +263,8 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<SurfaceMesh> {
             faces[*first..*first + tris.len()].copy_from_slice(&tris);
         }
     }
-    let (markers, marker_table) = groups.resolve(&handles);
+    let (markers, mut marker_table) = groups.resolve(&handles);
+    text::apply_marker_colors(&mut marker_table, &colors);
     Ok(SurfaceMesh {
         positions,
         faces,
@@ -313,6 +318,11 @@ pub fn write(mesh: &SurfaceMesh, w: &mut dyn Write) -> std::io::Result<()> {
         if !name.is_empty() {
             out.buf
                 .extend_from_slice(format!("# cellmesh-marker {id} {name}\n").as_bytes());
+            if let Some(c) = marker.color {
+                out.buf.extend_from_slice(
+                    format!("# {}\n", text::marker_color_comment(id, c)).as_bytes(),
+                );
+            }
         }
     }
     for p in &mesh.positions {

@@ -12,7 +12,8 @@
 //! - Markers: a colorspec that is exactly one integer (Geomview's colour-map index) is the face's
 //!   marker; three or four numbers (RGB, RGBA) and anything else leave the marker 0.
 //! - `#` starts a comment anywhere on a line. A comment `# cellmesh-marker <id> <name>` names a
-//!   marker id; the writer puts one per table entry after the keyword line.
+//!   marker id; the writer puts one per table entry after the keyword line, followed by
+//!   `# cellmesh-marker-color <id> <r> <g> <b> <a>` when the entry has a colour (RGBA in 0..1).
 
 use std::io::Write;
 use std::path::Path;
@@ -26,6 +27,7 @@ use crate::mesh::{MarkerTable, SurfaceMesh};
 struct Content<'a> {
     lines: Lines<'a>,
     table: MarkerTable,
+    colors: Vec<(i32, [f32; 4])>,
 }
 
 impl<'a> Content<'a> {
@@ -36,6 +38,8 @@ impl<'a> Content<'a> {
                 Some(p) => {
                     if let Some((id, name)) = text::parse_marker_comment(&line[p + 1..]) {
                         self.table.insert(id, name, None);
+                    } else if let Some(c) = text::parse_marker_color_comment(&line[p + 1..]) {
+                        self.colors.push(c);
                     }
                     &line[..p]
                 }
@@ -89,6 +93,7 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<SurfaceMesh> {
     let mut content = Content {
         lines: Lines::new(bytes),
         table: MarkerTable::new(),
+        colors: Vec::new(),
     };
 
     // Keyword and counts.
@@ -264,7 +269,11 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<SurfaceMesh> {
         positions,
         faces,
         markers,
-        marker_table: content.table,
+        marker_table: {
+            let mut table = content.table;
+            text::apply_marker_colors(&mut table, &content.colors);
+            table
+        },
     })
 }
 
@@ -282,6 +291,11 @@ pub fn write(mesh: &SurfaceMesh, w: &mut dyn Write) -> std::io::Result<()> {
         if !name.is_empty() {
             out.buf
                 .extend_from_slice(format!("# cellmesh-marker {id} {name}\n").as_bytes());
+            if let Some(c) = marker.color {
+                out.buf.extend_from_slice(
+                    format!("# {}\n", text::marker_color_comment(id, c)).as_bytes(),
+                );
+            }
         }
     }
     text::push_int(&mut out.buf, mesh.positions.len() as i64);

@@ -7,7 +7,8 @@
 //!   triangulated as a fan `(v0, vk, vk+1)`. An integer scalar face property `marker` gives the
 //!   face markers (0 without it).
 //! - Every other element and property, lists included, is skipped.
-//! - Header comments `comment cellmesh-marker <id> <name>` hold the marker table.
+//! - Header comments `comment cellmesh-marker <id> <name>` hold the marker table, and
+//!   `comment cellmesh-marker-color <id> <r> <g> <b> <a>` a colour (RGBA in 0..1).
 //! - The writer uses `double` coordinates, `list uchar int vertex_indices` and `int marker`, so
 //!   a binary round trip is bit-exact; ASCII uses shortest round-trip decimals and is exact too.
 
@@ -128,6 +129,7 @@ fn parse_header(bytes: &[u8], path: &Path) -> Result<Header> {
     let mut format = None;
     let mut elements: Vec<Element> = Vec::new();
     let mut table = MarkerTable::new();
+    let mut colors = Vec::new();
     loop {
         let Some((n, line)) = lines.next() else {
             return Err(err(
@@ -173,6 +175,8 @@ fn parse_header(bytes: &[u8], path: &Path) -> Result<Header> {
             b"comment" => {
                 if let Some((id, name)) = text::parse_marker_comment(tokens.rest()) {
                     table.insert(id, name, None);
+                } else if let Some(c) = text::parse_marker_color_comment(tokens.rest()) {
+                    colors.push(c);
                 }
             }
             b"obj_info" => {}
@@ -250,6 +254,7 @@ fn parse_header(bytes: &[u8], path: &Path) -> Result<Header> {
                 };
                 // The iterator stands at the start of the next line: the data.
                 let data_start = lines.offset();
+                text::apply_marker_colors(&mut table, &colors);
                 return Ok(Header {
                     format,
                     elements,
@@ -323,7 +328,11 @@ fn get_f64(d: &[u8], o: usize, t: Scalar, big: bool) -> f64 {
     match t {
         Scalar::F32 => {
             let a = array::<4>(d, o);
-            (if big { f32::from_be_bytes(a) } else { f32::from_le_bytes(a) }) as f64
+            (if big {
+                f32::from_be_bytes(a)
+            } else {
+                f32::from_le_bytes(a)
+            }) as f64
         }
         Scalar::F64 => {
             let a = array::<8>(d, o);
@@ -994,6 +1003,9 @@ pub fn write(mesh: &SurfaceMesh, w: &mut dyn Write, encoding: PlyEncoding) -> st
         let name = text::one_line_name(&marker.name);
         if !name.is_empty() {
             head.push_str(&format!("comment cellmesh-marker {id} {name}\n"));
+            if let Some(c) = marker.color {
+                head.push_str(&format!("comment {}\n", text::marker_color_comment(id, c)));
+            }
         }
     }
     head.push_str(&format!(

@@ -500,6 +500,42 @@ pub(crate) fn parse_marker_comment(text: &[u8]) -> Option<(i32, String)> {
     Some((id, String::from_utf8_lossy(name).into_owned()))
 }
 
+/// Parse `cellmesh-marker-color <id> <r> <g> <b> <a>` (RGBA in 0..=1; the text of a comment).
+pub(crate) fn parse_marker_color_comment(text: &[u8]) -> Option<(i32, [f32; 4])> {
+    let rest = trim(text).strip_prefix(b"cellmesh-marker-color")?;
+    if !rest.first().is_some_and(|&b| is_blank(b)) {
+        return None;
+    }
+    let mut tokens = Tokens::new(rest);
+    let id = i32::try_from(parse_i64(tokens.next()?)?).ok()?;
+    let mut c = [0f32; 4];
+    for x in c.iter_mut() {
+        *x = parse_f32(tokens.next()?)?;
+    }
+    (tokens.next().is_none() && c.iter().all(|x| (0.0..=1.0).contains(x))).then_some((id, c))
+}
+
+/// The `cellmesh-marker-color` comment text of a colour (without `#` / `comment`).
+pub(crate) fn marker_color_comment(id: i32, c: [f32; 4]) -> String {
+    format!(
+        "cellmesh-marker-color {id} {} {} {} {}",
+        c[0], c[1], c[2], c[3]
+    )
+}
+
+/// Give the table's entries the colours read from `cellmesh-marker-color` comments (a colour
+/// for an id without a table entry is ignored).
+pub(crate) fn apply_marker_colors(
+    table: &mut crate::mesh::MarkerTable,
+    colors: &[(i32, [f32; 4])],
+) {
+    for &(id, c) in colors {
+        if let Some(name) = table.name_of(id).map(str::to_owned) {
+            table.insert(id, name, Some(c));
+        }
+    }
+}
+
 /// A name as written on one line: line breaks become spaces and surrounding blanks go, so that
 /// the comment holding it parses back to the same text.
 pub(crate) fn one_line_name(name: &str) -> String {
@@ -621,6 +657,19 @@ mod tests {
         assert_eq!(
             parse_marker_comment(b" cellmesh-marker -3 PSD top\r"),
             Some((-3, "PSD top".to_string()))
+        );
+        assert_eq!(
+            parse_marker_comment(b" cellmesh-marker-color 3 1 0 0 1"),
+            None
+        );
+        let c = [0.8392157f32, 0.15294118, 0.15686275, 1.0];
+        assert_eq!(
+            parse_marker_color_comment(marker_color_comment(-3, c).as_bytes()),
+            Some((-3, c))
+        );
+        assert_eq!(
+            parse_marker_color_comment(b"cellmesh-marker-color 3 1 0 2 1"),
+            None
         );
     }
 }
