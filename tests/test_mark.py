@@ -244,6 +244,11 @@ def test_labels_marks_faces_next_to_the_label(labelled_ball, tmp_path):
     for name in ("seg.npy", "seg.tif"):
         f, _ = cellmesh.mark(mesh, name="PSD", id=11, labels=tmp_path / name, label=2, voxel_size=s)
         assert np.array_equal(f.markers, out.markers)
+    cellmesh.write(mesh, tmp_path / "cell.ply")
+    assert main(["mark", str(tmp_path / "cell.ply"), str(tmp_path / "psd.ply"), "--name", "PSD", "--id", "11",
+                 "--labels", str(tmp_path / "seg.npy"), "--label", "2", "--voxel-size", "500,500,1000", "--unit", "nm",
+                 "--quiet"]) == 0
+    assert np.array_equal(cellmesh.read(tmp_path / "psd.ply").markers, out.markers)
     # a volume whose voxel (0,0,0) sits at origin: the shifted mesh marks the same faces
     moved = SurfaceMesh(mesh.vertices + [3.0, -2.0, 0.5], mesh.faces)
     o, _ = cellmesh.mark(moved, name="PSD", id=11, labels=vol, label=2, voxel_size=s * 1000, unit="nm",

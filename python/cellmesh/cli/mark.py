@@ -105,7 +105,10 @@ def build_selector(args: argparse.Namespace):
     from ..exceptions import InvalidArgumentError
 
     voxel_size = _floats(args.voxel_size, (1, 3), "--voxel-size")
-    labels = None if args.label is None else [int(x) for x in _floats(args.label, tuple(range(1, 64)), "--label")]
+    try:
+        labels = None if args.label is None else [int(x) for x in args.label.split(",")]
+    except ValueError:
+        raise InvalidArgumentError(f"--label {args.label!r}: expected an integer label or K1,K2,...") from None
     expr, op, pending, groups = None, None, False, None
     for kind, value in args.terms:
         if kind in ("and", "or", "minus"):
