@@ -148,7 +148,10 @@ def run(args: argparse.Namespace) -> int:
                   f"{report.region_volumes.get(rid, 0.0):.6g} (surfaces enclose {report.expected_region_volumes.get(rid, 0.0):.6g})")
         for bid, name in report.boundary_names.items():
             if bid in report.boundary_areas:
-                print(f"  boundary {bid} {name}: area {report.boundary_areas[bid]:.6g}")
+                st = report.marker_regions_after.get(bid)
+                length = f", boundary length {st.boundary_length:.6g}" if st is not None else ""
+                print(f"  boundary {bid} {name}: area {report.boundary_areas[bid]:.6g} "
+                      f"(surfaces {report.expected_boundary_areas.get(bid, 0.0):.6g}){length}")
         print(f"  min dihedral {report.min_dihedral_deg:.2f}°, {100 * report.fraction_radius_ratio_above_third:.2f}% "
               f"of tets with radius ratio > 1/3, {report.seconds:.1f} s (TetGen {report.tetgen_seconds:.1f} s)")
     return 0
