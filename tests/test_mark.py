@@ -180,6 +180,9 @@ def test_near_marks_the_cap_under_a_patch_offset_by_half_an_edge(k, side):
     c = centroids(out)[out.markers == 11]
     polar = np.arccos(np.clip(c[:, 2] / np.linalg.norm(c, axis=1), -1, 1))
     assert polar.max() <= theta + h / R
+    # the rim test, not the distance, bounds the region: five edge lengths take the same faces
+    wide, _ = cellmesh.mark(s, name="PSD", id=11, near=patch, distance=5 * h)
+    assert np.array_equal(wide.markers, out.markers)
     # a distance of 0.45 edge lengths does not reach a patch 0.5 away (outside: also not the chords)
     if side > 0:
         with pytest.raises(InvalidArgumentError, match="selects no faces"):
