@@ -345,11 +345,14 @@ def test_tetmesh_and_exports_keep_names_ids_and_areas(tmp_path):
     check_regions_t = rep.marker_regions_after[11]
     assert check_regions_t.name == "PSD" and tets.boundary_table.name_of(11) == "PSD"
     assert check_regions_t.area == pytest.approx(rep.marker_regions_before[11].area, rel=1e-9)
-    for ext in ("xdmf", "msh", "vtu"):
+    for ext in ("xdmf", "msh", "vtu", "xml", "h5"):
         files = cellmesh.export_tetmesh(tets, tmp_path / f"cell.{ext}")
         table = json.loads(files[-1].read_text())
         assert table["boundaries"]["11"]["name"] == "PSD"
         assert table["boundaries"]["11"]["area"] == pytest.approx(check_regions_t.area, rel=1e-9)
+        if ext == "msh":
+            names = files[0].read_text().split("$PhysicalNames")[1].split("$EndPhysicalNames")[0]
+            assert '2 11 "PSD"' in names
     files = cellmesh.export_surface(s, tmp_path / "surf.ply")
     back = cellmesh.read(files[0])
     assert back.marker_table.name_of(11) == "PSD" and np.array_equal(back.markers, s.markers)
