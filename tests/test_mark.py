@@ -180,6 +180,9 @@ def test_near_marks_the_cap_under_a_patch_offset_by_half_an_edge(k, side):
     c = centroids(out)[out.markers == 11]
     polar = np.arccos(np.clip(c[:, 2] / np.linalg.norm(c, axis=1), -1, 1))
     assert polar.max() <= theta + h / R
+    # the rim test, not the distance, bounds the region: five edge lengths take the same faces
+    wide, _ = cellmesh.mark(s, name="PSD", id=11, near=patch, distance=5 * h)
+    assert np.array_equal(wide.markers, out.markers)
     # a distance of 0.45 edge lengths does not reach a patch 0.5 away (outside: also not the chords)
     if side > 0:
         with pytest.raises(InvalidArgumentError, match="selects no faces"):
@@ -244,6 +247,16 @@ def test_labels_marks_faces_next_to_the_label(labelled_ball, tmp_path):
     for name in ("seg.npy", "seg.tif"):
         f, _ = cellmesh.mark(mesh, name="PSD", id=11, labels=tmp_path / name, label=2, voxel_size=s)
         assert np.array_equal(f.markers, out.markers)
+    cellmesh.write(mesh, tmp_path / "cell.ply")
+    assert main(["mark", str(tmp_path / "cell.ply"), str(tmp_path / "psd.ply"), "--name", "PSD", "--id", "11",
+                 "--labels", str(tmp_path / "seg.npy"), "--label", "2", "--voxel-size", "500,500,1000", "--unit", "nm",
+                 "--quiet"]) == 0
+    assert np.array_equal(cellmesh.read(tmp_path / "psd.ply").markers, out.markers)
+    # a volume whose voxel (0,0,0) sits at origin: the shifted mesh marks the same faces
+    moved = SurfaceMesh(mesh.vertices + [3.0, -2.0, 0.5], mesh.faces)
+    o, _ = cellmesh.mark(moved, name="PSD", id=11, labels=vol, label=2, voxel_size=s * 1000, unit="nm",
+                         origin=(3000.0, -2000.0, 500.0))
+    assert np.array_equal(o.markers, out.markers)
     with pytest.raises(InvalidArgumentError, match="label 9 does not occur"):
         cellmesh.mark(mesh, name="PSD", id=11, labels=vol, label=9, voxel_size=s)
 
@@ -332,11 +345,14 @@ def test_tetmesh_and_exports_keep_names_ids_and_areas(tmp_path):
     check_regions_t = rep.marker_regions_after[11]
     assert check_regions_t.name == "PSD" and tets.boundary_table.name_of(11) == "PSD"
     assert check_regions_t.area == pytest.approx(rep.marker_regions_before[11].area, rel=1e-9)
-    for ext in ("xdmf", "msh", "vtu"):
+    for ext in ("xdmf", "msh", "vtu", "xml", "h5"):
         files = cellmesh.export_tetmesh(tets, tmp_path / f"cell.{ext}")
         table = json.loads(files[-1].read_text())
         assert table["boundaries"]["11"]["name"] == "PSD"
         assert table["boundaries"]["11"]["area"] == pytest.approx(check_regions_t.area, rel=1e-9)
+        if ext == "msh":
+            names = files[0].read_text().split("$PhysicalNames")[1].split("$EndPhysicalNames")[0]
+            assert '2 11 "PSD"' in names
     files = cellmesh.export_surface(s, tmp_path / "surf.ply")
     back = cellmesh.read(files[0])
     assert back.marker_table.name_of(11) == "PSD" and np.array_equal(back.markers, s.markers)
@@ -411,3 +427,38 @@ def test_rat_nmj_regions_json_marks_exactly_the_listed_faces(tmp_path):
     for i, st in rep.marker_regions_before.items():
         assert rep.marker_regions_after[i].name == st.name == fixed.marker_table.name_of(i)
         assert rep.marker_regions_after[i].area == pytest.approx(st.area, rel=1e-9)
+
+
+def test_dolfinx_facet_tags_of_the_marked_region_integrate_to_its_area(tmp_path):
+    pytest.importorskip("mpi4py.MPI")
+    dolfinx = pytest.importorskip("dolfinx")
+    pytest.importorskip("tetgen")
+    import dolfinx.fem
+    import ufl
+
+    from cellmesh.fenicsx import read_xdmf
+
+    s = icosphere(1.0, 3)
+    h = mean_edge(s)
+    marked, mrep = cellmesh.mark(s, name="PSD", id=11, near=cap_patch(1.0 + 0.5 * h, np.radians(35), h))
+    tets, trep = cellmesh.tetmesh([marked], names=["spine"])
+    dmesh, ct, ft, table = read_xdmf(cellmesh.export_tetmesh(tets, tmp_path / "spine.xdmf")[0])
+    assert table["boundaries"]["11"]["name"] == "PSD"
+    ds = ufl.Measure("ds", domain=dmesh, subdomain_data=ft)
+    one = dolfinx.fem.Constant(dmesh, 1.0)
+    area = float(dolfinx.fem.assemble_scalar(dolfinx.fem.form(one * ds(11))))
+    assert int((ft.values == 11).sum()) == mrep.n_faces
+    assert area == pytest.approx(mrep.area, rel=1e-9)
+    assert area == pytest.approx(trep.marker_regions_after[11].area, rel=1e-9)
+
+
+@pytest.mark.parametrize("ext", ["obj", "off", "ply"])
+def test_names_ids_and_colours_survive_files(tmp_path, ext):
+    s, _ = cellmesh.mark(icosphere(1.0, 2), name="PSD top", id=11, faces=[1, 2, 3], color="#d62728")
+    s, _ = cellmesh.mark(s, name="plain", id=7, faces=[20, 21])
+    cellmesh.write(s, tmp_path / f"m.{ext}")
+    back = cellmesh.read(tmp_path / f"m.{ext}")
+    assert [(m.id, m.name) for m in back.marker_table] == [(7, "plain"), (11, "PSD top")]
+    assert back.marker_table[11].color == pytest.approx((214 / 255, 39 / 255, 40 / 255, 1.0), abs=1e-7)
+    assert back.marker_table[7].color is None
+    assert np.array_equal(back.markers, s.markers)
