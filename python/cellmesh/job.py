@@ -213,6 +213,13 @@ def resolve_config(config: Mapping[str, Any] | None = None, *, where: str = "") 
             raise InvalidArgumentError(f"{where}output.surface_formats: unknown format {f!r}; known: {', '.join(SURFACE_FORMATS)}")
     if not cfg["output"]["name"] or "/" in cfg["output"]["name"] or cfg["output"]["name"].startswith("."):
         raise InvalidArgumentError(f"{where}output.name = {cfg['output']['name']!r}: give a plain file name")
+    tol = cfg["condition"]["tolerance"].strip()
+    try:
+        ok = float(tol[:-1] if tol.endswith("%") else tol) > 0
+    except ValueError:
+        ok = False
+    if not ok:
+        raise InvalidArgumentError(f"{where}condition.tolerance = {tol!r}: give a positive length or a percentage such as \"0.5%\"")
     if not cfg["input"]["scale"] > 0:
         raise InvalidArgumentError(f"{where}input.scale must be positive, got {cfg['input']['scale']}")
     return cfg
@@ -422,9 +429,8 @@ def _auto_target(s: JobSurface, cfg) -> float | None:
     return None
 
 
-def _tolerance(cfg):
-    t = cfg["condition"]["tolerance"].strip()
-    return t if t.endswith("%") else float(t)
+def _tolerance(cfg) -> str:
+    return cfg["condition"]["tolerance"].strip()  # "0.5%" or a length; cellmesh.condition reads both
 
 
 ProgressCallback = Callable[[str, int, int], None]
