@@ -1,8 +1,8 @@
 """Small figures drawn with Pillow alone (no matplotlib, no OpenGL, no display): shaded renders of
 triangle meshes, histograms and colour bars, encoded as PNG ``data:`` URIs for ``report.html``.
 
-Renders are orthographic: faces facing away from the camera are culled, the rest drawn far to
-near (painter's algorithm) and shaded by a head light (Lambert). Images are drawn at twice their
+Renders are orthographic: faces are drawn far to near (painter's algorithm) and shaded by a head
+light (Lambert); faces seen from behind (through a hole, or flipped) are drawn darker. Images are drawn at twice their
 size and downsampled, which smooths the edges. Text is ASCII (Pillow's built-in font has no µ).
 """
 
@@ -131,9 +131,10 @@ class Figure:
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         ln = np.linalg.norm(n, axis=1)
         nz = np.divide(n[:, 2], ln, out=np.zeros(len(f)), where=ln > 0)
-        order = np.flatnonzero(nz > 0)
-        order = order[np.argsort(tri[order, :, 2].mean(axis=1), kind="stable")]
-        shade = 0.3 + 0.7 * nz[order]
+        # every face, far to near: back faces (seen through holes or flipped by a bad orientation)
+        # are drawn darker instead of culled, so open raw meshes show their holes
+        order = np.argsort(tri[:, :, 2].mean(axis=1), kind="stable")
+        shade = (0.3 + 0.7 * np.abs(nz[order])) * np.where(nz[order] > 0, 1.0, 0.55)
         col = np.clip(np.asarray(face_rgb, float)[order] * shade[:, None], 0, 255).astype(int)
         sx = (cx + (tri[order, :, 0] - mid[0]) * scale) * SS
         sy = (cy - (tri[order, :, 1] - mid[1]) * scale) * SS

@@ -10,8 +10,8 @@ One HTML file, PNG figures embedded as ``data:`` URIs, no scripts and no externa
   Betti numbers at each stage (GAMer 2, Table 2), with units;
 - every check, passed or failed, in plain words.
 
-Figures are drawn with Pillow (:mod:`cellmesh._figures`): orthographic renders with back faces
-culled, faces sorted far to near and shaded by a head light, so no display, no OpenGL and no
+Figures are drawn with Pillow (:mod:`cellmesh._figures`): orthographic renders with faces sorted
+far to near and shaded by a head light (back faces darker), so no display, no OpenGL and no
 plotting library are needed.
 Table cells carry ``data-surface``, ``data-stage`` and ``data-key`` attributes so that programs can
 read the numbers back.
