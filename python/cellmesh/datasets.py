@@ -114,7 +114,7 @@ def spine(
 
     A dendritic shaft (a slightly wavy tube along x with rounded ends) carries a mushroom spine: a thin
     neck along +z and a wide head with a filleted junction. The head's top carries a postsynaptic
-    density (PSD) as a two-voxel layer just inside the membrane. Inside runs the endoplasmic
+    density (PSD) as a layer two to three voxels thick just inside the membrane. Inside runs the endoplasmic
     reticulum: a tube along the shaft and a branch up the neck ending in a flattened swelling in the
     head's base, like a spine apparatus.
 
@@ -122,10 +122,14 @@ def spine(
     at the membrane; a *marker* label, see :mod:`cellmesh.labelvolume`). Lengths are in nm; the
     volume's frame has voxel ``(i, j, k)`` centred at ``(i, j, k) * voxel_size``.
 
-    Segmentation noise: voxels within one voxel of the plasma membrane or the ER membrane flip with
-    probability ``noise`` (deterministic for ``seed``), as a threshold on a noisy image would give;
-    marching cubes on it gives jagged voxel surfaces. ``size`` scales every length (0.5 halves the
-    geometry, so there are 8 times fewer voxels at the same voxel size).
+    Segmentation noise, as a threshold on a noisy image gives (deterministic for ``seed``): a smooth
+    random field (correlation about two voxels, standard deviation ``noise`` x 4 voxels; half that on
+    the ER) moves the membranes in and out before thresholding, and a dozen small clusters of voxels
+    float outside the cell (debris that repair drops). Marching cubes on the labels gives jagged
+    voxel surfaces. At ``noise=0.15`` the field already opens a few tunnels through the plasma
+    membrane (handles; genus 3 with seed 0). ``size`` scales every length (0.5 halves the geometry, so there are 8 times
+    fewer voxels at the same voxel size); keep the ER tube (radius 30 nm x ``size``) at least 2.5
+    voxels wide.
 
     Returns
     -------
@@ -188,6 +192,5 @@ def spine(
     rel = grid - head_c
     cos_top = rel[..., 2] / np.maximum(np.linalg.norm(rel, axis=-1), 1e-12)
     psd = (labels == 1) & (d_pm > -2.5 * vs) & (cos_top > np.cos(np.radians(35.0)))
-    # the PSD layer must touch the membrane: keep voxels with an outside face neighbour or one more inward
     labels[psd] = 3
     return LabelVolume(labels, (vs, vs, vs), "nm", {1: "cytosol", 2: "ER"}, {3: "PSD"})
