@@ -535,7 +535,11 @@ def mesh_job(
                 if host is None:
                     raise InvalidArgumentError(f"marker label {m} ({name}) lies on label {hosts[m]}, which is not meshed; "
                                                "add it to labels.surfaces")
-                host.after = mark_from_labels(host.after, labels, m, vs, name=name, id=m)
+                try:
+                    host.after = mark_from_labels(host.after, labels, m, vs, name=name, id=m)
+                except CellmeshError as e:
+                    raise type(e)(f"marking {name} (label {m}) on {host.name}: {e}; check labels.voxel_size and "
+                                  "input.unit (the volume and the surfaces must share one frame)") from None
                 host.marked[m] = name
 
         step("tetmesh")
@@ -549,7 +553,6 @@ def mesh_job(
         tmp.mkdir()
         files: dict[str, list[Path]] = {}
         name = cfg["output"]["name"]
-        prov_text = to_json(record)  # rewritten with timings at the end
         for fmt in cfg["output"]["formats"]:
             folder = tmp / EXPORT_FOLDERS[fmt]
             folder.mkdir()
