@@ -47,16 +47,7 @@ def _grid_tags(h5: str, name: str, ents: np.ndarray) -> str:
     )
 
 
-def _information(provenance: str | None) -> str:
-    """An XDMF ``Information`` element holding ``provenance`` (JSON) as CDATA; '' for none."""
-    if provenance is None:
-        return ""
-    body = provenance.replace("]]>", "]]]]><![CDATA[>")
-    return f'    <Information Name="provenance"><![CDATA[{body}]]></Information>\n'
-
-
-def _write(path: Path, vertices, cells, tags: dict[str, tuple[np.ndarray, np.ndarray]],
-           provenance: str | None = None) -> list[Path]:
+def _write(path: Path, vertices, cells, tags: dict[str, tuple[np.ndarray, np.ndarray]]) -> list[Path]:
     import h5py
 
     h5path = path.with_suffix(".h5")
@@ -69,7 +60,6 @@ def _write(path: Path, vertices, cells, tags: dict[str, tuple[np.ndarray, np.nda
                 f.create_dataset(f"/MeshTags/{name}/Values", data=np.ascontiguousarray(np.asarray(vals, np.int32).reshape(-1, 1)))
     xml = ['<?xml version="1.0"?>\n<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>\n',
            '<Xdmf Version="3.0" xmlns:xi="https://www.w3.org/2001/XInclude">\n  <Domain>\n',
-           _information(provenance),
            _grid_mesh(h5path.name, np.asarray(cells), len(vertices))]
     for name, (ents, _vals) in tags.items():
         xml.append(_grid_tags(h5path.name, name, np.asarray(ents)))
@@ -80,7 +70,7 @@ def _write(path: Path, vertices, cells, tags: dict[str, tuple[np.ndarray, np.nda
 
 
 def write_tet(mesh: TetMesh, path: Path, provenance: str | None = None) -> list[Path]:
-    return _write(
+    files = _write(
         path,
         mesh.vertices,
         mesh.tets,
@@ -88,9 +78,24 @@ def write_tet(mesh: TetMesh, path: Path, provenance: str | None = None) -> list[
             "cell_tags": (mesh.tets, mesh.regions),
             "facet_tags": (mesh.boundary_faces, mesh.boundary_markers),
         },
-        provenance,
     )
+    _embed_provenance(path, provenance)
+    return files
 
 
 def write_surface(mesh: SurfaceMesh, path: Path, provenance: str | None = None) -> list[Path]:
-    return _write(path, mesh.vertices, mesh.faces, {"cell_tags": (mesh.faces, mesh.markers)}, provenance)
+    files = _write(path, mesh.vertices, mesh.faces, {"cell_tags": (mesh.faces, mesh.markers)})
+    _embed_provenance(path, provenance)
+    return files
+
+
+def _embed_provenance(path: Path, provenance: str | None) -> None:
+    """Put ``provenance`` (JSON) in an ``Information`` element named ``provenance`` (as CDATA) at
+    the top of the XDMF ``Domain``; readers that do not know it (dolfinx) skip it."""
+    if provenance is None:
+        return
+    body = provenance.replace("]]>", "]]]]><![CDATA[>")
+    text = path.read_text()
+    text = text.replace("  <Domain>\n", f'  <Domain>\n    <Information Name="provenance"><![CDATA[{body}]]></Information>\n', 1)
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
