@@ -24,9 +24,9 @@ VERBS: dict[str, tuple[str, str]] = {
     "refine": ("cellmesh.cli.refine", "split faces 1→4 or long edges, new vertices on a smooth surface"),
     "fill-holes": ("cellmesh.cli.fill_holes", "close boundary loops with faired patches"),
     "mark": ("cellmesh.cli.mark", "mark a boundary region (near a patch, from a label volume, in a shape, listed faces) with a named id"),
+    "tetmesh": ("cellmesh.cli.tetmesh", "tetrahedralize nested surfaces (TetGen) with region/boundary markers; export for FEniCSx, Gmsh, VTK, DOLFIN"),
     "mesh": ("cellmesh.cli.mesh", "the main job: surfaces or a label volume → tet mesh, every export, report.html, provenance"),
     "report": ("cellmesh.cli.report", "write a self-contained HTML quality report of a mesh (or of one before and after)"),
-    "tetmesh": ("cellmesh.cli.tetmesh", "tetrahedralize nested surfaces (TetGen) with region/boundary markers; export for FEniCSx, Gmsh, VTK, DOLFIN"),
 }
 
 
