@@ -255,6 +255,9 @@ def test_report_figures_and_tables_match_info(surface_job, capsys):
                 assert float(_cell(html, name, stage, key)) == pytest.approx(info[key], rel=1e-9)
             assert [int(_cell(html, name, stage, k)) for k in ("b0", "b1", "b2")] == info["betti"]
     assert "µm²" in html and "µm³" in html and "every output is in <b>µm</b>" in html
+    links = re.findall(r'<a href="([^"]+)">', html)
+    assert "dolfinx/mesh.xdmf" in links and "smart/mesh.h5" in links
+    assert all((out / q).is_file() for q in links)
     assert 'data-check="tet mesh/regions" data-passed="true"' in html
 
 
@@ -303,6 +306,26 @@ def test_units_and_scale(tmp_path, capsys):
     assert summary["surfaces"][0]["before"]["volume"] == pytest.approx(expected, rel=1e-9)
     r = cellmesh.read(out / "surfaces" / "px.ply")
     assert np.linalg.norm(r.vertices, axis=1).max() == pytest.approx(1.0, rel=0.01)
+
+
+def test_tiff_label_volume_on_the_command_line(tmp_path, capsys):
+    """Two nested balls in a TIFF, 0.5 µm voxels given by --voxel-size: regions hold the voxel volumes."""
+    tifffile = pytest.importorskip("tifffile")
+    ax = np.arange(36) * 0.5
+    x, y, z = np.meshgrid(ax, ax, ax, indexing="ij")
+    r = np.sqrt((x - 9) ** 2 + (y - 9) ** 2 + (z - 9) ** 2)
+    lab = np.zeros(x.shape, np.uint8)
+    lab[r <= 7.5] = 1
+    lab[r <= 3.5] = 2
+    tifffile.imwrite(tmp_path / "balls.tif", lab)
+    out = tmp_path / "out"
+    assert cli(["mesh", str(tmp_path / "balls.tif"), "--voxel-size", "0.5", "-o", str(out), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert [x["label"] for x in s["surfaces"]] == [1, 2] and [x["name"] for x in s["surfaces"]] == ["label1", "label2"]
+    reg = s["tet"]["regions"]
+    assert reg["1"]["volume"] == pytest.approx((lab == 1).sum() * 0.125, rel=0.05)
+    assert reg["2"]["volume"] == pytest.approx((lab == 2).sum() * 0.125, rel=0.05)
+    assert all(x["after"]["betti"] == [1, 0, 1] for x in s["surfaces"])
 
 
 # ------------------------------------------------------------------ cellmesh report on any mesh

@@ -292,12 +292,14 @@ def report_html(
     intro: str = "",
     expected_region_volumes: dict | None = None,
     details: Sequence[tuple[str, str]] = (),
+    outputs: Sequence[tuple[str, Sequence[str], str]] = (),
 ) -> str:
     """The report as one HTML string (see the module documentation).
 
     ``unit`` is the length unit label shown with every size (``"µm"``); ``checks`` are dicts with
     ``stage``, ``name``, ``passed``, ``required`` and ``detail``; ``details`` are extra
-    (label, value) rows for the "how this was made" table.
+    (label, value) rows for the "how this was made" table; ``outputs`` are (folder, relative paths,
+    what it is for) rows of a table of links to the files beside the report.
     """
     from .algorithms import info
 
@@ -318,6 +320,13 @@ def report_html(
             parts.append(f'<div class="banner ok"><b>Ready for simulation:</b> every required check passed.{extra}</div>')
     parts.append(f'<p class="note">All lengths are in {html.escape(u)}, areas in {html.escape(u)}², volumes in '
                  f"{html.escape(u)}³.</p>")
+    if outputs:
+        parts.append('<h2>Files</h2><table><tr><th class="l">folder</th><th class="l">files</th><th class="l">for</th></tr>')
+        for folder, paths, use in outputs:
+            links = "<br>".join(f'<a href="{html.escape(q)}">{html.escape(q)}</a>' for q in paths)
+            parts.append(f'<tr><td class="l">{html.escape(folder)}/</td><td class="l">{links}</td><td class="l">{html.escape(use)}</td></tr>')
+        parts.append('</table><p class="note">Each folder also holds a JSON marker table (names, ids, counts, volumes, '
+                     "areas) and provenance.json.</p>")
     if surfaces:
         parts.append("<h2>Surfaces</h2>")
         for s in surfaces:
@@ -359,8 +368,20 @@ def report_html(
     return "\n".join(parts)
 
 
-def job_report_html(surfaces, tet: TetMesh, tet_report, checks, record: dict) -> str:
-    """The report of :func:`cellmesh.mesh_job` (surfaces at input, repaired and conditioned stages)."""
+#: what each export folder of ``cellmesh mesh`` is for
+_FOLDER_USE = {
+    "dolfinx": "FEniCSx / dolfinx: cellmesh.fenicsx.read_xdmf(path) gives the mesh, cell tags (regions) and facet tags",
+    "gmsh": "Gmsh 4.1 with named physical groups (also dolfinx.io.gmsh)",
+    "vtk": "ParaView / VTK: threshold on the region and boundary arrays",
+    "dolfin": "legacy FEniCS (DOLFIN 2019) XML mesh with cell and facet marker files",
+    "smart": "SMART: legacy DOLFIN HDF5 with /mesh, /mf3 (regions) and /mf2 (facet markers)",
+    "surfaces": "the conditioned surfaces with their face markers",
+}
+
+
+def job_report_html(surfaces, tet: TetMesh, tet_report, checks, record: dict, files: dict | None = None) -> str:
+    """The report of :func:`cellmesh.mesh_job` (surfaces at input, repaired and conditioned stages);
+    ``files`` ({folder: [relative paths]}) adds a table of the outputs with links."""
     from .units import unit_label
 
     p = record["parameters"]
@@ -383,5 +404,11 @@ def job_report_html(surfaces, tet: TetMesh, tet_report, checks, record: dict) ->
                         f"{s.report.tolerance:.4g} {u}"))
     details.append(("tetmesh", f"TetGen switches {tet_report.switches}, target minimum dihedral {p['tetmesh']['min_dihedral']}°"))
     details.append(("parameters", "see provenance.json beside this file"))
+    outputs = []
+    for folder, paths in (files or {}).items():
+        shown = [str(q) for q in paths if not str(q).endswith(".markers.json")
+                 and (not str(q).endswith(".h5") or folder == "smart")]
+        if shown and folder in _FOLDER_USE:
+            outputs.append((folder, shown, _FOLDER_USE[folder]))
     return report_html(title="cellmesh mesh report", surfaces=stages, unit=u, tet=tet, checks=checks, intro=intro,
-                       expected_region_volumes=tet_report.expected_region_volumes, details=details)
+                       expected_region_volumes=tet_report.expected_region_volumes, details=details, outputs=outputs)

@@ -570,7 +570,8 @@ def mesh_job(
         if cfg["output"]["report"]:
             from .htmlreport import job_report_html
 
-            html = job_report_html(surfaces, tet, tet_report, checks, record)
+            listed = {k: [p.relative_to(tmp) for p in v if p.name != "provenance.json"] for k, v in files.items()}
+            html = job_report_html(surfaces, tet, tet_report, checks, record, listed)
             with atomic_path(tmp / "report.html") as t:
                 t.write_text(html, encoding="utf-8")
             files["report"] = [tmp / "report.html"]
