@@ -69,8 +69,8 @@ def _write(path: Path, vertices, cells, tags: dict[str, tuple[np.ndarray, np.nda
     return [path, h5path]
 
 
-def write_tet(mesh: TetMesh, path: Path) -> list[Path]:
-    return _write(
+def write_tet(mesh: TetMesh, path: Path, provenance: str | None = None) -> list[Path]:
+    files = _write(
         path,
         mesh.vertices,
         mesh.tets,
@@ -79,7 +79,23 @@ def write_tet(mesh: TetMesh, path: Path) -> list[Path]:
             "facet_tags": (mesh.boundary_faces, mesh.boundary_markers),
         },
     )
+    _embed_provenance(path, provenance)
+    return files
 
 
-def write_surface(mesh: SurfaceMesh, path: Path) -> list[Path]:
-    return _write(path, mesh.vertices, mesh.faces, {"cell_tags": (mesh.faces, mesh.markers)})
+def write_surface(mesh: SurfaceMesh, path: Path, provenance: str | None = None) -> list[Path]:
+    files = _write(path, mesh.vertices, mesh.faces, {"cell_tags": (mesh.faces, mesh.markers)})
+    _embed_provenance(path, provenance)
+    return files
+
+
+def _embed_provenance(path: Path, provenance: str | None) -> None:
+    """Put ``provenance`` (JSON) in an ``Information`` element named ``provenance`` (as CDATA) at
+    the top of the XDMF ``Domain``; readers that do not know it (dolfinx) skip it."""
+    if provenance is None:
+        return
+    body = provenance.replace("]]>", "]]]]><![CDATA[>")
+    text = path.read_text()
+    text = text.replace("  <Domain>\n", f'  <Domain>\n    <Information Name="provenance"><![CDATA[{body}]]></Information>\n', 1)
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
