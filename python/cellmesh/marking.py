@@ -43,44 +43,17 @@ def region_stats(vertices: np.ndarray, faces: np.ndarray, markers: np.ndarray,
                  table: MarkerTable | None = None) -> dict[int, RegionStats]:
     """:class:`RegionStats` of every non-zero marker of a triangle set, and of every id in
     ``table`` (with zero faces when none carries it), by id in ascending order."""
-    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    markers = np.asarray(markers).ravel()
-    ids = set(int(x) for x in np.unique(markers) if x != 0)
-    if table is not None:
-        ids |= {m.id for m in table}
-    if not ids:
+    from . import _core
+
+    markers = np.ascontiguousarray(markers, dtype=np.int32).ravel()
+    if table is not None and len(table) == 0 and not markers.any():
         return {}
-    vertices = np.asarray(vertices, dtype=np.float64)
-    t = vertices[faces]
-    area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
-    # corners as undirected edges (one int64 key each), sorted so each edge's corners are a run
-    a = faces.ravel()
-    b = faces[:, [1, 2, 0]].ravel()
-    lo, hi = np.minimum(a, b), np.maximum(a, b)
-    em = np.repeat(markers, 3)
-    keep = lo != hi
-    lo, hi, em = lo[keep], hi[keep], em[keep]
-    key = lo * (int(hi.max(initial=0)) + 1) + hi
-    order = np.argsort(key, kind="stable")
-    key, lo, hi, em = key[order], lo[order], hi[order], em[order]
-    first = np.r_[True, key[1:] != key[:-1]] if key.size else np.zeros(0, bool)
-    starts = np.flatnonzero(first)
-    edge_of = np.cumsum(first) - 1
-    n_corners = np.diff(np.r_[starts, key.size])
-    # an edge is uniform when all its corners carry one marker and it has a face on both sides
-    mmin = np.minimum.reduceat(em, starts) if key.size else em
-    mmax = np.maximum.reduceat(em, starts) if key.size else em
-    split = (mmin != mmax) | (n_corners == 1)
-    lengths = np.linalg.norm(vertices[hi[starts]] - vertices[lo[starts]], axis=1)
-    out: dict[int, RegionStats] = {}
-    for i in sorted(ids):
-        sel = markers == i
-        touching = np.zeros(len(starts), dtype=bool)
-        touching[edge_of[em == i]] = True
-        out[i] = RegionStats(
-            None if table is None else table.name_of(i),
-            int(sel.sum()), float(area[sel].sum()), float(lengths[touching & split].sum()))
-    return out
+    measured = _core.region_measures(np.ascontiguousarray(vertices, dtype=np.float64),
+                                     np.ascontiguousarray(faces, dtype=np.uint32).reshape(-1, 3), markers)
+    found = {int(i): (n, a, b) for i, n, a, b in measured}
+    ids = set(found) | ({m.id for m in table} if table is not None else set())
+    return {i: RegionStats(None if table is None else table.name_of(i), *found.get(i, (0, 0.0, 0.0)))
+            for i in sorted(ids) if i != 0}
 
 
 def marker_regions(mesh: SurfaceMesh) -> dict[int, RegionStats]:

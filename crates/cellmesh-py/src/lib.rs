@@ -41,5 +41,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(repairing::remove_self_intersections, m)?)?;
     m.add_function(wrap_pyfunction!(repairing::remesh, m)?)?;
     m.add_function(wrap_pyfunction!(marking::closest_points_on_patch, m)?)?;
+    m.add_function(wrap_pyfunction!(marking::region_measures, m)?)?;
     Ok(())
 }

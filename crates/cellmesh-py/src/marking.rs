@@ -39,3 +39,22 @@ pub fn closest_points_on_patch<'py>(
         array1(py, answers.iter().map(|a| a.on_border).collect()),
     ))
 }
+
+/// region_measures(vertices, faces, markers) -> [(id, faces, area, boundary_length), ...]
+///
+/// Every non-zero marker by ascending id.
+#[pyfunction]
+pub fn region_measures<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, u32>,
+    markers: PyReadonlyArray1<'py, i32>,
+) -> PyResult<Vec<(i32, usize, f64, f64)>> {
+    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let r = py
+        .detach(|| marking::region_measures(&mesh))
+        .into_py_result(py)?;
+    Ok(r.iter()
+        .map(|m| (m.id, m.faces, m.area, m.boundary_length))
+        .collect())
+}

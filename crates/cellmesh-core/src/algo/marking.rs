@@ -1,4 +1,5 @@
-//! Proximity of points to a traced patch mesh, for marking the faces of a surface near it.
+//! Marking helpers: proximity of points to a traced patch mesh (for marking the faces of a
+//! surface near it) and the size of marked regions ([`region_measures`]).
 //!
 //! A post-synaptic density (PSD) is often traced as its own small, open patch mesh next to the
 //! plasma membrane. The membrane's faces "under" the patch are those whose centroid lies close to
@@ -108,6 +109,70 @@ pub fn closest_points_on_patch(
         .collect()
 }
 
+/// Size of one marked region: faces, area and boundary length (mesh units).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RegionMeasure {
+    /// The marker id.
+    pub id: i32,
+    /// Number of faces carrying it.
+    pub faces: usize,
+    /// Their summed area.
+    pub area: f64,
+    /// Length of the region's border: every edge with a face of the region on one side and a
+    /// face of another marker, or no face, on the other.
+    pub boundary_length: f64,
+}
+
+/// [`RegionMeasure`] of every non-zero marker of `mesh`, by ascending id. Linear time (one edge
+/// table); sums run in face and edge order, so the result does not depend on the thread count.
+///
+/// # Errors
+/// [`Error::IndexOutOfRange`] when a face refers to a missing vertex.
+pub fn region_measures(mesh: &SurfaceMesh) -> Result<Vec<RegionMeasure>, Error> {
+    mesh.check_indices()?;
+    let mut by_id: std::collections::BTreeMap<i32, RegionMeasure> = Default::default();
+    for (f, &id) in mesh.faces.iter().zip(&mesh.markers) {
+        if id == 0 {
+            continue;
+        }
+        let [a, b, c] = f.map(|v| mesh.positions[v as usize]);
+        let area = crate::geometry::triangle_area(a, b, c);
+        let r = by_id.entry(id).or_insert(RegionMeasure {
+            id,
+            faces: 0,
+            area: 0.0,
+            boundary_length: 0.0,
+        });
+        r.faces += 1;
+        r.area += area;
+    }
+    if by_id.is_empty() {
+        return Ok(Vec::new());
+    }
+    let edges = EdgeTable::of(mesh);
+    let mut distinct: Vec<i32> = Vec::with_capacity(4);
+    for (e, &[a, b]) in edges.edges.iter().enumerate() {
+        let faces = edges.faces_of(e);
+        distinct.clear();
+        for &f in faces {
+            let m = mesh.markers[f as usize];
+            if !distinct.contains(&m) {
+                distinct.push(m);
+            }
+        }
+        if faces.len() > 1 && distinct.len() == 1 {
+            continue;
+        }
+        let length = dist(mesh.positions[a as usize], mesh.positions[b as usize]);
+        for &m in &distinct {
+            if let Some(r) = by_id.get_mut(&m) {
+                r.boundary_length += length;
+            }
+        }
+    }
+    Ok(by_id.into_values().collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -158,6 +223,25 @@ mod tests {
         let sphere = crate::shapes::icosphere(1.0, 2);
         let q = closest_points_on_patch(&sphere, &[[3.0, 0.0, 0.0], [0.0, 0.1, 0.2]]).unwrap();
         assert!(q.iter().all(|a| !a.on_border));
+    }
+
+    #[test]
+    fn region_of_half_the_square() {
+        // the four faces with centroid y < 1 marked 5: area 2; border: 4 on the square's rim
+        // and the two unit edges to the centre
+        let mut sq = square();
+        for f in 0..8 {
+            let c = sq.faces[f].map(|v| sq.positions[v as usize][1]);
+            if c.iter().sum::<f64>() / 3.0 < 1.0 {
+                sq.markers[f] = 5;
+            }
+        }
+        let r = region_measures(&sq).unwrap();
+        assert_eq!(r.len(), 1);
+        assert_eq!((r[0].id, r[0].faces), (5, 4));
+        assert!((r[0].area - 2.0).abs() < 1e-12);
+        assert!((r[0].boundary_length - 6.0).abs() < 1e-12, "{r:?}");
+        assert!(region_measures(&square()).unwrap().is_empty());
     }
 
     #[test]
