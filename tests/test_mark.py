@@ -308,6 +308,27 @@ def test_marker_regions_area_and_boundary_length_exact():
     assert rep.regions[5] == st and rep.boundary_length == pytest.approx(3.0)
 
 
+def test_marker_regions_match_an_edge_by_edge_oracle():
+    s = icosphere(1.0, 2)
+    rng = np.random.default_rng(3)
+    markers = rng.choice([0, 2, 5, 9], size=s.n_faces)
+    m = SurfaceMesh(s.vertices, s.faces[:-7], markers[:-7], {2: "two", 5: "five", 40: "empty"})  # open: 7 faces cut
+    edges: dict = {}
+    for f, mk in zip(m.faces, m.markers):
+        for a, b in ((f[0], f[1]), (f[1], f[2]), (f[2], f[0])):
+            edges.setdefault((min(a, b), max(a, b)), []).append(int(mk))
+    got = marker_regions(m)
+    assert sorted(got) == [2, 5, 9, 40] and got[40].faces == 0 and got[9].name is None
+    for i in (2, 5, 9):
+        length = sum(np.linalg.norm(m.vertices[a] - m.vertices[b]) for (a, b), mks in edges.items()
+                     if i in mks and (len(mks) == 1 or len(set(mks)) > 1))
+        t = m.vertices[m.faces[m.markers == i]]
+        area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1).sum()
+        assert got[i].faces == int((m.markers == i).sum())
+        assert got[i].area == pytest.approx(area, rel=1e-12)
+        assert got[i].boundary_length == pytest.approx(length, rel=1e-12)
+
+
 # ----------------------------------------------------------------------------------------------
 # later operations keep the table and report regions before and after
 
