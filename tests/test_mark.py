@@ -281,6 +281,10 @@ def test_grow_and_shrink_by_vertex_rings():
     assert np.array_equal(out3.markers == 1, ring2 & ~touching) and rep3.faces_shrunk == (ring2 & touching).sum()
     with pytest.raises(InvalidArgumentError, match="leaves no faces"):
         cellmesh.mark(s, name="r", id=1, faces=seed, shrink=1)
+    # named regions grow into unselected faces only: neighbours stay disjoint and keep their faces
+    a, b = np.flatnonzero(ring), np.flatnonzero(ring2 & ~ring)[:5]
+    out4, _ = cellmesh.mark(s, faces={"a": a, "b": b}, id=1, grow=1)
+    assert np.all(out4.markers[b] == 2) and np.all(out4.markers[a] == 1)
 
 
 def test_smooth_boundary_shortens_the_border_and_never_empties():

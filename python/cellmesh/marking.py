@@ -337,7 +337,8 @@ def mark(
         How the keyword selectors (and ``select``) combine: intersection (default) or union.
     grow, shrink : int
         Rings to add, then to remove (one ring: every face sharing a vertex with the region, or,
-        for shrinking, with its complement).
+        for shrinking, with its complement). Named regions grow only into faces none of them
+        selected, so they do not overlap.
     smooth_boundary : bool
         Straighten the border: flip faces most of whose edge-neighbours (at least two) lie on the
         other side, until none is left; never empties the region.
@@ -373,7 +374,7 @@ def mark(
             raise InvalidArgumentError(f"faces={{name: indices}} marks named regions; it cannot be combined with {others[0]}=")
         targets = _named_regions(mesh, faces, priority)
         first = _check_id(id) if id is not None else max(existing | {0}) + 1
-        plan = [(first + k, nm, m) for k, (nm, m) in enumerate(targets)]
+        plan = [(_check_id(first + k), nm, m) for k, (nm, m) in enumerate(targets)]
         description = f"faces({len(plan)} named regions)"
         selected = sum(int(m.sum()) for _, _, m in plan)
     else:
@@ -398,10 +399,13 @@ def mark(
         incidence = _vertex_incidence(mesh) if (grow or shrink) else None
         adj = _edge_neighbours(mesh) if smooth_boundary else None
         new_plan = []
+        claimed = np.zeros(mesh.n_faces, dtype=bool)
+        for _, _, m in plan:
+            claimed |= m
         for mid, nm, m in plan:
             m0 = m
-            if grow:
-                m = _grow(m, incidence, int(grow))
+            if grow:  # into faces no other region of this call selected
+                m = _grow(m, incidence, int(grow)) & (m0 | ~claimed)
                 grown += int((m & ~m0).sum())
             if shrink:
                 m1 = m
