@@ -214,3 +214,26 @@ def test_verify_names_what_failed():
     assert "closed" in failed and "topology" in failed
     with pytest.raises(cellmesh.VerificationError, match="closed: 3 boundary edges in 1 holes"):
         v.raise_if_failed()
+
+
+def test_a_marker_dropped_with_an_open_sheet_is_reported():
+    """A marked open sheet (a disc beside a closed ball) encloses no volume: the default pipeline
+    drops it and says, by a failed (non-required) check naming the marker, that its region is gone."""
+    ball = datasets.icosphere(1.0, 3)
+    # a flat disc well away from the ball, marked 7 ("lamina")
+    n = 24
+    ang = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    rim = np.c_[3.0 + 0.5 * np.cos(ang), 0.5 * np.sin(ang), np.zeros(n)]
+    v = np.vstack([ball.vertices, [[3.0, 0.0, 0.0]], rim])
+    c = ball.n_vertices
+    disc = np.array([[c, c + 1 + i, c + 1 + (i + 1) % n] for i in range(n)])
+    f = np.vstack([ball.faces, disc])
+    markers = np.r_[np.zeros(ball.n_faces, dtype=np.int32), np.full(n, 7, dtype=np.int32)]
+    mesh = cellmesh.SurfaceMesh(v, f, markers, {7: "lamina"})
+    out, report = cellmesh.condition(mesh)
+    assert 7 not in set(out.markers.tolist())
+    assert report.repair.open_sheets and report.repair.open_sheets[0]["dropped"]
+    check = {c.name: c for c in report.verification.checks}["input_markers_kept"]
+    assert not check.passed and not check.required
+    assert "7 (lamina)" in check.detail
+    assert report.verification.ok and not report.verification.quality_ok

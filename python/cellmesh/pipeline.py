@@ -26,7 +26,7 @@ import numpy as np
 from .algorithms import bounding_box_diagonal
 from .exceptions import InvalidArgumentError, InvalidMeshError
 from .mesh import SurfaceMesh
-from .verification import Verification, verify
+from .verification import Check, Verification, verify
 
 __all__ = ["PipelineReport", "run_pipeline", "resolve_tolerance", "STAGES"]
 
@@ -153,6 +153,19 @@ def run_pipeline(
         max_hausdorff_pct=100.0 * tol / diag if diag > 0 else None,
         exempt_vertices=getattr(remesh_report, "exempt_vertices", None),
     )
+    # markers of the input that repair removed with the open sheets or tiny pieces it dropped:
+    # the required `markers` check compares with the repaired input, so say so here (not required:
+    # dropping what encloses no volume is the documented default)
+    lost = sorted(set(np.unique(mesh.markers).tolist()) - set(np.unique(repaired.markers).tolist()) - {0})
+    if lost:
+        names = {m.id: m.name for m in mesh.marker_table}
+        verification.checks.append(Check(
+            "input_markers_kept", False,
+            "repair dropped every face of marker(s) " + ", ".join(
+                f"{k} ({names[k]})" if k in names else str(k) for k in lost)
+            + " (open sheets enclosing no volume, or pieces below min_component_area); "
+              "repair_options={'open_sheets': 'keep'} keeps open sheets, but the output is then not closed",
+            required=False))
     seconds["verify"] = time.perf_counter() - t
     report = PipelineReport(repaired, repair_report, remesh_report, verification,
                             float(getattr(remesh_report, "target_edge_length", target_edge_length or 0.0)),
