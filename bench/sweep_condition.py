@@ -50,7 +50,7 @@ def judge(reference: Path, output: Path, extra: list[str]) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default="/tmp/cellmesh-sweep-condition")
-    ap.add_argument("--only", default="")
+    ap.add_argument("--only", default="", help="comma-separated substrings of the paths to run")
     ap.add_argument("--adaptive", action="store_true")
     a = ap.parse_args(argv)
     out_dir = Path(a.out)
@@ -60,7 +60,7 @@ def main(argv=None) -> int:
           f"{'haus%':>6s} {'raw haus%':>9s} {'SI':>3s} {'tet':>4s} {'betti':>14s}  verdict")
     n_ok = n_all = 0
     for rel in surface_meshes():
-        if a.only not in rel:
+        if a.only and not any(s in rel for s in a.only.split(",")):
             continue
         n_all += 1
         src = DATA / rel

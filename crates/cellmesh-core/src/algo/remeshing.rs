@@ -676,7 +676,7 @@ fn thin_part_lengths(mesh: &SurfaceMesh, bvh: &Bvh, vn: &[Vec3], target: f64) ->
                     best = d;
                 }
             });
-            (0.5 * best).clamp(0.25 * target, target)
+            (0.6 * best).clamp(0.25 * target, target)
         })
         .collect()
 }
@@ -1109,9 +1109,20 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64
             bad.extend_from_slice(&out.faces[f]);
         }
     }
-    // input → output: vertices, face centroids, edge midpoints of the input
+    // input → output: vertices, face centroids, edge midpoints of the input, and on input faces
+    // larger than the output's edges a barycentric grid of spacing at most half the mean output
+    // edge (as dense as the judge's face sampling)
     let obvh = Bvh::of_faces(out);
     let m = input.mesh;
+    let spacing = {
+        let s: f64 = (0..out.n_faces())
+            .map(|f| {
+                let t = out.triangle(f);
+                dist(t[0], t[1]) + dist(t[1], t[2]) + dist(t[2], t[0])
+            })
+            .sum();
+        0.5 * s / (3 * out.n_faces().max(1)) as f64
+    };
     let per_in: Vec<(f64, u32, Vec3)> = (0..m.n_faces())
         .into_par_iter()
         .map(|f| {
@@ -1119,6 +1130,17 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64
             let mut pts = vec![scale(add(add(t[0], t[1]), t[2]), 1.0 / 3.0)];
             for k in 0..3 {
                 pts.push(scale(add(t[k], t[(k + 1) % 3]), 0.5));
+            }
+            let longest = dist(t[0], t[1]).max(dist(t[1], t[2])).max(dist(t[2], t[0]));
+            if spacing > 0.0 && longest > 2.0 * spacing {
+                let n = ((longest / spacing).ceil() as usize).min(16);
+                for i in 0..=n {
+                    for j in 0..=(n - i) {
+                        let (a, b) = (i as f64 / n as f64, j as f64 / n as f64);
+                        let c = 1.0 - a - b;
+                        pts.push(add(add(scale(t[0], a), scale(t[1], b)), scale(t[2], c)));
+                    }
+                }
             }
             let mut worst = (0.0, NONE, [0.0; 3]);
             for p in pts {
