@@ -87,6 +87,16 @@ pub fn icosphere(radius: f64, subdivisions: u32) -> SurfaceMesh {
     SurfaceMesh::new(p, f).expect("valid by construction")
 }
 
+/// Triaxial ellipsoid `x²/a² + y²/b² + z²/c² = 1`: the icosphere of radius 1 after
+/// `subdivisions` splits, scaled by `(a, b, c)` (same counts as [`icosphere`]).
+pub fn ellipsoid(a: f64, b: f64, c: f64, subdivisions: u32) -> SurfaceMesh {
+    let mut m = icosphere(1.0, subdivisions);
+    for p in &mut m.positions {
+        *p = [p[0] * a, p[1] * b, p[2] * c];
+    }
+    m
+}
+
 /// Torus around the z axis with major radius `major`, minor radius `minor`, sampled on an
 /// `n_major × n_minor` grid: genus 1, χ = 0, `n_major·n_minor` vertices, twice as many faces.
 pub fn torus(major: f64, minor: f64, n_major: u32, n_minor: u32) -> SurfaceMesh {
