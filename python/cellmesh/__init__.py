@@ -29,6 +29,8 @@ from .algorithms import (
     validate,
     weld,
 )
+from .curvature import Curvature, CurvatureReport, Umbilic, umbilics
+from .curvature import curvature  # binds cellmesh.curvature to the function (the module stays importable)
 from .conditioning import Conditioned, condition, decimate, orient, fill_holes, flip_edges, refine, smooth, smooth_normals
 from .exceptions import (
     CellmeshError,
@@ -47,6 +49,7 @@ from .remeshing import RemeshReport, remesh
 from .repairing import IntersectionRemovalReport, RepairReport, remove_self_intersections, repair
 from .mesh import Marker, MarkerTable, SurfaceMesh, TetMesh
 from .export import export as export_tetmesh, export_surface
+from .export.vertex_function import export_vertex_function
 from .tetmesh import TetReport, apply_face_groups, tetmesh  # binds cellmesh.tetmesh to the function
 from .verification import Check, Verification, verify
 
@@ -81,6 +84,12 @@ __all__ = [
     "apply_face_groups",
     "export_tetmesh",
     "export_surface",
+    "export_vertex_function",
+    "curvature",
+    "umbilics",
+    "Curvature",
+    "CurvatureReport",
+    "Umbilic",
     "datasets",
     "Conditioned",
     "refine",

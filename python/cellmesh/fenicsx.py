@@ -19,7 +19,7 @@ from pathlib import Path
 
 from .exceptions import MeshFileNotFoundError, MissingDependencyError
 
-__all__ = ["read_xdmf", "read_msh", "marker_names", "measures"]
+__all__ = ["read_xdmf", "read_msh", "marker_names", "measures", "load_vertex_function"]
 
 
 def _dolfinx():
@@ -109,3 +109,54 @@ def measures(mesh, cell_tags, facet_tags):
     ds = ufl.Measure("ds", domain=mesh, subdomain_data=facet_tags)
     dS = ufl.Measure("dS", domain=mesh, subdomain_data=facet_tags)
     return dx, ds, dS
+
+
+def load_vertex_function(mesh, path: str | os.PathLike, name: str | None = None):
+    """Per-vertex values written by :func:`cellmesh.export.vertex_function.export_vertex_function`
+    (``.xdmf``) as a P1 (continuous Lagrange, degree 1) ``dolfinx.fem.Function`` on ``mesh``.
+
+    ``mesh`` is the dolfinx mesh read from the same export (:func:`read_xdmf`); ``path`` is the
+    ``.xdmf`` or the ``.h5`` beside it; ``name`` picks ``/VertexValues/<name>`` (default: the
+    only one). dolfinx reorders and distributes vertices; every local vertex is mapped back to
+    its index in the file through ``mesh.geometry.input_global_indices`` and checked against
+    the file's coordinates, so this works in parallel too.
+    """
+    dolfinx = _dolfinx()
+    import dolfinx.fem
+    import h5py
+    import numpy as np
+
+    from .exceptions import InvalidArgumentError
+
+    p = Path(path)
+    h5 = p.with_suffix(".h5") if p.suffix.lower() == ".xdmf" else p
+    if not h5.exists():
+        raise MeshFileNotFoundError(f"{h5}: no such file")
+    with h5py.File(h5, "r") as f:
+        names = sorted(f["VertexValues"].keys()) if "VertexValues" in f else []
+        if name is None:
+            if len(names) != 1:
+                raise InvalidArgumentError(f"{h5}: give name=, the file holds vertex values {names or 'none'}")
+            name = names[0]
+        if name not in names:
+            raise InvalidArgumentError(f"{h5}: no vertex values {name!r} (has {', '.join(names) or 'none'})")
+        values = f[f"VertexValues/{name}"][...]
+        coords = f["Mesh/mesh/geometry"][...]
+    geometry = mesh.geometry
+    cmap = geometry.cmaps[0] if hasattr(geometry, "cmaps") else geometry.cmap
+    if cmap.degree != 1:
+        raise InvalidArgumentError("load_vertex_function needs a mesh with linear (degree 1) geometry")
+    original = np.asarray(mesh.geometry.input_global_indices, dtype=np.int64)
+    if original.size and (original.max() >= len(values) or original.min() < 0):
+        raise InvalidArgumentError(f"{h5}: {len(values)} values, but the mesh has input vertex {int(original.max())}")
+    x = mesh.geometry.x
+    scale = max(1.0, float(np.abs(coords).max(initial=0.0)))
+    if original.size and np.abs(x[:, : coords.shape[1]] - coords[original]).max() > 1e-9 * scale:
+        raise InvalidArgumentError(f"{h5}: the values were exported with another mesh (vertex coordinates differ)")
+    V = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
+    u = dolfinx.fem.Function(V, name=name)
+    gdofs = geometry.dofmaps[0] if hasattr(geometry, "dofmaps") else geometry.dofmap  # (cells, nodes per cell)
+    vdofs = V.dofmap.list  # same cells, same local vertex order for P1 on a linear mesh
+    u.x.array[vdofs.ravel()] = values[original[gdofs.ravel()]]
+    u.x.scatter_forward()
+    return u

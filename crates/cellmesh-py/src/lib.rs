@@ -7,6 +7,7 @@
 mod algo;
 mod conditioning;
 mod convert;
+mod curvature;
 mod error;
 mod mesh;
 mod repairing;
@@ -39,5 +40,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(repairing::repair, m)?)?;
     m.add_function(wrap_pyfunction!(repairing::remove_self_intersections, m)?)?;
     m.add_function(wrap_pyfunction!(repairing::remesh, m)?)?;
+    m.add_function(wrap_pyfunction!(curvature::curvature, m)?)?;
+    m.add_function(wrap_pyfunction!(curvature::umbilics, m)?)?;
     Ok(())
 }

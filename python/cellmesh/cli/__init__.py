@@ -23,6 +23,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "condition": ("cellmesh.cli.condition", "repair → remesh → verify in one command (or --recipe gamer)"),
     "refine": ("cellmesh.cli.refine", "split faces 1→4 or long edges, new vertices on a smooth surface"),
     "fill-holes": ("cellmesh.cli.fill_holes", "close boundary loops with faired patches"),
+    "curvature": ("cellmesh.cli.curvature", "per-vertex curvature (MDSB or jets) to VTU, a PNG with colour bar, DOLFIN/dolfinx vertex functions"),
     "tetmesh": ("cellmesh.cli.tetmesh", "tetrahedralize nested surfaces (TetGen) with region/boundary markers; export for FEniCSx, Gmsh, VTK, DOLFIN"),
 }
 

@@ -47,7 +47,16 @@ def _grid_tags(h5: str, name: str, ents: np.ndarray) -> str:
     )
 
 
-def _write(path: Path, vertices, cells, tags: dict[str, tuple[np.ndarray, np.ndarray]]) -> list[Path]:
+def _grid_node_values(h5: str, name: str, n_vertices: int) -> str:
+    return (
+        f'      <Attribute Name="{name}" AttributeType="Scalar" Center="Node">\n'
+        f'        <DataItem Dimensions="{n_vertices}" NumberType="Float" Precision="8" Format="HDF">{h5}:/VertexValues/{name}</DataItem>\n'
+        "      </Attribute>\n"
+    )
+
+
+def _write(path: Path, vertices, cells, tags: dict[str, tuple[np.ndarray, np.ndarray]],
+           node_values: dict[str, np.ndarray] | None = None) -> list[Path]:
     import h5py
 
     h5path = path.with_suffix(".h5")
@@ -58,9 +67,14 @@ def _write(path: Path, vertices, cells, tags: dict[str, tuple[np.ndarray, np.nda
             for name, (ents, vals) in tags.items():
                 f.create_dataset(f"/MeshTags/{name}/topology", data=np.ascontiguousarray(ents, np.int64))
                 f.create_dataset(f"/MeshTags/{name}/Values", data=np.ascontiguousarray(np.asarray(vals, np.int32).reshape(-1, 1)))
+            for name, vals in (node_values or {}).items():  # per-vertex values in vertex order
+                f.create_dataset(f"/VertexValues/{name}", data=np.ascontiguousarray(vals, np.float64))
     xml = ['<?xml version="1.0"?>\n<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>\n',
            '<Xdmf Version="3.0" xmlns:xi="https://www.w3.org/2001/XInclude">\n  <Domain>\n',
            _grid_mesh(h5path.name, np.asarray(cells), len(vertices))]
+    if node_values:
+        xml[-1] = xml[-1].replace("    </Grid>\n", "".join(
+            _grid_node_values(h5path.name, name, len(vertices)) for name in node_values) + "    </Grid>\n")
     for name, (ents, _vals) in tags.items():
         xml.append(_grid_tags(h5path.name, name, np.asarray(ents)))
     xml.append("  </Domain>\n</Xdmf>\n")
