@@ -144,7 +144,11 @@ pub fn bowtie_tetrahedra() -> SurfaceMesh {
     let mut p = a.positions.clone();
     let apex = p[0];
     for q in &a.positions[1..] {
-        p.push([2.0 * apex[0] - q[0], 2.0 * apex[1] - q[1], 2.0 * apex[2] - q[2]]);
+        p.push([
+            2.0 * apex[0] - q[0],
+            2.0 * apex[1] - q[1],
+            2.0 * apex[2] - q[2],
+        ]);
     }
     let mut f = a.faces.clone();
     // point reflection reverses orientation: flip the copies back outward

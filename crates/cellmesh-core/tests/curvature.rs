@@ -5,8 +5,8 @@
 use std::f64::consts::PI;
 
 use cellmesh_core::algo::curvature::{
-    curvature, umbilics, Curvature, CurvatureMethod, CurvatureOptions, CurvatureSign,
-    Neighborhood, UmbilicOptions, FLAG_BOUNDARY, FLAG_DEGENERATE, FLAG_FILLED, FLAG_NONMANIFOLD,
+    curvature, umbilics, Curvature, CurvatureMethod, CurvatureOptions, CurvatureSign, Neighborhood,
+    UmbilicOptions, FLAG_BOUNDARY, FLAG_DEGENERATE, FLAG_FILLED, FLAG_NONMANIFOLD,
     FLAG_UNREFERENCED,
 };
 use cellmesh_core::geometry::{cross, dot, norm, sub};
@@ -21,14 +21,13 @@ fn opts(method: CurvatureMethod) -> CurvatureOptions {
 }
 
 fn all_finite(c: &Curvature) -> bool {
-    let s = c
-        .k1
-        .iter()
-        .chain(&c.k2)
-        .chain(&c.mean)
-        .chain(&c.gaussian)
-        .chain(&c.area)
-        .all(|x| x.is_finite());
+    let s =
+        c.k1.iter()
+            .chain(&c.k2)
+            .chain(&c.mean)
+            .chain(&c.gaussian)
+            .chain(&c.area)
+            .all(|x| x.is_finite());
     let d = c
         .dir1
         .iter()
@@ -100,7 +99,11 @@ fn sphere_error(method: CurvatureMethod, r: f64, k: u32) -> f64 {
     let (c, rep) = curvature(&shapes::icosphere(r, k), &opts(method)).unwrap();
     assert!(all_finite(&c));
     assert_eq!(rep.n_filled_vertices, 0);
-    c.mean.iter().map(|h| (h.abs() - 1.0 / r).abs() * r).sum::<f64>() / c.mean.len() as f64
+    c.mean
+        .iter()
+        .map(|h| (h.abs() - 1.0 / r).abs() * r)
+        .sum::<f64>()
+        / c.mean.len() as f64
 }
 
 #[test]
@@ -110,7 +113,10 @@ fn sphere_mean_curvature_converges_for_both_methods() {
         let e: Vec<f64> = (2..=4).map(|k| sphere_error(method, r, k)).collect();
         eprintln!("sphere {method:?}: mean ||H| - 1/r|·r at subdivisions 2, 3, 4 = {e:?}");
         assert!(e[2] < 0.01, "{method:?}: {e:?}");
-        assert!(e[0] > e[1] && e[1] > e[2], "{method:?} not decreasing: {e:?}");
+        assert!(
+            e[0] > e[1] && e[1] > e[2],
+            "{method:?} not decreasing: {e:?}"
+        );
     }
 }
 
@@ -122,8 +128,16 @@ fn sphere_principal_curvatures_and_frame() {
         let (c, _) = curvature(&m, &opts(method)).unwrap();
         for v in 0..m.n_vertices() {
             assert!(c.k1[v] >= c.k2[v]);
-            assert!((c.k1[v] - 1.0 / r).abs() < 0.03, "{method:?} k1 {}", c.k1[v]);
-            assert!((c.k2[v] - 1.0 / r).abs() < 0.03, "{method:?} k2 {}", c.k2[v]);
+            assert!(
+                (c.k1[v] - 1.0 / r).abs() < 0.03,
+                "{method:?} k1 {}",
+                c.k1[v]
+            );
+            assert!(
+                (c.k2[v] - 1.0 / r).abs() < 0.03,
+                "{method:?} k2 {}",
+                c.k2[v]
+            );
             assert!((c.gaussian[v] - 1.0 / (r * r)).abs() < 0.03);
             let n = c.normal[v];
             // outward unit normal, orthonormal right-handed frame
@@ -183,7 +197,10 @@ fn gauss_bonnet_holds_exactly_for_mdsb() {
     for (m, chi) in cases {
         let (c, rep) = curvature(&m, &opts(CurvatureMethod::Mdsb)).unwrap();
         let total: f64 = (0..m.n_vertices()).map(|v| c.gaussian[v] * c.area[v]).sum();
-        assert!((total - 2.0 * PI * chi as f64).abs() < 1e-6, "{total} vs χ = {chi}");
+        assert!(
+            (total - 2.0 * PI * chi as f64).abs() < 1e-6,
+            "{total} vs χ = {chi}"
+        );
         assert!((rep.total_gaussian_curvature - total).abs() < 1e-9);
         assert_eq!(rep.euler_characteristic, chi);
         let area: f64 = c.area.iter().sum();
@@ -193,7 +210,10 @@ fn gauss_bonnet_holds_exactly_for_mdsb() {
                 0.5 * norm(cross(sub(t[1], t[0]), sub(t[2], t[0])))
             })
             .sum();
-        assert!((area - faces).abs() < 1e-9 * faces, "mixed areas sum to the area");
+        assert!(
+            (area - faces).abs() < 1e-9 * faces,
+            "mixed areas sum to the area"
+        );
     }
 }
 
@@ -214,7 +234,10 @@ fn ellipsoid_umbilics_are_the_four_analytic_ones() {
             .map(|u| norm(sub(u.position, e)))
             .fold(f64::INFINITY, f64::min);
         eprintln!("umbilic {e:?}: nearest found at {:.3} edge lengths", d / h);
-        assert!(d < 2.0 * h, "umbilic {e:?}: nearest found {d} > 2 edges ({h})");
+        assert!(
+            d < 2.0 * h,
+            "umbilic {e:?}: nearest found {d} > 2 edges ({h})"
+        );
         assert!(found.iter().all(|u| (u.index - 0.5).abs() < 0.1));
     }
 }
@@ -279,7 +302,10 @@ fn open_disc_boundary_is_flagged_and_flat_is_zero() {
         assert!(all_finite(&c));
         assert_eq!(rep.n_boundary_vertices, 4 * n as usize);
         for v in 0..m.n_vertices() {
-            assert!(c.mean[v].abs() < 1e-9 && c.gaussian[v].abs() < 1e-9, "{method:?} {v}");
+            assert!(
+                c.mean[v].abs() < 1e-9 && c.gaussian[v].abs() < 1e-9,
+                "{method:?} {v}"
+            );
             let (i, j) = (v as u32 / (n + 1), v as u32 % (n + 1));
             let on_boundary = i == 0 || j == 0 || i == n || j == n;
             assert_eq!(c.flags[v] & FLAG_BOUNDARY != 0, on_boundary);
@@ -319,16 +345,22 @@ fn degenerate_and_nonmanifold_input_gives_flags_and_finite_values() {
     let (a, b) = (m.faces[0][0], m.faces[0][1]);
     let pa = m.positions[a as usize];
     let pb = m.positions[b as usize];
-    m.positions
-        .push([(pa[0] + pb[0]) / 2.0, (pa[1] + pb[1]) / 2.0, (pa[2] + pb[2]) / 2.0]);
+    m.positions.push([
+        (pa[0] + pb[0]) / 2.0,
+        (pa[1] + pb[1]) / 2.0,
+        (pa[2] + pb[2]) / 2.0,
+    ]);
     m.faces.push([a, b, n0 + 1]); // zero area, a non-manifold edge a–b
     m.markers.push(0);
     let bow = shapes::bowtie_tetrahedra();
     let off = m.n_vertices() as u32;
     m.positions
         .extend(bow.positions.iter().map(|p| [p[0] + 10.0, p[1], p[2]]));
-    m.faces
-        .extend(bow.faces.iter().map(|f| [f[0] + off, f[1] + off, f[2] + off]));
+    m.faces.extend(
+        bow.faces
+            .iter()
+            .map(|f| [f[0] + off, f[1] + off, f[2] + off]),
+    );
     m.markers.extend(std::iter::repeat(0).take(bow.n_faces()));
     for method in [CurvatureMethod::Mdsb, CurvatureMethod::Jets] {
         let (c, rep) = curvature(&m, &opts(method)).unwrap();
@@ -337,7 +369,10 @@ fn degenerate_and_nonmanifold_input_gives_flags_and_finite_values() {
         assert_eq!(c.mean[n0 as usize], 0.0);
         assert!(c.flags[(n0 + 1) as usize] & FLAG_DEGENERATE != 0);
         assert!(c.flags[a as usize] & (FLAG_NONMANIFOLD | FLAG_DEGENERATE) != 0);
-        assert!(c.flags[off as usize] & FLAG_NONMANIFOLD != 0, "bow-tie apex");
+        assert!(
+            c.flags[off as usize] & FLAG_NONMANIFOLD != 0,
+            "bow-tie apex"
+        );
         assert!(rep.n_filled_vertices >= 4);
         // filled values are neighbour averages: near the sphere's 1 for the glued face's corners
         assert!((c.mean[a as usize] - 1.0).abs() < 0.2);

@@ -116,8 +116,6 @@ pub fn umbilics<'py>(
         index_rings,
         min_separation,
     };
-    let found = py
-        .detach(|| core::umbilics(&mesh, &o))
-        .into_py_result(py)?;
+    let found = py.detach(|| core::umbilics(&mesh, &o)).into_py_result(py)?;
     found.iter().map(|u| report_dict(py, u)).collect()
 }

@@ -6,8 +6,14 @@
 //!   the angle defect, principal curvatures from both, principal directions from a curvature
 //!   tensor fitted to the normal curvatures along the edges.
 //! - [`CurvatureMethod::Jets`] (Cazals, Pouget): a least-squares height polynomial ("jet") of
-//!   degree 2–4 over an n-ring or a radius in the vertex's tangent frame; principal curvatures and
-//!   directions are the eigen-pairs of the fitted surface's Weingarten map at the vertex.
+//!   degree 2–4 over an n-ring or a radius, in the frame of the vertex's angle-weighted normal;
+//!   principal curvatures and directions are the eigen-pairs of the fitted surface's Weingarten
+//!   map at the vertex (`I⁻¹ II` of the graph, so a tilted jet, `∇f ≠ 0`, is handled exactly).
+//!   The jet has no constant term: it passes through the vertex (on the irregular-torus test this
+//!   halves the degree-2 bias of the free-constant fit). Coordinates are scaled by the
+//!   neighbourhood's radius and the fit is solved by Householder QR; when the points cannot
+//!   determine the asked degree (too few, or coplanar in the tangent plane for degree ≥ 3), the
+//!   degree is lowered (`FLAG_REDUCED_DEGREE`), and below 2 the vertex is degenerate.
 //!
 //! # Conventions
 //! - Units are 1/length (the mesh's length unit); Gaussian curvature 1/length².
@@ -35,12 +41,16 @@
 //! - C. T. Lee et al., "3D mesh processing using GAMer 2 to enable reaction-diffusion simulations
 //!   in realistic cellular geometries", PLoS Comput Biol 2020 ("Estimating Membrane Curvatures").
 
+// `!(x > 0.0)` is meant: it is also true for NaN, which is what rejects degenerate input
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+#![allow(clippy::needless_range_loop)]
+
 use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dot, norm, scale, sub, Vec3};
-use crate::mesh::topology::{EdgeTable, VertexFaces};
+use crate::mesh::topology::VertexFaces;
 use crate::mesh::SurfaceMesh;
 
 /// The vertex is on an open boundary (an edge with one face). MDSB takes the jet fit there
@@ -182,179 +192,239 @@ pub struct CurvatureReport {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Shared machinery: per-face geometry, vertex adjacency, classification.
+// Shared machinery: one vertex-centric pass gives each vertex its sums over the incident faces
+// (mixed area, angle sum, angle-weighted normal, cotangent Laplacian) and its topology flags;
+// a second fills the vertex → vertex adjacency. Nothing is stored per face.
 
-/// Geometry of one face, computed once.
+/// Per-vertex sums over the incident faces.
 #[derive(Debug, Clone, Copy, Default)]
-struct FaceGeom {
-    /// Cotangent of the angle at each corner.
-    cot: [f64; 3],
-    /// Interior angle at each corner (radians).
-    angle: [f64; 3],
-    /// Mixed Voronoi area of each corner.
-    mixed: [f64; 3],
-    /// Unit normal (zero for a degenerate face).
-    unit_normal: Vec3,
-    /// False when the face has zero area or a repeated vertex.
-    ok: bool,
+struct VertexSums {
+    /// Mixed Voronoi area (Meyer et al. §3.3–3.4).
+    area: f64,
+    /// Sum of the face angles at the vertex (radians).
+    angle_sum: f64,
+    /// Angle-weighted normal (not normalized).
+    normal: Vec3,
+    /// `Σ_j (cot α_ij + cot β_ij) (x_i − x_j)`.
+    laplacian: Vec3,
 }
 
-fn face_geometry(mesh: &SurfaceMesh) -> Vec<FaceGeom> {
-    mesh.faces
-        .par_iter()
-        .map(|f| {
-            let mut g = FaceGeom::default();
-            if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
-                return g;
-            }
-            let p = [
-                mesh.positions[f[0] as usize],
-                mesh.positions[f[1] as usize],
-                mesh.positions[f[2] as usize],
-            ];
-            let c = cross(sub(p[1], p[0]), sub(p[2], p[0]));
-            let twice_area = norm(c);
-            let mut longest2: f64 = 0.0;
-            let mut len2 = [0.0; 3]; // len2[i]: squared length of the edge opposite corner i
-            for i in 0..3 {
-                let e = sub(p[(i + 2) % 3], p[(i + 1) % 3]);
-                len2[i] = dot(e, e);
-                longest2 = longest2.max(len2[i]);
-            }
-            if !(twice_area > 1e-13 * longest2) || !twice_area.is_finite() {
-                // zero-area or tiny sliver: its angles are still well defined when the points
-                // differ; keep them for the angle defect
-                for i in 0..3 {
-                    let a = sub(p[(i + 1) % 3], p[i]);
-                    let b = sub(p[(i + 2) % 3], p[i]);
-                    let ang = norm(cross(a, b)).atan2(dot(a, b));
-                    g.angle[i] = if ang.is_finite() { ang } else { 0.0 };
-                }
-                return g;
-            }
-            for i in 0..3 {
-                let a = sub(p[(i + 1) % 3], p[i]);
-                let b = sub(p[(i + 2) % 3], p[i]);
-                let d = dot(a, b);
-                g.cot[i] = d / twice_area;
-                g.angle[i] = twice_area.atan2(d);
-            }
-            let area = 0.5 * twice_area;
-            let obtuse = (0..3).find(|&i| g.cot[i] < 0.0);
-            for i in 0..3 {
-                g.mixed[i] = match obtuse {
-                    None => {
-                        // Voronoi region: 1/8 (|PR|² cot Q + |PQ|² cot R)
-                        let (j, k) = ((i + 1) % 3, (i + 2) % 3);
-                        (len2[j] * g.cot[j] + len2[k] * g.cot[k]) / 8.0
-                    }
-                    Some(o) if o == i => area / 2.0,
-                    Some(_) => area / 4.0,
-                };
-            }
-            g.unit_normal = scale(c, 1.0 / twice_area);
-            g.ok = true;
-            g
-        })
-        .collect()
-}
-
-/// Vertex → vertex adjacency (CSR, neighbours ascending) and per-vertex flags from topology.
+/// Vertex → vertex adjacency (CSR, neighbours ascending), per-vertex flags from the topology
+/// and the one-ring sums.
 struct Topology {
     vertex_faces: VertexFaces,
     offsets: Vec<u32>,
     neighbors: Vec<u32>,
     flags: Vec<u8>,
+    sums: Vec<VertexSums>,
     euler_characteristic: i64,
 }
 
+/// Work buffers of one thread's one-ring classification.
+#[derive(Default)]
+struct RingScratch {
+    /// (neighbour, index of the face around the vertex)
+    pairs: Vec<(u32, u32)>,
+    parent: Vec<u32>,
+    seen: Vec<bool>,
+}
+
+/// The two other corners `(j, k)` of face `t` seen from `v` (counter-clockwise), `None` for a
+/// face with a repeated vertex id.
+#[inline]
+fn corners_from(t: [u32; 3], v: u32) -> Option<(u32, u32)> {
+    if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
+        return None;
+    }
+    let c = t.iter().position(|&x| x == v)?;
+    Some((t[(c + 1) % 3], t[(c + 2) % 3]))
+}
+
+/// Sorted `(neighbour, face index)` pairs of vertex `v` into `s.pairs`; returns whether a face
+/// with a repeated vertex id touches `v`.
+fn ring_pairs(mesh: &SurfaceMesh, fs: &[u32], v: u32, s: &mut RingScratch) -> bool {
+    s.pairs.clear();
+    let mut collapsed = false;
+    for (i, &f) in fs.iter().enumerate() {
+        match corners_from(mesh.faces[f as usize], v) {
+            Some((j, k)) => {
+                s.pairs.push((j, i as u32));
+                s.pairs.push((k, i as u32));
+            }
+            None => collapsed = true,
+        }
+    }
+    s.pairs.sort_unstable();
+    collapsed
+}
+
+fn find(parent: &mut [u32], mut i: u32) -> u32 {
+    while parent[i as usize] != i {
+        let g = parent[parent[i as usize] as usize];
+        parent[i as usize] = g;
+        i = g;
+    }
+    i
+}
+
+/// Flags and neighbour count of vertex `v` from its sorted ring pairs.
+fn classify(fs: &[u32], collapsed: bool, s: &mut RingScratch) -> (u8, u32) {
+    if fs.is_empty() {
+        return (FLAG_UNREFERENCED, 0);
+    }
+    let mut flag = if collapsed { FLAG_DEGENERATE } else { 0 };
+    s.parent.clear();
+    s.parent.extend(0..fs.len() as u32);
+    let (mut degree, mut n_boundary) = (0u32, 0u32);
+    let mut i = 0;
+    while i < s.pairs.len() {
+        let mut j = i + 1;
+        while j < s.pairs.len() && s.pairs[j].0 == s.pairs[i].0 {
+            j += 1;
+        }
+        degree += 1;
+        // the faces sharing edge v–u: one is a boundary, two an interior edge, more non-manifold
+        match j - i {
+            1 => n_boundary += 1,
+            2 => {
+                let (a, b) = (
+                    find(&mut s.parent, s.pairs[i].1),
+                    find(&mut s.parent, s.pairs[i + 1].1),
+                );
+                if a != b {
+                    s.parent[a.max(b) as usize] = a.min(b);
+                }
+            }
+            _ => flag |= FLAG_NONMANIFOLD,
+        }
+        i = j;
+    }
+    if n_boundary > 0 {
+        flag |= FLAG_BOUNDARY;
+    }
+    if n_boundary > 2 {
+        flag |= FLAG_NONMANIFOLD;
+    }
+    // more than one fan of faces (a pinched vertex)
+    s.seen.clear();
+    s.seen.resize(fs.len(), false);
+    let mut fans = 0;
+    for i in 0..s.pairs.len() {
+        let r = find(&mut s.parent, s.pairs[i].1) as usize;
+        if !s.seen[r] {
+            s.seen[r] = true;
+            fans += 1;
+        }
+    }
+    if fans > 1 {
+        flag |= FLAG_NONMANIFOLD;
+    }
+    (flag, degree)
+}
+
+/// The one-ring sums of vertex `v`; sets `FLAG_DEGENERATE` in `flag` for a zero-area face.
+fn one_ring_sums(mesh: &SurfaceMesh, fs: &[u32], v: u32, flag: &mut u8) -> VertexSums {
+    let mut s = VertexSums::default();
+    let pv = mesh.positions[v as usize];
+    for &f in fs {
+        let Some((j, k)) = corners_from(mesh.faces[f as usize], v) else {
+            continue;
+        };
+        let pj = mesh.positions[j as usize];
+        let pk = mesh.positions[k as usize];
+        let (ej, ek, ejk) = (sub(pj, pv), sub(pk, pv), sub(pk, pj));
+        let c = cross(ej, ek);
+        let twice_area = norm(c);
+        let (lj, lk, ljk) = (dot(ej, ej), dot(ek, ek), dot(ejk, ejk));
+        let dv = dot(ej, ek);
+        let angle = twice_area.atan2(dv);
+        // the angle of a zero-area face is still defined (0 or π) when its corners differ
+        s.angle_sum += if angle.is_finite() { angle } else { 0.0 };
+        if !(twice_area > 1e-13 * lj.max(lk).max(ljk)) || !twice_area.is_finite() {
+            *flag |= FLAG_DEGENERATE;
+            continue;
+        }
+        let dj = -dot(ej, ejk); // at j: (pv − pj)·(pk − pj)
+        let dk = dot(ek, ejk); // at k: (pv − pk)·(pj − pk)
+        let (cot_j, cot_k) = (dj / twice_area, dk / twice_area);
+        let area = 0.5 * twice_area;
+        s.area += if dv < 0.0 {
+            area / 2.0
+        } else if dj < 0.0 || dk < 0.0 {
+            area / 4.0
+        } else {
+            // Voronoi region: (|vk|² cot j + |vj|² cot k) / 8
+            (lk * cot_j + lj * cot_k) / 8.0
+        };
+        // edge v–j is opposite corner k, edge v–k opposite corner j
+        s.laplacian = add(s.laplacian, add(scale(ej, -cot_k), scale(ek, -cot_j)));
+        s.normal = add(s.normal, scale(c, angle / twice_area));
+    }
+    s
+}
+
 impl Topology {
-    fn build(mesh: &SurfaceMesh, geom: &[FaceGeom]) -> Topology {
+    fn build(mesh: &SurfaceMesh) -> Topology {
         let n = mesh.n_vertices();
-        let edges = EdgeTable::build(&mesh.faces);
         let vertex_faces = VertexFaces::build(n, &mesh.faces);
-        let mut offsets = vec![0u32; n + 1];
-        for e in &edges.edges {
-            offsets[e[0] as usize + 1] += 1;
-            offsets[e[1] as usize + 1] += 1;
-        }
-        for v in 0..n {
-            offsets[v + 1] += offsets[v];
-        }
-        let mut cursor = offsets.clone();
-        let mut neighbors = vec![0u32; offsets[n] as usize];
-        // edges come sorted by (a, b): every list ends up ascending
-        for e in &edges.edges {
-            let (a, b) = (e[0] as usize, e[1] as usize);
-            neighbors[cursor[a] as usize] = e[1];
-            cursor[a] += 1;
-            neighbors[cursor[b] as usize] = e[0];
-            cursor[b] += 1;
-        }
-        drop(cursor);
-        for v in 0..n {
-            neighbors[offsets[v] as usize..offsets[v + 1] as usize].sort_unstable();
-        }
-        // edge valence per (vertex, neighbour) for the classification below
-        let mut edge_of_pair: Vec<u32> = vec![0; neighbors.len()];
-        {
-            let mut cur = offsets.clone();
-            let mut tmp: Vec<(u32, u32)> = vec![(0, 0); neighbors.len()];
-            for (ei, e) in edges.edges.iter().enumerate() {
-                for (s, t) in [(e[0], e[1]), (e[1], e[0])] {
-                    tmp[cur[s as usize] as usize] = (t, ei as u32);
-                    cur[s as usize] += 1;
-                }
-            }
-            for v in 0..n {
-                let r = offsets[v] as usize..offsets[v + 1] as usize;
-                tmp[r.clone()].sort_unstable();
-                for slot in r {
-                    edge_of_pair[slot] = tmp[slot].1;
-                    debug_assert_eq!(tmp[slot].0, neighbors[slot]);
-                }
-            }
-        }
-        let used_vertices: i64 = (0..n).filter(|&v| !vertex_faces.of(v).is_empty()).count() as i64;
-        let euler_characteristic =
-            used_vertices - edges.n_edges() as i64 + mesh.faces.iter().filter(|f| f[0] != f[1] && f[1] != f[2] && f[0] != f[2]).count() as i64;
-        let flags: Vec<u8> = (0..n)
+        let per_vertex: Vec<(VertexSums, u8, u32)> = (0..n)
             .into_par_iter()
-            .map(|v| {
+            .map_init(RingScratch::default, |s, v| {
                 let fs = vertex_faces.of(v);
-                if fs.is_empty() {
-                    return FLAG_UNREFERENCED;
-                }
-                let mut flag = 0u8;
-                let nb = offsets[v] as usize..offsets[v + 1] as usize;
-                let mut n_boundary = 0;
-                for slot in nb.clone() {
-                    match edges.valence(edge_of_pair[slot] as usize) {
-                        1 => n_boundary += 1,
-                        2 => {}
-                        _ => flag |= FLAG_NONMANIFOLD,
-                    }
-                }
-                if n_boundary > 0 {
-                    flag |= FLAG_BOUNDARY;
-                }
-                if n_boundary > 2 {
-                    flag |= FLAG_NONMANIFOLD;
-                }
-                if fs.iter().any(|&f| !geom[f as usize].ok) {
-                    flag |= FLAG_DEGENERATE;
-                }
-                if flag & FLAG_NONMANIFOLD == 0 && fan_count(mesh, fs, v as u32) != 1 {
-                    flag |= FLAG_NONMANIFOLD;
-                }
-                flag
+                let collapsed = ring_pairs(mesh, fs, v as u32, s);
+                let (mut flag, degree) = classify(fs, collapsed, s);
+                let sums = one_ring_sums(mesh, fs, v as u32, &mut flag);
+                (sums, flag, degree)
             })
             .collect();
+        let mut offsets = vec![0u32; n + 1];
+        for v in 0..n {
+            offsets[v + 1] = offsets[v] + per_vertex[v].2;
+        }
+        let mut neighbors = vec![0u32; offsets[n] as usize];
+        // fill in blocks of vertices, each block owning its slice of the output
+        const BLOCK: usize = 4096;
+        let mut blocks: Vec<(usize, &mut [u32])> = Vec::with_capacity(n / BLOCK + 1);
+        let mut rest: &mut [u32] = &mut neighbors;
+        for b in (0..n).step_by(BLOCK) {
+            let e = (b + BLOCK).min(n);
+            let (head, tail) = rest.split_at_mut((offsets[e] - offsets[b]) as usize);
+            blocks.push((b, head));
+            rest = tail;
+        }
+        blocks.into_par_iter().for_each(|(b, out)| {
+            let mut s = RingScratch::default();
+            let mut at = 0;
+            for v in b..(b + BLOCK).min(n) {
+                ring_pairs(mesh, vertex_faces.of(v), v as u32, &mut s);
+                let mut last = u32::MAX;
+                for &(u, _) in &s.pairs {
+                    if u != last {
+                        out[at] = u;
+                        at += 1;
+                        last = u;
+                    }
+                }
+            }
+        });
+        let used_vertices = per_vertex
+            .iter()
+            .filter(|p| p.1 & FLAG_UNREFERENCED == 0)
+            .count() as i64;
+        let n_faces = mesh
+            .faces
+            .iter()
+            .filter(|f| f[0] != f[1] && f[1] != f[2] && f[0] != f[2])
+            .count() as i64;
+        let euler_characteristic = used_vertices - (offsets[n] / 2) as i64 + n_faces;
+        let (sums, flags): (Vec<VertexSums>, Vec<u8>) =
+            per_vertex.into_par_iter().map(|(s, f, _)| (s, f)).unzip();
         Topology {
             vertex_faces,
             offsets,
             neighbors,
             flags,
+            sums,
             euler_characteristic,
         }
     }
@@ -363,80 +433,6 @@ impl Topology {
     fn neighbors_of(&self, v: usize) -> &[u32] {
         &self.neighbors[self.offsets[v] as usize..self.offsets[v + 1] as usize]
     }
-}
-
-/// Number of fans (edge-connected groups of faces) around vertex `v`.
-fn fan_count(mesh: &SurfaceMesh, fs: &[u32], v: u32) -> usize {
-    let k = fs.len();
-    let mut parent: Vec<usize> = (0..k).collect();
-    fn find(p: &mut [usize], mut i: usize) -> usize {
-        while p[i] != i {
-            p[i] = p[p[i]];
-            i = p[i];
-        }
-        i
-    }
-    // the two other vertices of each face around v
-    let others: Vec<[u32; 2]> = fs
-        .iter()
-        .map(|&f| {
-            let t = mesh.faces[f as usize];
-            let c = t.iter().position(|&x| x == v).unwrap_or(0);
-            [t[(c + 1) % 3], t[(c + 2) % 3]]
-        })
-        .collect();
-    for a in 0..k {
-        for b in a + 1..k {
-            let shared = others[a].iter().any(|x| others[b].contains(x));
-            if shared {
-                let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
-                if ra != rb {
-                    parent[ra.max(rb)] = ra.min(rb);
-                }
-            }
-        }
-    }
-    (0..k).filter(|&i| find(&mut parent, i) == i).count()
-}
-
-/// Per-vertex sums over the incident faces: area, angle sum, angle-weighted normal and the
-/// cotangent Laplacian of the positions.
-#[derive(Debug, Clone, Copy, Default)]
-struct VertexSums {
-    area: f64,
-    angle_sum: f64,
-    normal: Vec3,
-    laplacian: Vec3,
-}
-
-fn vertex_sums(mesh: &SurfaceMesh, geom: &[FaceGeom], topo: &Topology) -> Vec<VertexSums> {
-    (0..mesh.n_vertices())
-        .into_par_iter()
-        .map(|v| {
-            let mut s = VertexSums::default();
-            let pv = mesh.positions[v];
-            for &f in topo.vertex_faces.of(v) {
-                let t = mesh.faces[f as usize];
-                let g = &geom[f as usize];
-                let Some(c) = t.iter().position(|&x| x as usize == v) else {
-                    continue;
-                };
-                s.angle_sum += g.angle[c];
-                if !g.ok {
-                    continue;
-                }
-                let (j, k) = ((c + 1) % 3, (c + 2) % 3);
-                let pj = mesh.positions[t[j] as usize];
-                let pk = mesh.positions[t[k] as usize];
-                // edge v–j is opposite corner k, edge v–k opposite corner j
-                s.laplacian = add(s.laplacian, scale(sub(pv, pj), g.cot[k]));
-                s.laplacian = add(s.laplacian, scale(sub(pv, pk), g.cot[j]));
-                s.area += g.mixed[c];
-                s.normal = add(s.normal, scale(g.unit_normal, g.angle[c]));
-            }
-            s
-        })
-        .collect()
 }
 
 /// An orthonormal tangent basis `(e1, e2)` with `e1 × e2 = n`.
@@ -544,6 +540,9 @@ struct JetScratch {
     depth: Vec<u32>,
     matrix: Vec<f64>,
     rhs: Vec<f64>,
+    /// Open-addressing set of the gathered vertex ids (`u32::MAX` = empty slot), emptied after
+    /// each gather by visiting only the slots it filled.
+    table: Vec<u32>,
 }
 
 /// Coefficients of a jet of `degree` without its constant term (the jet passes through the
@@ -552,20 +551,65 @@ fn n_coefficients(degree: u32) -> usize {
     ((degree + 1) * (degree + 2) / 2) as usize - 1
 }
 
-/// Collect the fit's vertices into `s.points` (the vertex first).
+impl JetScratch {
+    /// Insert `w` into the set; false when it was already there.
+    #[inline]
+    fn insert(&mut self, w: u32) -> bool {
+        let mask = self.table.len() - 1;
+        let mut i = (w.wrapping_mul(0x9E37_79B1) as usize) & mask;
+        loop {
+            let t = self.table[i];
+            if t == w {
+                return false;
+            }
+            if t == u32::MAX {
+                self.table[i] = w;
+                return true;
+            }
+            i = (i + 1) & mask;
+        }
+    }
+
+    fn clear_table(&mut self) {
+        let mask = self.table.len() - 1;
+        for k in 0..self.points.len() {
+            let w = self.points[k];
+            let mut i = (w.wrapping_mul(0x9E37_79B1) as usize) & mask;
+            while self.table[i] != u32::MAX {
+                self.table[i] = u32::MAX;
+                i = (i + 1) & mask;
+            }
+        }
+    }
+
+    /// Grow the table to keep its load under one half.
+    fn reserve(&mut self, n: usize) {
+        if self.table.len() < 2 * n {
+            let size = (2 * n).next_power_of_two().max(64);
+            self.table.clear();
+            self.table.resize(size, u32::MAX);
+            for k in 0..self.points.len() {
+                let w = self.points[k];
+                self.insert(w);
+            }
+        }
+    }
+}
+
+/// Collect the fit's vertices into `s.points` (the vertex first, then ring by ring).
 fn gather(mesh: &SurfaceMesh, topo: &Topology, v: usize, hood: Neighborhood, s: &mut JetScratch) {
     s.points.clear();
     s.depth.clear();
+    s.reserve(64);
     s.points.push(v as u32);
     s.depth.push(0);
+    s.insert(v as u32);
     let (max_rings, radius2) = match hood {
         Neighborhood::Rings(r) => (r, f64::INFINITY),
         Neighborhood::Radius(r) => (u32::MAX, r * r),
     };
     let pv = mesh.positions[v];
     let mut head = 0;
-    let mut seen_small = true; // linear search while the set is small
-    let mut seen: std::collections::HashSet<u32> = std::collections::HashSet::new();
     while head < s.points.len() {
         let (u, du) = (s.points[head] as usize, s.depth[head]);
         head += 1;
@@ -577,34 +621,30 @@ fn gather(mesh: &SurfaceMesh, topo: &Topology, v: usize, hood: Neighborhood, s: 
                 let d = sub(mesh.positions[w as usize], pv);
                 dot(d, d) <= radius2
             };
-            if !inside {
-                continue;
-            }
-            let known = if seen_small {
-                s.points.contains(&w)
-            } else {
-                seen.contains(&w)
-            };
-            if known {
-                continue;
-            }
-            s.points.push(w);
-            s.depth.push(du + 1);
-            if seen_small && s.points.len() > 96 {
-                seen_small = false;
-                seen.extend(s.points.iter().copied());
-            } else if !seen_small {
-                seen.insert(w);
+            if inside && s.insert(w) {
+                s.points.push(w);
+                s.depth.push(du + 1);
+                s.reserve(s.points.len());
             }
         }
     }
+    s.clear_table();
 }
+
+/// Columns of the largest jet (degree 4, no constant term).
+const MAX_COLS: usize = 14;
 
 /// Householder least squares of the `rows × cols` row-major `a` against `b`; `None` when the
 /// columns are (numerically) dependent. `a` and `b` are overwritten.
-fn least_squares(a: &mut [f64], b: &mut [f64], rows: usize, cols: usize) -> Option<Vec<f64>> {
+fn least_squares(
+    a: &mut [f64],
+    b: &mut [f64],
+    rows: usize,
+    cols: usize,
+) -> Option<[f64; MAX_COLS]> {
+    debug_assert!(cols <= MAX_COLS);
     let mut diag_max: f64 = 0.0;
-    let mut rdiag = vec![0.0; cols];
+    let mut rdiag = [0.0; MAX_COLS];
     for k in 0..cols {
         let mut nrm = 0.0;
         for i in k..rows {
@@ -637,10 +677,10 @@ fn least_squares(a: &mut [f64], b: &mut [f64], rows: usize, cols: usize) -> Opti
         rdiag[k] = nrm;
         diag_max = diag_max.max(nrm.abs());
     }
-    if rdiag.iter().any(|d| !(d.abs() > 1e-9 * diag_max)) {
+    if rdiag[..cols].iter().any(|d| !(d.abs() > 1e-9 * diag_max)) {
         return None;
     }
-    let mut x = vec![0.0; cols];
+    let mut x = [0.0; MAX_COLS];
     for k in (0..cols).rev() {
         let mut s = b[k];
         for j in k + 1..cols {
@@ -697,9 +737,14 @@ fn jet_vertex(
             for &w in &s.points {
                 let d = sub(mesh.positions[w as usize], pv);
                 let (x, y, z) = (dot(d, t1) * inv_h, dot(d, t2) * inv_h, dot(d, n) * inv_h);
-                for k in 1..=used {
+                let (mut xp, mut yp) = ([1.0; 5], [1.0; 5]);
+                for k in 1..=used as usize {
+                    xp[k] = xp[k - 1] * x;
+                    yp[k] = yp[k - 1] * y;
+                }
+                for k in 1..=used as usize {
                     for j in 0..=k {
-                        s.matrix.push(x.powi((k - j) as i32) * y.powi(j as i32));
+                        s.matrix.push(xp[k - j] * yp[j]);
                     }
                 }
                 s.rhs.push(z);
@@ -738,13 +783,20 @@ fn jet_vertex(
     // x = L⁻ᵀ y
     let x1 = i22 * y[1];
     let x0 = i11 * y[0] + i21 * y[1];
-    let tangent = add(add(scale(t1, x0), scale(t2, x1)), scale(n, x0 * fx + x1 * fy));
+    let tangent = add(
+        add(scale(t1, x0), scale(t2, x1)),
+        scale(n, x0 * fx + x1 * fy),
+    );
     let jet_normal = normalize(add(add(scale(t1, -fx), scale(t2, -fy)), n));
     e.k1 = k1;
     e.k2 = k2;
     e.mean = 0.5 * (k1 + k2);
     e.gaussian = k1 * k2;
-    e.normal = if jet_normal == [0.0; 3] { n } else { jet_normal };
+    e.normal = if jet_normal == [0.0; 3] {
+        n
+    } else {
+        jet_normal
+    };
     e.dir1 = normalize(sub(tangent, scale(e.normal, dot(tangent, e.normal))));
     if e.dir1 == [0.0; 3] || !(k1.is_finite() && k2.is_finite()) {
         return Estimate {
@@ -814,9 +866,8 @@ pub fn curvature(
     options: &CurvatureOptions,
 ) -> Result<(Curvature, CurvatureReport)> {
     check_input(mesh, options)?;
-    let geom = face_geometry(mesh);
-    let topo = Topology::build(mesh, &geom);
-    let sums = vertex_sums(mesh, &geom, &topo);
+    let topo = Topology::build(mesh);
+    let sums = &topo.sums;
     let n = mesh.n_vertices();
     let estimates: Vec<Estimate> = (0..n)
         .into_par_iter()
@@ -858,12 +909,12 @@ pub fn curvature(
     }
     let area: Vec<f64> = sums.iter().map(|s| s.area).collect();
     let mut fields = Fields {
-        mean: estimates.iter().map(|e| e.mean).collect(),
-        gaussian: estimates.iter().map(|e| e.gaussian).collect(),
-        k1: estimates.iter().map(|e| e.k1).collect(),
-        k2: estimates.iter().map(|e| e.k2).collect(),
-        dir1: estimates.iter().map(|e| e.dir1).collect(),
-        normal: estimates.iter().map(|e| e.normal).collect(),
+        mean: estimates.par_iter().map(|e| e.mean).collect(),
+        gaussian: estimates.par_iter().map(|e| e.gaussian).collect(),
+        k1: estimates.par_iter().map(|e| e.k1).collect(),
+        k2: estimates.par_iter().map(|e| e.k2).collect(),
+        dir1: estimates.par_iter().map(|e| e.dir1).collect(),
+        normal: estimates.par_iter().map(|e| e.normal).collect(),
     };
     fill_invalid(&topo, &area, &flags, &mut fields);
     for _ in 0..options.smoothing_iterations {
@@ -901,7 +952,10 @@ pub fn curvature(
         })
         .sum();
     let minmax = |x: &[f64]| {
-        x.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &y| (a.min(y), b.max(y)))
+        x.iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &y| {
+                (a.min(y), b.max(y))
+            })
     };
     let (mean_min, mean_max) = minmax(&fields.mean);
     let (gaussian_min, gaussian_max) = minmax(&fields.gaussian);
@@ -1118,8 +1172,7 @@ pub fn umbilics(mesh: &SurfaceMesh, options: &UmbilicOptions) -> Result<Vec<Umbi
         }
     }
     let (c, _) = curvature(mesh, &options.curvature)?;
-    let geom = face_geometry(mesh);
-    let topo = Topology::build(mesh, &geom);
+    let topo = Topology::build(mesh);
     let n = mesh.n_vertices();
     let aniso: Vec<f64> = (0..n)
         .map(|v| {
