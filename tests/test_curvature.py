@@ -14,18 +14,13 @@ import cellmesh
 from cellmesh import SurfaceMesh
 from cellmesh.cli import main as cli
 from cellmesh.curvature import FLAG_BOUNDARY, FLAG_FILLED, FLAG_UNREFERENCED, transfer_vertex_values
-from cellmesh.datasets import icosphere, torus
+from cellmesh.datasets import ellipsoid, icosphere, torus
 from cellmesh.exceptions import InvalidArgumentError, InvalidMeshError, UnsupportedFormatError
 from cellmesh.export.vertex_function import export_vertex_function
 
 from .conftest import shared_path
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-
-
-def ellipsoid(a, b, c, k):
-    s = icosphere(1.0, k)
-    return SurfaceMesh(s.vertices * np.array([a, b, c]), s.faces)
 
 
 @pytest.mark.parametrize("method", ["mdsb", "jets"])
@@ -79,6 +74,7 @@ def test_umbilics_of_a_triaxial_ellipsoid():
     d = np.linalg.norm(exact[:, None] - pos[None], axis=2)
     assert d.min(axis=1).max() < 2 * h
     assert all(abs(u.index - 0.5) < 0.1 for u in found)
+    assert cellmesh.umbilics(icosphere(1.0, 4)) == []  # umbilic everywhere: nothing isolated
 
 
 def test_boundary_flags_and_finite_on_open_mesh():

@@ -10,7 +10,7 @@ import numpy as np
 from . import _core
 from .mesh import SurfaceMesh
 
-__all__ = ["icosphere", "torus", "noisy_sphere"]
+__all__ = ["icosphere", "torus", "ellipsoid", "noisy_sphere"]
 
 
 def icosphere(radius: float = 1.0, subdivisions: int = 3) -> SurfaceMesh:
@@ -23,6 +23,12 @@ def torus(major: float = 2.0, minor: float = 0.5, n_major: int = 48, n_minor: in
     """Torus around the z axis sampled on an ``n_major x n_minor`` grid (genus 1)."""
     v, f = _core.torus(float(major), float(minor), int(n_major), int(n_minor))
     return SurfaceMesh(v, f)
+
+
+def ellipsoid(a: float = 3.0, b: float = 2.0, c: float = 1.0, subdivisions: int = 4) -> SurfaceMesh:
+    """Ellipsoid ``x²/a² + y²/b² + z²/c² = 1``: the unit icosphere scaled by ``(a, b, c)``."""
+    v, f = _core.icosphere(1.0, int(subdivisions))
+    return SurfaceMesh(v * np.array([a, b, c], dtype=np.float64), f)
 
 
 def noisy_sphere(

@@ -243,12 +243,57 @@ fn ellipsoid_umbilics_are_the_four_analytic_ones() {
 }
 
 #[test]
-fn sphere_has_no_isolated_umbilics_to_report_but_stays_finite() {
-    // every point of a sphere is umbilic: the direction field is noise, nothing is claimed to be
-    // an isolated umbilic with a clean index, and nothing panics
-    let m = shapes::icosphere(1.0, 3);
+fn umbilics_of_a_rotated_jittered_ellipsoid() {
+    // vertices moved by 5% of the edge length, put back on the ellipsoid, then rotated
+    let (a, b, c) = (3.0, 2.0, 1.0);
+    let mut m = shapes::ellipsoid(a, b, c, 5);
+    let h = mean_edge_length(&m);
+    let mut rng = Rng(11);
+    let (ca, sa, cb, sb) = (0.6f64.cos(), 0.6f64.sin(), 1.1f64.cos(), 1.1f64.sin());
+    let rotate = |p: [f64; 3]| {
+        let q = [ca * p[0] - sa * p[1], sa * p[0] + ca * p[1], p[2]];
+        [q[0], cb * q[1] - sb * q[2], sb * q[1] + cb * q[2]]
+    };
+    for p in &mut m.positions {
+        for x in p.iter_mut() {
+            *x += 0.05 * h * (2.0 * rng.next() - 1.0);
+        }
+        let s = ((p[0] / a).powi(2) + (p[1] / b).powi(2) + (p[2] / c).powi(2)).sqrt();
+        *p = rotate([p[0] / s, p[1] / s, p[2] / s]);
+    }
+    let x = a * ((a * a - b * b) / (a * a - c * c)).sqrt();
+    let z = c * ((b * b - c * c) / (a * a - c * c)).sqrt();
     let found = umbilics(&m, &UmbilicOptions::default()).unwrap();
-    assert!(found.iter().all(|u| u.index.is_finite()));
+    assert_eq!(found.len(), 4, "{found:?}");
+    for e in [[x, 0.0, z], [x, 0.0, -z], [-x, 0.0, z], [-x, 0.0, -z]] {
+        let e = rotate(e);
+        let d = found
+            .iter()
+            .map(|u| norm(sub(u.position, e)))
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            d < 2.0 * h,
+            "umbilic {e:?}: nearest found at {} edges",
+            d / h
+        );
+    }
+}
+
+#[test]
+fn sphere_has_no_isolated_umbilics() {
+    // every point of a sphere is umbilic: nothing is isolated, nothing is reported
+    for k in [3, 4] {
+        let m = shapes::icosphere(1.0, k);
+        let found = umbilics(&m, &UmbilicOptions::default()).unwrap();
+        assert!(found.is_empty(), "{found:?}");
+    }
+}
+
+#[test]
+fn torus_has_no_umbilics() {
+    // k1 − k2 ≥ 1/r − 1/(R − r) > 0 everywhere on this torus
+    let found = umbilics(&irregular_torus(), &UmbilicOptions::default()).unwrap();
+    assert!(found.is_empty(), "{found:?}");
 }
 
 #[test]

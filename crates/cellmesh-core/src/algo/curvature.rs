@@ -10,7 +10,8 @@
 //!   principal curvatures and directions are the eigen-pairs of the fitted surface's Weingarten
 //!   map at the vertex (`I⁻¹ II` of the graph, so a tilted jet, `∇f ≠ 0`, is handled exactly).
 //!   The jet has no constant term: it passes through the vertex (on the irregular-torus test this
-//!   halves the degree-2 bias of the free-constant fit). Coordinates are scaled by the
+//!   lowers the degree-2 RMS error of k1 from 2.7% to 2.2% of the maximum curvature, compared
+//!   with a free constant). Coordinates are scaled by the
 //!   neighbourhood's radius and the fit is solved by Householder QR; when the points cannot
 //!   determine the asked degree (too few, or coplanar in the tangent plane for degree ≥ 3), the
 //!   degree is lowered (`FLAG_REDUCED_DEGREE`), and below 2 the vertex is degenerate.
@@ -1152,7 +1153,8 @@ pub struct Umbilic {
 /// Candidates are vertices whose relative anisotropy is a strict local minimum (ties broken by
 /// vertex id) below [`UmbilicOptions::max_relative_anisotropy`]; a candidate is kept when the
 /// principal direction field turns by ±π (index ±1/2) along the boundary loop of its
-/// `index_rings`-ring, and candidates within `min_separation` of a kept one with a lower
+/// `index_rings`-ring and the mean anisotropy on that loop is above twice its own and above
+/// 10⁻³ (so a patch that is umbilic everywhere, like a sphere, yields nothing), and candidates within `min_separation` of a kept one with a lower
 /// anisotropy are merged into it. Boundary, flagged and non-disc neighbourhoods are skipped.
 /// Returned sorted by anisotropy, then vertex id.
 ///
@@ -1194,8 +1196,13 @@ pub fn umbilics(mesh: &SurfaceMesh, options: &UmbilicOptions) -> Result<Vec<Umbi
                 .all(|&u| (aniso[v], v) < (aniso[u as usize], u as usize))
         })
         .filter_map(|v| {
-            let index = direction_index(mesh, &topo, &c, v, options.index_rings)?;
-            (index.abs() > 0.25).then_some(Umbilic {
+            let (index, loop_anisotropy) =
+                direction_index(mesh, &topo, &c, &aniso, v, options.index_rings)?;
+            // a half turn of the direction field, and an anisotropy that grows away from the
+            // vertex (where it is noise everywhere, as on a sphere, nothing is isolated)
+            let half_turn = (index.abs() - 0.5).abs() < 0.2;
+            let isolated = loop_anisotropy > (2.0 * aniso[v]).max(MIN_LOOP_ANISOTROPY);
+            (half_turn && isolated).then_some(Umbilic {
                 vertex: v as u32,
                 position: mesh.positions[v],
                 relative_anisotropy: aniso[v],
@@ -1237,15 +1244,20 @@ pub fn umbilics(mesh: &SurfaceMesh, options: &UmbilicOptions) -> Result<Vec<Umbi
     Ok(kept)
 }
 
-/// Index of the `dir1` line field along the boundary loop of `v`'s `rings`-ring disc, `None`
-/// when that boundary is not one loop.
+/// Below this mean relative anisotropy around a candidate, its neighbourhood counts as umbilic
+/// everywhere (a sphere-like patch), not as an isolated umbilic.
+const MIN_LOOP_ANISOTROPY: f64 = 1e-3;
+
+/// Index of the `dir1` line field along the boundary loop of `v`'s `rings`-ring disc and the
+/// mean relative anisotropy on that loop; `None` when that boundary is not one loop.
 fn direction_index(
     mesh: &SurfaceMesh,
     topo: &Topology,
     c: &Curvature,
+    aniso: &[f64],
     v: usize,
     rings: u32,
-) -> Option<f64> {
+) -> Option<(f64, f64)> {
     let mut s = JetScratch::default();
     gather(mesh, topo, v, Neighborhood::Rings(rings), &mut s);
     let inside = |w: u32| s.points.contains(&w);
@@ -1317,5 +1329,10 @@ fn direction_index(
         }
         total += d;
     }
-    Some(total / (2.0 * std::f64::consts::PI))
+    let loop_anisotropy = loop_vertices
+        .iter()
+        .map(|&w| aniso[w as usize])
+        .sum::<f64>()
+        / k as f64;
+    Some((total / (2.0 * std::f64::consts::PI), loop_anisotropy))
 }
