@@ -134,8 +134,10 @@ def test_cli_writes_vtu_png_compare_and_report(tmp_path):
     src = tmp_path / "sphere.ply"
     cellmesh.write(icosphere(r, 3), src)
     out, png, cmp_png, rep = (tmp_path / n for n in ("c.vtu", "c.png", "cmp.png", "rep.json"))
+    fn = tmp_path / "c_mean.xml"
     assert cli(["curvature", str(src), str(out), "--method", "jets", "--png", str(png), "--clip", "2,98",
-                "--compare-png", str(cmp_png), "--report", str(rep), "--quiet"]) == 0
+                "--compare-png", str(cmp_png), "--report", str(rep), "--function", str(fn),
+                "--length-unit", "um", "--quiet"]) == 0
     m = meshio.read(out)
     assert len(m.points) == 642
     for name in ("mean", "gaussian", "k1", "k2", "dir1", "dir2", "normal", "flags", "area"):
@@ -147,6 +149,8 @@ def test_cli_writes_vtu_png_compare_and_report(tmp_path):
     from PIL import Image
 
     assert Image.open(png).size == (900, 700)
+    values = [float(e.get("value")) for e in ET.parse(fn).getroot().iter("entity")]
+    np.testing.assert_array_equal(values, m.point_data["mean"])
     d = json.loads(rep.read_text())
     assert d["method"] == "jets" and abs(d["mdsb_minus_jets"]["median"]) < 0.05
 

@@ -219,7 +219,7 @@ def curvature_comparison(
     *,
     field: str = "mean",
     clip: tuple[float, float] = (5.0, 95.0),
-    units: str = "1/length",
+    length_unit: str = "length",
     jets_options: dict | None = None,
     mdsb_options: dict | None = None,
     bins: int = 60,
@@ -229,8 +229,10 @@ def curvature_comparison(
     """GAMer 2's Fig. S1 for ``mesh``: MDSB and jets side by side (one colour scale, clipped to
     the ``clip`` percentiles of both) and a histogram of ``MDSB − jets`` per vertex.
 
-    Writes the PNG and returns the difference statistics: ``{"median", "mean", "std",
-    "p5", "p95", "max_abs", "correlation"}`` of ``MDSB − jets`` (in ``units``).
+    ``length_unit`` names the mesh's length unit on the colour bar and the histogram axis
+    (``"µm"`` gives ``1/µm``, ``1/µm^2`` for Gaussian curvature). Writes the PNG and returns the
+    difference statistics: ``{"median", "mean", "std", "p5", "p95", "max_abs", "correlation"}``
+    of ``MDSB − jets`` (in the field's unit).
     """
     from .curvature import FIELDS, curvature
 
@@ -248,7 +250,7 @@ def curvature_comparison(
     big = _font(ImageFont, 32)
     basis = _view_basis(mesh.vertices, view)
     pw = int(W * 0.30)
-    unit = FIELDS[field].replace("L", units) if units != "1/length" else FIELDS[field].replace("L", "length")
+    unit = FIELDS[field].replace("L", length_unit)
     for k, (name, vals) in enumerate((("MDSB", a), ("JETS", b))):
         x0 = 10 + k * pw
         _draw_panel(draw, mesh, vals, basis, (x0, 80, x0 + pw - 20, H - 40), lo, hi, "viridis")

@@ -43,7 +43,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="field of --png and --compare-png (default: %(default)s)")
     p.add_argument("--clip", type=_clip, default=(5.0, 95.0), metavar="LOW,HIGH",
                    help="colour range as percentiles of the field (default: 5,95)")
-    p.add_argument("--units", default="1/length", help="units written on the colour bar (default: %(default)s)")
+    p.add_argument("--length-unit", default="length", metavar="UNIT",
+                   help="the mesh's length unit, for the colour bars: 'um' gives 1/um (default: %(default)s)")
     p.add_argument("--compare-png", metavar="PATH",
                    help="also draw MDSB vs jets with a histogram of their difference (Fig. S1 of GAMer 2)")
     p.add_argument("--function", metavar="PATH",
@@ -88,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
         from ..curvature import FIELDS
         from ..figures import render_field
 
-        unit = FIELDS[args.field].replace("L", "length") if args.units == "1/length" else args.units
+        unit = FIELDS[args.field].replace("L", args.length_unit)
         label = {"mean": "mean curvature", "gaussian": "Gaussian curvature", "k1": "k1", "k2": "k2"}[args.field]
         render_field(mesh, c.field(args.field), args.png, label=label, units=unit, clip=args.clip,
                      title=f"{Path(args.input).name}: {args.method.upper()}")
@@ -99,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
 
         opts = dict(rings=args.rings, radius=args.radius, degree=args.degree, smoothing=args.smoothing, sign=args.sign)
         stats = curvature_comparison(mesh, args.compare_png, field=args.field, clip=args.clip,
-                                     units=args.units, jets_options=opts,
+                                     length_unit=args.length_unit, jets_options=opts,
                                      mdsb_options=dict(smoothing=args.smoothing, sign=args.sign))
         written.append(args.compare_png)
     if args.function:
