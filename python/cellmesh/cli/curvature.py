@@ -1,5 +1,4 @@
-"""Estimate per-vertex curvature (MDSB or jet fitting) and write it as vertex fields, figures and
-simulation inputs.
+"""Estimate per-vertex curvature (MDSB or jets): vertex fields, PNG figures, simulation inputs.
 
 OUT (.vtu, or any meshio format with point data) gets the point arrays mean, gaussian, k1, k2
 (1/length, gaussian 1/length^2), dir1, dir2, normal, area and flags, and the face markers as the
