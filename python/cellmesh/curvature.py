@@ -26,6 +26,10 @@ Example::
     c.dir1, c.dir2                          # (n, 3) unit principal directions
     c.is_boundary, c.is_filled              # (n,) bool views of c.flags
     spots = cellmesh.umbilics(mesh)         # [Umbilic(vertex, position, ...), ...]
+
+``cellmesh.curvature`` is the function; this module's other names are imported with
+``from cellmesh.curvature import FLAG_BOUNDARY, transfer_vertex_values``. Figures are in
+:mod:`cellmesh.figures`, vertex-function exports in :mod:`cellmesh.export.vertex_function`.
 """
 
 from __future__ import annotations
