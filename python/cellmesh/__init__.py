@@ -13,7 +13,7 @@ The heavy lifting is in a Rust core (``cellmesh._core``, private); this package 
 
 from __future__ import annotations
 
-from . import _core, datasets
+from . import _core, datasets, select
 from .algorithms import (
     MeshInfo,
     TetQuality,
@@ -44,10 +44,12 @@ from .exceptions import (
     VerificationError,
 )
 from .io import read, write
+from .job import JobResult, mesh_job
 from .pipeline import PipelineReport
 from .remeshing import RemeshReport, remesh
 from .repairing import IntersectionRemovalReport, RepairReport, remove_self_intersections, repair
 from .mesh import Marker, MarkerTable, SurfaceMesh, TetMesh
+from .marking import MarkReport, RegionStats, mark, marker_regions
 from .export import export as export_tetmesh, export_surface
 from .export.vertex_function import export_vertex_function
 from .tetmesh import TetReport, apply_face_groups, tetmesh  # binds cellmesh.tetmesh to the function
@@ -91,6 +93,13 @@ __all__ = [
     "CurvatureReport",
     "Umbilic",
     "datasets",
+    "mesh_job",
+    "JobResult",
+    "select",
+    "mark",
+    "MarkReport",
+    "RegionStats",
+    "marker_regions",
     "Conditioned",
     "refine",
     "fill_holes",

@@ -20,7 +20,7 @@ Markers of surviving faces are kept; hole patches take the most common marker ar
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from . import _core
@@ -60,6 +60,8 @@ class IntersectionRemovalReport:
     vertices_added: int = 0
     max_ring_used: int = 0
     holes_left_open: int = 0
+    marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
+    marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 
 
 @dataclass(frozen=True)
@@ -94,6 +96,8 @@ class RepairReport:
     nonmanifold_edges_cut: int = 0
     faces_flipped_after_intersection_removal: int = 0
     planar_holes_filled_flat: int = 0
+    marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
+    marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 
     @property
     def changes(self) -> dict[str, int]:
@@ -155,7 +159,8 @@ def repair(
         remove_self_intersections=remove_self_intersections, separate_components=separate_components, gap=gap,
     )
     v, f, m, d = out
-    return Conditioned(SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy()), _report(RepairReport, d))
+    result = SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy())
+    return Conditioned(result, _report(RepairReport, d, mesh, result))
 
 
 def remove_self_intersections(
@@ -178,4 +183,5 @@ def remove_self_intersections(
         separate_components=separate_components, gap=gap, max_rounds=max_rounds, patch_marker=patch_marker,
     )
     v, f, m, d = out
-    return Conditioned(SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy()), _report(IntersectionRemovalReport, d))
+    result = SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy())
+    return Conditioned(result, _report(IntersectionRemovalReport, d, mesh, result))

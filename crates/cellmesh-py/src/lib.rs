@@ -9,6 +9,7 @@ mod conditioning;
 mod convert;
 mod curvature;
 mod error;
+mod marking;
 mod mesh;
 mod repairing;
 
@@ -40,6 +41,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(repairing::repair, m)?)?;
     m.add_function(wrap_pyfunction!(repairing::remove_self_intersections, m)?)?;
     m.add_function(wrap_pyfunction!(repairing::remesh, m)?)?;
+    m.add_function(wrap_pyfunction!(marking::closest_points_on_patch, m)?)?;
+    m.add_function(wrap_pyfunction!(marking::region_measures, m)?)?;
     m.add_function(wrap_pyfunction!(curvature::curvature, m)?)?;
     m.add_function(wrap_pyfunction!(curvature::umbilics, m)?)?;
     Ok(())
