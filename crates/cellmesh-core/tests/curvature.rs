@@ -175,15 +175,18 @@ fn irregular_torus_principal_curvatures_within_tolerance() {
 fn torus_principal_directions_follow_the_tube() {
     // k1 = 1/r belongs to the tube's circle: dir1 is orthogonal to the azimuthal direction
     let m = irregular_torus();
-    let (c, _) = curvature(&m, &opts(CurvatureMethod::Jets)).unwrap();
-    let mut worst: f64 = 0.0;
-    for v in 0..m.n_vertices() {
-        let p = m.positions[v];
-        let azimuth = [-p[1], p[0], 0.0];
-        let cosang = dot(c.dir1[v], azimuth).abs() / norm(azimuth);
-        worst = worst.max(cosang);
+    for method in [CurvatureMethod::Jets, CurvatureMethod::Mdsb] {
+        let (c, _) = curvature(&m, &opts(method)).unwrap();
+        let mut worst: f64 = 0.0;
+        for v in 0..m.n_vertices() {
+            let p = m.positions[v];
+            let azimuth = [-p[1], p[0], 0.0];
+            let cosang = dot(c.dir1[v], azimuth).abs() / norm(azimuth);
+            worst = worst.max(cosang);
+        }
+        eprintln!("torus {method:?}: worst |cos(dir1, azimuth)| = {worst:.4}");
+        assert!(worst < 0.1, "{method:?}: dir1 off the tube circle by cos {worst}");
     }
-    assert!(worst < 0.1, "dir1 off the tube circle by cos {worst}");
 }
 
 #[test]
