@@ -121,6 +121,30 @@ fn sphere_mean_curvature_converges_for_both_methods() {
 }
 
 #[test]
+fn irregular_sphere_jets_converge() {
+    // vertices moved by 10% of the edge length and put back on the sphere: the jets' error still
+    // falls with refinement (MDSB's pointwise error does not fall on irregular meshes, a known
+    // property of the cotangent formula; its integral, Gauss–Bonnet, stays exact)
+    let mut errors = Vec::new();
+    for k in [3, 4, 5] {
+        let mut m = shapes::icosphere(1.0, k);
+        let h = mean_edge_length(&m);
+        let mut rng = Rng(5);
+        for p in &mut m.positions {
+            for x in p.iter_mut() {
+                *x += 0.1 * h * (2.0 * rng.next() - 1.0);
+            }
+            let l = norm(*p);
+            *p = [p[0] / l, p[1] / l, p[2] / l];
+        }
+        let (c, _) = curvature(&m, &opts(CurvatureMethod::Jets)).unwrap();
+        errors.push(c.mean.iter().map(|x| (x - 1.0).abs()).sum::<f64>() / c.mean.len() as f64);
+    }
+    assert!(errors[0] > errors[1] && errors[1] > errors[2], "{errors:?}");
+    assert!(errors[2] < 0.01, "{errors:?}");
+}
+
+#[test]
 fn sphere_principal_curvatures_and_frame() {
     let r = 2.0;
     let m = shapes::icosphere(r, 4);
@@ -185,7 +209,10 @@ fn torus_principal_directions_follow_the_tube() {
             worst = worst.max(cosang);
         }
         eprintln!("torus {method:?}: worst |cos(dir1, azimuth)| = {worst:.4}");
-        assert!(worst < 0.1, "{method:?}: dir1 off the tube circle by cos {worst}");
+        assert!(
+            worst < 0.1,
+            "{method:?}: dir1 off the tube circle by cos {worst}"
+        );
     }
 }
 
