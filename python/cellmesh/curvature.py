@@ -13,6 +13,9 @@ Two estimators, both in the Rust core with the GIL released, deterministic for a
     vertex in its tangent frame, over ``rings`` rings (default 2) or a ``radius``; principal
     curvatures and directions are those of the fitted surface at the vertex.
 
+MDSB's integrals are exact, but its pointwise values follow the triangulation (they do not converge
+on irregular meshes); jets are the robust choice on noisy or irregular meshes.
+
 Conventions: units are 1/length of the mesh (Gaussian curvature 1/length²). Normals point outward
 (faces counter-clockwise seen from outside). With ``sign="convex-positive"`` (the default) a
 sphere of radius ``r`` has ``k1 = k2 = mean = 1/r``; ``sign="convex-negative"`` is the GAMer 2

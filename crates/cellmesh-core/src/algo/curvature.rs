@@ -29,6 +29,11 @@
 //! - `area` is the vertex's mixed Voronoi area (Meyer et al.): it sums to the mesh area, and for
 //!   MDSB on a closed mesh `Σ gaussian[v] · area[v] = 2πχ` up to rounding (discrete Gauss–Bonnet),
 //!   as long as `smoothing_iterations == 0` and no vertex is flagged.
+//! - Accuracy: MDSB is exact in the integral sense (Gauss–Bonnet) and very accurate on regular
+//!   meshes, but its pointwise values follow the triangulation: on an irregular mesh they do not
+//!   converge under refinement (a sphere jittered by 10% of the edge length keeps a ~0.2% mean
+//!   error, by 20% a 7–14% one that grows with refinement). Jets average over more points and
+//!   converge there; prefer them on noisy or irregular meshes.
 //! - Values are always finite. Vertices where an estimate cannot be made (see the `FLAG_*`
 //!   constants) get the area-weighted average of their valid neighbours' values (zero when none
 //!   is valid) and are flagged.
