@@ -505,6 +505,31 @@ fn jets_of_degree_3_and_4_and_radius_neighbourhoods_work() {
 }
 
 #[test]
+fn covariant_under_rotation_and_scaling() {
+    // curvatures scale as 1/s (Gaussian 1/s²), directions and normals rotate with the mesh
+    let m = irregular_torus();
+    let s = 3.7;
+    let (ca, sa) = (0.8f64.cos(), 0.8f64.sin());
+    let rot = |p: [f64; 3]| [ca * p[0] - sa * p[2], p[1], sa * p[0] + ca * p[2]];
+    let mut q = m.clone();
+    for p in &mut q.positions {
+        let r = rot(*p);
+        *p = [s * r[0], s * r[1], s * r[2]];
+    }
+    for method in [CurvatureMethod::Mdsb, CurvatureMethod::Jets] {
+        let (a, _) = curvature(&m, &opts(method)).unwrap();
+        let (b, _) = curvature(&q, &opts(method)).unwrap();
+        for v in 0..m.n_vertices() {
+            assert!((b.k1[v] * s - a.k1[v]).abs() < 1e-8 * (1.0 + a.k1[v].abs()));
+            assert!((b.k2[v] * s - a.k2[v]).abs() < 1e-8 * (1.0 + a.k2[v].abs()));
+            assert!((b.gaussian[v] * s * s - a.gaussian[v]).abs() < 1e-8);
+            assert!(norm(sub(b.normal[v], rot(a.normal[v]))) < 1e-8);
+            assert!(dot(b.dir1[v], rot(a.dir1[v])).abs() > 1.0 - 1e-6);
+        }
+    }
+}
+
+#[test]
 fn deterministic_for_any_thread_count() {
     let m = irregular_torus();
     let run = |threads: usize, method| {
