@@ -29,6 +29,8 @@ from .algorithms import (
     validate,
     weld,
 )
+from .curvature import Curvature, CurvatureReport, Umbilic, umbilics
+from .curvature import curvature  # binds cellmesh.curvature to the function (the module stays importable)
 from .conditioning import Conditioned, condition, decimate, orient, fill_holes, flip_edges, refine, smooth, smooth_normals
 from .exceptions import (
     CellmeshError,
@@ -49,6 +51,7 @@ from .repairing import IntersectionRemovalReport, RepairReport, remove_self_inte
 from .mesh import Marker, MarkerTable, SurfaceMesh, TetMesh
 from .marking import MarkReport, RegionStats, mark, marker_regions
 from .export import export as export_tetmesh, export_surface
+from .export.vertex_function import export_vertex_function
 from .tetmesh import TetReport, apply_face_groups, tetmesh  # binds cellmesh.tetmesh to the function
 from .verification import Check, Verification, verify
 
@@ -83,6 +86,12 @@ __all__ = [
     "apply_face_groups",
     "export_tetmesh",
     "export_surface",
+    "export_vertex_function",
+    "curvature",
+    "umbilics",
+    "Curvature",
+    "CurvatureReport",
+    "Umbilic",
     "datasets",
     "mesh_job",
     "JobResult",

@@ -7,6 +7,7 @@
 mod algo;
 mod conditioning;
 mod convert;
+mod curvature;
 mod error;
 mod marking;
 mod mesh;
@@ -42,5 +43,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(repairing::remesh, m)?)?;
     m.add_function(wrap_pyfunction!(marking::closest_points_on_patch, m)?)?;
     m.add_function(wrap_pyfunction!(marking::region_measures, m)?)?;
+    m.add_function(wrap_pyfunction!(curvature::curvature, m)?)?;
+    m.add_function(wrap_pyfunction!(curvature::umbilics, m)?)?;
     Ok(())
 }
