@@ -1,20 +1,26 @@
 """cellmesh.tetmesh vs TetGen with GAMer's default switches, on the issue's acceptance inputs.
 
-Both runs use the same surfaces, region points and facet markers (cellmesh's); the baseline calls
-TetGen with GAMer's usual switches ``pq1.3/10O8/7AYC`` (radius-edge 1.3, dihedral 10°, TetGen's
-own flip/smooth optimization level 8/7, region attributes, surface kept) and nothing after it;
-cellmesh uses its defaults (``pAq1.4/10YQ``, then its sliver removal). Printed per input: TetGen
-success, min dihedral, % of tets with radius ratio 3r/R > 1/3, tets, the largest relative error of
-region volumes vs the surfaces' enclosed volumes and of facet-tag areas vs surface-marker areas,
-and the time. Run: ``.venv/bin/python bench/bench_tetmesh.py [--quick] [--condition | --gamer]``
-(``--quick`` skips mito11; ``--condition`` conditions every surface with ``cellmesh.condition`` first,
-``--gamer`` with ``cellmesh.condition(recipe="gamer")``; a surface whose conditioning fails is
-used as it is, saying so).
+Every input is first conditioned by cellmesh's default pipeline (``cellmesh.condition``: repair →
+remesh → verify), unless ``--raw`` (as read) or ``--gamer`` (``condition(recipe="gamer")``). Both
+runs then use the same surfaces, region points and facet markers (cellmesh's): the baseline calls
+TetGen with GAMer's usual switches ``pq1.3/10O8/7AYC`` (radius-edge 1.3, dihedral 10°, TetGen's own
+flip/smooth optimization level 8/7, region attributes, surface kept) and nothing after it; cellmesh
+uses its defaults (``pAq1.4/10YQ``, then its sliver optimizer in the Rust core). Printed per input:
+min dihedral, % of tets with radius ratio 3r/R > 1/3 (1 for the regular tet), tets, the largest
+relative error of region volumes vs the surfaces' enclosed volumes and of facet-tag areas vs
+surface-marker areas, the total time, TetGen's time and the optimizer's time.
+
+Run: ``.venv/bin/python bench/bench_tetmesh.py [--quick] [--raw | --gamer] [--only NAME]
+[--cache DIR]`` (``--quick`` skips mito11; ``--only`` keeps the cases whose name contains NAME;
+``--cache DIR`` keeps the conditioned surfaces in DIR as pickles and reuses them; a surface whose
+conditioning fails is used as it is, saying so).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import pickle
 import sys
 import time
 from pathlib import Path
@@ -31,36 +37,62 @@ CASES = {
     "mito11 IMM/OMM": (["rangamani_spatial_mito_model/mito11_IMM_OMM.obj"], "rangamani_spatial_mito_model/mito11_IMM_OMM.regions.json"),
     "fertility": (["libigl-tutorial-data/fertility.off"], None),
     "3holes": (["libigl-tutorial-data/3holes.off"], None),
+    "2jho molsurf": (["gamer-derived/2jho_molsurf.off"], None),
+    "1CID": (["mcellteam_gamer-v1/1CID_molecular_surface.off"], None),
 }
 
 
 def row(label, rep, seconds):
-    return (f"  {label:<22} ok  min dihedral {rep.min_dihedral_deg:6.2f}°  rr>1/3 {100 * rep.fraction_radius_ratio_above_third:7.3f}%  "
+    opt = rep.optimization.get("seconds")
+    return (f"  {label:<24} min dihedral {rep.min_dihedral_deg:6.2f}°  rr>1/3 {100 * rep.fraction_radius_ratio_above_third:7.3f}%  "
             f"tets {rep.n_tets:7d}  vol err {rep.max_relative_volume_error:.1e}  area err {rep.max_relative_area_error:.1e}  "
-            f"{seconds:6.1f} s")
+            f"total {seconds:6.1f} s  TetGen {rep.tetgen_seconds:6.1f} s"
+            + (f"  optimizer {opt:5.2f} s" if opt is not None else ""))
+
+
+def conditioned(path: Path, surface, how, cache: Path | None):
+    """``surface`` conditioned ``how`` (None: as read), through the cache when one is given."""
+    if how is None:
+        return surface
+    key = None
+    if cache is not None:
+        tag = hashlib.sha1(f"{path}|{sorted(how.items())}|{surface.n_faces}".encode()).hexdigest()[:12]
+        key = cache / f"{path.stem}-{tag}.pkl"
+        if key.exists():
+            return pickle.loads(key.read_bytes())
+    t = time.perf_counter()
+    try:
+        out = cellmesh.condition(surface, **how)[0]
+        print(f"  conditioned {path.name} in {time.perf_counter() - t:.1f} s: {surface.n_faces} -> {out.n_faces} faces")
+    except Exception as e:  # report and go on with the input as it is
+        print(f"  conditioning {path.name} failed ({type(e).__name__}: {e}); using it as it is")
+        out = surface
+    if key is not None:
+        cache.mkdir(parents=True, exist_ok=True)
+        key.write_bytes(pickle.dumps(out))
+    return out
 
 
 def main() -> int:
-    quick = "--quick" in sys.argv
+    args = sys.argv[1:]
+    quick = "--quick" in args
+    only = args[args.index("--only") + 1] if "--only" in args else None
+    cache = Path(args[args.index("--cache") + 1]) if "--cache" in args else None
+    how = None if "--raw" in args else {"recipe": "gamer"} if "--gamer" in args else {}
     if not DATA.exists():
         print(f"{DATA} is absent: nothing to benchmark")
         return 0
-    summary = {}
+    print(f"inputs: {'as read' if how is None else 'condition(recipe=\"gamer\")' if how else 'condition() (repair -> remesh -> verify)'}")
+    met_all = True
     for name, (files, groups) in CASES.items():
         if quick and name.startswith("mito11"):
+            continue
+        if only and only.lower() not in name.lower():
             continue
         surfaces = [cellmesh.read(DATA / f) for f in files]
         if groups:
             surfaces[0] = cellmesh.apply_face_groups(surfaces[0], json.loads((DATA / groups).read_text()))
-        how = {} if "--condition" in sys.argv else {"recipe": "gamer"} if "--gamer" in sys.argv else None
-        if how is not None:
-            for i, s in enumerate(surfaces):
-                t = time.perf_counter()
-                try:
-                    surfaces[i] = cellmesh.condition(s, **how)[0]
-                    print(f"  conditioned {files[i]} in {time.perf_counter() - t:.1f} s: {s.n_faces} -> {surfaces[i].n_faces} faces")
-                except Exception as e:  # report and go on with the input as it is
-                    print(f"  conditioning {files[i]} failed ({type(e).__name__}: {e}); using it as it is")
+        surfaces = [conditioned(DATA / f, s, how, cache) for f, s in zip(files, surfaces)]
         print(f"{name}: {sum(s.n_faces for s in surfaces)} input triangles")
         res = {}
         for label, kw in (("TetGen (GAMer switches)", {"switches": GAMER_SWITCHES, "optimize": False}),
@@ -69,18 +101,25 @@ def main() -> int:
             try:
                 mesh, rep = cellmesh.tetmesh(surfaces, **kw)
             except cellmesh.CellmeshError as e:
-                print(f"  {label:<22} FAILED: {e}")
+                print(f"  {label:<24} FAILED: {e}")
                 continue
             dt = time.perf_counter() - t
             print(row(label, rep, dt))
             res[label] = (rep, dt)
         if len(res) == 2:
             (b, tb), (c, tc) = res.values()
+            met = c.min_dihedral_deg >= 10 and c.fraction_radius_ratio_above_third >= 0.99
+            met_all &= met
+            o = c.optimization
+            print(f"  optimizer: {o.get('flips23', 0)} 2-3, {o.get('flips32', 0)} 3-2, {o.get('flips44', 0)} 4-4 flips, "
+                  f"{o.get('vertex_moves', 0)} moves, {o.get('edge_splits', 0)} splits, {o.get('steiner_points', 0)} inserted points; "
+                  f"{o.get('n_below_min_dihedral_after', '?')} tets below 10° left")
             print(f"  ratio cellmesh/baseline: min dihedral x{c.min_dihedral_deg / max(b.min_dihedral_deg, 1e-9):.1f}, "
-                  f"time x{tc / tb:.1f}; meets the bar (>=10°, >=99%): "
-                  f"{'yes' if c.min_dihedral_deg >= 10 and c.fraction_radius_ratio_above_third >= 0.99 else 'no'}")
-            summary[name] = {"baseline_min_dihedral": b.min_dihedral_deg, "cellmesh_min_dihedral": c.min_dihedral_deg,
-                             "baseline_rr": b.fraction_radius_ratio_above_third, "cellmesh_rr": c.fraction_radius_ratio_above_third}
+                  f"time x{tc / tb:.1f}; optimizer/TetGen time x{o.get('seconds', 0.0) / max(c.tetgen_seconds, 1e-9):.2f}; "
+                  f"meets the bar (>=10°, >=99%): {'yes' if met else 'no'}")
+        else:
+            met_all = False
+    print(f"all cases meet the bar: {'yes' if met_all else 'no'}")
     return 0
 
 

@@ -843,10 +843,16 @@ def tetmesh(
 
     opt = {}
     if optimize:
-        from ._tetopt import optimize_tets
+        from . import _core
 
-        nodes, tets, reg, opt = optimize_tets(nodes, tets, reg, bfaces, min_dihedral=max(min_dihedral, 0.0),
-                                              max_volume=per_region_vol or None, global_max_volume=global_vol)
+        t_opt = time.perf_counter()
+        nodes, tets, reg, opt = _core.optimize_tets(
+            np.ascontiguousarray(nodes, np.float64), np.ascontiguousarray(tets, np.uint32),
+            np.ascontiguousarray(reg, np.int32), np.ascontiguousarray(bfaces, np.uint32),
+            min_dihedral=max(float(min_dihedral), 0.0), max_volume=per_region_vol or None,
+            global_max_volume=global_vol)
+        tets = tets.astype(np.int64)
+        opt["seconds"] = time.perf_counter() - t_opt
     opt["volume_rounds"] = n_volume_rounds
 
     mesh = TetMesh(nodes, tets, reg, bfaces, bmarks, MarkerTable(rnames), btable)

@@ -10,6 +10,7 @@ mod convert;
 mod error;
 mod mesh;
 mod repairing;
+mod tetopt;
 
 use pyo3::prelude::*;
 
@@ -39,5 +40,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(repairing::repair, m)?)?;
     m.add_function(wrap_pyfunction!(repairing::remove_self_intersections, m)?)?;
     m.add_function(wrap_pyfunction!(repairing::remesh, m)?)?;
+    m.add_function(wrap_pyfunction!(tetopt::optimize_tets, m)?)?;
     Ok(())
 }

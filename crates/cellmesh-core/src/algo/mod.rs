@@ -14,4 +14,5 @@ pub mod remeshing;
 pub mod repair;
 pub mod report;
 pub mod smoothing;
+pub mod tetopt;
 pub mod validate;
