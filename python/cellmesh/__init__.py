@@ -47,7 +47,7 @@ from .remeshing import RemeshReport, remesh
 from .repairing import IntersectionRemovalReport, RepairReport, remove_self_intersections, repair
 from .mesh import Marker, MarkerTable, SurfaceMesh, TetMesh
 from .export import export as export_tetmesh, export_surface
-from .tetmesh import TetReport, apply_face_groups, tetmesh  # binds cellmesh.tetmesh to the function
+from .tetmesh import TetOptReport, TetReport, apply_face_groups, optimize_tets, tetmesh  # binds cellmesh.tetmesh to the function
 from .verification import Check, Verification, verify
 
 __version__: str = _core.__version__
@@ -78,6 +78,8 @@ __all__ = [
     "TetQuality",
     "tetmesh",
     "TetReport",
+    "optimize_tets",
+    "TetOptReport",
     "apply_face_groups",
     "export_tetmesh",
     "export_surface",

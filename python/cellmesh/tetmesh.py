@@ -43,7 +43,8 @@ import numpy as np
 from .exceptions import InvalidArgumentError, InvalidMeshError, MissingDependencyError
 from .mesh import MarkerTable, SurfaceMesh, TetMesh
 
-__all__ = ["tetmesh", "TetReport", "TetSurface", "TETGEN_LOCK", "winding_numbers", "apply_face_groups"]
+__all__ = ["tetmesh", "TetReport", "TetSurface", "TETGEN_LOCK", "winding_numbers", "apply_face_groups", "optimize_tets",
+           "TetOptReport"]
 
 #: TetGen is not thread-safe: every call from cellmesh holds this process-wide lock.
 TETGEN_LOCK = threading.Lock()
@@ -120,6 +121,91 @@ class TetReport:
         d["max_relative_volume_error"] = self.max_relative_volume_error
         d["max_relative_area_error"] = self.max_relative_area_error
         return d
+
+
+@dataclass(frozen=True)
+class TetOptReport:
+    """What :func:`optimize_tets` did and measured (angles in degrees, ratios ``3r/R``)."""
+
+    flips23: int  #: 2-3 flips (a face removed)
+    flips32: int  #: 3-2 flips (an edge with three tets removed)
+    flips44: int  #: 4-4 flips
+    edge_removals: int  #: removals of edges with 5 to 7 tets
+    vertex_moves: int  #: interior vertices moved
+    edge_splits: int  #: vertices inserted on an edge
+    face_splits: int  #: vertices inserted on a face
+    tet_splits: int  #: vertices inserted inside a tet
+    steiner_points: int  #: all inserted vertices (appended after the input's)
+    passes: int
+    budget_exhausted: bool  #: the deterministic work budget ran out
+    work: int  #: tet quality evaluations spent
+    n_fixed_faces: int  #: boundary faces, hull faces and faces between regions
+    n_tets_before: int
+    n_tets_after: int
+    min_dihedral_before: float
+    min_dihedral_after: float
+    fraction_radius_ratio_above_third_before: float
+    fraction_radius_ratio_above_third_after: float
+    n_below_min_dihedral_before: int
+    n_below_min_dihedral_after: int
+    n_below_min_radius_ratio_before: int
+    n_below_min_radius_ratio_after: int
+    seconds: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def optimize_tets(
+    mesh: TetMesh,
+    *,
+    min_dihedral: float = 10.0,
+    min_radius_ratio: float = 1.0 / 3.0,
+    steiner_points: bool = True,
+    max_volume: float | Mapping[int, float] | None = None,
+    max_passes: int = 16,
+) -> tuple[TetMesh, TetOptReport]:
+    """Remove slivers from a tet mesh without touching its boundary (the Rust core's optimizer).
+
+    Only tets with a dihedral angle below ``min_dihedral`` + 2° or a radius ratio below
+    ``min_radius_ratio`` + 0.03 are worked on, worst first: 2-3 flips, removal of edges with 3 to 7
+    tets (3-2 and 4-4 flips and their generalisation), moves of interior vertices and, with
+    ``steiner_points``, a new interior vertex on one of the tet's edges or faces or inside it. A
+    change is applied only if it improves the tets it touches (smallest dihedral first, then radius
+    ratio), creates only positively oriented tets (exact predicate) and no tet above the volume
+    bound. ``mesh.boundary_faces``, the hull faces and the faces between regions are fixed: their
+    vertices never move and they are never flipped or split, so boundary triangles, markers and
+    region volumes stay exactly. Input vertex ids are kept; new vertices are appended. The result
+    is deterministic and independent of the thread count.
+
+    ``max_volume`` is a bound for all regions or ``{region id: bound}``.
+
+    Raises
+    ------
+    InvalidMeshError
+        A tet is flat, inverted or repeats a vertex, or a face is shared by more than two tets.
+    InvalidArgumentError
+        An option is out of range.
+    """
+    from . import _core
+
+    per_region, global_vol = None, None
+    if isinstance(max_volume, Mapping):
+        per_region = {int(k): float(v) for k, v in max_volume.items()}
+    elif max_volume is not None:
+        global_vol = float(max_volume)
+    t0 = time.perf_counter()
+    v, t, r, d = _core.optimize_tets(
+        np.ascontiguousarray(mesh.vertices, np.float64), np.ascontiguousarray(mesh.tets, np.uint32),
+        np.ascontiguousarray(mesh.regions, np.int32), np.ascontiguousarray(mesh.boundary_faces, np.uint32),
+        min_dihedral=float(min_dihedral), min_radius_ratio=float(min_radius_ratio), steiner_points=bool(steiner_points),
+        max_volume=per_region, global_max_volume=global_vol, max_passes=int(max_passes))
+    d["seconds"] = time.perf_counter() - t0
+    from .conditioning import _report
+
+    out = TetMesh(v, t, r, mesh.boundary_faces, mesh.boundary_markers, mesh.region_table.copy(),
+                  mesh.boundary_table.copy())
+    return out, _report(TetOptReport, d)
 
 
 def apply_face_groups(mesh: SurfaceMesh, groups: Mapping[str, Sequence[int]], *, first_id: int | None = None) -> SurfaceMesh:
@@ -593,8 +679,8 @@ def tetmesh(
         ``-Y``), so region volumes and boundary areas equal the input's to rounding. False lets
         TetGen split boundary triangles (within their planes) for better tets.
     optimize : bool
-        Run cellmesh's sliver removal after TetGen (2-3 and 3-2 flips, interior-vertex smoothing;
-        boundary vertices never move).
+        Run cellmesh's sliver removal after TetGen (:func:`optimize_tets`: flips, edge removal,
+        interior-vertex moves and interior vertex insertion; the boundary never changes).
     check_intersections : bool
         Check, before TetGen, that no two surfaces intersect (and none intersects itself).
     switches : str, optional
@@ -841,21 +927,16 @@ def tetmesh(
     # matching input triangle (outward from the region of its own surface)
     bfaces, bmarks = _boundary_faces(nodes, tri, trim, plc_v, plc_f, plc_m, keep_surface)
 
+    mesh = TetMesh(nodes, tets, reg, bfaces, bmarks, MarkerTable(rnames), btable)
     opt = {}
     if optimize:
-        from . import _core
-
-        t_opt = time.perf_counter()
-        nodes, tets, reg, opt = _core.optimize_tets(
-            np.ascontiguousarray(nodes, np.float64), np.ascontiguousarray(tets, np.uint32),
-            np.ascontiguousarray(reg, np.int32), np.ascontiguousarray(bfaces, np.uint32),
-            min_dihedral=max(float(min_dihedral), 0.0), max_volume=per_region_vol or None,
-            global_max_volume=global_vol)
-        tets = tets.astype(np.int64)
-        opt["seconds"] = time.perf_counter() - t_opt
+        bound = per_region_vol or None
+        if global_vol is not None:
+            bound = {int(r): min(per_region_vol.get(int(r), np.inf), global_vol) for r in np.unique(reg)}
+        mesh, orep = optimize_tets(mesh, min_dihedral=max(float(min_dihedral), 0.0), max_volume=bound)
+        opt = orep.to_dict()
+        nodes, tets, reg = mesh.vertices, mesh.tets, mesh.regions
     opt["volume_rounds"] = n_volume_rounds
-
-    mesh = TetMesh(nodes, tets, reg, bfaces, bmarks, MarkerTable(rnames), btable)
 
     # --- measurements
     from .algorithms import tet_quality
