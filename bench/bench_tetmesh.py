@@ -12,8 +12,10 @@ surface-marker areas, the total time, TetGen's time and the optimizer's time.
 
 Run: ``.venv/bin/python bench/bench_tetmesh.py [--quick] [--raw | --gamer] [--only NAME]
 [--cache DIR]`` (``--quick`` skips mito11; ``--only`` keeps the cases whose name contains NAME;
-``--cache DIR`` keeps the conditioned surfaces in DIR as pickles and reuses them; a surface whose
-conditioning fails is used as it is, saying so).
+``--cache DIR`` keeps the conditioned surfaces in DIR as pickles and reuses them). When a required
+check of the default pipeline fails (its remeshing leaves a few crossing faces and a flat one on the
+mitochondria), its output goes through ``cellmesh.repair`` once more, saying so; a surface whose
+conditioning raises is used as it is, saying so.
 """
 
 from __future__ import annotations
@@ -62,7 +64,18 @@ def conditioned(path: Path, surface, how, cache: Path | None):
             return pickle.loads(key.read_bytes())
     t = time.perf_counter()
     try:
-        out = cellmesh.condition(surface, **how)[0]
+        if how:
+            out = cellmesh.condition(surface, **how)[0]
+        else:
+            out, rep = cellmesh.condition(surface, strict=False)
+            failed = [c.name for c in rep.verification.checks if c.required and not c.passed]
+            if failed:
+                # the pipeline's remeshing left defects (on the mitochondria: a few crossing faces and
+                # a flat one): a second repair pass removes them
+                out = cellmesh.repair(out)[0]
+                still = [c.name for c in cellmesh.verify(out).checks if c.required and not c.passed]
+                print(f"  condition() failed {', '.join(failed)} on {path.name}; after a second cellmesh.repair: "
+                      + (f"still {', '.join(still)}" if still else "all required checks pass"))
         print(f"  conditioned {path.name} in {time.perf_counter() - t:.1f} s: {surface.n_faces} -> {out.n_faces} faces")
     except Exception as e:  # report and go on with the input as it is
         print(f"  conditioning {path.name} failed ({type(e).__name__}: {e}); using it as it is")
