@@ -111,13 +111,15 @@ def test_planted_slivers_are_removed(planted):
 def test_boundary_regions_and_volumes_are_kept_exactly(planted):
     m, out, rep = planted
     assert np.all(signed_volumes(out.vertices, out.tets) > 0)
-    # the same hull and interface faces, the same marked triangles on unmoved vertices
-    assert face_sets(out) == face_sets(m)
-    assert np.array_equal(out.boundary_faces, m.boundary_faces)
+    # the same hull and interface triangles at the same places, the marked triangles unmoved
+    coords = lambda mesh, faces: {tuple(sorted(map(tuple, mesh.vertices[list(f)].tolist()))) for f in faces}  # noqa: E731
+    (ha, ia), (hb, ib) = face_sets(m), face_sets(out)
+    assert coords(out, hb) == coords(m, ha) and coords(out, ib) == coords(m, ia)
+    assert np.array_equal(out.vertices[out.boundary_faces], m.vertices[m.boundary_faces])
     assert np.array_equal(out.boundary_markers, m.boundary_markers)
-    on_boundary = np.unique(m.boundary_faces)
-    assert np.array_equal(out.vertices[on_boundary], m.vertices[on_boundary])
-    assert out.n_vertices == m.n_vertices + rep.steiner_points
+    # inserted vertices are appended, collapsed ones dropped; every vertex is used
+    assert out.n_vertices == m.n_vertices + rep.steiner_points - rep.vertex_removals
+    assert len(np.unique(out.tets)) == out.n_vertices
     assert out.region_table == m.region_table and out.boundary_table == m.boundary_table
     vol = signed_volumes(out.vertices, out.tets)
     for r in (1, 2):

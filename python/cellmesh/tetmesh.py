@@ -132,6 +132,7 @@ class TetOptReport:
     flips44: int  #: 4-4 flips
     edge_removals: int  #: removals of edges with 5 to 7 tets
     vertex_moves: int  #: interior vertices moved
+    vertex_removals: int  #: interior vertices removed (collapsed onto a neighbour)
     edge_splits: int  #: vertices inserted on an edge
     face_splits: int  #: vertices inserted on a face
     tet_splits: int  #: vertices inserted inside a tet
@@ -169,8 +170,10 @@ def optimize_tets(
 
     Only tets with a dihedral angle below ``min_dihedral`` + 2° or a radius ratio below
     ``min_radius_ratio`` + 0.03 are worked on, worst first: 2-3 flips, removal of edges with 3 to 7
-    tets (3-2 and 4-4 flips and their generalisation), moves of interior vertices and, with
-    ``steiner_points``, a new interior vertex on one of the tet's edges or faces or inside it. A
+    tets (3-2 and 4-4 flips and their generalisation), moves of interior vertices (trial points,
+    steepest ascent of the worst angle, compass search), removal of an interior vertex by
+    collapsing it onto a neighbour and, with ``steiner_points``, a new interior vertex on one of the
+    tet's edges or faces or inside it. A
     change is applied only if it improves the tets it touches (smallest dihedral first, then radius
     ratio), creates only positively oriented tets (exact predicate) and no tet above the volume
     bound. ``mesh.boundary_faces``, the hull faces and the faces between regions are fixed: their

@@ -58,6 +58,18 @@ fn boundary_set(m: &TetMesh) -> BTreeSet<[u32; 3]> {
         .collect()
 }
 
+/// The boundary set as sorted triples of vertex coordinates (bit patterns).
+fn boundary_coords(m: &TetMesh) -> BTreeSet<[[u64; 3]; 3]> {
+    boundary_set(m)
+        .into_iter()
+        .map(|f| {
+            let mut c = f.map(|v| m.positions[v as usize].map(f64::to_bits));
+            c.sort_unstable();
+            c
+        })
+        .collect()
+}
+
 fn region_volumes(m: &TetMesh) -> BTreeMap<i32, f64> {
     let mut out = BTreeMap::new();
     for (t, r) in m.tets.iter().zip(&m.regions) {
@@ -138,7 +150,7 @@ fn jitter(m: &mut TetMesh, amount: f64, seed: u64) {
     }
     let h = (m.tets.len() as f64 / 6.0).cbrt().recip();
     let mut rng = Lcg(seed);
-    for v in 0..m.positions.len() {
+    for (v, st) in star.iter().enumerate() {
         if fixed.contains(&(v as u32)) {
             continue;
         }
@@ -150,7 +162,7 @@ fn jitter(m: &mut TetMesh, amount: f64, seed: u64) {
                 old[1] + 2.0 * amount * h * d[1],
                 old[2] + 2.0 * amount * h * d[2],
             ];
-            if star[v]
+            if st
                 .iter()
                 .all(|&t| positively_oriented(&pts(&m.positions, &m.tets[t])))
             {
@@ -169,18 +181,22 @@ fn assert_guarantees(a: &TetMesh, b: &TetMesh, rep: &TetOptReport) {
             "tet {i} {t:?} is not positive"
         );
     }
-    // the boundary (hull and interfaces) is the same set of faces, on the same vertices
-    assert_eq!(boundary_set(a), boundary_set(b));
-    assert_eq!(a.boundary_faces, b.boundary_faces);
+    // the boundary (hull and interfaces) is the same set of triangles, at the same places
+    assert_eq!(boundary_coords(a), boundary_coords(b));
     assert_eq!(a.boundary_markers, b.boundary_markers);
-    for f in &a.boundary_faces {
-        for &v in f {
-            assert_eq!(a.positions[v as usize], b.positions[v as usize]);
+    assert_eq!(a.boundary_faces.len(), b.boundary_faces.len());
+    for (fa, fb) in a.boundary_faces.iter().zip(&b.boundary_faces) {
+        for k in 0..3 {
+            assert_eq!(a.positions[fa[k] as usize], b.positions[fb[k] as usize]);
         }
     }
-    // input vertices keep their ids; inserted ones are appended
-    assert!(b.positions.len() >= a.positions.len());
-    assert_eq!(b.positions.len() - a.positions.len(), rep.steiner_points);
+    // inserted vertices are appended, collapsed ones dropped
+    assert_eq!(
+        b.positions.len() + rep.vertex_removals,
+        a.positions.len() + rep.steiner_points
+    );
+    let used: BTreeSet<u32> = b.tets.iter().flatten().copied().collect();
+    assert_eq!(used.len(), b.positions.len(), "a vertex is used by no tet");
     // volume per region is kept
     let (va, vb) = (region_volumes(a), region_volumes(b));
     assert_eq!(va.keys().collect::<Vec<_>>(), vb.keys().collect::<Vec<_>>());
@@ -328,17 +344,61 @@ fn cone_ball(subdivisions: u32, flat: f64) -> TetMesh {
 }
 
 #[test]
-fn needles_of_a_cone_ball_are_improved_with_inserted_vertices() {
-    let m = cone_ball(2, 0.5);
-    let before = TetOptOptions::default();
-    let (out, rep) = optimize_tets(&m, &before).unwrap();
+fn needles_of_a_cone_ball_are_removed_by_edge_removal() {
+    let m = cone_ball(1, 0.25);
+    let (out, rep) = optimize_tets(&m, &TetOptOptions::default()).unwrap();
     assert_guarantees(&m, &out, &rep);
-    assert!(rep.steiner_points > 0, "{rep:?}");
     assert!(
-        rep.fraction_radius_ratio_above_third_after > rep.fraction_radius_ratio_above_third_before,
+        rep.fraction_radius_ratio_above_third_before < 0.35,
         "{rep:?}"
     );
-    // without Steiner points only the centre can move, and it is already the best place
+    assert!(rep.fraction_radius_ratio_above_third_after > 0.9, "{rep:?}");
+    assert!(rep.edge_removals + rep.flips44 > 0, "{rep:?}");
+    assert!(rep.min_dihedral_after >= 12.0);
+}
+
+/// A bipyramid: the edge between the poles has `m` tets around it.
+fn bipyramid(m: usize, height: f64) -> TetMesh {
+    let mut positions = vec![[0.0, 0.0, height], [0.0, 0.0, -height]];
+    for i in 0..m {
+        let a = 2.0 * std::f64::consts::PI * i as f64 / m as f64;
+        positions.push([a.cos(), a.sin(), 0.0]);
+    }
+    let tets: Vec<[u32; 4]> = (0..m)
+        .map(|i| {
+            let (p, q) = (2 + i as u32, 2 + ((i + 1) % m) as u32);
+            let t = [0, 1, p, q];
+            if volume(&positions, &t) < 0.0 {
+                [0, 1, q, p]
+            } else {
+                t
+            }
+        })
+        .collect();
+    TetMesh {
+        regions: vec![1; tets.len()],
+        tets,
+        positions,
+        ..Default::default()
+    }
+}
+
+fn min_ratio(m: &TetMesh) -> f64 {
+    m.tets
+        .iter()
+        .map(|t| tet_quality(&pts(&m.positions, t)).1)
+        .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+fn a_vertex_is_inserted_where_no_flip_or_move_helps() {
+    // every vertex is on the hull and the one interior edge has 40 tets (beyond edge removal):
+    // only a new vertex on it can improve the needle-like wedges
+    let m = bipyramid(40, 1.0);
+    let (out, rep) = optimize_tets(&m, &TetOptOptions::default()).unwrap();
+    assert_guarantees(&m, &out, &rep);
+    assert!(rep.edge_splits >= 1, "{rep:?}");
+    assert!(min_ratio(&out) > min_ratio(&m));
     let (out2, rep2) = optimize_tets(
         &m,
         &TetOptOptions {
@@ -349,7 +409,54 @@ fn needles_of_a_cone_ball_are_improved_with_inserted_vertices() {
     .unwrap();
     assert_guarantees(&m, &out2, &rep2);
     assert_eq!(rep2.steiner_points, 0);
-    assert_eq!(out2.positions.len(), m.positions.len());
+    assert_eq!(out2, m);
+}
+
+#[test]
+fn a_vertex_splitting_a_narrow_wedge_is_removed() {
+    // a tet with a 16° dihedral at edge a–b (and larger ones elsewhere), split at an interior
+    // point x: the two tets at a–b share the 16° between them, which no position of x can bring
+    // to 10° each; collapsing x restores the single tet
+    let w = 16f64.to_radians();
+    let mut positions = vec![
+        [0.0, 0.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [1.0, 0.0, 0.5],
+        [w.cos(), w.sin(), 0.5],
+    ];
+    let mut k = [0u32, 1, 2, 3];
+    if volume(&positions, &k) < 0.0 {
+        k.swap(0, 1);
+    }
+    let whole = TetMesh {
+        tets: vec![k],
+        regions: vec![4],
+        positions: positions.clone(),
+        ..Default::default()
+    };
+    assert!((min_dihedral(&whole) - 16.0).abs() < 1e-9);
+    let c = (0..3).map(|i| positions.iter().map(|p| p[i]).sum::<f64>() / 4.0);
+    let c: Vec<f64> = c.collect();
+    positions.push([c[0], c[1], c[2]]);
+    let tets: Vec<[u32; 4]> = (0..4)
+        .map(|i| {
+            let mut t = k;
+            t[i] = 4;
+            t
+        })
+        .collect();
+    let m = TetMesh {
+        regions: vec![4; 4],
+        tets,
+        positions,
+        ..Default::default()
+    };
+    assert!(min_dihedral(&m) < 10.0);
+    let (out, rep) = optimize_tets(&m, &TetOptOptions::default()).unwrap();
+    assert_guarantees(&m, &out, &rep);
+    assert_eq!(rep.vertex_removals, 1, "{rep:?}");
+    assert_eq!(out.tets.len(), 1);
+    assert!((rep.min_dihedral_after - 16.0).abs() < 1e-9);
 }
 
 #[test]

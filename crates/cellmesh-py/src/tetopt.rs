@@ -62,6 +62,8 @@ pub fn optimize_tets<'py>(
     })()
     .into_py_result(py)?;
     let d = TetOptOptions::default();
+    // `..d` keeps the binding valid when the core gains an option
+    #[allow(clippy::needless_update)]
     let options = TetOptOptions {
         min_dihedral_deg: min_dihedral.unwrap_or(d.min_dihedral_deg),
         min_radius_ratio: min_radius_ratio.unwrap_or(d.min_radius_ratio),

@@ -12,9 +12,16 @@
 //!    triangulations;
 //! 3. moving one of its interior vertices: a few fixed trial positions (toward the centroid of its
 //!    neighbours, away from the worst tet's opposite face, toward the apex of a regular tet on that
-//!    face), then a compass search;
-//! 4. with `steiner_points`, inserting a vertex on one of its free edges (longest first), then on
-//!    one of its free faces, then inside it, and moving that vertex to its best place.
+//!    face), then a compass search and a steepest ascent of the worst angle of the vertex's star
+//!    (the direction of least norm in the convex hull of the gradients of the nearly worst tets);
+//! 4. removing one of its interior vertices by collapsing it onto a neighbour (when the link
+//!    condition holds): this merges tets that split a narrow wedge of the boundary;
+//! 5. with `steiner_points`, and only for a tet below `min_dihedral_deg` or below half of
+//!    `min_radius_ratio`, inserting a vertex on one of its free edges (longest first), then on one
+//!    of its free faces, then inside it, and moving that vertex to its best place.
+//!
+//! A tet whose improvement failed is tried again only after a change touched one of its
+//! vertices' tets.
 //!
 //! # Quality and acceptance
 //! The quality of a set of tets is the pair (smallest dihedral angle clipped at the dihedral
@@ -29,8 +36,9 @@
 //! between tets of different regions. Their vertices never move and their edges are never removed
 //! or split, so the boundary triangles, their markers and the regions' shapes stay exactly as given:
 //! a region's volume changes only by the rounding of the tet volumes' sum. Every change replaces
-//! tets of one region by tets of the same region. Vertex ids of the input are kept; inserted
-//! vertices are appended.
+//! tets of one region by tets of the same region. Inserted vertices are appended; removed
+//! (collapsed) interior vertices are dropped and the others keep their order, so the ids below the
+//! first removed vertex, e.g. the surface vertices that TetGen numbers first, are unchanged.
 //!
 //! # Determinism
 //! Only the initial quality evaluation runs in parallel (results in tet order); every change runs
@@ -83,7 +91,7 @@ pub struct TetOptOptions {
     /// Largest tet volume in every region. Default `None` (unbounded).
     pub global_max_volume: Option<f64>,
     /// Work budget in tet quality evaluations; `None` (default) picks
-    /// `2_000_000 + 20_000 × (tets worse than the targets)`.
+    /// `1_000_000 + 5_000 × (tets worse than the targets)`.
     pub work_budget: Option<u64>,
 }
 
@@ -116,6 +124,8 @@ pub struct TetOptReport {
     pub edge_removals: usize,
     /// Interior vertices moved.
     pub vertex_moves: usize,
+    /// Interior vertices removed by collapsing them onto a neighbour.
+    pub vertex_removals: usize,
     /// Vertices inserted on an edge.
     pub edge_splits: usize,
     /// Vertices inserted on a face.
@@ -283,10 +293,20 @@ struct Work {
     fixed_e: HashSet<[u32; 2]>,
     dt: f64,
     rt: f64,
+    /// The targets themselves (without the margins).
+    hard_d: f64,
+    hard_r: f64,
     bounds: Bounds,
     work: u64,
     rep: TetOptReport,
     steiner: bool,
+    /// Change clock: `vstamp[v]` is the clock of the last change touching a tet of `v`,
+    /// `tried[t]` the clock at which improving `t` last failed.
+    clock: u64,
+    vstamp: Vec<u64>,
+    tried: Vec<u64>,
+    /// Vertices removed by collapses (dropped from the output).
+    removed: HashSet<u32>,
 }
 
 impl Work {
@@ -349,10 +369,21 @@ impl Work {
         self.t.push(tet);
         self.r.push(region);
         self.q.push(key);
+        self.tried.push(0);
         for &v in &tet {
             self.vt[v as usize].push(id);
+            self.vstamp[v as usize] = self.clock;
         }
         id
+    }
+
+    /// Nothing around `t` changed since improving it last failed.
+    fn unchanged_since_tried(&self, t: u32) -> bool {
+        let tried = self.tried[t as usize];
+        tried > 0
+            && self.t[t as usize]
+                .iter()
+                .all(|&v| self.vstamp[v as usize] <= tried)
     }
 
     fn has_edge(&self, a: u32, b: u32) -> bool {
@@ -642,14 +673,16 @@ impl Work {
     // vertex moves
 
     /// Key of the star of `v` with `v` at `x` (the star given as tet ids).
-    fn eval_star(&mut self, v: u32, x: Vec3, star: &[u32], limit: f64) -> Key {
+    fn eval_star(&mut self, v: u32, x: Vec3, star: &[u32], limit: f64, bar: Key) -> Key {
+        // the meet only decreases: stop as soon as it can no longer beat `bar`
         let saved = self.x[v as usize];
         self.x[v as usize] = x;
         let mut k = Key::TOP;
         for &s in star {
             let tet = self.t[s as usize];
             k = k.meet(self.eval(&tet, limit));
-            if k.d <= 0.0 {
+            if k.d <= 0.0 || !k.better(bar) {
+                k = Key::BOTTOM;
                 break;
             }
         }
@@ -719,16 +752,27 @@ impl Work {
         for al in [0.5, 0.25] {
             trials.push(add(x0, scale(sub(ideal, x0), al)));
         }
+        // the worst tets first, so that a trial that cannot win stops early
+        let mut order = star.to_vec();
+        order.sort_by(|&a, &b| {
+            let (ka, kb) = (self.q[a as usize], self.q[b as usize]);
+            ka.d.total_cmp(&kb.d)
+                .then(ka.r.total_cmp(&kb.r))
+                .then(a.cmp(&b))
+        });
+        let star = &order[..];
         let mut best: Option<(Vec3, Key)> = None;
         for x in trials {
-            let k = self.eval_star(v, x, star, limit);
-            if k.d > 0.0 && k.better(old) && best.is_none_or(|(_, bk)| k.better(bk)) {
+            let bar = best.map_or(old, |(_, bk)| bk);
+            let k = self.eval_star(v, x, star, limit, bar);
+            if k.d > 0.0 && k.better(bar) {
                 best = Some((x, k));
             }
         }
         let (mut cur, mut cur_k) = best.unwrap_or((x0, old));
         let misses = cur_k.d < self.dt || cur_k.r < self.rt;
         if search && misses {
+            (cur, cur_k) = self.ascent(v, star, limit, h, cur, cur_k);
             let mut dirs: Vec<Vec3> = vec![
                 [1.0, 0.0, 0.0],
                 [-1.0, 0.0, 0.0],
@@ -741,12 +785,13 @@ impl Work {
                 dirs.push(n);
                 dirs.push(scale(n, -1.0));
             }
-            let mut step = 0.25 * h;
-            for _ in 0..40 {
+            let mut step = 0.1 * h;
+            let mut moved_any = false;
+            for _ in 0..24 {
                 let mut moved = false;
                 for d in &dirs {
                     let x = add(cur, scale(*d, step));
-                    let k = self.eval_star(v, x, star, limit);
+                    let k = self.eval_star(v, x, star, limit, cur_k);
                     if k.d > 0.0 && k.better(cur_k) {
                         cur = x;
                         cur_k = k;
@@ -754,12 +799,17 @@ impl Work {
                         break;
                     }
                 }
-                if !moved {
+                if moved {
+                    moved_any = true;
+                } else {
                     step *= 0.5;
                     if step < 0.002 * h {
                         break;
                     }
                 }
+            }
+            if moved_any && (cur_k.d < self.dt || cur_k.r < self.rt) {
+                (cur, cur_k) = self.ascent(v, star, limit, h, cur, cur_k);
             }
             if cur_k.better(old) {
                 best = Some((cur, cur_k));
@@ -768,12 +818,102 @@ impl Work {
         best
     }
 
+    /// Unclipped (min dihedral, radius ratio) of tet `s` with vertex `v` at `x`; `(0, 0)` when
+    /// it is not positively oriented.
+    fn raw_one(&mut self, v: u32, x: Vec3, s: u32) -> (f64, f64) {
+        self.work += 1;
+        let tet = self.t[s as usize];
+        let mut p = self.pts(&tet);
+        for (k, &w) in tet.iter().enumerate() {
+            if w == v {
+                p[k] = x;
+            }
+        }
+        let (d, r, _) = tet_quality(&p);
+        if d <= 0.0 || !positively_oriented(&p) {
+            return (0.0, 0.0);
+        }
+        (d, r)
+    }
+
+    /// Steepest ascent of the smallest dihedral angle of the star (of the smallest radius ratio
+    /// once every angle clears its target) for vertex `v`: the direction is the point of least
+    /// norm in the convex hull of the gradients of the tets within a tolerance of the worst
+    /// (numerical gradients), the step halves until the key improves.
+    fn ascent(
+        &mut self,
+        v: u32,
+        star: &[u32],
+        limit: f64,
+        h: f64,
+        mut cur: Vec3,
+        mut cur_k: Key,
+    ) -> (Vec3, Key) {
+        let mut vals = vec![(0.0, 0.0); star.len()];
+        let delta = 1e-6 * h;
+        for _ in 0..24 {
+            let by_d = cur_k.d < self.dt;
+            if !by_d && cur_k.r >= self.rt {
+                break;
+            }
+            for (i, &s) in star.iter().enumerate() {
+                vals[i] = self.raw_one(v, cur, s);
+            }
+            let f = |x: (f64, f64)| if by_d { x.0 } else { x.1 };
+            let fmin = vals.iter().map(|&x| f(x)).fold(f64::INFINITY, f64::min);
+            let tol = if by_d { 0.5 } else { 0.02 };
+            let mut grads: Vec<Vec3> = Vec::new();
+            for (i, &s) in star.iter().enumerate() {
+                if f(vals[i]) > fmin + tol {
+                    continue;
+                }
+                let mut g = [0.0; 3];
+                for a in 0..3 {
+                    let mut xp = cur;
+                    xp[a] += delta;
+                    let mut xm = cur;
+                    xm[a] -= delta;
+                    let fp = f(self.raw_one(v, xp, s));
+                    let fm = f(self.raw_one(v, xm, s));
+                    g[a] = (fp - fm) / (2.0 * delta);
+                }
+                grads.push(g);
+            }
+            let d = min_norm_point(&grads);
+            let dn2 = dot(d, d);
+            if !(dn2 > 0.0 && dn2.is_finite()) {
+                break;
+            }
+            let target = if by_d { self.dt } else { self.rt };
+            let mut alpha = ((target - fmin) / dn2).min(0.3 * h / dn2.sqrt());
+            let mut moved = false;
+            for _ in 0..12 {
+                let x = add(cur, scale(d, alpha));
+                let k = self.eval_star(v, x, star, limit, cur_k);
+                if k.d > 0.0 && k.better(cur_k) {
+                    cur = x;
+                    cur_k = k;
+                    moved = true;
+                    break;
+                }
+                alpha *= 0.5;
+            }
+            if !moved {
+                break;
+            }
+        }
+        (cur, cur_k)
+    }
+
     fn apply_position(&mut self, v: u32, x: Vec3, star: &[u32]) {
         self.x[v as usize] = x;
         let limit = self.bound(self.r[star[0] as usize]);
         for &s in star {
             let tet = self.t[s as usize];
             self.q[s as usize] = self.eval(&tet, limit);
+            for &w in &tet {
+                self.vstamp[w as usize] = self.clock;
+            }
         }
     }
 
@@ -826,6 +966,7 @@ impl Work {
         self.x.push(c);
         self.vt.push(Vec::new());
         self.fixed_v.push(false);
+        self.vstamp.push(self.clock);
         let limit = self.bound(reg);
         let olds: Vec<[u32; 4]> = cav.iter().map(|&x| self.t[x as usize]).collect();
         for &x in &cav {
@@ -867,12 +1008,14 @@ impl Work {
         self.t.truncate(n_keep);
         self.r.truncate(n_keep);
         self.q.truncate(n_keep);
+        self.tried.truncate(n_keep);
         for (x, ot) in cav.iter().zip(olds) {
             self.revive(*x, ot);
         }
         self.x.pop();
         self.vt.pop();
         self.fixed_v.pop();
+        self.vstamp.pop();
         false
     }
 
@@ -899,6 +1042,146 @@ impl Work {
         self.try_insert(&tet)
     }
 
+    // ------------------------------------------------------------------------------------------
+    // removal of an interior vertex by collapsing it onto a neighbour
+
+    /// Collapse the interior vertex `x` onto its neighbour `y`: the tets of edge `x–y` vanish and
+    /// `y` takes the place of `x` in the others. Kept when the link condition holds, every new
+    /// tet is positive, the volume of the star is unchanged and the new tets beat the old star.
+    fn try_collapse(&mut self, x: u32, y: u32) -> bool {
+        if self.fixed_v[x as usize] {
+            return false;
+        }
+        let star = self.star(x);
+        let reg = self.r[star[0] as usize];
+        if star.iter().any(|&s| self.r[s as usize] != reg) {
+            return false;
+        }
+        let ring: Vec<u32> = star
+            .iter()
+            .copied()
+            .filter(|&s| self.t[s as usize].contains(&y))
+            .collect();
+        if ring.is_empty() {
+            return false;
+        }
+        // link condition: a vertex adjacent to both x and y lies in a tet of the edge x–y, and an
+        // edge w–z forming triangles with both x and y forms a tet with the edge
+        let nbrs = |w: &Work, a: u32| -> Vec<u32> {
+            let mut n: Vec<u32> = w.vt[a as usize]
+                .iter()
+                .flat_map(|&s| w.t[s as usize])
+                .filter(|&q| q != a)
+                .collect();
+            n.sort_unstable();
+            n.dedup();
+            n
+        };
+        let nx = nbrs(self, x);
+        let ny = nbrs(self, y);
+        let mut ring_v: Vec<u32> = ring
+            .iter()
+            .flat_map(|&s| self.t[s as usize])
+            .filter(|&q| q != x && q != y)
+            .collect();
+        ring_v.sort_unstable();
+        ring_v.dedup();
+        for w in &nx {
+            if *w != y && ny.binary_search(w).is_ok() && ring_v.binary_search(w).is_err() {
+                return false;
+            }
+        }
+        let tri_edges = |w: &Work, a: u32| -> HashSet<[u32; 2]> {
+            let mut e = HashSet::new();
+            for &s in &w.vt[a as usize] {
+                let o: Vec<u32> = w.t[s as usize]
+                    .iter()
+                    .copied()
+                    .filter(|&q| q != a)
+                    .collect();
+                e.insert(sorted2(o[0], o[1]));
+                e.insert(sorted2(o[0], o[2]));
+                e.insert(sorted2(o[1], o[2]));
+            }
+            e
+        };
+        let ex = tri_edges(self, x);
+        let ey = tri_edges(self, y);
+        let mut ring_e: HashSet<[u32; 2]> = HashSet::new();
+        for &s in &ring {
+            let o: Vec<u32> = self.t[s as usize]
+                .iter()
+                .copied()
+                .filter(|&q| q != x && q != y)
+                .collect();
+            ring_e.insert(sorted2(o[0], o[1]));
+        }
+        for e in &ex {
+            if !e.contains(&y) && ey.contains(e) && !ring_e.contains(e) {
+                return false;
+            }
+        }
+        let limit = self.bound(reg);
+        let old = self.key_of(&star);
+        let mut new = Vec::with_capacity(star.len());
+        let mut keys = Vec::with_capacity(star.len());
+        let mut key = Key::TOP;
+        for &s in &star {
+            let tet = self.t[s as usize];
+            if tet.contains(&y) {
+                continue;
+            }
+            let nt = tet.map(|q| if q == x { y } else { q });
+            let k = self.eval(&nt, limit);
+            if k.d <= 0.0 {
+                return false;
+            }
+            key = key.meet(k);
+            new.push(nt);
+            keys.push(k);
+        }
+        if !key.better(old) {
+            return false;
+        }
+        let olds: Vec<[u32; 4]> = star.iter().map(|&s| self.t[s as usize]).collect();
+        let old_vol = self.volume_of(&olds);
+        let new_vol = self.volume_of(&new);
+        if (new_vol - old_vol).abs() > 1e-9 * old_vol.abs() {
+            return false;
+        }
+        for &s in &star {
+            self.kill(s);
+        }
+        for (nt, k) in new.iter().zip(keys) {
+            self.add(*nt, reg, k);
+        }
+        self.rep.vertex_removals += 1;
+        self.removed.insert(x);
+        true
+    }
+
+    fn try_collapses(&mut self, t: u32) -> bool {
+        let tet = self.t[t as usize];
+        for &x in &tet {
+            if self.fixed_v[x as usize] {
+                continue;
+            }
+            let mut nbr: Vec<u32> = self.vt[x as usize]
+                .iter()
+                .flat_map(|&s| self.t[s as usize])
+                .filter(|&q| q != x)
+                .collect();
+            nbr.sort_unstable();
+            nbr.dedup();
+            for y in nbr {
+                if self.try_collapse(x, y) {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
     fn improve(&mut self, t: u32) -> bool {
         for k in 0..4 {
             if self.try_flip23(t, k) {
@@ -916,11 +1199,48 @@ impl Work {
                 return true;
             }
         }
-        if self.steiner && self.alive(t) {
+        if self.try_collapses(t) {
+            return true;
+        }
+        // vertex insertion (the costly step) only for tets that miss the targets themselves
+        let k = self.q[t as usize];
+        let hard = k.d < self.hard_d || k.r < 0.5 * self.hard_r;
+        if self.steiner && hard && self.alive(t) {
             return self.try_splits(t);
         }
         false
     }
+}
+
+/// The point of least norm in the convex hull of `g` (Frank–Wolfe iterations; exact enough for a
+/// search direction). Zero for an empty set.
+fn min_norm_point(g: &[Vec3]) -> Vec3 {
+    let Some(&first) = g.first() else {
+        return [0.0; 3];
+    };
+    let mut x = first;
+    for _ in 0..64 {
+        let (mut bi, mut bv) = (0, f64::INFINITY);
+        for (i, gi) in g.iter().enumerate() {
+            let v = dot(*gi, x);
+            if v < bv {
+                bv = v;
+                bi = i;
+            }
+        }
+        let xx = dot(x, x);
+        if xx - bv <= 1e-12 * xx {
+            break;
+        }
+        let e = sub(g[bi], x);
+        let ee = dot(e, e);
+        if ee <= 0.0 {
+            break;
+        }
+        let t = (-dot(x, e) / ee).clamp(0.0, 1.0);
+        x = add(x, scale(e, t));
+    }
+    x
 }
 
 /// Quality figures of a tet list: (min dihedral, fraction with ratio > 1/3, number below the
@@ -964,22 +1284,21 @@ fn check_options(o: &TetOptOptions) -> Result<()> {
             o.min_radius_ratio
         )));
     }
-    if !(o.dihedral_margin_deg >= 0.0 && o.dihedral_margin_deg.is_finite())
-        || !(o.radius_ratio_margin >= 0.0 && o.radius_ratio_margin.is_finite())
-    {
+    let ok = |x: f64| x.is_finite() && x >= 0.0;
+    if !ok(o.dihedral_margin_deg) || !ok(o.radius_ratio_margin) {
         return Err(Error::InvalidArgument(
             "dihedral_margin_deg and radius_ratio_margin must be finite and non-negative".into(),
         ));
     }
     for &(r, v) in &o.max_volume {
-        if !(v > 0.0) {
+        if v.is_nan() || v <= 0.0 {
             return Err(Error::InvalidArgument(format!(
                 "max_volume of region {r} must be positive, got {v}"
             )));
         }
     }
     if let Some(v) = o.global_max_volume {
-        if !(v > 0.0) {
+        if v.is_nan() || v <= 0.0 {
             return Err(Error::InvalidArgument(format!(
                 "global_max_volume must be positive, got {v}"
             )));
@@ -989,8 +1308,8 @@ fn check_options(o: &TetOptOptions) -> Result<()> {
 }
 
 /// Improve the tets of `mesh` worse than the targets without touching its boundary (see the module
-/// documentation). Returns the new mesh (same boundary faces, markers and tables; inserted
-/// vertices appended) and what was done.
+/// documentation). Returns the new mesh (the same boundary triangles, markers and tables;
+/// inserted vertices appended, collapsed ones dropped) and what was done.
 ///
 /// # Errors
 /// [`Error::InvalidArgument`] for options out of range; [`Error::InvalidMesh`] when the arrays do
@@ -1129,9 +1448,15 @@ pub fn optimize_tets(mesh: &TetMesh, options: &TetOptOptions) -> Result<(TetMesh
         fixed_e,
         dt,
         rt,
+        hard_d: options.min_dihedral_deg,
+        hard_r: options.min_radius_ratio,
         bounds,
         work: 0,
         steiner: options.steiner_points,
+        clock: 1,
+        vstamp: vec![0; n],
+        tried: vec![0; mesh.tets.len()],
+        removed: HashSet::new(),
     };
     let (dmin, rmin) = (options.min_dihedral_deg, options.min_radius_ratio);
     let mut history: Vec<usize> = Vec::new();
@@ -1174,26 +1499,44 @@ pub fn optimize_tets(mesh: &TetMesh, options: &TetOptOptions) -> Result<(TetMesh
                 continue;
             }
             let k = w.q[t as usize];
-            if !(k.d < dt || k.r < rt) {
+            if !(k.d < dt || k.r < rt) || w.unchanged_since_tried(t) {
                 continue;
             }
+            w.clock += 1;
             if w.improve(t) {
                 changed += 1;
+                w.clock += 1;
+            } else if w.alive(t) {
+                w.tried[t as usize] = w.clock;
             }
         }
         if changed == 0 || w.rep.budget_exhausted {
             break;
         }
     }
+    // drop the collapsed vertices; the others keep their order
+    let mut new_id: Vec<u32> = Vec::with_capacity(w.x.len());
+    let mut positions = Vec::with_capacity(w.x.len());
+    for (v, p) in w.x.iter().enumerate() {
+        new_id.push(positions.len() as u32);
+        if !w.removed.contains(&(v as u32)) {
+            positions.push(*p);
+        }
+    }
     let mut tets = Vec::with_capacity(w.t.len());
     let mut regions = Vec::with_capacity(w.t.len());
     for (t, r) in w.t.iter().zip(&w.r) {
         if t[0] != u32::MAX {
-            tets.push(*t);
+            tets.push(t.map(|v| new_id[v as usize]));
             regions.push(*r);
         }
     }
-    let (mind1, frac1, nd1, nr1) = figures(&w.x, &tets, options);
+    let boundary_faces: Vec<[u32; 3]> = mesh
+        .boundary_faces
+        .iter()
+        .map(|f| f.map(|v| new_id[v as usize]))
+        .collect();
+    let (mind1, frac1, nd1, nr1) = figures(&positions, &tets, options);
     let mut rep = w.rep;
     rep.work = w.work;
     rep.n_tets_after = tets.len();
@@ -1202,10 +1545,10 @@ pub fn optimize_tets(mesh: &TetMesh, options: &TetOptOptions) -> Result<(TetMesh
     rep.n_below_min_dihedral_after = nd1;
     rep.n_below_min_radius_ratio_after = nr1;
     let out = TetMesh {
-        positions: w.x,
+        positions,
         tets,
         regions,
-        boundary_faces: mesh.boundary_faces.clone(),
+        boundary_faces,
         boundary_markers: mesh.boundary_markers.clone(),
         region_table: mesh.region_table.clone(),
         boundary_table: mesh.boundary_table.clone(),
