@@ -151,6 +151,11 @@ class TetOptReport:
     n_below_min_dihedral_after: int
     n_below_min_radius_ratio_before: int
     n_below_min_radius_ratio_after: int
+    #: no tet mesh with this boundary has a smallest dihedral above this (degrees; 180: no bound):
+    #: at a boundary edge whose faces make a wedge of angle a in a region, one tet (whose shape the
+    #: two faces fix) spans the wedge or several share a, one with at most a/2
+    surface_bound_deg: float = 180.0
+    surface_bound_edge: tuple[int, int] | None = None  #: the boundary edge giving that bound
     seconds: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:

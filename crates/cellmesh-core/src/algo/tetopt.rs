@@ -154,6 +154,13 @@ pub struct TetOptReport {
     /// Tets with a radius ratio below `min_radius_ratio`.
     pub n_below_min_radius_ratio_before: usize,
     pub n_below_min_radius_ratio_after: usize,
+    /// No tet mesh with this boundary can have a smallest dihedral angle above this (degrees;
+    /// 180 when the boundary sets no bound): at a boundary edge whose two boundary faces make a
+    /// wedge of angle α inside a region, either one tet spans the wedge (the tet on those two
+    /// faces, whose shape is fixed) or several share α, one with at most α/2.
+    pub surface_bound_deg: f64,
+    /// The boundary edge (input vertex ids) giving `surface_bound_deg`.
+    pub surface_bound_edge: Option<[u32; 2]>,
 }
 
 /// Quality pair: (smallest dihedral, degrees; radius ratio), clipped at the targets when used as a
@@ -1243,6 +1250,68 @@ fn min_norm_point(g: &[Vec3]) -> Vec3 {
     x
 }
 
+/// The bound [`TetOptReport::surface_bound_deg`] and its edge.
+fn surface_bound(
+    x: &[Vec3],
+    tets: &[[u32; 4]],
+    regions: &[i32],
+    fixed_e: &HashSet<[u32; 2]>,
+    fixed_f: &HashSet<[u32; 3]>,
+) -> (f64, Option<[u32; 2]>) {
+    use std::collections::BTreeMap;
+    // (edge, region) -> (wedge angle, third vertices of the boundary faces at the edge)
+    let mut fans: BTreeMap<([u32; 2], i32), (f64, Vec<u32>)> = BTreeMap::new();
+    for (t, &r) in tets.iter().zip(regions) {
+        let p = [
+            x[t[0] as usize],
+            x[t[1] as usize],
+            x[t[2] as usize],
+            x[t[3] as usize],
+        ];
+        let dih = crate::algo::quality::tet_dihedrals(p);
+        for (k, &(i, j)) in EDGES.iter().enumerate() {
+            let e = sorted2(t[i], t[j]);
+            if !fixed_e.contains(&e) {
+                continue;
+            }
+            let entry = fans.entry((e, r)).or_insert((0.0, Vec::new()));
+            entry.0 += dih[k].to_degrees();
+            for o in (0..4).filter(|&o| o != i && o != j) {
+                if fixed_f.contains(&sorted3([t[i], t[j], t[o]])) {
+                    entry.1.push(t[o]);
+                }
+            }
+        }
+    }
+    let mut best = (180.0, None);
+    for ((e, _), (alpha, far)) in &fans {
+        // far holds the third vertex of each boundary face at the edge (in this region): the
+        // cap tet is spanned by the edge and those two vertices
+        let bound = if far.len() == 2 && *alpha < 180.0 {
+            let (c, d) = (far[0], far[1]);
+            let a = [x[e[0] as usize], x[e[1] as usize]];
+            let mut cap = [a[0], a[1], x[c as usize], x[d as usize]];
+            if !positively_oriented(&cap) {
+                cap.swap(0, 1);
+            }
+            let q = if positively_oriented(&cap) {
+                tet_quality(&cap).0
+            } else {
+                0.0
+            };
+            q.max(alpha / 2.0)
+        } else if far.len() == 2 {
+            alpha / 2.0
+        } else {
+            continue;
+        };
+        if bound < best.0 {
+            best = (bound, Some(*e));
+        }
+    }
+    best
+}
+
 /// Quality figures of a tet list: (min dihedral, fraction with ratio > 1/3, number below the
 /// dihedral target, number below the ratio target).
 fn figures(x: &[Vec3], tets: &[[u32; 4]], o: &TetOptOptions) -> (f64, f64, usize, usize) {
@@ -1426,8 +1495,9 @@ pub fn optimize_tets(mesh: &TetMesh, options: &TetOptOptions) -> Result<(TetMesh
         }
     }
     let (mind0, frac0, nd0, nr0) = figures(&x, &mesh.tets, options);
+    let (bound, bound_edge) = surface_bound(&x, &mesh.tets, &mesh.regions, &fixed_e, &fixed_f);
     let n_work = q.iter().filter(|k| k.d < dt || k.r < rt).count() as u64;
-    let budget = options.work_budget.unwrap_or(2_000_000 + 20_000 * n_work);
+    let budget = options.work_budget.unwrap_or(1_000_000 + 5_000 * n_work);
     let mut w = Work {
         x,
         t: mesh.tets.clone(),
@@ -1442,6 +1512,8 @@ pub fn optimize_tets(mesh: &TetMesh, options: &TetOptOptions) -> Result<(TetMesh
             fraction_radius_ratio_above_third_before: frac0,
             n_below_min_dihedral_before: nd0,
             n_below_min_radius_ratio_before: nr0,
+            surface_bound_deg: bound,
+            surface_bound_edge: bound_edge,
             ..Default::default()
         },
         fixed_f,
