@@ -8,6 +8,7 @@ mod algo;
 mod conditioning;
 mod convert;
 mod error;
+mod marking;
 mod mesh;
 mod repairing;
 mod tetopt;
@@ -40,6 +41,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(repairing::repair, m)?)?;
     m.add_function(wrap_pyfunction!(repairing::remove_self_intersections, m)?)?;
     m.add_function(wrap_pyfunction!(repairing::remesh, m)?)?;
+    m.add_function(wrap_pyfunction!(marking::closest_points_on_patch, m)?)?;
+    m.add_function(wrap_pyfunction!(marking::region_measures, m)?)?;
     m.add_function(wrap_pyfunction!(tetopt::optimize_tets, m)?)?;
     Ok(())
 }
