@@ -52,7 +52,7 @@ from .mesh import Marker, MarkerTable, SurfaceMesh, TetMesh
 from .marking import MarkReport, RegionStats, mark, marker_regions
 from .export import export as export_tetmesh, export_surface
 from .export.vertex_function import export_vertex_function
-from .tetmesh import TetReport, apply_face_groups, tetmesh  # binds cellmesh.tetmesh to the function
+from .tetmesh import TetOptReport, TetReport, apply_face_groups, optimize_tets, tetmesh  # binds cellmesh.tetmesh to the function
 from .verification import Check, Verification, verify
 
 __version__: str = _core.__version__
@@ -83,6 +83,8 @@ __all__ = [
     "TetQuality",
     "tetmesh",
     "TetReport",
+    "optimize_tets",
+    "TetOptReport",
     "apply_face_groups",
     "export_tetmesh",
     "export_surface",

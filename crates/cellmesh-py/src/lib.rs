@@ -12,6 +12,7 @@ mod error;
 mod marking;
 mod mesh;
 mod repairing;
+mod tetopt;
 
 use pyo3::prelude::*;
 
@@ -45,5 +46,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(marking::region_measures, m)?)?;
     m.add_function(wrap_pyfunction!(curvature::curvature, m)?)?;
     m.add_function(wrap_pyfunction!(curvature::umbilics, m)?)?;
+    m.add_function(wrap_pyfunction!(tetopt::optimize_tets, m)?)?;
     Ok(())
 }

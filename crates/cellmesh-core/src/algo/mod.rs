@@ -16,4 +16,5 @@ pub mod remeshing;
 pub mod repair;
 pub mod report;
 pub mod smoothing;
+pub mod tetopt;
 pub mod validate;
