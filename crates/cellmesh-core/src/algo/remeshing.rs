@@ -145,7 +145,8 @@ pub struct RemeshReport {
     /// rounds ran out).
     pub n_self_intersecting_pairs: usize,
     /// Faces cut out and faces filled in by the last-resort self-intersection removal (0 when the
-    /// repair rounds left no self-intersection). The deviation figures are those of the mesh
+    /// repair rounds left no self-intersection, and no near contact TetGen would reject under
+    /// the strict rules of `intersection_removal`). The deviation figures are those of the mesh
     /// before this step; the refilled patches are faired and local.
     pub untangled_faces_removed: usize,
     pub untangled_faces_added: usize,
@@ -340,13 +341,16 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     let mut pairs_left = best.pairs.len();
     // last resort: self-intersections the repair rounds left (the face cap or the round budget
     // stopped them) are cut out and refilled locally, when that keeps the topology
-    if pairs_left > 0 && !input_had_selfint {
+    // (under the strict rules: also the near contacts and touching faces TetGen rejects, which
+    // the MeshLab rules of the repair rounds let through)
+    if !input_had_selfint {
         let opts = IntersectionRemovalOptions {
             contacts: ComponentContacts::Separate,
             ..IntersectionRemovalOptions::default()
         };
         if let Ok((fixed, rep)) = remove_self_intersections(&out, &opts) {
-            if rep.pairs_after == 0
+            if rep.pairs_before > 0
+                && rep.pairs_after == 0
                 && rep.holes_left_open == 0
                 && rep.betti_after == rep.betti_before
             {
