@@ -127,6 +127,18 @@ pub fn flip_edges_from(
     edges: Vec<u32>,
     options: &FlipOptions,
 ) -> Result<FlipReport> {
+    flip_edges_tracked(mesh, edges, options, &mut Vec::new())
+}
+
+/// [`flip_edges_from`] that also appends the id of every flipped edge to `flipped`, in the
+/// order of the flips (an edge flipped twice is listed twice). A flip changes only the two
+/// faces of its edge.
+pub(crate) fn flip_edges_tracked(
+    mesh: &mut HalfedgeMesh,
+    edges: Vec<u32>,
+    options: &FlipOptions,
+    flipped_edges: &mut Vec<u32>,
+) -> Result<FlipReport> {
     if let Some(&e) = edges.iter().find(|&&e| e as usize >= mesh.edge_capacity()) {
         return Err(Error::InvalidArgument(format!(
             "edge {e} is out of range ({} edges)",
@@ -216,6 +228,7 @@ pub fn flip_edges_from(
                     mesh.flip(edge)
                         .expect("evaluate checked every precondition of flip");
                     flipped += 1;
+                    flipped_edges.push(e);
                     for side in [edge.halfedge(0), edge.halfedge(1)] {
                         let n = mesh.next(side);
                         next_dirty.push(e);

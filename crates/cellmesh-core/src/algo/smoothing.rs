@@ -67,10 +67,10 @@
 use rayon::prelude::*;
 
 use super::lst::{
-    add_outer, face_area_normals, normalize_or_zero, rings_of, vertex_normals_from, RingScratch,
+    add_outer, face_area_normals, normalize_or_zero, rings_of, RingScratch,
     Sym3,
 };
-use super::flips::{flip_edges_from, FlipOptions};
+use super::flips::{flip_edges_tracked, FlipOptions};
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dist, dot, norm, scale, sub, Vec3};
 use crate::mesh::{EdgeId, EdgeTable, FaceId, HalfedgeMesh, SurfaceMesh, VertexFaces, VertexId};
@@ -214,21 +214,207 @@ enum Kind {
     Fixed,
 }
 
-/// Per-pass topology: ordered one-rings (CSR) and what each vertex may do.
+/// Per-vertex lists of `u32` (CSR) with spare room after every list, so the lists of a few
+/// vertices can be rewritten in place when the faces around them change (flips), without
+/// copying the others. Slot `v` is `data[start[v]..start[v + 1]]`; its list is the first
+/// `len[v]` entries.
+struct Slots {
+    start: Vec<u32>,
+    len: Vec<u32>,
+    data: Vec<u32>,
+}
+
+/// Vertices per parallel block of [`Slots`] builds and updates.
+const BLOCK: usize = 4096;
+
+impl Slots {
+    #[inline]
+    fn of(&self, v: usize) -> &[u32] {
+        let s = self.start[v] as usize;
+        &self.data[s..s + self.len[v] as usize]
+    }
+
+    /// The lists of vertices `0..n`, `fill(v, scratch, out)` appending the list of `v` to
+    /// `out`, each slot with `slack` spare entries. Parallel blocks; the result does not depend
+    /// on the number of threads.
+    fn build<S, F>(n: usize, slack: u32, fill: F) -> Self
+    where
+        S: Default,
+        F: Fn(usize, &mut S, &mut Vec<u32>) + Sync,
+    {
+        Self::build_with(n, slack, fill).0
+    }
+
+    /// [`Self::build`] where `fill` also returns a value per vertex, collected in order.
+    fn build_with<S, T, F>(n: usize, slack: u32, fill: F) -> (Self, Vec<T>)
+    where
+        S: Default,
+        T: Send,
+        F: Fn(usize, &mut S, &mut Vec<u32>) -> T + Sync,
+    {
+        let blocks: Vec<(Vec<u32>, Vec<u32>, Vec<T>)> = (0..n.div_ceil(BLOCK))
+            .into_par_iter()
+            .map(|b| {
+                let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(n));
+                let mut scratch = S::default();
+                let mut data = Vec::with_capacity((hi - lo) * (8 + slack as usize));
+                let mut lens = Vec::with_capacity(hi - lo);
+                let mut side = Vec::with_capacity(hi - lo);
+                for v in lo..hi {
+                    let before = data.len();
+                    side.push(fill(v, &mut scratch, &mut data));
+                    lens.push((data.len() - before) as u32);
+                    data.resize(data.len() + slack as usize, 0);
+                }
+                (data, lens, side)
+            })
+            .collect();
+        let mut start = Vec::with_capacity(n + 1);
+        start.push(0u32);
+        let mut len = Vec::with_capacity(n);
+        for (_, lens, _) in &blocks {
+            for &l in lens {
+                let last = *start.last().unwrap();
+                start.push(last + l + slack);
+                len.push(l);
+            }
+        }
+        let mut parts = Vec::with_capacity(blocks.len());
+        let mut side = Vec::with_capacity(n);
+        for (d, _, t) in blocks {
+            parts.push(d);
+            side.extend(t);
+        }
+        (
+            Slots {
+                start,
+                len,
+                data: concat_parallel(parts),
+            },
+            side,
+        )
+    }
+
+    /// [`Self::build`] of the lists of `csr` (offsets, values), with `slack` spare entries.
+    fn from_csr(offsets: &[u32], values: &[u32], slack: u32) -> Self {
+        let n = offsets.len() - 1;
+        Self::build(n, slack, |v, _: &mut (), out| {
+            out.extend_from_slice(&values[offsets[v] as usize..offsets[v + 1] as usize])
+        })
+    }
+
+    /// Rewrite the lists of the vertices marked in `which`: `fill(v, old, scratch, out)` puts
+    /// the new list of `v` into the empty `out`, given its `old` list, and returns the value
+    /// for `side[v]`. Returns false when a new list does not fit its slot; the slots are then
+    /// partly rewritten and must be built again.
+    fn update<S, T, F>(&mut self, which: &[bool], side: &mut [T], fill: F) -> bool
+    where
+        S: Default,
+        T: Send,
+        F: Fn(usize, &[u32], &mut S, &mut Vec<u32>) -> T + Sync,
+    {
+        let n = self.len.len();
+        // the slots of every block, split off one after the other
+        let mut rest: &mut [u32] = &mut self.data;
+        let mut pieces = Vec::with_capacity(n.div_ceil(BLOCK));
+        for b in 0..n.div_ceil(BLOCK) {
+            let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(n));
+            let size = (self.start[hi] - self.start[lo]) as usize;
+            let (piece, tail) = std::mem::take(&mut rest).split_at_mut(size);
+            pieces.push(piece);
+            rest = tail;
+        }
+        let start = &self.start;
+        pieces
+            .into_par_iter()
+            .zip(self.len.par_chunks_mut(BLOCK))
+            .zip(side.par_chunks_mut(BLOCK))
+            .enumerate()
+            .map(|(b, ((piece, lens), side))| {
+                let lo = b * BLOCK;
+                let base = start[lo] as usize;
+                let mut scratch = S::default();
+                let mut out = Vec::new();
+                let mut fits = true;
+                for i in 0..lens.len() {
+                    let v = lo + i;
+                    if !which[v] {
+                        continue;
+                    }
+                    let s = start[v] as usize - base;
+                    let cap = (start[v + 1] - start[v]) as usize;
+                    out.clear();
+                    side[i] = fill(v, &piece[s..s + lens[i] as usize], &mut scratch, &mut out);
+                    if out.len() > cap {
+                        fits = false;
+                        continue;
+                    }
+                    piece[s..s + out.len()].copy_from_slice(&out);
+                    lens[i] = out.len() as u32;
+                }
+                fits
+            })
+            .reduce(|| true, |a, b| a && b)
+    }
+}
+
+/// The concatenation of `parts`, copied in parallel.
+fn concat_parallel(parts: Vec<Vec<u32>>) -> Vec<u32> {
+    let total: usize = parts.iter().map(Vec::len).sum();
+    let mut out = vec![0u32; total];
+    let mut rest: &mut [u32] = &mut out;
+    let mut pieces = Vec::with_capacity(parts.len());
+    for p in &parts {
+        let (piece, tail) = std::mem::take(&mut rest).split_at_mut(p.len());
+        pieces.push(piece);
+        rest = tail;
+    }
+    pieces
+        .into_par_iter()
+        .zip(parts.par_iter())
+        .for_each(|(dst, src)| dst.copy_from_slice(src));
+    out
+}
+
+/// Faces around every vertex, ascending: [`VertexFaces`] or its in-place updatable form.
+trait Incidence: Sync {
+    fn faces_of(&self, v: usize) -> &[u32];
+}
+
+impl Incidence for VertexFaces {
+    #[inline]
+    fn faces_of(&self, v: usize) -> &[u32] {
+        self.of(v)
+    }
+}
+
+impl Incidence for Slots {
+    #[inline]
+    fn faces_of(&self, v: usize) -> &[u32] {
+        self.of(v)
+    }
+}
+
+/// Spare entries per vertex in the slots of faces, rings and neighbourhoods that flips update
+/// in place (a flip changes a valence by one); a list that outgrows its slot makes them all be
+/// built again.
+const SLACK_RING: u32 = 3;
+const SLACK_NEIGHBOURHOOD: u32 = 8;
+
+/// Per-pass topology: ordered one-rings and what each vertex may do.
 ///
 /// A closed ring `r_0 … r_{N−1}` lists the neighbours counter-clockwise seen from outside
 /// (`[v, r_i, r_{i+1}]` is a face); an open fan `r_0 … r_N` runs from one boundary edge to the
 /// other.
 struct Frame {
-    offsets: Vec<u32>,
-    ring: Vec<u32>,
+    rings: Slots,
     kind: Vec<Kind>,
 }
 
 impl Frame {
     #[inline]
     fn ring(&self, v: usize) -> &[u32] {
-        &self.ring[self.offsets[v] as usize..self.offsets[v + 1] as usize]
+        self.rings.of(v)
     }
 }
 
@@ -248,17 +434,17 @@ struct FrameScratch {
 
 /// Ordered ring of `v` into `out` and its kind.
 #[allow(clippy::too_many_arguments)]
-fn vertex_frame(
+fn vertex_frame<I: Incidence>(
     v: u32,
     mesh: &SurfaceMesh,
-    vf: &VertexFaces,
+    vf: &I,
     unit_normals: &[Vec3],
     rules: &Rules,
     scratch: &mut FrameScratch,
     out: &mut Vec<u32>,
 ) -> Kind {
     let start_len = out.len();
-    let fs = vf.of(v as usize);
+    let fs = vf.faces_of(v as usize);
     let wedges = &mut scratch.wedges;
     wedges.clear();
     let mut bad = fs.is_empty() || mesh.positions[v as usize].iter().any(|x| !x.is_finite());
@@ -382,101 +568,62 @@ fn vertex_frame(
     }
 }
 
-/// Build the frame of every vertex, in parallel blocks concatenated in order.
-fn build_frame(mesh: &SurfaceMesh, vf: &VertexFaces, area_normals: &[Vec3], rules: &Rules) -> Frame {
+/// Build the frame of every vertex, with `slack` spare entries per ring.
+fn build_frame<I: Incidence>(
+    mesh: &SurfaceMesh,
+    vf: &I,
+    area_normals: &[Vec3],
+    rules: &Rules,
+    slack: u32,
+) -> Frame {
     let unit: Vec<Vec3> = if rules.feature_cos.is_some() {
         area_normals.par_iter().map(|&n| normalize_or_zero(n)).collect()
     } else {
         Vec::new()
     };
-    const BLOCK: usize = 4096;
-    let nv = mesh.n_vertices();
-    let blocks: Vec<(Vec<u32>, Vec<u32>, Vec<Kind>)> = (0..nv.div_ceil(BLOCK))
-        .into_par_iter()
-        .map(|b| {
-            let lo = b * BLOCK;
-            let hi = (lo + BLOCK).min(nv);
-            let mut scratch = FrameScratch::default();
-            let mut ring = Vec::with_capacity((hi - lo) * 7);
-            let mut lens = Vec::with_capacity(hi - lo);
-            let mut kinds = Vec::with_capacity(hi - lo);
-            for v in lo..hi {
-                let before = ring.len();
-                kinds.push(vertex_frame(
-                    v as u32,
-                    mesh,
-                    vf,
-                    &unit,
-                    rules,
-                    &mut scratch,
-                    &mut ring,
-                ));
-                lens.push((ring.len() - before) as u32);
-            }
-            (ring, lens, kinds)
-        })
-        .collect();
-    concat_frame(blocks, nv)
+    let (rings, kind) = Slots::build_with(
+        mesh.n_vertices(),
+        slack,
+        |v, scratch: &mut FrameScratch, out| {
+            vertex_frame(v as u32, mesh, vf, &unit, rules, scratch, out)
+        },
+    );
+    Frame { rings, kind }
 }
 
-/// Concatenate per-block rings, ring lengths and kinds into a [`Frame`].
-fn concat_frame(blocks: Vec<(Vec<u32>, Vec<u32>, Vec<Kind>)>, nv: usize) -> Frame {
-    let mut offsets = Vec::with_capacity(nv + 1);
-    offsets.push(0u32);
-    let total: usize = blocks.iter().map(|b| b.0.len()).sum();
-    let mut ring = Vec::with_capacity(total);
-    let mut kind = Vec::with_capacity(nv);
-    for (r, lens, kinds) in blocks {
-        ring.extend_from_slice(&r);
-        for l in lens {
-            let last = *offsets.last().unwrap();
-            offsets.push(last + l);
-        }
-        kind.extend_from_slice(&kinds);
-    }
-    Frame {
-        offsets,
-        ring,
-        kind,
-    }
-}
-
-/// [`build_frame`] after a change of the faces around the vertices marked in `changed`: their
-/// frames are built again, the others copied from `old`. Only valid without dihedral features
-/// (`rules.feature_cos` is `None`), where a frame depends on the faces around its vertex only.
-fn rebuild_frame(
-    old: &Frame,
+/// Rebuild, in place, the frames of the vertices marked in `changed` after a change of the
+/// faces around them. Only valid without dihedral features (`rules.feature_cos` is `None`),
+/// where a frame depends on the faces around its vertex only. False when a ring outgrew its
+/// slot (then the frame must be built again).
+fn rebuild_frame<I: Incidence>(
+    frame: &mut Frame,
     changed: &[bool],
     mesh: &SurfaceMesh,
-    vf: &VertexFaces,
+    vf: &I,
     rules: &Rules,
-) -> Frame {
+) -> bool {
     debug_assert!(rules.feature_cos.is_none());
-    const BLOCK: usize = 4096;
-    let nv = mesh.n_vertices();
-    let blocks: Vec<(Vec<u32>, Vec<u32>, Vec<Kind>)> = (0..nv.div_ceil(BLOCK))
-        .into_par_iter()
-        .map(|b| {
-            let lo = b * BLOCK;
-            let hi = (lo + BLOCK).min(nv);
-            let mut scratch = FrameScratch::default();
-            let mut ring = Vec::with_capacity(old.offsets[hi] as usize - old.offsets[lo] as usize + 64);
-            let mut lens = Vec::with_capacity(hi - lo);
-            let mut kinds = Vec::with_capacity(hi - lo);
-            for v in lo..hi {
-                let before = ring.len();
-                if changed[v] {
-                    kinds.push(vertex_frame(v as u32, mesh, vf, &[], rules, &mut scratch, &mut ring));
-                } else {
-                    ring.extend_from_slice(old.ring(v));
-                    kinds.push(old.kind[v]);
-                }
-                lens.push((ring.len() - before) as u32);
-            }
-            (ring, lens, kinds)
+    frame
+        .rings
+        .update(changed, &mut frame.kind, |v, _, scratch: &mut FrameScratch, out| {
+            vertex_frame(v as u32, mesh, vf, &[], rules, scratch, out)
         })
-        .collect();
-    concat_frame(blocks, nv)
+}
+
+/// Unit vertex normals from face area-normals, as `lst::vertex_normals_from` (the same sums in the
+/// same order) for any [`Incidence`].
+fn vertex_normals_of<I: Incidence>(face_normals: &[Vec3], vf: &I, n: usize) -> Vec<Vec3> {
+    (0..n)
+        .into_par_iter()
+        .map(|v| {
+            let mut s = [0.0; 3];
+            for &f in vf.faces_of(v) {
+                let fnrm = face_normals[f as usize];
+                s = [s[0] + fnrm[0], s[1] + fnrm[1], s[2] + fnrm[2]];
+            }
+            normalize_or_zero(s)
+        })
+        .collect()
 }
 
 /// `marked` grown by `passes` rings of `frame`.
@@ -686,6 +833,11 @@ fn slide_on_curve(
     pb: Vec3,
     curves: &Curves,
 ) -> Vec3 {
+    if curves.segment[v][0] == u32::MAX {
+        // a vertex that became a curve vertex only after flips changed the feature edges (with
+        // `feature_angle_deg`) has no original polyline to slide on: it stays
+        return x;
+    }
     let (ua, ub) = (normalize_or_zero(sub(x, pa)), normalize_or_zero(sub(pb, x)));
     if dot(ua, ub) < CURVE_CORNER_COS {
         return x;
@@ -774,6 +926,21 @@ fn check_face(
     }
     let p = [new[face[0] as usize], new[face[1] as usize], new[face[2] as usize]];
     let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
+    check_face_with(face, n, old_normal, old, new, angle_cos)
+}
+
+/// [`check_face`] of a face without a repeated vertex id, given its new area normal `n`
+/// (`(b − a) × (c − a)` of its new corners).
+#[inline]
+fn check_face_with(
+    face: [u32; 3],
+    n: Vec3,
+    old_normal: Vec3,
+    old: &[Vec3],
+    new: &[Vec3],
+    angle_cos: Option<f64>,
+) -> Option<Bad> {
+    let p = [new[face[0] as usize], new[face[1] as usize], new[face[2] as usize]];
     let ratio = shape_ratio(n, p);
     if !ratio.is_finite() {
         return Some(Bad::Degenerate);
@@ -805,9 +972,9 @@ struct Skipped {
 /// Undo the updates that would fold or degenerate a face (or, with `angle_cos`, shrink its
 /// smallest angle below the threshold), until no face is bad. Returns the reverted vertex
 /// counts.
-fn guard(
+fn guard<I: Incidence>(
     faces: &[[u32; 3]],
-    vf: &VertexFaces,
+    vf: &I,
     old_normals: &[Vec3],
     old: &[Vec3],
     new: &mut [Vec3],
@@ -843,7 +1010,7 @@ fn guard(
         }
         let mut check: Vec<u32> = reverted
             .iter()
-            .flat_map(|&v| vf.of(v as usize).iter().copied())
+            .flat_map(|&v| vf.faces_of(v as usize).iter().copied())
             .collect();
         check.sort_unstable();
         check.dedup();
@@ -899,93 +1066,44 @@ fn count_kinds(frame: &Frame, report: &mut SmoothReport) {
         .count();
 }
 
-/// The `rings`-ring neighbourhood (CSR) of every vertex that may move, for the LST; empty for
-/// fixed vertices. Built once per topology, so iterations without flips only read it.
-struct Neighbourhoods {
-    offsets: Vec<u32>,
-    vertices: Vec<u32>,
-}
+/// The `rings`-ring neighbourhood of every vertex that may move, for the LST; empty for fixed
+/// vertices. Built once per topology and updated in place after flips, so iterations only
+/// read it.
+struct Neighbourhoods(Slots);
 
 impl Neighbourhoods {
     fn build(frame: &Frame, rings: usize) -> Self {
-        const BLOCK: usize = 4096;
         let nv = frame.kind.len();
-        let blocks: Vec<(Vec<u32>, Vec<u32>)> = (0..nv.div_ceil(BLOCK))
-            .into_par_iter()
-            .map(|b| {
-                let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(nv));
-                let mut scratch = RingScratch::default();
-                let mut out = Vec::with_capacity((hi - lo) * 19);
-                let mut lens = Vec::with_capacity(hi - lo);
-                for v in lo..hi {
-                    if matches!(frame.kind[v], Kind::Fixed) {
-                        lens.push(0);
-                        continue;
-                    }
-                    rings_of(v as u32, rings, nv, |u| frame.ring(u as usize), &mut scratch);
+        Neighbourhoods(Slots::build(
+            nv,
+            SLACK_NEIGHBOURHOOD,
+            |v, scratch: &mut RingScratch, out| {
+                if !matches!(frame.kind[v], Kind::Fixed) {
+                    rings_of(v as u32, rings, nv, |u| frame.ring(u as usize), scratch);
                     out.extend_from_slice(&scratch.set);
-                    lens.push(scratch.set.len() as u32);
                 }
-                (out, lens)
-            })
-            .collect();
-        let mut offsets = Vec::with_capacity(nv + 1);
-        offsets.push(0u32);
-        let mut vertices = Vec::with_capacity(blocks.iter().map(|b| b.0.len()).sum());
-        for (out, lens) in blocks {
-            vertices.extend_from_slice(&out);
-            for l in lens {
-                let last = *offsets.last().unwrap();
-                offsets.push(last + l);
-            }
-        }
-        Neighbourhoods { offsets, vertices }
+            },
+        ))
     }
 
-    /// [`Self::build`] for the vertices marked in `affected` (their neighbourhood may have
-    /// changed), copying the others.
-    fn rebuild(&self, frame: &Frame, rings: usize, affected: &[bool]) -> Self {
-        const BLOCK: usize = 4096;
+    /// Build again, in place, the neighbourhoods of the vertices marked in `affected` (their
+    /// neighbourhood may have changed). False when one outgrew its slot (then build them all
+    /// again).
+    fn rebuild(&mut self, frame: &Frame, rings: usize, affected: &[bool]) -> bool {
         let nv = frame.kind.len();
-        let blocks: Vec<(Vec<u32>, Vec<u32>)> = (0..nv.div_ceil(BLOCK))
-            .into_par_iter()
-            .map(|b| {
-                let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(nv));
-                let mut scratch = RingScratch::default();
-                let old_len = self.offsets[hi] as usize - self.offsets[lo] as usize;
-                let mut out = Vec::with_capacity(old_len + 256);
-                let mut lens = Vec::with_capacity(hi - lo);
-                for v in lo..hi {
-                    if matches!(frame.kind[v], Kind::Fixed) {
-                        lens.push(0);
-                    } else if affected[v] {
-                        rings_of(v as u32, rings, nv, |u| frame.ring(u as usize), &mut scratch);
-                        out.extend_from_slice(&scratch.set);
-                        lens.push(scratch.set.len() as u32);
-                    } else {
-                        out.extend_from_slice(self.of(v));
-                        lens.push(self.of(v).len() as u32);
-                    }
+        let mut side = vec![(); nv];
+        self.0
+            .update(affected, &mut side, |v, _, scratch: &mut RingScratch, out| {
+                if !matches!(frame.kind[v], Kind::Fixed) {
+                    rings_of(v as u32, rings, nv, |u| frame.ring(u as usize), scratch);
+                    out.extend_from_slice(&scratch.set);
                 }
-                (out, lens)
             })
-            .collect();
-        let mut offsets = Vec::with_capacity(nv + 1);
-        offsets.push(0u32);
-        let mut vertices = Vec::with_capacity(blocks.iter().map(|b| b.0.len()).sum());
-        for (out, lens) in blocks {
-            vertices.extend_from_slice(&out);
-            for l in lens {
-                let last = *offsets.last().unwrap();
-                offsets.push(last + l);
-            }
-        }
-        Neighbourhoods { offsets, vertices }
     }
 
     #[inline]
     fn of(&self, v: usize) -> &[u32] {
-        &self.vertices[self.offsets[v] as usize..self.offsets[v + 1] as usize]
+        self.0.of(v)
     }
 }
 
@@ -1099,28 +1217,34 @@ impl Flipper {
             self.mesh.set_positions(&mesh.positions);
             edges
         };
-        let report = flip_edges_from(&mut self.mesh, edges, &self.options)?;
+        let mut flipped = Vec::new();
+        let report = flip_edges_tracked(&mut self.mesh, edges, &self.options, &mut flipped)?;
         let mut changed = Vec::new();
         let mut face_ids = Vec::new();
         if report.flips > 0 {
+            // a flip changes only the two faces of its edge: those of the flipped edges whose
+            // vertices differ now, ascending
             let h = &self.mesh;
-            let changed_faces: Vec<(u32, [u32; 3], [u32; 3])> = mesh
-                .faces
-                .par_iter_mut()
-                .enumerate()
-                .filter_map(|(f, face)| {
-                    let [a, b, c] = h.face_vertices(FaceId(f as u32));
-                    let new = [a.0, b.0, c.0];
-                    let old = std::mem::replace(face, new);
-                    (old != new).then_some((f as u32, old, new))
+            let mut candidates: Vec<u32> = flipped
+                .iter()
+                .flat_map(|&e| {
+                    let e = EdgeId(e);
+                    [h.face(e.halfedge(0)).0, h.face(e.halfedge(1)).0]
                 })
                 .collect();
+            candidates.par_sort_unstable();
+            candidates.dedup();
             changed = vec![false; mesh.n_vertices()];
-            face_ids.reserve(changed_faces.len());
-            for (f, old, new) in changed_faces {
-                face_ids.push(f);
-                for v in old.into_iter().chain(new) {
-                    changed[v as usize] = true;
+            face_ids.reserve(candidates.len());
+            for f in candidates {
+                let [a, b, c] = h.face_vertices(FaceId(f));
+                let new = [a.0, b.0, c.0];
+                let old = std::mem::replace(&mut mesh.faces[f as usize], new);
+                if old != new {
+                    face_ids.push(f);
+                    for v in old.into_iter().chain(new) {
+                        changed[v as usize] = true;
+                    }
                 }
             }
         }
@@ -1128,65 +1252,40 @@ impl Flipper {
     }
 }
 
-/// [`VertexFaces::build`] of `faces` after a change of the faces `changed_faces` (ascending ids),
-/// whose old and new vertices are marked in `changed`: the incidences of the other vertices are
-/// copied from `old`, those of the marked ones filtered and completed with the changed faces.
-/// Faces with a repeated vertex id must not be among the changed ones (flips make none).
+/// Update, in place, the vertex → face incidences `vf` of `faces` after a change of the faces
+/// `changed_faces` (ascending ids), whose old and new vertices are marked in `changed`: the
+/// lists of the marked vertices are filtered and completed with the changed faces, which gives
+/// [`VertexFaces::build`]'s lists. Faces with a repeated vertex id must not be among the
+/// changed ones (flips make none). False when a list outgrew its slot (then build again).
 fn update_vertex_faces(
-    old: &VertexFaces,
+    vf: &mut Slots,
     changed: &[bool],
     changed_faces: &[u32],
     faces: &[[u32; 3]],
-) -> VertexFaces {
-    const BLOCK: usize = 4096;
-    let nv = old.offsets.len() - 1;
+) -> bool {
     // (vertex, face) of the changed faces' new corners, by vertex then face
     let mut added: Vec<(u32, u32)> = changed_faces
         .iter()
         .flat_map(|&f| faces[f as usize].map(|v| (v, f)))
         .collect();
     added.par_sort_unstable();
-    let blocks: Vec<(Vec<u32>, Vec<u32>)> = (0..nv.div_ceil(BLOCK))
-        .into_par_iter()
-        .map(|b| {
-            let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(nv));
-            let old_len = old.offsets[hi] as usize - old.offsets[lo] as usize;
-            let mut out = Vec::with_capacity(old_len + 64);
-            let mut lens = Vec::with_capacity(hi - lo);
-            let mut scratch = Vec::new();
-            for v in lo..hi {
-                if changed[v] {
-                    scratch.clear();
-                    scratch.extend(
-                        old.of(v).iter().copied().filter(|&f| faces[f as usize].contains(&(v as u32))),
-                    );
-                    let start = added.partition_point(|&(w, _)| (w as usize) < v);
-                    scratch.extend(
-                        added[start..].iter().take_while(|&&(w, _)| w as usize == v).map(|&(_, f)| f),
-                    );
-                    scratch.sort_unstable();
-                    scratch.dedup();
-                    out.extend_from_slice(&scratch);
-                    lens.push(scratch.len() as u32);
-                } else {
-                    out.extend_from_slice(old.of(v));
-                    lens.push(old.of(v).len() as u32);
-                }
-            }
-            (out, lens)
-        })
-        .collect();
-    let mut offsets = Vec::with_capacity(nv + 1);
-    offsets.push(0u32);
-    let mut out = Vec::with_capacity(blocks.iter().map(|b| b.0.len()).sum());
-    for (f, lens) in blocks {
-        out.extend_from_slice(&f);
-        for l in lens {
-            let last = *offsets.last().unwrap();
-            offsets.push(last + l);
-        }
-    }
-    VertexFaces { offsets, faces: out }
+    let mut side = vec![(); changed.len()];
+    vf.update(changed, &mut side, |v, old, _: &mut (), out| {
+        out.extend(
+            old.iter()
+                .copied()
+                .filter(|&f| faces[f as usize].contains(&(v as u32))),
+        );
+        let start = added.partition_point(|&(w, _)| (w as usize) < v);
+        out.extend(
+            added[start..]
+                .iter()
+                .take_while(|&&(w, _)| w as usize == v)
+                .map(|&(_, f)| f),
+        );
+        out.sort_unstable();
+        out.dedup();
+    })
 }
 
 /// The engine behind [`smooth`] and [`smooth_vertices_in_place`]: smooths `mesh` in place.
@@ -1207,9 +1306,15 @@ fn smooth_mesh(
     };
     let original = mesh.positions.clone();
     let mut report = SmoothReport::default();
-    let mut vf = VertexFaces::build(mesh.n_vertices(), &mesh.faces);
+    let nv = mesh.n_vertices();
+    let full_vf = |mesh: &SurfaceMesh| {
+        let vf = VertexFaces::build(mesh.n_vertices(), &mesh.faces);
+        Slots::from_csr(&vf.offsets, &vf.faces, if flips { SLACK_RING } else { 0 })
+    };
+    let mut vf = full_vf(mesh);
     let mut area_normals = face_area_normals(&mesh.positions, &mesh.faces);
-    let mut frame = build_frame(mesh, &vf, &area_normals, &rules);
+    let ring_slack = if flips { SLACK_RING } else { 0 };
+    let mut frame = build_frame(mesh, &vf, &area_normals, &rules, ring_slack);
     count_kinds(&frame, &mut report);
     let mut curves = Curves::new(&frame, &mesh.positions);
     let neighbourhoods = |frame: &Frame| {
@@ -1245,7 +1350,9 @@ fn smooth_mesh(
             if n > 0 {
                 // flips change only the faces in `changed_faces` and the incidences of the
                 // vertices in `changed`; the rest is kept (the same as a full build)
-                vf = update_vertex_faces(&vf, &changed, &changed_faces, &mesh.faces);
+                if !update_vertex_faces(&mut vf, &changed, &changed_faces, &mesh.faces) {
+                    vf = full_vf(mesh);
+                }
                 let fresh = face_area_normals(
                     &mesh.positions,
                     &changed_faces.iter().map(|&f| mesh.faces[f as usize]).collect::<Vec<_>>(),
@@ -1255,9 +1362,9 @@ fn smooth_mesh(
                 }
                 #[cfg(debug_assertions)]
                 {
-                    let full = VertexFaces::build(mesh.n_vertices(), &mesh.faces);
+                    let full = VertexFaces::build(nv, &mesh.faces);
                     debug_assert!(
-                        full.offsets == vf.offsets && full.faces == vf.faces,
+                        (0..nv).all(|v| full.of(v) == vf.of(v)),
                         "incremental vertex faces differ from a full build"
                     );
                     debug_assert!(
@@ -1269,36 +1376,39 @@ fn smooth_mesh(
                     // without dihedral features, a vertex's frame depends on its faces only:
                     // only those around a flip are built again, and the neighbourhoods of the
                     // vertices within `rings − 1` rings of them
-                    frame = rebuild_frame(&frame, &changed, mesh, &vf, &rules);
-                    if let Some(old) = nbhd.as_ref() {
+                    if !rebuild_frame(&mut frame, &changed, mesh, &vf, &rules) {
+                        frame = build_frame(mesh, &vf, &area_normals, &rules, ring_slack);
+                    }
+                    if let Some(n) = nbhd.as_mut() {
                         let affected = dilate(&changed, &frame, options.rings.saturating_sub(1));
-                        nbhd = Some(old.rebuild(&frame, options.rings, &affected));
+                        if !n.rebuild(&frame, options.rings, &affected) {
+                            nbhd = neighbourhoods(&frame);
+                        }
                     }
                     #[cfg(debug_assertions)]
                     {
-                        let full = build_frame(mesh, &vf, &area_normals, &rules);
+                        let full = build_frame(mesh, &vf, &area_normals, &rules, 0);
                         debug_assert!(
-                            full.offsets == frame.offsets
-                                && full.ring == frame.ring
+                            (0..nv).all(|v| full.ring(v) == frame.ring(v))
                                 && full.kind == frame.kind,
                             "incremental frame differs from a full build"
                         );
                         if let (Some(n), Some(f)) = (nbhd.as_ref(), neighbourhoods(&full)) {
                             debug_assert!(
-                                n.offsets == f.offsets && n.vertices == f.vertices,
+                                (0..nv).all(|v| n.of(v) == f.of(v)),
                                 "incremental neighbourhoods differ from a full build"
                             );
                         }
                     }
                 } else {
-                    frame = build_frame(mesh, &vf, &area_normals, &rules);
+                    frame = build_frame(mesh, &vf, &area_normals, &rules, ring_slack);
                     nbhd = neighbourhoods(&frame);
                 }
             }
         }
         let normals = options
             .lst_damping
-            .then(|| vertex_normals_from(&area_normals, &vf));
+            .then(|| vertex_normals_of(&area_normals, &vf, nv));
         let lst = normals.as_deref().zip(nbhd.as_ref());
         let mut new = propose_angle_weighted(&mesh.positions, &frame, lst, &curves);
         let skipped = guard(&mesh.faces, &vf, &area_normals, &mesh.positions, &mut new, angle_cos);
@@ -1308,8 +1418,12 @@ fn smooth_mesh(
         report.skipped_angle += skipped.angle;
         mesh.positions = new;
         if options.preserve_volume && comps.len() > 0 {
+            let (normals, volumes) = normals_and_volumes(&mesh.positions, &mesh.faces, &comps);
+            area_normals = normals;
             report.volume_corrections_skipped += correct_volumes(
                 &mut mesh.positions,
+                &mut area_normals,
+                volumes,
                 &mesh.faces,
                 &vf,
                 &comps,
@@ -1317,8 +1431,9 @@ fn smooth_mesh(
                 &free_vertices(&frame),
                 VOLUME_STEPS_SMOOTH,
             );
+        } else {
+            area_normals = face_area_normals(&mesh.positions, &mesh.faces);
         }
-        area_normals = face_area_normals(&mesh.positions, &mesh.faces);
         report.iterations += 1;
     }
     finish_report(&mut report, &original, &mesh.positions);
@@ -1583,7 +1698,7 @@ pub fn smooth_normals(
     let vf = VertexFaces::build(out.n_vertices(), &out.faces);
     let neighbours = face_neighbours(&out.faces);
     let mut area_normals = face_area_normals(&out.positions, &out.faces);
-    let frame = build_frame(&out, &vf, &area_normals, &rules);
+    let frame = build_frame(&out, &vf, &area_normals, &rules, 0);
     count_kinds(&frame, &mut report);
     let mut curves = Curves::new(&frame, &out.positions);
     let comps = ClosedComponents::build(&out);
@@ -1682,8 +1797,12 @@ pub fn smooth_normals(
         report.skipped_angle += skipped.angle;
         out.positions = new;
         if options.preserve_volume && comps.len() > 0 {
+            let (normals, volumes) = normals_and_volumes(&out.positions, &out.faces, &comps);
+            area_normals = normals;
             report.volume_corrections_skipped += correct_volumes(
                 &mut out.positions,
+                &mut area_normals,
+                volumes,
                 &out.faces,
                 &vf,
                 &comps,
@@ -1691,8 +1810,9 @@ pub fn smooth_normals(
                 &movable,
                 VOLUME_STEPS_SMOOTH,
             );
+        } else {
+            area_normals = face_area_normals(&out.positions, &out.faces);
         }
-        area_normals = face_area_normals(&out.positions, &out.faces);
         report.iterations += 1;
     }
     finish_report(&mut report, &mesh.positions, &out.positions);
@@ -1836,20 +1956,29 @@ impl ClosedComponents {
     fn volumes(&self, positions: &[Vec3], faces: &[[u32; 3]]) -> Vec<f64> {
         let terms: Vec<f64> = faces
             .par_iter()
-            .map(|f| {
-                let c = self.of_face(f);
-                if c == u32::MAX {
-                    return 0.0;
-                }
-                let o = self.centre[c as usize];
-                let a = sub(positions[f[0] as usize], o);
-                let b = sub(positions[f[1] as usize], o);
-                let d = sub(positions[f[2] as usize], o);
-                dot(a, cross(b, d)) / 6.0
-            })
+            .map(|f| self.volume_term(positions, f))
             .collect();
+        self.sum_terms(faces, &terms)
+    }
+
+    /// The term of face `f` in its component's volume (0 outside closed components).
+    #[inline]
+    fn volume_term(&self, positions: &[Vec3], f: &[u32; 3]) -> f64 {
+        let c = self.of_face(f);
+        if c == u32::MAX {
+            return 0.0;
+        }
+        let o = self.centre[c as usize];
+        let a = sub(positions[f[0] as usize], o);
+        let b = sub(positions[f[1] as usize], o);
+        let d = sub(positions[f[2] as usize], o);
+        dot(a, cross(b, d)) / 6.0
+    }
+
+    /// The volumes from the face terms, summed in face order.
+    fn sum_terms(&self, faces: &[[u32; 3]], terms: &[f64]) -> Vec<f64> {
         let mut v = vec![0.0; self.len()];
-        for (f, t) in faces.iter().zip(&terms) {
+        for (f, t) in faces.iter().zip(terms) {
             let c = self.of_face(f);
             if c != u32::MAX {
                 v[c as usize] += t;
@@ -1890,6 +2019,33 @@ fn max_relative_change(volumes: &[f64], targets: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// Area normals of `faces` ([`face_area_normals`]) and the volumes of the closed components
+/// ([`ClosedComponents::volumes`]) in one pass over the faces; the same values bit for bit.
+fn normals_and_volumes(
+    positions: &[Vec3],
+    faces: &[[u32; 3]],
+    comps: &ClosedComponents,
+) -> (Vec<Vec3>, Vec<f64>) {
+    let (normals, terms): (Vec<Vec3>, Vec<f64>) = faces
+        .par_iter()
+        .map(|f| (face_area_normal(positions, f), comps.volume_term(positions, f)))
+        .unzip();
+    (normals, comps.sum_terms(faces, &terms))
+}
+
+/// `(b − a) × (c − a)` of face `f` (zero for a repeated vertex id), as [`face_area_normals`].
+#[inline]
+fn face_area_normal(positions: &[Vec3], f: &[u32; 3]) -> Vec3 {
+    if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
+        return [0.0; 3];
+    }
+    let a = positions[f[0] as usize];
+    cross(
+        sub(positions[f[1] as usize], a),
+        sub(positions[f[2] as usize], a),
+    )
+}
+
 /// Bring every closed component's volume back to its target: each step moves the component's
 /// `movable` vertices by a uniform `δ` along their unit area-weighted vertex normals, with
 /// `δ = (V_target − V) / Σ |∇_v V|` (`∇_v V = Σ_{f∋v} (b − a) × (c − a) / 6`, so the volume
@@ -1898,10 +2054,18 @@ fn max_relative_change(volumes: &[f64], targets: &[f64]) -> f64 {
 /// guard of [`smooth`], judged against the positions before the step) is halved up to
 /// [`VOLUME_HALVINGS`] times and then dropped for that component; a component with no movable
 /// vertex is left as it is. Returns the number of steps scaled down, dropped or impossible.
+///
+/// `area_normals` and `volumes` are those of `positions` on entry ([`normals_and_volumes`]);
+/// `area_normals` are those of the corrected positions on return. Each step's check of the
+/// faces also gives their new normals and volume terms, so a step costs one pass over the
+/// faces.
+#[allow(clippy::too_many_arguments)]
 fn correct_volumes(
     positions: &mut Vec<Vec3>,
+    area_normals: &mut Vec<Vec3>,
+    volumes: Vec<f64>,
     faces: &[[u32; 3]],
-    vf: &VertexFaces,
+    vf: &impl Incidence,
     comps: &ClosedComponents,
     targets: &[f64],
     movable: &[bool],
@@ -1911,8 +2075,8 @@ fn correct_volumes(
     let nv = positions.len();
     let mut skipped = 0usize;
     let mut given_up = vec![false; nc];
+    let mut vol = volumes;
     for _ in 0..steps {
-        let vol = comps.volumes(positions, faces);
         let active: Vec<bool> = (0..nc)
             .map(|c| {
                 let t = targets[c];
@@ -1926,12 +2090,12 @@ fn correct_volumes(
         if !active.iter().any(|&a| a) {
             break;
         }
-        let area_normals = face_area_normals(positions, faces);
         let comp_of = |v: usize| {
             let c = comps.of_vertex[v];
             (c != u32::MAX && active[c as usize] && movable[v]).then_some(c as usize)
         };
         // unit normal and |∇V| of every movable vertex of an active component
+        let normals = &*area_normals;
         let grad: Vec<(Vec3, f64)> = (0..nv)
             .into_par_iter()
             .map(|v| {
@@ -1939,8 +2103,8 @@ fn correct_volumes(
                     return ([0.0; 3], 0.0);
                 }
                 let mut s = [0.0; 3];
-                for &f in vf.of(v) {
-                    s = add(s, area_normals[f as usize]);
+                for &f in vf.faces_of(v) {
+                    s = add(s, normals[f as usize]);
                 }
                 let l = norm(s);
                 if l > 0.0 && l.is_finite() {
@@ -1968,7 +2132,7 @@ fn correct_volumes(
                 skipped += 1;
             }
         }
-        let old = positions.clone();
+        let old = std::mem::take(positions);
         let mut halvings = vec![0usize; nc];
         loop {
             let new: Vec<Vec3> = (0..nv)
@@ -1985,21 +2149,34 @@ fn correct_volumes(
                     _ => old[v],
                 })
                 .collect();
-            let mut bad: Vec<u32> = faces
+            // new normals and volume terms of every face, and the components a bad face stops
+            let checked: Vec<(Vec3, f64, u32)> = faces
                 .par_iter()
                 .enumerate()
-                .filter_map(|(f, face)| {
+                .map(|(f, face)| {
+                    let n = face_area_normal(&new, face);
+                    let term = comps.volume_term(&new, face);
                     let c = comps.of_face(face);
-                    if c == u32::MAX || delta[c as usize] == 0.0 {
-                        return None;
-                    }
-                    check_face(*face, area_normals[f], &old, &new, None).map(|_| c)
+                    let degenerate_ids =
+                        face[0] == face[1] || face[1] == face[2] || face[0] == face[2];
+                    let bad = c != u32::MAX
+                        && delta[c as usize] != 0.0
+                        && !degenerate_ids
+                        && check_face_with(*face, n, normals[f], &old, &new, None).is_some();
+                    (n, term, if bad { c } else { u32::MAX })
                 })
+                .collect();
+            let mut bad: Vec<u32> = checked
+                .iter()
+                .filter_map(|&(_, _, c)| (c != u32::MAX).then_some(c))
                 .collect();
             bad.sort_unstable();
             bad.dedup();
-            *positions = new;
             if bad.is_empty() {
+                *positions = new;
+                let terms: Vec<f64> = checked.iter().map(|x| x.1).collect();
+                vol = comps.sum_terms(faces, &terms);
+                *area_normals = checked.into_iter().map(|x| x.0).collect();
                 break;
             }
             for &c in &bad {
@@ -2206,12 +2383,14 @@ fn restore_with(
         mask: None,
     };
     let vf = VertexFaces::build(mesh.n_vertices(), &mesh.faces);
-    let area_normals = face_area_normals(&mesh.positions, &mesh.faces);
-    let frame = build_frame(mesh, &vf, &area_normals, &rules);
+    let mut area_normals = face_area_normals(&mesh.positions, &mesh.faces);
+    let frame = build_frame(mesh, &vf, &area_normals, &rules, 0);
     let movable = free_vertices(&frame);
     let before = mesh.positions.clone();
     report.corrections_skipped = correct_volumes(
         &mut mesh.positions,
+        &mut area_normals,
+        report.volumes_before.clone(),
         &mesh.faces,
         &vf,
         comps,
@@ -2259,7 +2438,7 @@ mod tests {
             feature_cos: None,
             mask: None,
         };
-        let f = build_frame(&m, &vf, &an, &rules);
+        let f = build_frame(&m, &vf, &an, &rules, 0);
         assert_eq!(f.kind[0], Kind::Free);
         assert_eq!(f.ring(0), &[1, 2, 3, 4, 5, 6]);
         // rim vertex 1: fan 2 → 0 → 6, curve ends 2 and 6
@@ -2284,7 +2463,7 @@ mod tests {
             feature_cos: None,
             mask: None,
         };
-        let f = build_frame(&m, &vf, &an, &rules);
+        let f = build_frame(&m, &vf, &an, &rules, 0);
         let t = angle_weighted_target([0.1, 0.05, 0.0], f.ring(0), true, &m.positions).unwrap();
         // the regular hexagon's balanced point is its centre: the target moves towards it
         assert!(norm(t) < norm([0.1, 0.05, 0.0]));
