@@ -325,7 +325,12 @@ fn evaluate(
     let b = mesh.to_vertex(h);
     let c = mesh.to_vertex(mesh.next(h));
     let d = mesh.to_vertex(mesh.next(t));
-    let (pa, pb, pc, pd) = (mesh.position(a), mesh.position(b), mesh.position(c), mesh.position(d));
+    let (pa, pb, pc, pd) = (
+        mesh.position(a),
+        mesh.position(b),
+        mesh.position(c),
+        mesh.position(d),
+    );
     let margin = MARGIN;
     let improves = match options.criterion {
         FlipCriterion::MaxMinAngle => {
@@ -334,8 +339,14 @@ fn evaluate(
                 let d = sub(q, p);
                 dot(d, d)
             };
-            let (ab, bc, ca, ad, db, cd) =
-                (l2(pa, pb), l2(pb, pc), l2(pc, pa), l2(pa, pd), l2(pd, pb), l2(pc, pd));
+            let (ab, bc, ca, ad, db, cd) = (
+                l2(pa, pb),
+                l2(pb, pc),
+                l2(pc, pa),
+                l2(pa, pd),
+                l2(pd, pb),
+                l2(pc, pd),
+            );
             let before = max_cosine_sides(ab, bc, ca).max(max_cosine_sides(ab, ad, db));
             let after = max_cosine_sides(ad, cd, ca).max(max_cosine_sides(bc, cd, db));
             after < before - margin

@@ -66,11 +66,8 @@
 
 use rayon::prelude::*;
 
-use super::lst::{
-    add_outer, face_area_normals, normalize_or_zero, rings_of, RingScratch,
-    Sym3,
-};
 use super::flips::{flip_edges_tracked, FlipOptions};
+use super::lst::{add_outer, face_area_normals, normalize_or_zero, rings_of, RingScratch, Sym3};
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dist, dot, norm, scale, sub, Vec3};
 use crate::mesh::{EdgeId, EdgeTable, FaceId, HalfedgeMesh, SurfaceMesh, VertexFaces, VertexId};
@@ -214,24 +211,61 @@ enum Kind {
     Fixed,
 }
 
-/// Per-vertex lists of `u32` (CSR) with spare room after every list, so the lists of a few
-/// vertices can be rewritten in place when the faces around them change (flips), without
-/// copying the others. Slot `v` is `data[start[v]..start[v + 1]]`; its list is the first
-/// `len[v]` entries.
+/// Per-vertex lists of `u32` with spare room after every list, so the lists of a few vertices
+/// can be rewritten in place when the faces around them change (flips), without copying the
+/// others. Vertices are grouped in blocks of [`BLOCK`], each block a small CSR of its own, so
+/// blocks are built and updated in parallel and a list that outgrows its slot only makes its
+/// block be laid out again.
 struct Slots {
+    blocks: Vec<SlotBlock>,
+}
+
+/// One block of [`Slots`]: slot `i` is `data[start[i]..start[i + 1]]`, its list the first
+/// `len[i]` entries.
+struct SlotBlock {
     start: Vec<u32>,
     len: Vec<u32>,
     data: Vec<u32>,
 }
 
-/// Vertices per parallel block of [`Slots`] builds and updates.
+/// Vertices per block of [`Slots`] (a power of two).
 const BLOCK: usize = 4096;
+const BLOCK_SHIFT: u32 = BLOCK.trailing_zeros();
+
+impl SlotBlock {
+    /// A block of the lists `lists(i, out)` appends for `i` in `0..n`, with `slack` spare
+    /// entries per slot.
+    fn layout(
+        n: usize,
+        slack: u32,
+        size_hint: usize,
+        mut lists: impl FnMut(usize, &mut Vec<u32>),
+    ) -> Self {
+        let mut data = Vec::with_capacity(size_hint + n * slack as usize);
+        let mut start = Vec::with_capacity(n + 1);
+        let mut len = Vec::with_capacity(n);
+        start.push(0u32);
+        for i in 0..n {
+            let before = data.len();
+            lists(i, &mut data);
+            len.push((data.len() - before) as u32);
+            data.resize(data.len() + slack as usize, 0);
+            start.push(data.len() as u32);
+        }
+        SlotBlock { start, len, data }
+    }
+
+    #[inline]
+    fn of(&self, i: usize) -> &[u32] {
+        let s = self.start[i] as usize;
+        &self.data[s..s + self.len[i] as usize]
+    }
+}
 
 impl Slots {
     #[inline]
     fn of(&self, v: usize) -> &[u32] {
-        let s = self.start[v] as usize;
-        &self.data[s..s + self.len[v] as usize]
+        self.blocks[v >> BLOCK_SHIFT].of(v & (BLOCK - 1))
     }
 
     /// The lists of vertices `0..n`, `fill(v, scratch, out)` appending the list of `v` to
@@ -252,47 +286,19 @@ impl Slots {
         T: Send,
         F: Fn(usize, &mut S, &mut Vec<u32>) -> T + Sync,
     {
-        let blocks: Vec<(Vec<u32>, Vec<u32>, Vec<T>)> = (0..n.div_ceil(BLOCK))
+        let (blocks, sides): (Vec<SlotBlock>, Vec<Vec<T>>) = (0..n.div_ceil(BLOCK))
             .into_par_iter()
             .map(|b| {
                 let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(n));
                 let mut scratch = S::default();
-                let mut data = Vec::with_capacity((hi - lo) * (8 + slack as usize));
-                let mut lens = Vec::with_capacity(hi - lo);
                 let mut side = Vec::with_capacity(hi - lo);
-                for v in lo..hi {
-                    let before = data.len();
-                    side.push(fill(v, &mut scratch, &mut data));
-                    lens.push((data.len() - before) as u32);
-                    data.resize(data.len() + slack as usize, 0);
-                }
-                (data, lens, side)
+                let block = SlotBlock::layout(hi - lo, slack, (hi - lo) * 8, |i, out| {
+                    side.push(fill(lo + i, &mut scratch, out));
+                });
+                (block, side)
             })
-            .collect();
-        let mut start = Vec::with_capacity(n + 1);
-        start.push(0u32);
-        let mut len = Vec::with_capacity(n);
-        for (_, lens, _) in &blocks {
-            for &l in lens {
-                let last = *start.last().unwrap();
-                start.push(last + l + slack);
-                len.push(l);
-            }
-        }
-        let mut parts = Vec::with_capacity(blocks.len());
-        let mut side = Vec::with_capacity(n);
-        for (d, _, t) in blocks {
-            parts.push(d);
-            side.extend(t);
-        }
-        (
-            Slots {
-                start,
-                len,
-                data: concat_parallel(parts),
-            },
-            side,
-        )
+            .unzip();
+        (Slots { blocks }, sides.into_iter().flatten().collect())
     }
 
     /// [`Self::build`] of the lists of `csr` (offsets, values), with `slack` spare entries.
@@ -305,75 +311,58 @@ impl Slots {
 
     /// Rewrite the lists of the vertices marked in `which`: `fill(v, old, scratch, out)` puts
     /// the new list of `v` into the empty `out`, given its `old` list, and returns the value
-    /// for `side[v]`. Returns false when a new list does not fit its slot; the slots are then
-    /// partly rewritten and must be built again.
-    fn update<S, T, F>(&mut self, which: &[bool], side: &mut [T], fill: F) -> bool
+    /// for `side[v]`. A block where a new list does not fit its slot is laid out again, with
+    /// `slack` spare entries per slot.
+    fn update<S, T, F>(&mut self, which: &[bool], side: &mut [T], slack: u32, fill: F)
     where
         S: Default,
         T: Send,
         F: Fn(usize, &[u32], &mut S, &mut Vec<u32>) -> T + Sync,
     {
-        let n = self.len.len();
-        // the slots of every block, split off one after the other
-        let mut rest: &mut [u32] = &mut self.data;
-        let mut pieces = Vec::with_capacity(n.div_ceil(BLOCK));
-        for b in 0..n.div_ceil(BLOCK) {
-            let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(n));
-            let size = (self.start[hi] - self.start[lo]) as usize;
-            let (piece, tail) = std::mem::take(&mut rest).split_at_mut(size);
-            pieces.push(piece);
-            rest = tail;
-        }
-        let start = &self.start;
-        pieces
-            .into_par_iter()
-            .zip(self.len.par_chunks_mut(BLOCK))
+        self.blocks
+            .par_iter_mut()
             .zip(side.par_chunks_mut(BLOCK))
             .enumerate()
-            .map(|(b, ((piece, lens), side))| {
+            .for_each(|(b, (block, side))| {
                 let lo = b * BLOCK;
-                let base = start[lo] as usize;
                 let mut scratch = S::default();
                 let mut out = Vec::new();
-                let mut fits = true;
-                for i in 0..lens.len() {
-                    let v = lo + i;
-                    if !which[v] {
+                // lists that did not fit: (slot, offset in `spill`, length)
+                let mut spilled: Vec<(usize, usize, usize)> = Vec::new();
+                let mut spill: Vec<u32> = Vec::new();
+                for i in 0..block.len.len() {
+                    if !which[lo + i] {
                         continue;
                     }
-                    let s = start[v] as usize - base;
-                    let cap = (start[v + 1] - start[v]) as usize;
                     out.clear();
-                    side[i] = fill(v, &piece[s..s + lens[i] as usize], &mut scratch, &mut out);
-                    if out.len() > cap {
-                        fits = false;
-                        continue;
+                    side[i] = fill(lo + i, block.of(i), &mut scratch, &mut out);
+                    let s = block.start[i] as usize;
+                    if out.len() <= block.start[i + 1] as usize - s {
+                        block.data[s..s + out.len()].copy_from_slice(&out);
+                        block.len[i] = out.len() as u32;
+                    } else {
+                        spilled.push((i, spill.len(), out.len()));
+                        spill.extend_from_slice(&out);
                     }
-                    piece[s..s + out.len()].copy_from_slice(&out);
-                    lens[i] = out.len() as u32;
                 }
-                fits
-            })
-            .reduce(|| true, |a, b| a && b)
+                if !spilled.is_empty() {
+                    let old = std::mem::replace(block, SlotBlock::layout(0, 0, 0, |_, _| {}));
+                    let mut next = spilled.iter().peekable();
+                    *block = SlotBlock::layout(
+                        old.len.len(),
+                        slack,
+                        old.data.len() + spill.len(),
+                        |i, dst| match next.peek() {
+                            Some(&&(j, at, n)) if j == i => {
+                                dst.extend_from_slice(&spill[at..at + n]);
+                                next.next();
+                            }
+                            _ => dst.extend_from_slice(old.of(i)),
+                        },
+                    );
+                }
+            });
     }
-}
-
-/// The concatenation of `parts`, copied in parallel.
-fn concat_parallel(parts: Vec<Vec<u32>>) -> Vec<u32> {
-    let total: usize = parts.iter().map(Vec::len).sum();
-    let mut out = vec![0u32; total];
-    let mut rest: &mut [u32] = &mut out;
-    let mut pieces = Vec::with_capacity(parts.len());
-    for p in &parts {
-        let (piece, tail) = std::mem::take(&mut rest).split_at_mut(p.len());
-        pieces.push(piece);
-        rest = tail;
-    }
-    pieces
-        .into_par_iter()
-        .zip(parts.par_iter())
-        .for_each(|(dst, src)| dst.copy_from_slice(src));
-    out
 }
 
 /// Faces around every vertex, ascending: [`VertexFaces`] or its in-place updatable form.
@@ -396,8 +385,8 @@ impl Incidence for Slots {
 }
 
 /// Spare entries per vertex in the slots of faces, rings and neighbourhoods that flips update
-/// in place (a flip changes a valence by one); a list that outgrows its slot makes them all be
-/// built again.
+/// in place (a flip changes a valence by one); a list that outgrows its slot makes its block be
+/// laid out again.
 const SLACK_RING: u32 = 3;
 const SLACK_NEIGHBOURHOOD: u32 = 8;
 
@@ -577,7 +566,10 @@ fn build_frame<I: Incidence>(
     slack: u32,
 ) -> Frame {
     let unit: Vec<Vec3> = if rules.feature_cos.is_some() {
-        area_normals.par_iter().map(|&n| normalize_or_zero(n)).collect()
+        area_normals
+            .par_iter()
+            .map(|&n| normalize_or_zero(n))
+            .collect()
     } else {
         Vec::new()
     };
@@ -593,37 +585,36 @@ fn build_frame<I: Incidence>(
 
 /// Rebuild, in place, the frames of the vertices marked in `changed` after a change of the
 /// faces around them. Only valid without dihedral features (`rules.feature_cos` is `None`),
-/// where a frame depends on the faces around its vertex only. False when a ring outgrew its
-/// slot (then the frame must be built again).
+/// where a frame depends on the faces around its vertex only.
 fn rebuild_frame<I: Incidence>(
     frame: &mut Frame,
     changed: &[bool],
     mesh: &SurfaceMesh,
     vf: &I,
     rules: &Rules,
-) -> bool {
+) {
     debug_assert!(rules.feature_cos.is_none());
-    frame
-        .rings
-        .update(changed, &mut frame.kind, |v, _, scratch: &mut FrameScratch, out| {
+    frame.rings.update(
+        changed,
+        &mut frame.kind,
+        SLACK_RING,
+        |v, _, scratch: &mut FrameScratch, out| {
             vertex_frame(v as u32, mesh, vf, &[], rules, scratch, out)
-        })
+        },
+    );
 }
 
-/// Unit vertex normals from face area-normals, as `lst::vertex_normals_from` (the same sums in the
-/// same order) for any [`Incidence`].
-fn vertex_normals_of<I: Incidence>(face_normals: &[Vec3], vf: &I, n: usize) -> Vec<Vec3> {
-    (0..n)
-        .into_par_iter()
-        .map(|v| {
-            let mut s = [0.0; 3];
-            for &f in vf.faces_of(v) {
-                let fnrm = face_normals[f as usize];
-                s = [s[0] + fnrm[0], s[1] + fnrm[1], s[2] + fnrm[2]];
-            }
-            normalize_or_zero(s)
-        })
-        .collect()
+/// Unit vertex normals from face area-normals into `out` (one per vertex), as
+/// `lst::vertex_normals_from` (the same sums in the same order) for any [`Incidence`].
+fn vertex_normals_into<I: Incidence>(face_normals: &[Vec3], vf: &I, out: &mut [Vec3]) {
+    out.par_iter_mut().enumerate().for_each(|(v, o)| {
+        let mut s = [0.0; 3];
+        for &f in vf.faces_of(v) {
+            let fnrm = face_normals[f as usize];
+            s = [s[0] + fnrm[0], s[1] + fnrm[1], s[2] + fnrm[2]];
+        }
+        *o = normalize_or_zero(s);
+    });
 }
 
 /// `marked` grown by `passes` rings of `frame`.
@@ -651,35 +642,42 @@ fn dilate(marked: &[bool], frame: &Frame, passes: usize) -> Vec<bool> {
 #[inline]
 fn angle_weighted_target(x: Vec3, ring: &[u32], closed: bool, positions: &[Vec3]) -> Option<Vec3> {
     let n = ring.len();
-    let (first, last) = if closed { (0, n) } else { (1, n.saturating_sub(1)) };
-    if n < 3 && closed {
+    let (first, last) = if closed {
+        (0, n)
+    } else {
+        (1, n.saturating_sub(1))
+    };
+    if (n < 3 && closed) || first >= last {
         return None;
     }
     let mut acc = [0.0; 3];
     let mut sum_w = 0.0;
+    // the edge from ring vertex i to i + 1 is e1 at i and, reversed, e0 at i + 1: its length
+    // and unit vector are computed once (negation is exact, so the values are the same)
+    let mut cur = positions[ring[first] as usize];
+    let e0 = sub(positions[ring[(first + n - 1) % n] as usize], cur);
+    let mut l0 = norm(e0);
+    let mut u0 = scale(e0, 1.0 / l0);
     for i in first..last {
-        let cur = positions[ring[i] as usize];
-        let prev = positions[ring[(i + n - 1) % n] as usize];
         let next = positions[ring[(i + 1) % n] as usize];
-        let e0 = sub(prev, cur);
         let e1 = sub(next, cur);
-        let (l0, l1) = (norm(e0), norm(e1));
-        if !(l0 > 0.0 && l1 > 0.0) {
-            continue;
-        }
-        let u0 = scale(e0, 1.0 / l0);
+        let l1 = norm(e1);
         let u1 = scale(e1, 1.0 / l1);
-        let alpha = dot(u0, u1);
-        let m = sub(u1, u0);
-        let lm = norm(m);
-        if !(lm > 1e-12) {
-            continue;
+        if l0 > 0.0 && l1 > 0.0 {
+            let alpha = dot(u0, u1);
+            let m = sub(u1, u0);
+            let lm = norm(m);
+            if lm > 1e-12 {
+                let m = scale(m, 1.0 / lm);
+                let xi = sub(x, scale(m, dot(sub(x, cur), m)));
+                let w = alpha + 1.0;
+                acc = add(acc, scale(xi, w));
+                sum_w += w;
+            }
         }
-        let m = scale(m, 1.0 / lm);
-        let xi = sub(x, scale(m, dot(sub(x, cur), m)));
-        let w = alpha + 1.0;
-        acc = add(acc, scale(xi, w));
-        sum_w += w;
+        cur = next;
+        l0 = l1;
+        u0 = [-u1[0], -u1[1], -u1[2]];
     }
     if sum_w > 0.0 && sum_w.is_finite() {
         Some(scale(acc, 1.0 / sum_w))
@@ -799,7 +797,9 @@ impl Curves {
         for (from, to) in [(s0, e0), (e0, s0)] {
             let (mut from, mut to) = (from, to);
             for _ in 0..CURVE_REACH {
-                let Some(next) = self.step(from, to) else { break };
+                let Some(next) = self.step(from, to) else {
+                    break;
+                };
                 if next == s0 || next == e0 {
                     break;
                 }
@@ -825,14 +825,7 @@ impl Curves {
 /// away from a corner would cut it and shorten (and reshape) the curve, which matters for
 /// jagged segmentation boundaries whose staircase is their measured length.
 #[inline]
-fn slide_on_curve(
-    v: usize,
-    x: Vec3,
-    d: Vec3,
-    pa: Vec3,
-    pb: Vec3,
-    curves: &Curves,
-) -> Vec3 {
+fn slide_on_curve(v: usize, x: Vec3, d: Vec3, pa: Vec3, pb: Vec3, curves: &Curves) -> Vec3 {
     if curves.segment[v][0] == u32::MAX {
         // a vertex that became a curve vertex only after flips changed the feature edges (with
         // `feature_angle_deg`) has no original polyline to slide on: it stays
@@ -901,7 +894,11 @@ fn min_angle_cosine(positions: &[Vec3], faces: &[[u32; 3]]) -> Option<f64> {
             if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
                 return None;
             }
-            let p = [positions[f[0] as usize], positions[f[1] as usize], positions[f[2] as usize]];
+            let p = [
+                positions[f[0] as usize],
+                positions[f[1] as usize],
+                positions[f[2] as usize],
+            ];
             let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
             let r = shape_ratio(n, p);
             (r.is_finite() && r >= DEGENERATE).then(|| max_corner_cosine(p))
@@ -924,7 +921,11 @@ fn check_face(
     if face[0] == face[1] || face[1] == face[2] || face[0] == face[2] {
         return None;
     }
-    let p = [new[face[0] as usize], new[face[1] as usize], new[face[2] as usize]];
+    let p = [
+        new[face[0] as usize],
+        new[face[1] as usize],
+        new[face[2] as usize],
+    ];
     let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
     check_face_with(face, n, old_normal, old, new, angle_cos)
 }
@@ -940,7 +941,11 @@ fn check_face_with(
     new: &[Vec3],
     angle_cos: Option<f64>,
 ) -> Option<Bad> {
-    let p = [new[face[0] as usize], new[face[1] as usize], new[face[2] as usize]];
+    let p = [
+        new[face[0] as usize],
+        new[face[1] as usize],
+        new[face[2] as usize],
+    ];
     let ratio = shape_ratio(n, p);
     if !ratio.is_finite() {
         return Some(Bad::Degenerate);
@@ -948,7 +953,13 @@ fn check_face_with(
     if dot(n, old_normal) <= 0.0 && norm(old_normal) > 0.0 {
         return Some(Bad::Fold);
     }
-    let q = || [old[face[0] as usize], old[face[1] as usize], old[face[2] as usize]];
+    let q = || {
+        [
+            old[face[0] as usize],
+            old[face[1] as usize],
+            old[face[2] as usize],
+        ]
+    };
     if ratio < DEGENERATE && ratio < shape_ratio(old_normal, q()) {
         return Some(Bad::Degenerate);
     }
@@ -1058,7 +1069,11 @@ fn finish_report(report: &mut SmoothReport, before: &[Vec3], after: &[Vec3]) {
 }
 
 fn count_kinds(frame: &Frame, report: &mut SmoothReport) {
-    report.fixed_vertices = frame.kind.iter().filter(|k| matches!(k, Kind::Fixed)).count();
+    report.fixed_vertices = frame
+        .kind
+        .iter()
+        .filter(|k| matches!(k, Kind::Fixed))
+        .count();
     report.curve_vertices = frame
         .kind
         .iter()
@@ -1087,18 +1102,21 @@ impl Neighbourhoods {
     }
 
     /// Build again, in place, the neighbourhoods of the vertices marked in `affected` (their
-    /// neighbourhood may have changed). False when one outgrew its slot (then build them all
-    /// again).
-    fn rebuild(&mut self, frame: &Frame, rings: usize, affected: &[bool]) -> bool {
+    /// neighbourhood may have changed).
+    fn rebuild(&mut self, frame: &Frame, rings: usize, affected: &[bool]) {
         let nv = frame.kind.len();
         let mut side = vec![(); nv];
-        self.0
-            .update(affected, &mut side, |v, _, scratch: &mut RingScratch, out| {
+        self.0.update(
+            affected,
+            &mut side,
+            SLACK_NEIGHBOURHOOD,
+            |v, _, scratch: &mut RingScratch, out| {
                 if !matches!(frame.kind[v], Kind::Fixed) {
                     rings_of(v as u32, rings, nv, |u| frame.ring(u as usize), scratch);
                     out.extend_from_slice(&scratch.set);
                 }
-            })
+            },
+        );
     }
 
     #[inline]
@@ -1107,46 +1125,53 @@ impl Neighbourhoods {
     }
 }
 
-/// One angle-weighted Jacobi step over all vertices; returns the proposed positions.
+/// One angle-weighted Jacobi step over all vertices: the proposed positions into `out`.
 fn propose_angle_weighted(
     positions: &[Vec3],
     frame: &Frame,
     lst: Option<(&[Vec3], &Neighbourhoods)>,
     curves: &Curves,
-) -> Vec<Vec3> {
-    (0..positions.len())
-        .into_par_iter()
-        .map(|v| {
-            let x = positions[v];
-            let closed = match frame.kind[v] {
-                Kind::Fixed => return x,
-                Kind::Free => true,
-                Kind::Curve { closed, .. } => closed,
-            };
-            let Some(target) = angle_weighted_target(x, frame.ring(v), closed, positions) else {
-                return x;
-            };
-            let mut d = sub(target, x);
-            if let Some((normals, neighbourhoods)) = lst {
-                let mut t = [0.0; 6];
-                for &w in neighbourhoods.of(v) {
-                    add_outer(&mut t, normals[w as usize]);
-                }
-                d = damp(&t, d);
+    out: &mut Vec<Vec3>,
+) {
+    out.resize(positions.len(), [0.0; 3]);
+    let step = |v: usize| -> Vec3 {
+        let x = positions[v];
+        let closed = match frame.kind[v] {
+            Kind::Fixed => return x,
+            Kind::Free => true,
+            Kind::Curve { closed, .. } => closed,
+        };
+        let Some(target) = angle_weighted_target(x, frame.ring(v), closed, positions) else {
+            return x;
+        };
+        let mut d = sub(target, x);
+        if let Some((normals, neighbourhoods)) = lst {
+            let mut t = [0.0; 6];
+            for &w in neighbourhoods.of(v) {
+                add_outer(&mut t, normals[w as usize]);
             }
-            let out = match frame.kind[v] {
-                Kind::Curve { a, b, .. } => {
-                    slide_on_curve(v, x, d, positions[a as usize], positions[b as usize], curves)
-                }
-                _ => add(x, d),
-            };
-            if out.iter().all(|c| c.is_finite()) {
-                out
-            } else {
-                x
-            }
-        })
-        .collect()
+            d = damp(&t, d);
+        }
+        let out = match frame.kind[v] {
+            Kind::Curve { a, b, .. } => slide_on_curve(
+                v,
+                x,
+                d,
+                positions[a as usize],
+                positions[b as usize],
+                curves,
+            ),
+            _ => add(x, d),
+        };
+        if out.iter().all(|c| c.is_finite()) {
+            out
+        } else {
+            x
+        }
+    };
+    out.par_iter_mut()
+        .enumerate()
+        .for_each(|(v, o)| *o = step(v));
 }
 
 /// Angle-improving edge flips between smoothing iterations ([`crate::algo::flips`], max-min
@@ -1256,13 +1281,13 @@ impl Flipper {
 /// `changed_faces` (ascending ids), whose old and new vertices are marked in `changed`: the
 /// lists of the marked vertices are filtered and completed with the changed faces, which gives
 /// [`VertexFaces::build`]'s lists. Faces with a repeated vertex id must not be among the
-/// changed ones (flips make none). False when a list outgrew its slot (then build again).
+/// changed ones (flips make none).
 fn update_vertex_faces(
     vf: &mut Slots,
     changed: &[bool],
     changed_faces: &[u32],
     faces: &[[u32; 3]],
-) -> bool {
+) {
     // (vertex, face) of the changed faces' new corners, by vertex then face
     let mut added: Vec<(u32, u32)> = changed_faces
         .iter()
@@ -1270,7 +1295,7 @@ fn update_vertex_faces(
         .collect();
     added.par_sort_unstable();
     let mut side = vec![(); changed.len()];
-    vf.update(changed, &mut side, |v, old, _: &mut (), out| {
+    vf.update(changed, &mut side, SLACK_RING, |v, old, _: &mut (), out| {
         out.extend(
             old.iter()
                 .copied()
@@ -1285,7 +1310,7 @@ fn update_vertex_faces(
         );
         out.sort_unstable();
         out.dedup();
-    })
+    });
 }
 
 /// The engine behind [`smooth`] and [`smooth_vertices_in_place`]: smooths `mesh` in place.
@@ -1327,6 +1352,9 @@ fn smooth_mesh(
     let targets = comps.volumes(&mesh.positions, &mesh.faces);
     let mut flips = flips;
     let mut flipper: Option<Flipper> = None;
+    let mut volume_scratch = VolumeScratch::default();
+    let mut new = Vec::new();
+    let mut vertex_normals = vec![[0.0; 3]; nv];
     for it in 0..options.iterations {
         if it > 0 && flips {
             let result = match flipper.as_mut() {
@@ -1350,12 +1378,13 @@ fn smooth_mesh(
             if n > 0 {
                 // flips change only the faces in `changed_faces` and the incidences of the
                 // vertices in `changed`; the rest is kept (the same as a full build)
-                if !update_vertex_faces(&mut vf, &changed, &changed_faces, &mesh.faces) {
-                    vf = full_vf(mesh);
-                }
+                update_vertex_faces(&mut vf, &changed, &changed_faces, &mesh.faces);
                 let fresh = face_area_normals(
                     &mesh.positions,
-                    &changed_faces.iter().map(|&f| mesh.faces[f as usize]).collect::<Vec<_>>(),
+                    &changed_faces
+                        .iter()
+                        .map(|&f| mesh.faces[f as usize])
+                        .collect::<Vec<_>>(),
                 );
                 for (&f, n) in changed_faces.iter().zip(fresh) {
                     area_normals[f as usize] = n;
@@ -1376,14 +1405,10 @@ fn smooth_mesh(
                     // without dihedral features, a vertex's frame depends on its faces only:
                     // only those around a flip are built again, and the neighbourhoods of the
                     // vertices within `rings − 1` rings of them
-                    if !rebuild_frame(&mut frame, &changed, mesh, &vf, &rules) {
-                        frame = build_frame(mesh, &vf, &area_normals, &rules, ring_slack);
-                    }
+                    rebuild_frame(&mut frame, &changed, mesh, &vf, &rules);
                     if let Some(n) = nbhd.as_mut() {
                         let affected = dilate(&changed, &frame, options.rings.saturating_sub(1));
-                        if !n.rebuild(&frame, options.rings, &affected) {
-                            nbhd = neighbourhoods(&frame);
-                        }
+                        n.rebuild(&frame, options.rings, &affected);
                     }
                     #[cfg(debug_assertions)]
                     {
@@ -1406,20 +1431,33 @@ fn smooth_mesh(
                 }
             }
         }
-        let normals = options
-            .lst_damping
-            .then(|| vertex_normals_of(&area_normals, &vf, nv));
-        let lst = normals.as_deref().zip(nbhd.as_ref());
-        let mut new = propose_angle_weighted(&mesh.positions, &frame, lst, &curves);
-        let skipped = guard(&mesh.faces, &vf, &area_normals, &mesh.positions, &mut new, angle_cos);
+        if options.lst_damping {
+            vertex_normals_into(&area_normals, &vf, &mut vertex_normals);
+        }
+        let lst = nbhd.as_ref().map(|n| (&vertex_normals[..], n));
+        propose_angle_weighted(&mesh.positions, &frame, lst, &curves, &mut new);
+        let skipped = guard(
+            &mesh.faces,
+            &vf,
+            &area_normals,
+            &mesh.positions,
+            &mut new,
+            angle_cos,
+        );
         curves.update(&mesh.positions, &new);
         report.skipped_fold += skipped.fold;
         report.skipped_degenerate += skipped.degenerate;
         report.skipped_angle += skipped.angle;
-        mesh.positions = new;
+        // `new` keeps the old positions as the buffer of the next proposal
+        std::mem::swap(&mut mesh.positions, &mut new);
         if options.preserve_volume && comps.len() > 0 {
-            let (normals, volumes) = normals_and_volumes(&mesh.positions, &mesh.faces, &comps);
-            area_normals = normals;
+            let volumes = normals_and_volumes(
+                &mesh.positions,
+                &mesh.faces,
+                &comps,
+                &mut area_normals,
+                &mut volume_scratch.terms,
+            );
             report.volume_corrections_skipped += correct_volumes(
                 &mut mesh.positions,
                 &mut area_normals,
@@ -1430,6 +1468,7 @@ fn smooth_mesh(
                 &targets,
                 &free_vertices(&frame),
                 VOLUME_STEPS_SMOOTH,
+                &mut volume_scratch,
             );
         } else {
             area_normals = face_area_normals(&mesh.positions, &mesh.faces);
@@ -1710,8 +1749,12 @@ pub fn smooth_normals(
         None
     };
     let k = options.k;
+    let mut volume_scratch = VolumeScratch::default();
     for _ in 0..options.iterations {
-        let unit: Vec<Vec3> = area_normals.par_iter().map(|&n| normalize_or_zero(n)).collect();
+        let unit: Vec<Vec3> = area_normals
+            .par_iter()
+            .map(|&n| normalize_or_zero(n))
+            .collect();
         // anisotropic mean normal of every face's neighbours
         let mean: Vec<Vec3> = (0..out.n_faces())
             .into_par_iter()
@@ -1778,9 +1821,14 @@ pub fn smooth_normals(
                 }
                 let d = sub(scale(acc, 1.0 / sw), x);
                 let p = match frame.kind[v] {
-                    Kind::Curve { a, b, .. } => {
-                        slide_on_curve(v, x, d, positions[a as usize], positions[b as usize], &curves)
-                    }
+                    Kind::Curve { a, b, .. } => slide_on_curve(
+                        v,
+                        x,
+                        d,
+                        positions[a as usize],
+                        positions[b as usize],
+                        &curves,
+                    ),
                     _ => add(x, d),
                 };
                 if p.iter().all(|c| c.is_finite()) {
@@ -1797,8 +1845,13 @@ pub fn smooth_normals(
         report.skipped_angle += skipped.angle;
         out.positions = new;
         if options.preserve_volume && comps.len() > 0 {
-            let (normals, volumes) = normals_and_volumes(&out.positions, &out.faces, &comps);
-            area_normals = normals;
+            let volumes = normals_and_volumes(
+                &out.positions,
+                &out.faces,
+                &comps,
+                &mut area_normals,
+                &mut volume_scratch.terms,
+            );
             report.volume_corrections_skipped += correct_volumes(
                 &mut out.positions,
                 &mut area_normals,
@@ -1809,6 +1862,7 @@ pub fn smooth_normals(
                 &targets,
                 &movable,
                 VOLUME_STEPS_SMOOTH,
+                &mut volume_scratch,
             );
         } else {
             area_normals = face_area_normals(&out.positions, &out.faces);
@@ -1899,7 +1953,11 @@ impl ClosedComponents {
                 if e == crate::mesh::topology::NO_EDGE {
                     continue;
                 }
-                let count = if f[c] < f[(c + 1) % 3] { &mut up } else { &mut down };
+                let count = if f[c] < f[(c + 1) % 3] {
+                    &mut up
+                } else {
+                    &mut down
+                };
                 count[e as usize] = count[e as usize].saturating_add(1);
             }
         }
@@ -1996,7 +2054,11 @@ impl ClosedComponents {
             if c == u32::MAX {
                 continue;
             }
-            let p = [positions[f[0] as usize], positions[f[1] as usize], positions[f[2] as usize]];
+            let p = [
+                positions[f[0] as usize],
+                positions[f[1] as usize],
+                positions[f[2] as usize],
+            ];
             let a = 0.5 * norm(cross(sub(p[1], p[0]), sub(p[2], p[0])));
             let m = scale(add(add(p[0], p[1]), p[2]), a / 3.0);
             acc[c as usize] = add(acc[c as usize], m);
@@ -2019,18 +2081,37 @@ fn max_relative_change(volumes: &[f64], targets: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Area normals of `faces` ([`face_area_normals`]) and the volumes of the closed components
-/// ([`ClosedComponents::volumes`]) in one pass over the faces; the same values bit for bit.
+/// Area normals of `faces` ([`face_area_normals`]) into `normals`, and the volumes of the
+/// closed components ([`ClosedComponents::volumes`]), in one pass over the faces; the same
+/// values bit for bit. `terms` is scratch.
 fn normals_and_volumes(
     positions: &[Vec3],
     faces: &[[u32; 3]],
     comps: &ClosedComponents,
-) -> (Vec<Vec3>, Vec<f64>) {
-    let (normals, terms): (Vec<Vec3>, Vec<f64>) = faces
+    normals: &mut Vec<Vec3>,
+    terms: &mut Vec<f64>,
+) -> Vec<f64> {
+    normals.resize(faces.len(), [0.0; 3]);
+    terms.resize(faces.len(), 0.0);
+    faces
         .par_iter()
-        .map(|f| (face_area_normal(positions, f), comps.volume_term(positions, f)))
-        .unzip();
-    (normals, comps.sum_terms(faces, &terms))
+        .zip(normals.par_iter_mut())
+        .zip(terms.par_iter_mut())
+        .for_each(|((f, n), t)| {
+            *n = face_area_normal(positions, f);
+            *t = comps.volume_term(positions, f);
+        });
+    comps.sum_terms(faces, terms)
+}
+
+/// Buffers of [`correct_volumes`], kept across calls so the large arrays are not allocated
+/// (and faulted in) again every iteration.
+#[derive(Default)]
+struct VolumeScratch {
+    positions: Vec<Vec3>,
+    normals: Vec<Vec3>,
+    terms: Vec<f64>,
+    grad: Vec<(Vec3, f64)>,
 }
 
 /// `(b − a) × (c − a)` of face `f` (zero for a repeated vertex id), as [`face_area_normals`].
@@ -2070,6 +2151,7 @@ fn correct_volumes(
     targets: &[f64],
     movable: &[bool],
     steps: usize,
+    scratch: &mut VolumeScratch,
 ) -> usize {
     let nc = comps.len();
     let nv = positions.len();
@@ -2096,12 +2178,11 @@ fn correct_volumes(
         };
         // unit normal and |∇V| of every movable vertex of an active component
         let normals = &*area_normals;
-        let grad: Vec<(Vec3, f64)> = (0..nv)
-            .into_par_iter()
-            .map(|v| {
-                if comp_of(v).is_none() {
-                    return ([0.0; 3], 0.0);
-                }
+        scratch.grad.resize(nv, ([0.0; 3], 0.0));
+        scratch.grad.par_iter_mut().enumerate().for_each(|(v, g)| {
+            *g = if comp_of(v).is_none() {
+                ([0.0; 3], 0.0)
+            } else {
                 let mut s = [0.0; 3];
                 for &f in vf.faces_of(v) {
                     s = add(s, normals[f as usize]);
@@ -2112,8 +2193,9 @@ fn correct_volumes(
                 } else {
                     ([0.0; 3], 0.0)
                 }
-            })
-            .collect();
+            }
+        });
+        let grad = &scratch.grad;
         let mut weight = vec![0.0; nc];
         for (v, g) in grad.iter().enumerate() {
             if let Some(c) = comp_of(v) {
@@ -2132,51 +2214,49 @@ fn correct_volumes(
                 skipped += 1;
             }
         }
-        let old = std::mem::take(positions);
+        let old = &*positions;
+        let new = &mut scratch.positions;
+        new.resize(nv, [0.0; 3]);
+        scratch.normals.resize(faces.len(), [0.0; 3]);
+        scratch.terms.resize(faces.len(), 0.0);
         let mut halvings = vec![0usize; nc];
         loop {
-            let new: Vec<Vec3> = (0..nv)
-                .into_par_iter()
-                .map(|v| match comp_of(v) {
+            new.par_iter_mut().enumerate().for_each(|(v, p)| {
+                *p = match comp_of(v) {
                     Some(c) if delta[c] != 0.0 => {
-                        let p = add(old[v], scale(grad[v].0, delta[c]));
-                        if p.iter().all(|x| x.is_finite()) {
-                            p
+                        let q = add(old[v], scale(grad[v].0, delta[c]));
+                        if q.iter().all(|x| x.is_finite()) {
+                            q
                         } else {
                             old[v]
                         }
                     }
                     _ => old[v],
-                })
-                .collect();
+                }
+            });
             // new normals and volume terms of every face, and the components a bad face stops
-            let checked: Vec<(Vec3, f64, u32)> = faces
+            let new_ref = &*new;
+            let mut bad: Vec<u32> = faces
                 .par_iter()
+                .zip(scratch.normals.par_iter_mut())
+                .zip(scratch.terms.par_iter_mut())
                 .enumerate()
-                .map(|(f, face)| {
-                    let n = face_area_normal(&new, face);
-                    let term = comps.volume_term(&new, face);
+                .filter_map(|(f, ((face, n), t))| {
+                    *n = face_area_normal(new_ref, face);
+                    *t = comps.volume_term(new_ref, face);
                     let c = comps.of_face(face);
                     let degenerate_ids =
                         face[0] == face[1] || face[1] == face[2] || face[0] == face[2];
                     let bad = c != u32::MAX
                         && delta[c as usize] != 0.0
                         && !degenerate_ids
-                        && check_face_with(*face, n, normals[f], &old, &new, None).is_some();
-                    (n, term, if bad { c } else { u32::MAX })
+                        && check_face_with(*face, *n, normals[f], old, new_ref, None).is_some();
+                    bad.then_some(c)
                 })
-                .collect();
-            let mut bad: Vec<u32> = checked
-                .iter()
-                .filter_map(|&(_, _, c)| (c != u32::MAX).then_some(c))
                 .collect();
             bad.sort_unstable();
             bad.dedup();
             if bad.is_empty() {
-                *positions = new;
-                let terms: Vec<f64> = checked.iter().map(|x| x.1).collect();
-                vol = comps.sum_terms(faces, &terms);
-                *area_normals = checked.into_iter().map(|x| x.0).collect();
                 break;
             }
             for &c in &bad {
@@ -2193,6 +2273,9 @@ fn correct_volumes(
                 }
             }
         }
+        vol = comps.sum_terms(faces, &scratch.terms);
+        std::mem::swap(positions, &mut scratch.positions);
+        std::mem::swap(area_normals, &mut scratch.normals);
     }
     skipped
 }
@@ -2397,6 +2480,7 @@ fn restore_with(
         &report.targets,
         &movable,
         VOLUME_STEPS_RESTORE,
+        &mut VolumeScratch::default(),
     );
     let after = comps.volumes(&mesh.positions, &mesh.faces);
     report.max_volume_change = max_relative_change(&after, &report.targets);
