@@ -1,5 +1,5 @@
-//! Default `smooth` (with flips) on the jittered 1M-face torus of `bench_smoothing`, for profiling:
-//! `cargo run --release -p cellmesh-core --example bench_smoothing_flips [threads]`.
+//! Default `smooth` (with flips) on the jittered 1M-face torus of `bench_smoothing`, once, for
+//! profiling: `cargo run --release -p cellmesh-core --example bench_smoothing_flips [threads]`.
 
 use std::time::Instant;
 
@@ -7,22 +7,25 @@ use cellmesh_core::algo::smoothing::{smooth, SmoothOptions};
 use cellmesh_core::shapes;
 
 fn main() {
-    let threads: usize = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(2);
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-    let mut mesh = shapes::torus(2.0, 0.6, 1000, 500);
-    let mut state = 12345u64;
-    for p in &mut mesh.positions {
-        for c in p.iter_mut() {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            *c += 0.002 * ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5);
-        }
-    }
+    let threads: usize = std::env::args()
+        .nth(1)
+        .and_then(|a| a.parse().ok())
+        .unwrap_or(2);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    let mesh = shapes::jittered_torus(2.0, 0.6, 1000, 500, 0.002, 12345);
     let nv = mesh.n_vertices() as f64;
     pool.install(|| {
         let t = Instant::now();
         let (_, r) = smooth(&mesh, &SmoothOptions::default()).unwrap();
         let s = t.elapsed().as_secs_f64();
         let it = SmoothOptions::default().iterations;
-        println!("smooth, flips, LST (default): {s:.3} s, {:.2} M vertex updates/s, {} flips", nv * it as f64 / s / 1e6, r.flips);
+        println!(
+            "smooth, flips, LST (default): {s:.3} s, {:.2} M vertex updates/s, {} flips",
+            nv * it as f64 / s / 1e6,
+            r.flips
+        );
     });
 }

@@ -111,6 +111,31 @@ pub fn torus(major: f64, minor: f64, n_major: u32, n_minor: u32) -> SurfaceMesh 
     SurfaceMesh::new(p, f).expect("valid by construction")
 }
 
+/// [`torus`] with every coordinate moved by a pseudo-random offset, uniform in
+/// `[−amplitude/2, amplitude/2)`, from a fixed linear congruential sequence started at `seed`:
+/// the same mesh on every run and platform. The benchmarks' noisy test surface (e.g.
+/// `jittered_torus(2.0, 0.6, 1000, 500, 0.002, 12345)`: 500k vertices, 1M faces).
+pub fn jittered_torus(
+    major: f64,
+    minor: f64,
+    n_major: u32,
+    n_minor: u32,
+    amplitude: f64,
+    seed: u64,
+) -> SurfaceMesh {
+    let mut mesh = torus(major, minor, n_major, n_minor);
+    let mut state = seed;
+    for p in &mut mesh.positions {
+        for c in p.iter_mut() {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            *c += amplitude * ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5);
+        }
+    }
+    mesh
+}
+
 /// Open cone (no base): apex at `(0, 0, height)` and a boundary circle of `n` vertices in z = 0.
 /// One boundary loop of `n` edges, χ = 1 (a disc).
 pub fn open_cone(radius: f64, height: f64, n: u32) -> SurfaceMesh {
@@ -134,7 +159,11 @@ pub fn bowtie_tetrahedra() -> SurfaceMesh {
     let mut p = a.positions.clone();
     let apex = p[0];
     for q in &a.positions[1..] {
-        p.push([2.0 * apex[0] - q[0], 2.0 * apex[1] - q[1], 2.0 * apex[2] - q[2]]);
+        p.push([
+            2.0 * apex[0] - q[0],
+            2.0 * apex[1] - q[1],
+            2.0 * apex[2] - q[2],
+        ]);
     }
     let mut f = a.faces.clone();
     // point reflection reverses orientation: flip the copies back outward

@@ -305,6 +305,32 @@ fn is_degenerate(a: Vec3, b: Vec3, c: Vec3) -> bool {
 
 const MARGIN: f64 = 1e-9;
 
+/// The max-min angle criterion for the edge `a–b` between the triangles `(a, b, c)` and
+/// `(b, a, d)`: true when flipping it to `c–d` grows the smallest of the six angles (its
+/// cosine drops by more than [`MARGIN`]). [`evaluate`]'s test, for callers that pre-select
+/// edges (the same arithmetic, so the same answer bit for bit).
+#[inline]
+pub(crate) fn max_min_improves(pa: Vec3, pb: Vec3, pc: Vec3, pd: Vec3) -> bool {
+    // the six squared edge lengths of the quad and its two diagonals
+    let l2 = |p: Vec3, q: Vec3| {
+        let d = sub(q, p);
+        dot(d, d)
+    };
+    let (ab, bc, ca, ad, db, cd) = (
+        l2(pa, pb),
+        l2(pb, pc),
+        l2(pc, pa),
+        l2(pa, pd),
+        l2(pd, pb),
+        l2(pc, pd),
+    );
+    let before = max_cosine_sides(ab, bc, ca).max(max_cosine_sides(ab, ad, db));
+    // `after` is the larger of the two new triangles' values: when the first does not
+    // improve on `before`, the second need not be computed
+    let after0 = max_cosine_sides(ad, cd, ca);
+    after0 < before - MARGIN && after0.max(max_cosine_sides(bc, cd, db)) < before - MARGIN
+}
+
 fn evaluate(
     mesh: &HalfedgeMesh,
     e: EdgeId,
@@ -333,24 +359,7 @@ fn evaluate(
     );
     let margin = MARGIN;
     let improves = match options.criterion {
-        FlipCriterion::MaxMinAngle => {
-            // the six squared edge lengths of the quad and its two diagonals
-            let l2 = |p: Vec3, q: Vec3| {
-                let d = sub(q, p);
-                dot(d, d)
-            };
-            let (ab, bc, ca, ad, db, cd) = (
-                l2(pa, pb),
-                l2(pb, pc),
-                l2(pc, pa),
-                l2(pa, pd),
-                l2(pd, pb),
-                l2(pc, pd),
-            );
-            let before = max_cosine_sides(ab, bc, ca).max(max_cosine_sides(ab, ad, db));
-            let after = max_cosine_sides(ad, cd, ca).max(max_cosine_sides(bc, cd, db));
-            after < before - margin
-        }
+        FlipCriterion::MaxMinAngle => max_min_improves(pa, pb, pc, pd),
         FlipCriterion::Delaunay => {
             angle_at(pc, pa, pb) + angle_at(pd, pb, pa) > std::f64::consts::PI + margin
         }

@@ -882,6 +882,26 @@ fn max_corner_cosine(p: [Vec3; 3]) -> f64 {
     }
 }
 
+/// True when every corner cosine of `p` is certainly at most `threshold > 0`, so that
+/// `max_corner_cosine(p) <= threshold` (then the angle guard has nothing to check): decided
+/// from squares, without square roots, with a relative margin far above rounding; false when
+/// unsure (the exact test decides then).
+#[inline]
+fn surely_below(p: [Vec3; 3], threshold: f64) -> bool {
+    if !(threshold > 0.0) {
+        return false;
+    }
+    let e = [sub(p[1], p[0]), sub(p[2], p[1]), sub(p[0], p[2])];
+    let l = [dot(e[0], e[0]), dot(e[1], e[1]), dot(e[2], e[2])];
+    let t2 = threshold * threshold * (1.0 - 1e-6);
+    (0..3).all(|k| {
+        let j = (k + 2) % 3;
+        let g = -dot(e[k], e[j]);
+        let m = l[k] * l[j];
+        m > 0.0 && m.is_finite() && g.is_finite() && (g <= 0.0 || g * g < t2 * m)
+    })
+}
+
 /// Margin (in cosine) by which a face's smallest angle must shrink for the angle guard.
 const ANGLE_MARGIN: f64 = 1e-12;
 
@@ -964,6 +984,9 @@ fn check_face_with(
         return Some(Bad::Degenerate);
     }
     if let Some(threshold) = angle_cos {
+        if surely_below(p, threshold) {
+            return None;
+        }
         let c = max_corner_cosine(p);
         if c > threshold && c > max_corner_cosine(q()) + ANGLE_MARGIN {
             return Some(Bad::Angle);
@@ -1196,7 +1219,7 @@ struct Flipper {
 }
 
 impl Flipper {
-    fn new(mesh: &SurfaceMesh, options: &SmoothOptions) -> Result<Self> {
+    fn new(mesh: &SurfaceMesh, options: &SmoothOptions, edges: Option<&EdgeTable>) -> Result<Self> {
         let defaults = FlipOptions::default();
         let flip_options = FlipOptions {
             feature_angle_deg: options.feature_angle_deg.or(defaults.feature_angle_deg),
@@ -1204,7 +1227,7 @@ impl Flipper {
             ..defaults
         };
         Ok(Flipper {
-            mesh: HalfedgeMesh::from_surface(mesh)?,
+            mesh: HalfedgeMesh::from_surface_with(mesh, edges)?,
             options: flip_options,
             started: false,
         })
@@ -1225,7 +1248,9 @@ impl Flipper {
                 .enumerate()
                 .map(|(v, p)| *p != h.position(VertexId(v as u32)))
                 .collect();
-            // an edge's verdict depends on its two triangles' four vertices
+            // an edge's verdict depends on its two triangles' four vertices (when every
+            // vertex moved, as smoothing usually does, that is every edge)
+            let all_dirty = dirty.par_iter().all(|&d| d);
             let edges = (0..h.edge_capacity() as u32)
                 .into_par_iter()
                 .filter(|&e| {
@@ -1233,10 +1258,11 @@ impl Flipper {
                     if h.is_edge_deleted(e) {
                         return false;
                     }
-                    [e.halfedge(0), e.halfedge(1)].iter().any(|&x| {
-                        dirty[h.to_vertex(x).idx()]
-                            || (!h.face(x).is_none() && dirty[h.to_vertex(h.next(x)).idx()])
-                    })
+                    all_dirty
+                        || [e.halfedge(0), e.halfedge(1)].iter().any(|&x| {
+                            dirty[h.to_vertex(x).idx()]
+                                || (!h.face(x).is_none() && dirty[h.to_vertex(h.next(x)).idx()])
+                        })
                 })
                 .collect();
             self.mesh.set_positions(&mesh.positions);
@@ -1348,7 +1374,13 @@ fn smooth_mesh(
             .then(|| Neighbourhoods::build(frame, options.rings))
     };
     let mut nbhd = neighbourhoods(&frame);
-    let comps = ClosedComponents::build(mesh);
+    // one edge table serves the closed components and the halfedge mesh of the flips (built
+    // before any flip, on the same faces)
+    let mut edges = Some(EdgeTable::build(&mesh.faces));
+    let comps = ClosedComponents::build_with(mesh, edges.as_ref().unwrap());
+    if !flips {
+        edges = None;
+    }
     let targets = comps.volumes(&mesh.positions, &mesh.faces);
     let mut flips = flips;
     let mut flipper: Option<Flipper> = None;
@@ -1359,7 +1391,7 @@ fn smooth_mesh(
         if it > 0 && flips {
             let result = match flipper.as_mut() {
                 Some(f) => f.run(mesh),
-                None => Flipper::new(mesh, options).and_then(|mut f| {
+                None => Flipper::new(mesh, options, edges.take().as_ref()).and_then(|mut f| {
                     let n = f.run(mesh);
                     flipper = Some(f);
                     n
@@ -1905,6 +1937,11 @@ struct ClosedComponents {
 
 impl ClosedComponents {
     fn build(mesh: &SurfaceMesh) -> Self {
+        Self::build_with(mesh, &EdgeTable::build(&mesh.faces))
+    }
+
+    /// [`Self::build`] given the mesh's edge table.
+    fn build_with(mesh: &SurfaceMesh, edges: &EdgeTable) -> Self {
         let nv = mesh.n_vertices();
         let faces = &mesh.faces;
         let mut parent: Vec<u32> = (0..nv as u32).collect();
@@ -1944,7 +1981,6 @@ impl ClosedComponents {
                 closed[face_comp[fi] as usize] = false;
             }
         }
-        let edges = EdgeTable::build(faces);
         let ne = edges.n_edges();
         let (mut up, mut down) = (vec![0u8; ne], vec![0u8; ne]);
         for (fi, f) in faces.iter().enumerate() {

@@ -131,6 +131,12 @@ impl HalfedgeMesh {
     /// assert!(HalfedgeMesh::from_surface(&shapes::bowtie_tetrahedra()).is_err());
     /// ```
     pub fn from_surface(mesh: &SurfaceMesh) -> Result<Self> {
+        Self::from_surface_with(mesh, None)
+    }
+
+    /// [`Self::from_surface`] given the mesh's [`EdgeTable`] when the caller has built it
+    /// already (it must be `EdgeTable::of(mesh)`).
+    pub(crate) fn from_surface_with(mesh: &SurfaceMesh, edges: Option<&EdgeTable>) -> Result<Self> {
         mesh.check_indices()?;
         let nv = mesh.n_vertices();
         let nf = mesh.n_faces();
@@ -149,7 +155,14 @@ impl HalfedgeMesh {
                 "mesh too large for 32-bit halfedge ids".into(),
             ));
         }
-        let table = EdgeTable::of(mesh);
+        let owned;
+        let table = match edges {
+            Some(t) => t,
+            None => {
+                owned = EdgeTable::of(mesh);
+                &owned
+            }
+        };
         let ne = table.n_edges();
         if let Some(e) = (0..ne).find(|&e| table.valence(e) > 2) {
             return Err(Error::InvalidMesh(format!(
