@@ -966,13 +966,6 @@ fn check_face_with(
         new[face[1] as usize],
         new[face[2] as usize],
     ];
-    let ratio = shape_ratio(n, p);
-    if !ratio.is_finite() {
-        return Some(Bad::Degenerate);
-    }
-    if dot(n, old_normal) <= 0.0 && norm(old_normal) > 0.0 {
-        return Some(Bad::Fold);
-    }
     let q = || {
         [
             old[face[0] as usize],
@@ -980,8 +973,28 @@ fn check_face_with(
             old[face[2] as usize],
         ]
     };
-    if ratio < DEGENERATE && ratio < shape_ratio(old_normal, q()) {
-        return Some(Bad::Degenerate);
+    // the common case without square roots: `n · n_old > 0` (no fold) and `|n|² > (2·10⁻⁶)²
+    // · lmax⁴`, so `shape_ratio` is finite and above twice `DEGENERATE` whatever its rounding
+    let lmax = [sub(p[1], p[0]), sub(p[2], p[1]), sub(p[0], p[2])]
+        .iter()
+        .map(|e| dot(*e, *e))
+        .fold(0.0, f64::max);
+    let nn = dot(n, n);
+    let clearly_fine = dot(n, old_normal) > 0.0
+        && nn.is_finite()
+        && lmax > 0.0
+        && nn > 4.0 * DEGENERATE * DEGENERATE * (lmax * lmax);
+    if !clearly_fine {
+        let ratio = shape_ratio(n, p);
+        if !ratio.is_finite() {
+            return Some(Bad::Degenerate);
+        }
+        if dot(n, old_normal) <= 0.0 && norm(old_normal) > 0.0 {
+            return Some(Bad::Fold);
+        }
+        if ratio < DEGENERATE && ratio < shape_ratio(old_normal, q()) {
+            return Some(Bad::Degenerate);
+        }
     }
     if let Some(threshold) = angle_cos {
         if surely_below(p, threshold) {
