@@ -1144,3 +1144,21 @@ fn angle_guard_in_smooth_keeps_the_smallest_angle_and_is_deterministic() {
     assert_eq!(a.positions, b.positions);
     assert_eq!(ra, rb);
 }
+
+/// With a feature angle, flips change which edges are features: a vertex can become a curve
+/// vertex that had no curve at the start. It has no original polyline to slide on and stays
+/// (this used to index out of range and panic).
+#[test]
+fn feature_angle_with_flips_new_curve_vertices_stay() {
+    let mesh = shapes::jittered_torus(2.0, 0.6, 300, 150, 0.01, 12345);
+    let options = SmoothOptions {
+        feature_angle_deg: Some(45.0),
+        ..Default::default()
+    };
+    let (out, report) = smooth(&mesh, &options).unwrap();
+    assert!(report.flips > 0);
+    assert_eq!(out.n_faces(), mesh.n_faces());
+    let (a, b) = (analyze(&mesh).unwrap(), analyze(&out).unwrap());
+    assert_eq!(a.betti, b.betti);
+    assert_eq!(self_intersecting_faces(&out).len(), 0);
+}

@@ -28,7 +28,9 @@
 //!   put back onto the curve's original polyline, so the curve keeps its shape over any number
 //!   of iterations; where the curve turns by more than [`CURVE_CORNER_DEG`] the vertex stays, so
 //!   corners are not cut and a curve's length is kept. A
-//!   vertex with one or more than two curve edges (a corner) does not move.
+//!   vertex with one or more than two curve edges (a corner) does not move, nor does a vertex
+//!   that only becomes a curve vertex after flips changed the feature edges (it has no original
+//!   polyline).
 //!   [`BoundaryMode::Fixed`] pins every vertex on an open or marker boundary instead.
 //! - Vertices that do not move at all: those not used by any face, on a non-manifold edge or
 //!   vertex, on a face with a repeated vertex id, with a non-finite coordinate, or masked out by
