@@ -307,10 +307,9 @@ const MARGIN: f64 = 1e-9;
 
 /// The max-min angle criterion for the edge `a–b` between the triangles `(a, b, c)` and
 /// `(b, a, d)`: true when flipping it to `c–d` grows the smallest of the six angles (its
-/// cosine drops by more than [`MARGIN`]). [`evaluate`]'s test, for callers that pre-select
-/// edges (the same arithmetic, so the same answer bit for bit).
+/// cosine drops by more than [`MARGIN`]); [`evaluate`]'s test.
 #[inline]
-pub(crate) fn max_min_improves(pa: Vec3, pb: Vec3, pc: Vec3, pd: Vec3) -> bool {
+fn max_min_improves(pa: Vec3, pb: Vec3, pc: Vec3, pd: Vec3) -> bool {
     // the six squared edge lengths of the quad and its two diagonals
     let l2 = |p: Vec3, q: Vec3| {
         let d = sub(q, p);
