@@ -127,6 +127,18 @@ pub fn flip_edges_from(
     edges: Vec<u32>,
     options: &FlipOptions,
 ) -> Result<FlipReport> {
+    flip_edges_tracked(mesh, edges, options, &mut Vec::new())
+}
+
+/// [`flip_edges_from`] that also appends the id of every flipped edge to `flipped`, in the
+/// order of the flips (an edge flipped twice is listed twice). A flip changes only the two
+/// faces of its edge.
+pub(crate) fn flip_edges_tracked(
+    mesh: &mut HalfedgeMesh,
+    edges: Vec<u32>,
+    options: &FlipOptions,
+    flipped_edges: &mut Vec<u32>,
+) -> Result<FlipReport> {
     if let Some(&e) = edges.iter().find(|&&e| e as usize >= mesh.edge_capacity()) {
         return Err(Error::InvalidArgument(format!(
             "edge {e} is out of range ({} edges)",
@@ -216,6 +228,7 @@ pub fn flip_edges_from(
                     mesh.flip(edge)
                         .expect("evaluate checked every precondition of flip");
                     flipped += 1;
+                    flipped_edges.push(e);
                     for side in [edge.halfedge(0), edge.halfedge(1)] {
                         let n = mesh.next(side);
                         next_dirty.push(e);
@@ -292,6 +305,31 @@ fn is_degenerate(a: Vec3, b: Vec3, c: Vec3) -> bool {
 
 const MARGIN: f64 = 1e-9;
 
+/// The max-min angle criterion for the edge `a–b` between the triangles `(a, b, c)` and
+/// `(b, a, d)`: true when flipping it to `c–d` grows the smallest of the six angles (its
+/// cosine drops by more than [`MARGIN`]); [`evaluate`]'s test.
+#[inline]
+fn max_min_improves(pa: Vec3, pb: Vec3, pc: Vec3, pd: Vec3) -> bool {
+    // the six squared edge lengths of the quad and its two diagonals
+    let l2 = |p: Vec3, q: Vec3| {
+        let d = sub(q, p);
+        dot(d, d)
+    };
+    let (ab, bc, ca, ad, db, cd) = (
+        l2(pa, pb),
+        l2(pb, pc),
+        l2(pc, pa),
+        l2(pa, pd),
+        l2(pd, pb),
+        l2(pc, pd),
+    );
+    let before = max_cosine_sides(ab, bc, ca).max(max_cosine_sides(ab, ad, db));
+    // `after` is the larger of the two new triangles' values: when the first does not
+    // improve on `before`, the second need not be computed
+    let after0 = max_cosine_sides(ad, cd, ca);
+    after0 < before - MARGIN && after0.max(max_cosine_sides(bc, cd, db)) < before - MARGIN
+}
+
 fn evaluate(
     mesh: &HalfedgeMesh,
     e: EdgeId,
@@ -312,21 +350,15 @@ fn evaluate(
     let b = mesh.to_vertex(h);
     let c = mesh.to_vertex(mesh.next(h));
     let d = mesh.to_vertex(mesh.next(t));
-    let (pa, pb, pc, pd) = (mesh.position(a), mesh.position(b), mesh.position(c), mesh.position(d));
+    let (pa, pb, pc, pd) = (
+        mesh.position(a),
+        mesh.position(b),
+        mesh.position(c),
+        mesh.position(d),
+    );
     let margin = MARGIN;
     let improves = match options.criterion {
-        FlipCriterion::MaxMinAngle => {
-            // the six squared edge lengths of the quad and its two diagonals
-            let l2 = |p: Vec3, q: Vec3| {
-                let d = sub(q, p);
-                dot(d, d)
-            };
-            let (ab, bc, ca, ad, db, cd) =
-                (l2(pa, pb), l2(pb, pc), l2(pc, pa), l2(pa, pd), l2(pd, pb), l2(pc, pd));
-            let before = max_cosine_sides(ab, bc, ca).max(max_cosine_sides(ab, ad, db));
-            let after = max_cosine_sides(ad, cd, ca).max(max_cosine_sides(bc, cd, db));
-            after < before - margin
-        }
+        FlipCriterion::MaxMinAngle => max_min_improves(pa, pb, pc, pd),
         FlipCriterion::Delaunay => {
             angle_at(pc, pa, pb) + angle_at(pd, pb, pa) > std::f64::consts::PI + margin
         }

@@ -28,7 +28,9 @@
 //!   put back onto the curve's original polyline, so the curve keeps its shape over any number
 //!   of iterations; where the curve turns by more than [`CURVE_CORNER_DEG`] the vertex stays, so
 //!   corners are not cut and a curve's length is kept. A
-//!   vertex with one or more than two curve edges (a corner) does not move.
+//!   vertex with one or more than two curve edges (a corner) does not move, nor does a vertex
+//!   that only becomes a curve vertex after flips changed the feature edges (it has no original
+//!   polyline).
 //!   [`BoundaryMode::Fixed`] pins every vertex on an open or marker boundary instead.
 //! - Vertices that do not move at all: those not used by any face, on a non-manifold edge or
 //!   vertex, on a face with a repeated vertex id, with a non-finite coordinate, or masked out by
@@ -66,11 +68,8 @@
 
 use rayon::prelude::*;
 
-use super::lst::{
-    add_outer, face_area_normals, normalize_or_zero, rings_of, vertex_normals_from, RingScratch,
-    Sym3,
-};
-use super::flips::{flip_edges_from, FlipOptions};
+use super::flips::{flip_edges_tracked, FlipOptions};
+use super::lst::{add_outer, face_area_normals, normalize_or_zero, rings_of, RingScratch, Sym3};
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dist, dot, norm, scale, sub, Vec3};
 use crate::mesh::{EdgeId, EdgeTable, FaceId, HalfedgeMesh, SurfaceMesh, VertexFaces, VertexId};
@@ -214,21 +213,199 @@ enum Kind {
     Fixed,
 }
 
-/// Per-pass topology: ordered one-rings (CSR) and what each vertex may do.
+/// Per-vertex lists of `u32` with spare room after every list, so the lists of a few vertices
+/// can be rewritten in place when the faces around them change (flips), without copying the
+/// others. Vertices are grouped in blocks of [`BLOCK`], each block a small CSR of its own, so
+/// blocks are built and updated in parallel and a list that outgrows its slot only makes its
+/// block be laid out again.
+struct Slots {
+    blocks: Vec<SlotBlock>,
+}
+
+/// One block of [`Slots`]: slot `i` is `data[start[i]..start[i + 1]]`, its list the first
+/// `len[i]` entries.
+struct SlotBlock {
+    start: Vec<u32>,
+    len: Vec<u32>,
+    data: Vec<u32>,
+}
+
+/// Vertices per block of [`Slots`] (a power of two).
+const BLOCK: usize = 4096;
+const BLOCK_SHIFT: u32 = BLOCK.trailing_zeros();
+
+impl SlotBlock {
+    /// A block of the lists `lists(i, out)` appends for `i` in `0..n`, with `slack` spare
+    /// entries per slot.
+    fn layout(
+        n: usize,
+        slack: u32,
+        size_hint: usize,
+        mut lists: impl FnMut(usize, &mut Vec<u32>),
+    ) -> Self {
+        let mut data = Vec::with_capacity(size_hint + n * slack as usize);
+        let mut start = Vec::with_capacity(n + 1);
+        let mut len = Vec::with_capacity(n);
+        start.push(0u32);
+        for i in 0..n {
+            let before = data.len();
+            lists(i, &mut data);
+            len.push((data.len() - before) as u32);
+            data.resize(data.len() + slack as usize, 0);
+            start.push(data.len() as u32);
+        }
+        SlotBlock { start, len, data }
+    }
+
+    #[inline]
+    fn of(&self, i: usize) -> &[u32] {
+        let s = self.start[i] as usize;
+        &self.data[s..s + self.len[i] as usize]
+    }
+}
+
+impl Slots {
+    #[inline]
+    fn of(&self, v: usize) -> &[u32] {
+        self.blocks[v >> BLOCK_SHIFT].of(v & (BLOCK - 1))
+    }
+
+    /// The lists of vertices `0..n`, `fill(v, scratch, out)` appending the list of `v` to
+    /// `out`, each slot with `slack` spare entries. Parallel blocks; the result does not depend
+    /// on the number of threads.
+    fn build<S, F>(n: usize, slack: u32, fill: F) -> Self
+    where
+        S: Default,
+        F: Fn(usize, &mut S, &mut Vec<u32>) + Sync,
+    {
+        Self::build_with(n, slack, fill).0
+    }
+
+    /// [`Self::build`] where `fill` also returns a value per vertex, collected in order.
+    fn build_with<S, T, F>(n: usize, slack: u32, fill: F) -> (Self, Vec<T>)
+    where
+        S: Default,
+        T: Send,
+        F: Fn(usize, &mut S, &mut Vec<u32>) -> T + Sync,
+    {
+        let (blocks, sides): (Vec<SlotBlock>, Vec<Vec<T>>) = (0..n.div_ceil(BLOCK))
+            .into_par_iter()
+            .map(|b| {
+                let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(n));
+                let mut scratch = S::default();
+                let mut side = Vec::with_capacity(hi - lo);
+                let block = SlotBlock::layout(hi - lo, slack, (hi - lo) * 8, |i, out| {
+                    side.push(fill(lo + i, &mut scratch, out));
+                });
+                (block, side)
+            })
+            .unzip();
+        (Slots { blocks }, sides.into_iter().flatten().collect())
+    }
+
+    /// [`Self::build`] of the lists of `csr` (offsets, values), with `slack` spare entries.
+    fn from_csr(offsets: &[u32], values: &[u32], slack: u32) -> Self {
+        let n = offsets.len() - 1;
+        Self::build(n, slack, |v, _: &mut (), out| {
+            out.extend_from_slice(&values[offsets[v] as usize..offsets[v + 1] as usize])
+        })
+    }
+
+    /// Rewrite the lists of the vertices marked in `which`: `fill(v, old, scratch, out)` puts
+    /// the new list of `v` into the empty `out`, given its `old` list, and returns the value
+    /// for `side[v]`. A block where a new list does not fit its slot is laid out again, with
+    /// `slack` spare entries per slot.
+    fn update<S, T, F>(&mut self, which: &[bool], side: &mut [T], slack: u32, fill: F)
+    where
+        S: Default,
+        T: Send,
+        F: Fn(usize, &[u32], &mut S, &mut Vec<u32>) -> T + Sync,
+    {
+        self.blocks
+            .par_iter_mut()
+            .zip(side.par_chunks_mut(BLOCK))
+            .enumerate()
+            .for_each(|(b, (block, side))| {
+                let lo = b * BLOCK;
+                let mut scratch = S::default();
+                let mut out = Vec::new();
+                // lists that did not fit: (slot, offset in `spill`, length)
+                let mut spilled: Vec<(usize, usize, usize)> = Vec::new();
+                let mut spill: Vec<u32> = Vec::new();
+                for i in 0..block.len.len() {
+                    if !which[lo + i] {
+                        continue;
+                    }
+                    out.clear();
+                    side[i] = fill(lo + i, block.of(i), &mut scratch, &mut out);
+                    let s = block.start[i] as usize;
+                    if out.len() <= block.start[i + 1] as usize - s {
+                        block.data[s..s + out.len()].copy_from_slice(&out);
+                        block.len[i] = out.len() as u32;
+                    } else {
+                        spilled.push((i, spill.len(), out.len()));
+                        spill.extend_from_slice(&out);
+                    }
+                }
+                if !spilled.is_empty() {
+                    let old = std::mem::replace(block, SlotBlock::layout(0, 0, 0, |_, _| {}));
+                    let mut next = spilled.iter().peekable();
+                    *block = SlotBlock::layout(
+                        old.len.len(),
+                        slack,
+                        old.data.len() + spill.len(),
+                        |i, dst| match next.peek() {
+                            Some(&&(j, at, n)) if j == i => {
+                                dst.extend_from_slice(&spill[at..at + n]);
+                                next.next();
+                            }
+                            _ => dst.extend_from_slice(old.of(i)),
+                        },
+                    );
+                }
+            });
+    }
+}
+
+/// Faces around every vertex, ascending: [`VertexFaces`] or its in-place updatable form.
+trait Incidence: Sync {
+    fn faces_of(&self, v: usize) -> &[u32];
+}
+
+impl Incidence for VertexFaces {
+    #[inline]
+    fn faces_of(&self, v: usize) -> &[u32] {
+        self.of(v)
+    }
+}
+
+impl Incidence for Slots {
+    #[inline]
+    fn faces_of(&self, v: usize) -> &[u32] {
+        self.of(v)
+    }
+}
+
+/// Spare entries per vertex in the slots of faces, rings and neighbourhoods that flips update
+/// in place (a flip changes a valence by one); a list that outgrows its slot makes its block be
+/// laid out again.
+const SLACK_RING: u32 = 3;
+const SLACK_NEIGHBOURHOOD: u32 = 8;
+
+/// Per-pass topology: ordered one-rings and what each vertex may do.
 ///
 /// A closed ring `r_0 … r_{N−1}` lists the neighbours counter-clockwise seen from outside
 /// (`[v, r_i, r_{i+1}]` is a face); an open fan `r_0 … r_N` runs from one boundary edge to the
 /// other.
 struct Frame {
-    offsets: Vec<u32>,
-    ring: Vec<u32>,
+    rings: Slots,
     kind: Vec<Kind>,
 }
 
 impl Frame {
     #[inline]
     fn ring(&self, v: usize) -> &[u32] {
-        &self.ring[self.offsets[v] as usize..self.offsets[v + 1] as usize]
+        self.rings.of(v)
     }
 }
 
@@ -248,17 +425,17 @@ struct FrameScratch {
 
 /// Ordered ring of `v` into `out` and its kind.
 #[allow(clippy::too_many_arguments)]
-fn vertex_frame(
+fn vertex_frame<I: Incidence>(
     v: u32,
     mesh: &SurfaceMesh,
-    vf: &VertexFaces,
+    vf: &I,
     unit_normals: &[Vec3],
     rules: &Rules,
     scratch: &mut FrameScratch,
     out: &mut Vec<u32>,
 ) -> Kind {
     let start_len = out.len();
-    let fs = vf.of(v as usize);
+    let fs = vf.faces_of(v as usize);
     let wedges = &mut scratch.wedges;
     wedges.clear();
     let mut bad = fs.is_empty() || mesh.positions[v as usize].iter().any(|x| !x.is_finite());
@@ -382,101 +559,64 @@ fn vertex_frame(
     }
 }
 
-/// Build the frame of every vertex, in parallel blocks concatenated in order.
-fn build_frame(mesh: &SurfaceMesh, vf: &VertexFaces, area_normals: &[Vec3], rules: &Rules) -> Frame {
+/// Build the frame of every vertex, with `slack` spare entries per ring.
+fn build_frame<I: Incidence>(
+    mesh: &SurfaceMesh,
+    vf: &I,
+    area_normals: &[Vec3],
+    rules: &Rules,
+    slack: u32,
+) -> Frame {
     let unit: Vec<Vec3> = if rules.feature_cos.is_some() {
-        area_normals.par_iter().map(|&n| normalize_or_zero(n)).collect()
+        area_normals
+            .par_iter()
+            .map(|&n| normalize_or_zero(n))
+            .collect()
     } else {
         Vec::new()
     };
-    const BLOCK: usize = 4096;
-    let nv = mesh.n_vertices();
-    let blocks: Vec<(Vec<u32>, Vec<u32>, Vec<Kind>)> = (0..nv.div_ceil(BLOCK))
-        .into_par_iter()
-        .map(|b| {
-            let lo = b * BLOCK;
-            let hi = (lo + BLOCK).min(nv);
-            let mut scratch = FrameScratch::default();
-            let mut ring = Vec::with_capacity((hi - lo) * 7);
-            let mut lens = Vec::with_capacity(hi - lo);
-            let mut kinds = Vec::with_capacity(hi - lo);
-            for v in lo..hi {
-                let before = ring.len();
-                kinds.push(vertex_frame(
-                    v as u32,
-                    mesh,
-                    vf,
-                    &unit,
-                    rules,
-                    &mut scratch,
-                    &mut ring,
-                ));
-                lens.push((ring.len() - before) as u32);
-            }
-            (ring, lens, kinds)
-        })
-        .collect();
-    concat_frame(blocks, nv)
+    let (rings, kind) = Slots::build_with(
+        mesh.n_vertices(),
+        slack,
+        |v, scratch: &mut FrameScratch, out| {
+            vertex_frame(v as u32, mesh, vf, &unit, rules, scratch, out)
+        },
+    );
+    Frame { rings, kind }
 }
 
-/// Concatenate per-block rings, ring lengths and kinds into a [`Frame`].
-fn concat_frame(blocks: Vec<(Vec<u32>, Vec<u32>, Vec<Kind>)>, nv: usize) -> Frame {
-    let mut offsets = Vec::with_capacity(nv + 1);
-    offsets.push(0u32);
-    let total: usize = blocks.iter().map(|b| b.0.len()).sum();
-    let mut ring = Vec::with_capacity(total);
-    let mut kind = Vec::with_capacity(nv);
-    for (r, lens, kinds) in blocks {
-        ring.extend_from_slice(&r);
-        for l in lens {
-            let last = *offsets.last().unwrap();
-            offsets.push(last + l);
-        }
-        kind.extend_from_slice(&kinds);
-    }
-    Frame {
-        offsets,
-        ring,
-        kind,
-    }
-}
-
-/// [`build_frame`] after a change of the faces around the vertices marked in `changed`: their
-/// frames are built again, the others copied from `old`. Only valid without dihedral features
-/// (`rules.feature_cos` is `None`), where a frame depends on the faces around its vertex only.
-fn rebuild_frame(
-    old: &Frame,
+/// Rebuild, in place, the frames of the vertices marked in `changed` after a change of the
+/// faces around them. Only valid without dihedral features (`rules.feature_cos` is `None`),
+/// where a frame depends on the faces around its vertex only.
+fn rebuild_frame<I: Incidence>(
+    frame: &mut Frame,
     changed: &[bool],
     mesh: &SurfaceMesh,
-    vf: &VertexFaces,
+    vf: &I,
     rules: &Rules,
-) -> Frame {
+) {
     debug_assert!(rules.feature_cos.is_none());
-    const BLOCK: usize = 4096;
-    let nv = mesh.n_vertices();
-    let blocks: Vec<(Vec<u32>, Vec<u32>, Vec<Kind>)> = (0..nv.div_ceil(BLOCK))
-        .into_par_iter()
-        .map(|b| {
-            let lo = b * BLOCK;
-            let hi = (lo + BLOCK).min(nv);
-            let mut scratch = FrameScratch::default();
-            let mut ring = Vec::with_capacity(old.offsets[hi] as usize - old.offsets[lo] as usize + 64);
-            let mut lens = Vec::with_capacity(hi - lo);
-            let mut kinds = Vec::with_capacity(hi - lo);
-            for v in lo..hi {
-                let before = ring.len();
-                if changed[v] {
-                    kinds.push(vertex_frame(v as u32, mesh, vf, &[], rules, &mut scratch, &mut ring));
-                } else {
-                    ring.extend_from_slice(old.ring(v));
-                    kinds.push(old.kind[v]);
-                }
-                lens.push((ring.len() - before) as u32);
-            }
-            (ring, lens, kinds)
-        })
-        .collect();
-    concat_frame(blocks, nv)
+    frame.rings.update(
+        changed,
+        &mut frame.kind,
+        SLACK_RING,
+        |v, _, scratch: &mut FrameScratch, out| {
+            vertex_frame(v as u32, mesh, vf, &[], rules, scratch, out)
+        },
+    );
+}
+
+/// Unit vertex normals from face area-normals into `out` (one per vertex), as
+/// `lst::vertex_normals_from` (the same sums in the same order) for any [`Incidence`].
+fn vertex_normals_into<I: Incidence>(face_normals: &[Vec3], vf: &I, out: &mut [Vec3]) {
+    out.par_iter_mut().enumerate().for_each(|(v, o)| {
+        let mut s = [0.0; 3];
+        for &f in vf.faces_of(v) {
+            let fnrm = face_normals[f as usize];
+            s = [s[0] + fnrm[0], s[1] + fnrm[1], s[2] + fnrm[2]];
+        }
+        *o = normalize_or_zero(s);
+    });
 }
 
 /// `marked` grown by `passes` rings of `frame`.
@@ -504,35 +644,42 @@ fn dilate(marked: &[bool], frame: &Frame, passes: usize) -> Vec<bool> {
 #[inline]
 fn angle_weighted_target(x: Vec3, ring: &[u32], closed: bool, positions: &[Vec3]) -> Option<Vec3> {
     let n = ring.len();
-    let (first, last) = if closed { (0, n) } else { (1, n.saturating_sub(1)) };
-    if n < 3 && closed {
+    let (first, last) = if closed {
+        (0, n)
+    } else {
+        (1, n.saturating_sub(1))
+    };
+    if (n < 3 && closed) || first >= last {
         return None;
     }
     let mut acc = [0.0; 3];
     let mut sum_w = 0.0;
+    // the edge from ring vertex i to i + 1 is e1 at i and, reversed, e0 at i + 1: its length
+    // and unit vector are computed once (negation is exact, so the values are the same)
+    let mut cur = positions[ring[first] as usize];
+    let e0 = sub(positions[ring[(first + n - 1) % n] as usize], cur);
+    let mut l0 = norm(e0);
+    let mut u0 = scale(e0, 1.0 / l0);
     for i in first..last {
-        let cur = positions[ring[i] as usize];
-        let prev = positions[ring[(i + n - 1) % n] as usize];
         let next = positions[ring[(i + 1) % n] as usize];
-        let e0 = sub(prev, cur);
         let e1 = sub(next, cur);
-        let (l0, l1) = (norm(e0), norm(e1));
-        if !(l0 > 0.0 && l1 > 0.0) {
-            continue;
-        }
-        let u0 = scale(e0, 1.0 / l0);
+        let l1 = norm(e1);
         let u1 = scale(e1, 1.0 / l1);
-        let alpha = dot(u0, u1);
-        let m = sub(u1, u0);
-        let lm = norm(m);
-        if !(lm > 1e-12) {
-            continue;
+        if l0 > 0.0 && l1 > 0.0 {
+            let alpha = dot(u0, u1);
+            let m = sub(u1, u0);
+            let lm = norm(m);
+            if lm > 1e-12 {
+                let m = scale(m, 1.0 / lm);
+                let xi = sub(x, scale(m, dot(sub(x, cur), m)));
+                let w = alpha + 1.0;
+                acc = add(acc, scale(xi, w));
+                sum_w += w;
+            }
         }
-        let m = scale(m, 1.0 / lm);
-        let xi = sub(x, scale(m, dot(sub(x, cur), m)));
-        let w = alpha + 1.0;
-        acc = add(acc, scale(xi, w));
-        sum_w += w;
+        cur = next;
+        l0 = l1;
+        u0 = [-u1[0], -u1[1], -u1[2]];
     }
     if sum_w > 0.0 && sum_w.is_finite() {
         Some(scale(acc, 1.0 / sum_w))
@@ -652,7 +799,9 @@ impl Curves {
         for (from, to) in [(s0, e0), (e0, s0)] {
             let (mut from, mut to) = (from, to);
             for _ in 0..CURVE_REACH {
-                let Some(next) = self.step(from, to) else { break };
+                let Some(next) = self.step(from, to) else {
+                    break;
+                };
                 if next == s0 || next == e0 {
                     break;
                 }
@@ -678,14 +827,12 @@ impl Curves {
 /// away from a corner would cut it and shorten (and reshape) the curve, which matters for
 /// jagged segmentation boundaries whose staircase is their measured length.
 #[inline]
-fn slide_on_curve(
-    v: usize,
-    x: Vec3,
-    d: Vec3,
-    pa: Vec3,
-    pb: Vec3,
-    curves: &Curves,
-) -> Vec3 {
+fn slide_on_curve(v: usize, x: Vec3, d: Vec3, pa: Vec3, pb: Vec3, curves: &Curves) -> Vec3 {
+    if curves.segment[v][0] == u32::MAX {
+        // a vertex that became a curve vertex only after flips changed the feature edges (with
+        // `feature_angle_deg`) has no original polyline to slide on: it stays
+        return x;
+    }
     let (ua, ub) = (normalize_or_zero(sub(x, pa)), normalize_or_zero(sub(pb, x)));
     if dot(ua, ub) < CURVE_CORNER_COS {
         return x;
@@ -737,6 +884,26 @@ fn max_corner_cosine(p: [Vec3; 3]) -> f64 {
     }
 }
 
+/// True when every corner cosine of `p` is certainly at most `threshold > 0`, so that
+/// `max_corner_cosine(p) <= threshold` (then the angle guard has nothing to check): decided
+/// from squares, without square roots, with a relative margin far above rounding; false when
+/// unsure (the exact test decides then).
+#[inline]
+fn surely_below(p: [Vec3; 3], threshold: f64) -> bool {
+    if !(threshold > 0.0) {
+        return false;
+    }
+    let e = [sub(p[1], p[0]), sub(p[2], p[1]), sub(p[0], p[2])];
+    let l = [dot(e[0], e[0]), dot(e[1], e[1]), dot(e[2], e[2])];
+    let t2 = threshold * threshold * (1.0 - 1e-6);
+    (0..3).all(|k| {
+        let j = (k + 2) % 3;
+        let g = -dot(e[k], e[j]);
+        let m = l[k] * l[j];
+        m > 0.0 && m.is_finite() && g.is_finite() && (g <= 0.0 || g * g < t2 * m)
+    })
+}
+
 /// Margin (in cosine) by which a face's smallest angle must shrink for the angle guard.
 const ANGLE_MARGIN: f64 = 1e-12;
 
@@ -749,7 +916,11 @@ fn min_angle_cosine(positions: &[Vec3], faces: &[[u32; 3]]) -> Option<f64> {
             if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
                 return None;
             }
-            let p = [positions[f[0] as usize], positions[f[1] as usize], positions[f[2] as usize]];
+            let p = [
+                positions[f[0] as usize],
+                positions[f[1] as usize],
+                positions[f[2] as usize],
+            ];
             let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
             let r = shape_ratio(n, p);
             (r.is_finite() && r >= DEGENERATE).then(|| max_corner_cosine(p))
@@ -772,20 +943,65 @@ fn check_face(
     if face[0] == face[1] || face[1] == face[2] || face[0] == face[2] {
         return None;
     }
-    let p = [new[face[0] as usize], new[face[1] as usize], new[face[2] as usize]];
+    let p = [
+        new[face[0] as usize],
+        new[face[1] as usize],
+        new[face[2] as usize],
+    ];
     let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
-    let ratio = shape_ratio(n, p);
-    if !ratio.is_finite() {
-        return Some(Bad::Degenerate);
-    }
-    if dot(n, old_normal) <= 0.0 && norm(old_normal) > 0.0 {
-        return Some(Bad::Fold);
-    }
-    let q = || [old[face[0] as usize], old[face[1] as usize], old[face[2] as usize]];
-    if ratio < DEGENERATE && ratio < shape_ratio(old_normal, q()) {
-        return Some(Bad::Degenerate);
+    check_face_with(face, n, old_normal, old, new, angle_cos)
+}
+
+/// [`check_face`] of a face without a repeated vertex id, given its new area normal `n`
+/// (`(b − a) × (c − a)` of its new corners).
+#[inline]
+fn check_face_with(
+    face: [u32; 3],
+    n: Vec3,
+    old_normal: Vec3,
+    old: &[Vec3],
+    new: &[Vec3],
+    angle_cos: Option<f64>,
+) -> Option<Bad> {
+    let p = [
+        new[face[0] as usize],
+        new[face[1] as usize],
+        new[face[2] as usize],
+    ];
+    let q = || {
+        [
+            old[face[0] as usize],
+            old[face[1] as usize],
+            old[face[2] as usize],
+        ]
+    };
+    // the common case without square roots: `n · n_old > 0` (no fold) and `|n|² > (2·10⁻⁶)²
+    // · lmax⁴`, so `shape_ratio` is finite and above twice `DEGENERATE` whatever its rounding
+    let lmax = [sub(p[1], p[0]), sub(p[2], p[1]), sub(p[0], p[2])]
+        .iter()
+        .map(|e| dot(*e, *e))
+        .fold(0.0, f64::max);
+    let nn = dot(n, n);
+    let clearly_fine = dot(n, old_normal) > 0.0
+        && nn.is_finite()
+        && lmax > 0.0
+        && nn > 4.0 * DEGENERATE * DEGENERATE * (lmax * lmax);
+    if !clearly_fine {
+        let ratio = shape_ratio(n, p);
+        if !ratio.is_finite() {
+            return Some(Bad::Degenerate);
+        }
+        if dot(n, old_normal) <= 0.0 && norm(old_normal) > 0.0 {
+            return Some(Bad::Fold);
+        }
+        if ratio < DEGENERATE && ratio < shape_ratio(old_normal, q()) {
+            return Some(Bad::Degenerate);
+        }
     }
     if let Some(threshold) = angle_cos {
+        if surely_below(p, threshold) {
+            return None;
+        }
         let c = max_corner_cosine(p);
         if c > threshold && c > max_corner_cosine(q()) + ANGLE_MARGIN {
             return Some(Bad::Angle);
@@ -805,9 +1021,9 @@ struct Skipped {
 /// Undo the updates that would fold or degenerate a face (or, with `angle_cos`, shrink its
 /// smallest angle below the threshold), until no face is bad. Returns the reverted vertex
 /// counts.
-fn guard(
+fn guard<I: Incidence>(
     faces: &[[u32; 3]],
-    vf: &VertexFaces,
+    vf: &I,
     old_normals: &[Vec3],
     old: &[Vec3],
     new: &mut [Vec3],
@@ -843,7 +1059,7 @@ fn guard(
         }
         let mut check: Vec<u32> = reverted
             .iter()
-            .flat_map(|&v| vf.of(v as usize).iter().copied())
+            .flat_map(|&v| vf.faces_of(v as usize).iter().copied())
             .collect();
         check.sort_unstable();
         check.dedup();
@@ -891,7 +1107,11 @@ fn finish_report(report: &mut SmoothReport, before: &[Vec3], after: &[Vec3]) {
 }
 
 fn count_kinds(frame: &Frame, report: &mut SmoothReport) {
-    report.fixed_vertices = frame.kind.iter().filter(|k| matches!(k, Kind::Fixed)).count();
+    report.fixed_vertices = frame
+        .kind
+        .iter()
+        .filter(|k| matches!(k, Kind::Fixed))
+        .count();
     report.curve_vertices = frame
         .kind
         .iter()
@@ -899,136 +1119,97 @@ fn count_kinds(frame: &Frame, report: &mut SmoothReport) {
         .count();
 }
 
-/// The `rings`-ring neighbourhood (CSR) of every vertex that may move, for the LST; empty for
-/// fixed vertices. Built once per topology, so iterations without flips only read it.
-struct Neighbourhoods {
-    offsets: Vec<u32>,
-    vertices: Vec<u32>,
-}
+/// The `rings`-ring neighbourhood of every vertex that may move, for the LST; empty for fixed
+/// vertices. Built once per topology and updated in place after flips, so iterations only
+/// read it.
+struct Neighbourhoods(Slots);
 
 impl Neighbourhoods {
     fn build(frame: &Frame, rings: usize) -> Self {
-        const BLOCK: usize = 4096;
         let nv = frame.kind.len();
-        let blocks: Vec<(Vec<u32>, Vec<u32>)> = (0..nv.div_ceil(BLOCK))
-            .into_par_iter()
-            .map(|b| {
-                let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(nv));
-                let mut scratch = RingScratch::default();
-                let mut out = Vec::with_capacity((hi - lo) * 19);
-                let mut lens = Vec::with_capacity(hi - lo);
-                for v in lo..hi {
-                    if matches!(frame.kind[v], Kind::Fixed) {
-                        lens.push(0);
-                        continue;
-                    }
-                    rings_of(v as u32, rings, nv, |u| frame.ring(u as usize), &mut scratch);
+        Neighbourhoods(Slots::build(
+            nv,
+            SLACK_NEIGHBOURHOOD,
+            |v, scratch: &mut RingScratch, out| {
+                if !matches!(frame.kind[v], Kind::Fixed) {
+                    rings_of(v as u32, rings, nv, |u| frame.ring(u as usize), scratch);
                     out.extend_from_slice(&scratch.set);
-                    lens.push(scratch.set.len() as u32);
                 }
-                (out, lens)
-            })
-            .collect();
-        let mut offsets = Vec::with_capacity(nv + 1);
-        offsets.push(0u32);
-        let mut vertices = Vec::with_capacity(blocks.iter().map(|b| b.0.len()).sum());
-        for (out, lens) in blocks {
-            vertices.extend_from_slice(&out);
-            for l in lens {
-                let last = *offsets.last().unwrap();
-                offsets.push(last + l);
-            }
-        }
-        Neighbourhoods { offsets, vertices }
+            },
+        ))
     }
 
-    /// [`Self::build`] for the vertices marked in `affected` (their neighbourhood may have
-    /// changed), copying the others.
-    fn rebuild(&self, frame: &Frame, rings: usize, affected: &[bool]) -> Self {
-        const BLOCK: usize = 4096;
+    /// Build again, in place, the neighbourhoods of the vertices marked in `affected` (their
+    /// neighbourhood may have changed).
+    fn rebuild(&mut self, frame: &Frame, rings: usize, affected: &[bool]) {
         let nv = frame.kind.len();
-        let blocks: Vec<(Vec<u32>, Vec<u32>)> = (0..nv.div_ceil(BLOCK))
-            .into_par_iter()
-            .map(|b| {
-                let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(nv));
-                let mut scratch = RingScratch::default();
-                let old_len = self.offsets[hi] as usize - self.offsets[lo] as usize;
-                let mut out = Vec::with_capacity(old_len + 256);
-                let mut lens = Vec::with_capacity(hi - lo);
-                for v in lo..hi {
-                    if matches!(frame.kind[v], Kind::Fixed) {
-                        lens.push(0);
-                    } else if affected[v] {
-                        rings_of(v as u32, rings, nv, |u| frame.ring(u as usize), &mut scratch);
-                        out.extend_from_slice(&scratch.set);
-                        lens.push(scratch.set.len() as u32);
-                    } else {
-                        out.extend_from_slice(self.of(v));
-                        lens.push(self.of(v).len() as u32);
-                    }
+        let mut side = vec![(); nv];
+        self.0.update(
+            affected,
+            &mut side,
+            SLACK_NEIGHBOURHOOD,
+            |v, _, scratch: &mut RingScratch, out| {
+                if !matches!(frame.kind[v], Kind::Fixed) {
+                    rings_of(v as u32, rings, nv, |u| frame.ring(u as usize), scratch);
+                    out.extend_from_slice(&scratch.set);
                 }
-                (out, lens)
-            })
-            .collect();
-        let mut offsets = Vec::with_capacity(nv + 1);
-        offsets.push(0u32);
-        let mut vertices = Vec::with_capacity(blocks.iter().map(|b| b.0.len()).sum());
-        for (out, lens) in blocks {
-            vertices.extend_from_slice(&out);
-            for l in lens {
-                let last = *offsets.last().unwrap();
-                offsets.push(last + l);
-            }
-        }
-        Neighbourhoods { offsets, vertices }
+            },
+        );
     }
 
     #[inline]
     fn of(&self, v: usize) -> &[u32] {
-        &self.vertices[self.offsets[v] as usize..self.offsets[v + 1] as usize]
+        self.0.of(v)
     }
 }
 
-/// One angle-weighted Jacobi step over all vertices; returns the proposed positions.
+/// One angle-weighted Jacobi step over all vertices: the proposed positions into `out`.
 fn propose_angle_weighted(
     positions: &[Vec3],
     frame: &Frame,
     lst: Option<(&[Vec3], &Neighbourhoods)>,
     curves: &Curves,
-) -> Vec<Vec3> {
-    (0..positions.len())
-        .into_par_iter()
-        .map(|v| {
-            let x = positions[v];
-            let closed = match frame.kind[v] {
-                Kind::Fixed => return x,
-                Kind::Free => true,
-                Kind::Curve { closed, .. } => closed,
-            };
-            let Some(target) = angle_weighted_target(x, frame.ring(v), closed, positions) else {
-                return x;
-            };
-            let mut d = sub(target, x);
-            if let Some((normals, neighbourhoods)) = lst {
-                let mut t = [0.0; 6];
-                for &w in neighbourhoods.of(v) {
-                    add_outer(&mut t, normals[w as usize]);
-                }
-                d = damp(&t, d);
+    out: &mut Vec<Vec3>,
+) {
+    out.resize(positions.len(), [0.0; 3]);
+    let step = |v: usize| -> Vec3 {
+        let x = positions[v];
+        let closed = match frame.kind[v] {
+            Kind::Fixed => return x,
+            Kind::Free => true,
+            Kind::Curve { closed, .. } => closed,
+        };
+        let Some(target) = angle_weighted_target(x, frame.ring(v), closed, positions) else {
+            return x;
+        };
+        let mut d = sub(target, x);
+        if let Some((normals, neighbourhoods)) = lst {
+            let mut t = [0.0; 6];
+            for &w in neighbourhoods.of(v) {
+                add_outer(&mut t, normals[w as usize]);
             }
-            let out = match frame.kind[v] {
-                Kind::Curve { a, b, .. } => {
-                    slide_on_curve(v, x, d, positions[a as usize], positions[b as usize], curves)
-                }
-                _ => add(x, d),
-            };
-            if out.iter().all(|c| c.is_finite()) {
-                out
-            } else {
-                x
-            }
-        })
-        .collect()
+            d = damp(&t, d);
+        }
+        let out = match frame.kind[v] {
+            Kind::Curve { a, b, .. } => slide_on_curve(
+                v,
+                x,
+                d,
+                positions[a as usize],
+                positions[b as usize],
+                curves,
+            ),
+            _ => add(x, d),
+        };
+        if out.iter().all(|c| c.is_finite()) {
+            out
+        } else {
+            x
+        }
+    };
+    out.par_iter_mut()
+        .enumerate()
+        .for_each(|(v, o)| *o = step(v));
 }
 
 /// Angle-improving edge flips between smoothing iterations ([`crate::algo::flips`], max-min
@@ -1053,7 +1234,7 @@ struct Flipper {
 }
 
 impl Flipper {
-    fn new(mesh: &SurfaceMesh, options: &SmoothOptions) -> Result<Self> {
+    fn new(mesh: &SurfaceMesh, options: &SmoothOptions, edges: Option<&EdgeTable>) -> Result<Self> {
         let defaults = FlipOptions::default();
         let flip_options = FlipOptions {
             feature_angle_deg: options.feature_angle_deg.or(defaults.feature_angle_deg),
@@ -1061,7 +1242,7 @@ impl Flipper {
             ..defaults
         };
         Ok(Flipper {
-            mesh: HalfedgeMesh::from_surface(mesh)?,
+            mesh: HalfedgeMesh::from_surface_with(mesh, edges)?,
             options: flip_options,
             started: false,
         })
@@ -1082,7 +1263,9 @@ impl Flipper {
                 .enumerate()
                 .map(|(v, p)| *p != h.position(VertexId(v as u32)))
                 .collect();
-            // an edge's verdict depends on its two triangles' four vertices
+            // an edge's verdict depends on its two triangles' four vertices (when every
+            // vertex moved, as smoothing usually does, that is every edge)
+            let all_dirty = dirty.par_iter().all(|&d| d);
             let edges = (0..h.edge_capacity() as u32)
                 .into_par_iter()
                 .filter(|&e| {
@@ -1090,37 +1273,44 @@ impl Flipper {
                     if h.is_edge_deleted(e) {
                         return false;
                     }
-                    [e.halfedge(0), e.halfedge(1)].iter().any(|&x| {
-                        dirty[h.to_vertex(x).idx()]
-                            || (!h.face(x).is_none() && dirty[h.to_vertex(h.next(x)).idx()])
-                    })
+                    all_dirty
+                        || [e.halfedge(0), e.halfedge(1)].iter().any(|&x| {
+                            dirty[h.to_vertex(x).idx()]
+                                || (!h.face(x).is_none() && dirty[h.to_vertex(h.next(x)).idx()])
+                        })
                 })
                 .collect();
             self.mesh.set_positions(&mesh.positions);
             edges
         };
-        let report = flip_edges_from(&mut self.mesh, edges, &self.options)?;
+        let mut flipped = Vec::new();
+        let report = flip_edges_tracked(&mut self.mesh, edges, &self.options, &mut flipped)?;
         let mut changed = Vec::new();
         let mut face_ids = Vec::new();
         if report.flips > 0 {
+            // a flip changes only the two faces of its edge: those of the flipped edges whose
+            // vertices differ now, ascending
             let h = &self.mesh;
-            let changed_faces: Vec<(u32, [u32; 3], [u32; 3])> = mesh
-                .faces
-                .par_iter_mut()
-                .enumerate()
-                .filter_map(|(f, face)| {
-                    let [a, b, c] = h.face_vertices(FaceId(f as u32));
-                    let new = [a.0, b.0, c.0];
-                    let old = std::mem::replace(face, new);
-                    (old != new).then_some((f as u32, old, new))
+            let mut candidates: Vec<u32> = flipped
+                .iter()
+                .flat_map(|&e| {
+                    let e = EdgeId(e);
+                    [h.face(e.halfedge(0)).0, h.face(e.halfedge(1)).0]
                 })
                 .collect();
+            candidates.par_sort_unstable();
+            candidates.dedup();
             changed = vec![false; mesh.n_vertices()];
-            face_ids.reserve(changed_faces.len());
-            for (f, old, new) in changed_faces {
-                face_ids.push(f);
-                for v in old.into_iter().chain(new) {
-                    changed[v as usize] = true;
+            face_ids.reserve(candidates.len());
+            for f in candidates {
+                let [a, b, c] = h.face_vertices(FaceId(f));
+                let new = [a.0, b.0, c.0];
+                let old = std::mem::replace(&mut mesh.faces[f as usize], new);
+                if old != new {
+                    face_ids.push(f);
+                    for v in old.into_iter().chain(new) {
+                        changed[v as usize] = true;
+                    }
                 }
             }
         }
@@ -1128,65 +1318,40 @@ impl Flipper {
     }
 }
 
-/// [`VertexFaces::build`] of `faces` after a change of the faces `changed_faces` (ascending ids),
-/// whose old and new vertices are marked in `changed`: the incidences of the other vertices are
-/// copied from `old`, those of the marked ones filtered and completed with the changed faces.
-/// Faces with a repeated vertex id must not be among the changed ones (flips make none).
+/// Update, in place, the vertex → face incidences `vf` of `faces` after a change of the faces
+/// `changed_faces` (ascending ids), whose old and new vertices are marked in `changed`: the
+/// lists of the marked vertices are filtered and completed with the changed faces, which gives
+/// [`VertexFaces::build`]'s lists. Faces with a repeated vertex id must not be among the
+/// changed ones (flips make none).
 fn update_vertex_faces(
-    old: &VertexFaces,
+    vf: &mut Slots,
     changed: &[bool],
     changed_faces: &[u32],
     faces: &[[u32; 3]],
-) -> VertexFaces {
-    const BLOCK: usize = 4096;
-    let nv = old.offsets.len() - 1;
+) {
     // (vertex, face) of the changed faces' new corners, by vertex then face
     let mut added: Vec<(u32, u32)> = changed_faces
         .iter()
         .flat_map(|&f| faces[f as usize].map(|v| (v, f)))
         .collect();
     added.par_sort_unstable();
-    let blocks: Vec<(Vec<u32>, Vec<u32>)> = (0..nv.div_ceil(BLOCK))
-        .into_par_iter()
-        .map(|b| {
-            let (lo, hi) = (b * BLOCK, ((b + 1) * BLOCK).min(nv));
-            let old_len = old.offsets[hi] as usize - old.offsets[lo] as usize;
-            let mut out = Vec::with_capacity(old_len + 64);
-            let mut lens = Vec::with_capacity(hi - lo);
-            let mut scratch = Vec::new();
-            for v in lo..hi {
-                if changed[v] {
-                    scratch.clear();
-                    scratch.extend(
-                        old.of(v).iter().copied().filter(|&f| faces[f as usize].contains(&(v as u32))),
-                    );
-                    let start = added.partition_point(|&(w, _)| (w as usize) < v);
-                    scratch.extend(
-                        added[start..].iter().take_while(|&&(w, _)| w as usize == v).map(|&(_, f)| f),
-                    );
-                    scratch.sort_unstable();
-                    scratch.dedup();
-                    out.extend_from_slice(&scratch);
-                    lens.push(scratch.len() as u32);
-                } else {
-                    out.extend_from_slice(old.of(v));
-                    lens.push(old.of(v).len() as u32);
-                }
-            }
-            (out, lens)
-        })
-        .collect();
-    let mut offsets = Vec::with_capacity(nv + 1);
-    offsets.push(0u32);
-    let mut out = Vec::with_capacity(blocks.iter().map(|b| b.0.len()).sum());
-    for (f, lens) in blocks {
-        out.extend_from_slice(&f);
-        for l in lens {
-            let last = *offsets.last().unwrap();
-            offsets.push(last + l);
-        }
-    }
-    VertexFaces { offsets, faces: out }
+    let mut side = vec![(); changed.len()];
+    vf.update(changed, &mut side, SLACK_RING, |v, old, _: &mut (), out| {
+        out.extend(
+            old.iter()
+                .copied()
+                .filter(|&f| faces[f as usize].contains(&(v as u32))),
+        );
+        let start = added.partition_point(|&(w, _)| (w as usize) < v);
+        out.extend(
+            added[start..]
+                .iter()
+                .take_while(|&&(w, _)| w as usize == v)
+                .map(|&(_, f)| f),
+        );
+        out.sort_unstable();
+        out.dedup();
+    });
 }
 
 /// The engine behind [`smooth`] and [`smooth_vertices_in_place`]: smooths `mesh` in place.
@@ -1207,9 +1372,15 @@ fn smooth_mesh(
     };
     let original = mesh.positions.clone();
     let mut report = SmoothReport::default();
-    let mut vf = VertexFaces::build(mesh.n_vertices(), &mesh.faces);
+    let nv = mesh.n_vertices();
+    let full_vf = |mesh: &SurfaceMesh| {
+        let vf = VertexFaces::build(mesh.n_vertices(), &mesh.faces);
+        Slots::from_csr(&vf.offsets, &vf.faces, if flips { SLACK_RING } else { 0 })
+    };
+    let mut vf = full_vf(mesh);
     let mut area_normals = face_area_normals(&mesh.positions, &mesh.faces);
-    let mut frame = build_frame(mesh, &vf, &area_normals, &rules);
+    let ring_slack = if flips { SLACK_RING } else { 0 };
+    let mut frame = build_frame(mesh, &vf, &area_normals, &rules, ring_slack);
     count_kinds(&frame, &mut report);
     let mut curves = Curves::new(&frame, &mesh.positions);
     let neighbourhoods = |frame: &Frame| {
@@ -1218,15 +1389,24 @@ fn smooth_mesh(
             .then(|| Neighbourhoods::build(frame, options.rings))
     };
     let mut nbhd = neighbourhoods(&frame);
-    let comps = ClosedComponents::build(mesh);
+    // one edge table serves the closed components and the halfedge mesh of the flips (built
+    // before any flip, on the same faces)
+    let mut edges = Some(EdgeTable::build(&mesh.faces));
+    let comps = ClosedComponents::build_with(mesh, edges.as_ref().unwrap());
+    if !flips {
+        edges = None;
+    }
     let targets = comps.volumes(&mesh.positions, &mesh.faces);
     let mut flips = flips;
     let mut flipper: Option<Flipper> = None;
+    let mut volume_scratch = VolumeScratch::default();
+    let mut new = Vec::new();
+    let mut vertex_normals = vec![[0.0; 3]; nv];
     for it in 0..options.iterations {
         if it > 0 && flips {
             let result = match flipper.as_mut() {
                 Some(f) => f.run(mesh),
-                None => Flipper::new(mesh, options).and_then(|mut f| {
+                None => Flipper::new(mesh, options, edges.take().as_ref()).and_then(|mut f| {
                     let n = f.run(mesh);
                     flipper = Some(f);
                     n
@@ -1245,19 +1425,22 @@ fn smooth_mesh(
             if n > 0 {
                 // flips change only the faces in `changed_faces` and the incidences of the
                 // vertices in `changed`; the rest is kept (the same as a full build)
-                vf = update_vertex_faces(&vf, &changed, &changed_faces, &mesh.faces);
+                update_vertex_faces(&mut vf, &changed, &changed_faces, &mesh.faces);
                 let fresh = face_area_normals(
                     &mesh.positions,
-                    &changed_faces.iter().map(|&f| mesh.faces[f as usize]).collect::<Vec<_>>(),
+                    &changed_faces
+                        .iter()
+                        .map(|&f| mesh.faces[f as usize])
+                        .collect::<Vec<_>>(),
                 );
                 for (&f, n) in changed_faces.iter().zip(fresh) {
                     area_normals[f as usize] = n;
                 }
                 #[cfg(debug_assertions)]
                 {
-                    let full = VertexFaces::build(mesh.n_vertices(), &mesh.faces);
+                    let full = VertexFaces::build(nv, &mesh.faces);
                     debug_assert!(
-                        full.offsets == vf.offsets && full.faces == vf.faces,
+                        (0..nv).all(|v| full.of(v) == vf.of(v)),
                         "incremental vertex faces differ from a full build"
                     );
                     debug_assert!(
@@ -1269,56 +1452,74 @@ fn smooth_mesh(
                     // without dihedral features, a vertex's frame depends on its faces only:
                     // only those around a flip are built again, and the neighbourhoods of the
                     // vertices within `rings − 1` rings of them
-                    frame = rebuild_frame(&frame, &changed, mesh, &vf, &rules);
-                    if let Some(old) = nbhd.as_ref() {
+                    rebuild_frame(&mut frame, &changed, mesh, &vf, &rules);
+                    if let Some(n) = nbhd.as_mut() {
                         let affected = dilate(&changed, &frame, options.rings.saturating_sub(1));
-                        nbhd = Some(old.rebuild(&frame, options.rings, &affected));
+                        n.rebuild(&frame, options.rings, &affected);
                     }
                     #[cfg(debug_assertions)]
                     {
-                        let full = build_frame(mesh, &vf, &area_normals, &rules);
+                        let full = build_frame(mesh, &vf, &area_normals, &rules, 0);
                         debug_assert!(
-                            full.offsets == frame.offsets
-                                && full.ring == frame.ring
+                            (0..nv).all(|v| full.ring(v) == frame.ring(v))
                                 && full.kind == frame.kind,
                             "incremental frame differs from a full build"
                         );
                         if let (Some(n), Some(f)) = (nbhd.as_ref(), neighbourhoods(&full)) {
                             debug_assert!(
-                                n.offsets == f.offsets && n.vertices == f.vertices,
+                                (0..nv).all(|v| n.of(v) == f.of(v)),
                                 "incremental neighbourhoods differ from a full build"
                             );
                         }
                     }
                 } else {
-                    frame = build_frame(mesh, &vf, &area_normals, &rules);
+                    frame = build_frame(mesh, &vf, &area_normals, &rules, ring_slack);
                     nbhd = neighbourhoods(&frame);
                 }
             }
         }
-        let normals = options
-            .lst_damping
-            .then(|| vertex_normals_from(&area_normals, &vf));
-        let lst = normals.as_deref().zip(nbhd.as_ref());
-        let mut new = propose_angle_weighted(&mesh.positions, &frame, lst, &curves);
-        let skipped = guard(&mesh.faces, &vf, &area_normals, &mesh.positions, &mut new, angle_cos);
+        if options.lst_damping {
+            vertex_normals_into(&area_normals, &vf, &mut vertex_normals);
+        }
+        let lst = nbhd.as_ref().map(|n| (&vertex_normals[..], n));
+        propose_angle_weighted(&mesh.positions, &frame, lst, &curves, &mut new);
+        let skipped = guard(
+            &mesh.faces,
+            &vf,
+            &area_normals,
+            &mesh.positions,
+            &mut new,
+            angle_cos,
+        );
         curves.update(&mesh.positions, &new);
         report.skipped_fold += skipped.fold;
         report.skipped_degenerate += skipped.degenerate;
         report.skipped_angle += skipped.angle;
-        mesh.positions = new;
+        // `new` keeps the old positions as the buffer of the next proposal
+        std::mem::swap(&mut mesh.positions, &mut new);
         if options.preserve_volume && comps.len() > 0 {
+            let volumes = normals_and_volumes(
+                &mesh.positions,
+                &mesh.faces,
+                &comps,
+                &mut area_normals,
+                &mut volume_scratch.terms,
+            );
             report.volume_corrections_skipped += correct_volumes(
                 &mut mesh.positions,
+                &mut area_normals,
+                volumes,
                 &mesh.faces,
                 &vf,
                 &comps,
                 &targets,
                 &free_vertices(&frame),
                 VOLUME_STEPS_SMOOTH,
+                &mut volume_scratch,
             );
+        } else {
+            area_normals = face_area_normals(&mesh.positions, &mesh.faces);
         }
-        area_normals = face_area_normals(&mesh.positions, &mesh.faces);
         report.iterations += 1;
     }
     finish_report(&mut report, &original, &mesh.positions);
@@ -1583,7 +1784,7 @@ pub fn smooth_normals(
     let vf = VertexFaces::build(out.n_vertices(), &out.faces);
     let neighbours = face_neighbours(&out.faces);
     let mut area_normals = face_area_normals(&out.positions, &out.faces);
-    let frame = build_frame(&out, &vf, &area_normals, &rules);
+    let frame = build_frame(&out, &vf, &area_normals, &rules, 0);
     count_kinds(&frame, &mut report);
     let mut curves = Curves::new(&frame, &out.positions);
     let comps = ClosedComponents::build(&out);
@@ -1595,8 +1796,12 @@ pub fn smooth_normals(
         None
     };
     let k = options.k;
+    let mut volume_scratch = VolumeScratch::default();
     for _ in 0..options.iterations {
-        let unit: Vec<Vec3> = area_normals.par_iter().map(|&n| normalize_or_zero(n)).collect();
+        let unit: Vec<Vec3> = area_normals
+            .par_iter()
+            .map(|&n| normalize_or_zero(n))
+            .collect();
         // anisotropic mean normal of every face's neighbours
         let mean: Vec<Vec3> = (0..out.n_faces())
             .into_par_iter()
@@ -1663,9 +1868,14 @@ pub fn smooth_normals(
                 }
                 let d = sub(scale(acc, 1.0 / sw), x);
                 let p = match frame.kind[v] {
-                    Kind::Curve { a, b, .. } => {
-                        slide_on_curve(v, x, d, positions[a as usize], positions[b as usize], &curves)
-                    }
+                    Kind::Curve { a, b, .. } => slide_on_curve(
+                        v,
+                        x,
+                        d,
+                        positions[a as usize],
+                        positions[b as usize],
+                        &curves,
+                    ),
                     _ => add(x, d),
                 };
                 if p.iter().all(|c| c.is_finite()) {
@@ -1682,17 +1892,28 @@ pub fn smooth_normals(
         report.skipped_angle += skipped.angle;
         out.positions = new;
         if options.preserve_volume && comps.len() > 0 {
+            let volumes = normals_and_volumes(
+                &out.positions,
+                &out.faces,
+                &comps,
+                &mut area_normals,
+                &mut volume_scratch.terms,
+            );
             report.volume_corrections_skipped += correct_volumes(
                 &mut out.positions,
+                &mut area_normals,
+                volumes,
                 &out.faces,
                 &vf,
                 &comps,
                 &targets,
                 &movable,
                 VOLUME_STEPS_SMOOTH,
+                &mut volume_scratch,
             );
+        } else {
+            area_normals = face_area_normals(&out.positions, &out.faces);
         }
-        area_normals = face_area_normals(&out.positions, &out.faces);
         report.iterations += 1;
     }
     finish_report(&mut report, &mesh.positions, &out.positions);
@@ -1731,6 +1952,11 @@ struct ClosedComponents {
 
 impl ClosedComponents {
     fn build(mesh: &SurfaceMesh) -> Self {
+        Self::build_with(mesh, &EdgeTable::build(&mesh.faces))
+    }
+
+    /// [`Self::build`] given the mesh's edge table.
+    fn build_with(mesh: &SurfaceMesh, edges: &EdgeTable) -> Self {
         let nv = mesh.n_vertices();
         let faces = &mesh.faces;
         let mut parent: Vec<u32> = (0..nv as u32).collect();
@@ -1770,7 +1996,6 @@ impl ClosedComponents {
                 closed[face_comp[fi] as usize] = false;
             }
         }
-        let edges = EdgeTable::build(faces);
         let ne = edges.n_edges();
         let (mut up, mut down) = (vec![0u8; ne], vec![0u8; ne]);
         for (fi, f) in faces.iter().enumerate() {
@@ -1779,7 +2004,11 @@ impl ClosedComponents {
                 if e == crate::mesh::topology::NO_EDGE {
                     continue;
                 }
-                let count = if f[c] < f[(c + 1) % 3] { &mut up } else { &mut down };
+                let count = if f[c] < f[(c + 1) % 3] {
+                    &mut up
+                } else {
+                    &mut down
+                };
                 count[e as usize] = count[e as usize].saturating_add(1);
             }
         }
@@ -1836,20 +2065,29 @@ impl ClosedComponents {
     fn volumes(&self, positions: &[Vec3], faces: &[[u32; 3]]) -> Vec<f64> {
         let terms: Vec<f64> = faces
             .par_iter()
-            .map(|f| {
-                let c = self.of_face(f);
-                if c == u32::MAX {
-                    return 0.0;
-                }
-                let o = self.centre[c as usize];
-                let a = sub(positions[f[0] as usize], o);
-                let b = sub(positions[f[1] as usize], o);
-                let d = sub(positions[f[2] as usize], o);
-                dot(a, cross(b, d)) / 6.0
-            })
+            .map(|f| self.volume_term(positions, f))
             .collect();
+        self.sum_terms(faces, &terms)
+    }
+
+    /// The term of face `f` in its component's volume (0 outside closed components).
+    #[inline]
+    fn volume_term(&self, positions: &[Vec3], f: &[u32; 3]) -> f64 {
+        let c = self.of_face(f);
+        if c == u32::MAX {
+            return 0.0;
+        }
+        let o = self.centre[c as usize];
+        let a = sub(positions[f[0] as usize], o);
+        let b = sub(positions[f[1] as usize], o);
+        let d = sub(positions[f[2] as usize], o);
+        dot(a, cross(b, d)) / 6.0
+    }
+
+    /// The volumes from the face terms, summed in face order.
+    fn sum_terms(&self, faces: &[[u32; 3]], terms: &[f64]) -> Vec<f64> {
         let mut v = vec![0.0; self.len()];
-        for (f, t) in faces.iter().zip(&terms) {
+        for (f, t) in faces.iter().zip(terms) {
             let c = self.of_face(f);
             if c != u32::MAX {
                 v[c as usize] += t;
@@ -1867,7 +2105,11 @@ impl ClosedComponents {
             if c == u32::MAX {
                 continue;
             }
-            let p = [positions[f[0] as usize], positions[f[1] as usize], positions[f[2] as usize]];
+            let p = [
+                positions[f[0] as usize],
+                positions[f[1] as usize],
+                positions[f[2] as usize],
+            ];
             let a = 0.5 * norm(cross(sub(p[1], p[0]), sub(p[2], p[0])));
             let m = scale(add(add(p[0], p[1]), p[2]), a / 3.0);
             acc[c as usize] = add(acc[c as usize], m);
@@ -1890,6 +2132,52 @@ fn max_relative_change(volumes: &[f64], targets: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// Area normals of `faces` ([`face_area_normals`]) into `normals`, and the volumes of the
+/// closed components ([`ClosedComponents::volumes`]), in one pass over the faces; the same
+/// values bit for bit. `terms` is scratch.
+fn normals_and_volumes(
+    positions: &[Vec3],
+    faces: &[[u32; 3]],
+    comps: &ClosedComponents,
+    normals: &mut Vec<Vec3>,
+    terms: &mut Vec<f64>,
+) -> Vec<f64> {
+    normals.resize(faces.len(), [0.0; 3]);
+    terms.resize(faces.len(), 0.0);
+    faces
+        .par_iter()
+        .zip(normals.par_iter_mut())
+        .zip(terms.par_iter_mut())
+        .for_each(|((f, n), t)| {
+            *n = face_area_normal(positions, f);
+            *t = comps.volume_term(positions, f);
+        });
+    comps.sum_terms(faces, terms)
+}
+
+/// Buffers of [`correct_volumes`], kept across calls so the large arrays are not allocated
+/// (and faulted in) again every iteration.
+#[derive(Default)]
+struct VolumeScratch {
+    positions: Vec<Vec3>,
+    normals: Vec<Vec3>,
+    terms: Vec<f64>,
+    grad: Vec<(Vec3, f64)>,
+}
+
+/// `(b − a) × (c − a)` of face `f` (zero for a repeated vertex id), as [`face_area_normals`].
+#[inline]
+fn face_area_normal(positions: &[Vec3], f: &[u32; 3]) -> Vec3 {
+    if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
+        return [0.0; 3];
+    }
+    let a = positions[f[0] as usize];
+    cross(
+        sub(positions[f[1] as usize], a),
+        sub(positions[f[2] as usize], a),
+    )
+}
+
 /// Bring every closed component's volume back to its target: each step moves the component's
 /// `movable` vertices by a uniform `δ` along their unit area-weighted vertex normals, with
 /// `δ = (V_target − V) / Σ |∇_v V|` (`∇_v V = Σ_{f∋v} (b − a) × (c − a) / 6`, so the volume
@@ -1898,21 +2186,30 @@ fn max_relative_change(volumes: &[f64], targets: &[f64]) -> f64 {
 /// guard of [`smooth`], judged against the positions before the step) is halved up to
 /// [`VOLUME_HALVINGS`] times and then dropped for that component; a component with no movable
 /// vertex is left as it is. Returns the number of steps scaled down, dropped or impossible.
+///
+/// `area_normals` and `volumes` are those of `positions` on entry ([`normals_and_volumes`]);
+/// `area_normals` are those of the corrected positions on return. Each step's check of the
+/// faces also gives their new normals and volume terms, so a step costs one pass over the
+/// faces.
+#[allow(clippy::too_many_arguments)]
 fn correct_volumes(
     positions: &mut Vec<Vec3>,
+    area_normals: &mut Vec<Vec3>,
+    volumes: Vec<f64>,
     faces: &[[u32; 3]],
-    vf: &VertexFaces,
+    vf: &impl Incidence,
     comps: &ClosedComponents,
     targets: &[f64],
     movable: &[bool],
     steps: usize,
+    scratch: &mut VolumeScratch,
 ) -> usize {
     let nc = comps.len();
     let nv = positions.len();
     let mut skipped = 0usize;
     let mut given_up = vec![false; nc];
+    let mut vol = volumes;
     for _ in 0..steps {
-        let vol = comps.volumes(positions, faces);
         let active: Vec<bool> = (0..nc)
             .map(|c| {
                 let t = targets[c];
@@ -1926,21 +2223,20 @@ fn correct_volumes(
         if !active.iter().any(|&a| a) {
             break;
         }
-        let area_normals = face_area_normals(positions, faces);
         let comp_of = |v: usize| {
             let c = comps.of_vertex[v];
             (c != u32::MAX && active[c as usize] && movable[v]).then_some(c as usize)
         };
         // unit normal and |∇V| of every movable vertex of an active component
-        let grad: Vec<(Vec3, f64)> = (0..nv)
-            .into_par_iter()
-            .map(|v| {
-                if comp_of(v).is_none() {
-                    return ([0.0; 3], 0.0);
-                }
+        let normals = &*area_normals;
+        scratch.grad.resize(nv, ([0.0; 3], 0.0));
+        scratch.grad.par_iter_mut().enumerate().for_each(|(v, g)| {
+            *g = if comp_of(v).is_none() {
+                ([0.0; 3], 0.0)
+            } else {
                 let mut s = [0.0; 3];
-                for &f in vf.of(v) {
-                    s = add(s, area_normals[f as usize]);
+                for &f in vf.faces_of(v) {
+                    s = add(s, normals[f as usize]);
                 }
                 let l = norm(s);
                 if l > 0.0 && l.is_finite() {
@@ -1948,8 +2244,9 @@ fn correct_volumes(
                 } else {
                     ([0.0; 3], 0.0)
                 }
-            })
-            .collect();
+            }
+        });
+        let grad = &scratch.grad;
         let mut weight = vec![0.0; nc];
         for (v, g) in grad.iter().enumerate() {
             if let Some(c) = comp_of(v) {
@@ -1968,37 +2265,48 @@ fn correct_volumes(
                 skipped += 1;
             }
         }
-        let old = positions.clone();
+        let old = &*positions;
+        let new = &mut scratch.positions;
+        new.resize(nv, [0.0; 3]);
+        scratch.normals.resize(faces.len(), [0.0; 3]);
+        scratch.terms.resize(faces.len(), 0.0);
         let mut halvings = vec![0usize; nc];
         loop {
-            let new: Vec<Vec3> = (0..nv)
-                .into_par_iter()
-                .map(|v| match comp_of(v) {
+            new.par_iter_mut().enumerate().for_each(|(v, p)| {
+                *p = match comp_of(v) {
                     Some(c) if delta[c] != 0.0 => {
-                        let p = add(old[v], scale(grad[v].0, delta[c]));
-                        if p.iter().all(|x| x.is_finite()) {
-                            p
+                        let q = add(old[v], scale(grad[v].0, delta[c]));
+                        if q.iter().all(|x| x.is_finite()) {
+                            q
                         } else {
                             old[v]
                         }
                     }
                     _ => old[v],
-                })
-                .collect();
+                }
+            });
+            // new normals and volume terms of every face, and the components a bad face stops
+            let new_ref = &*new;
             let mut bad: Vec<u32> = faces
                 .par_iter()
+                .zip(scratch.normals.par_iter_mut())
+                .zip(scratch.terms.par_iter_mut())
                 .enumerate()
-                .filter_map(|(f, face)| {
+                .filter_map(|(f, ((face, n), t))| {
+                    *n = face_area_normal(new_ref, face);
+                    *t = comps.volume_term(new_ref, face);
                     let c = comps.of_face(face);
-                    if c == u32::MAX || delta[c as usize] == 0.0 {
-                        return None;
-                    }
-                    check_face(*face, area_normals[f], &old, &new, None).map(|_| c)
+                    let degenerate_ids =
+                        face[0] == face[1] || face[1] == face[2] || face[0] == face[2];
+                    let bad = c != u32::MAX
+                        && delta[c as usize] != 0.0
+                        && !degenerate_ids
+                        && check_face_with(*face, *n, normals[f], old, new_ref, None).is_some();
+                    bad.then_some(c)
                 })
                 .collect();
             bad.sort_unstable();
             bad.dedup();
-            *positions = new;
             if bad.is_empty() {
                 break;
             }
@@ -2016,6 +2324,9 @@ fn correct_volumes(
                 }
             }
         }
+        vol = comps.sum_terms(faces, &scratch.terms);
+        std::mem::swap(positions, &mut scratch.positions);
+        std::mem::swap(area_normals, &mut scratch.normals);
     }
     skipped
 }
@@ -2206,18 +2517,21 @@ fn restore_with(
         mask: None,
     };
     let vf = VertexFaces::build(mesh.n_vertices(), &mesh.faces);
-    let area_normals = face_area_normals(&mesh.positions, &mesh.faces);
-    let frame = build_frame(mesh, &vf, &area_normals, &rules);
+    let mut area_normals = face_area_normals(&mesh.positions, &mesh.faces);
+    let frame = build_frame(mesh, &vf, &area_normals, &rules, 0);
     let movable = free_vertices(&frame);
     let before = mesh.positions.clone();
     report.corrections_skipped = correct_volumes(
         &mut mesh.positions,
+        &mut area_normals,
+        report.volumes_before.clone(),
         &mesh.faces,
         &vf,
         comps,
         &report.targets,
         &movable,
         VOLUME_STEPS_RESTORE,
+        &mut VolumeScratch::default(),
     );
     let after = comps.volumes(&mesh.positions, &mesh.faces);
     report.max_volume_change = max_relative_change(&after, &report.targets);
@@ -2259,7 +2573,7 @@ mod tests {
             feature_cos: None,
             mask: None,
         };
-        let f = build_frame(&m, &vf, &an, &rules);
+        let f = build_frame(&m, &vf, &an, &rules, 0);
         assert_eq!(f.kind[0], Kind::Free);
         assert_eq!(f.ring(0), &[1, 2, 3, 4, 5, 6]);
         // rim vertex 1: fan 2 → 0 → 6, curve ends 2 and 6
@@ -2284,7 +2598,7 @@ mod tests {
             feature_cos: None,
             mask: None,
         };
-        let f = build_frame(&m, &vf, &an, &rules);
+        let f = build_frame(&m, &vf, &an, &rules, 0);
         let t = angle_weighted_target([0.1, 0.05, 0.0], f.ring(0), true, &m.positions).unwrap();
         // the regular hexagon's balanced point is its centre: the target moves towards it
         assert!(norm(t) < norm([0.1, 0.05, 0.0]));
