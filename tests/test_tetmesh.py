@@ -300,3 +300,17 @@ def test_mushroom_spine_nested_acceptance():
     assert q.min_dihedral_deg >= 10.0
     assert np.mean(q.radius_ratios > 1 / 3) >= 0.99
     assert_conforming(mesh)
+
+
+def test_a_tetgen_failure_leaves_nothing_in_the_working_directory(tmp_path, monkeypatch):
+    """TetGen writes 'tetgen-tmpfile_skipped.*' into the working directory when it refuses a
+    surface; cellmesh runs it in a scratch directory, so a failure is an error and no file."""
+    from cellmesh.tetmesh import TetgenError
+
+    ball = icosphere(1.0, 2)
+    v = ball.vertices.copy()
+    v[0] = -1.5 * v[0]  # pull one vertex through the opposite side: the surface crosses itself
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(TetgenError):
+        cellmesh.tetmesh([SurfaceMesh(v, ball.faces)], check_intersections=False, optimize=False)
+    assert list(tmp_path.iterdir()) == []

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import tempfile
 import threading
 import time
 from dataclasses import asdict, dataclass, field
@@ -612,8 +613,16 @@ def _run_tetgen(points, faces, markers, regions, holes, switches):
             tg.add_region(int(rid), [float(x) for x in pt], float(vol))
         for pt in holes:
             tg.add_hole([float(x) for x in pt])
+        # TetGen writes 'tetgen-tmpfile_skipped.*' into the working directory when it fails:
+        # run it in a scratch directory so nothing lands in the user's folder
+        here = os.getcwd()
         try:
-            nodes, tets, attr, _ = tg.tetrahedralize(switches=switches)
+            with tempfile.TemporaryDirectory(prefix="cellmesh-tetgen-") as scratch:
+                os.chdir(scratch)
+                try:
+                    nodes, tets, attr, _ = tg.tetrahedralize(switches=switches)
+                finally:
+                    os.chdir(here)
         except RuntimeError as e:
             raise TetgenError(f"TetGen failed with switches {switches!r}: {e}") from None
         trifaces = np.array(tg.trifaces, dtype=np.int64)
