@@ -218,7 +218,7 @@ pub fn fill_holes(
     let mut out = mesh.clone();
     let mut edge_set: HashSet<u64> = edges.edges.iter().map(|&[a, b]| key(a, b)).collect();
     let adjacency = Adjacency::build(mesh.n_vertices(), &edges);
-    let sigma_rim = rim_scale(mesh, &edges);
+    let sigma_rim = edges.mean_length_at_vertices(mesh);
     let mut report = FillHolesReport {
         holes_found: loops.len(),
         holes_filled: 0,
@@ -402,23 +402,6 @@ fn loop_diameter(positions: &[Vec3], vertices: &[u32]) -> f64 {
         }
     }
     d
-}
-
-/// Mean length of the edges at every vertex (0 for a vertex without edges).
-fn rim_scale(mesh: &SurfaceMesh, edges: &EdgeTable) -> Vec<f64> {
-    let mut sum = vec![0.0; mesh.n_vertices()];
-    let mut count = vec![0usize; mesh.n_vertices()];
-    for &[a, b] in &edges.edges {
-        let l = dist(mesh.positions[a as usize], mesh.positions[b as usize]);
-        for v in [a, b] {
-            sum[v as usize] += l;
-            count[v as usize] += 1;
-        }
-    }
-    sum.iter()
-        .zip(&count)
-        .map(|(s, &c)| if c == 0 { 0.0 } else { s / c as f64 })
-        .collect()
 }
 
 /// Vertex neighbours of the input mesh (CSR).

@@ -27,6 +27,7 @@ use rayon::prelude::*;
 
 use crate::algo::bvh::{closest_point_on_segment, closest_point_on_triangle, Aabb, Bvh};
 use crate::algo::intersection::self_intersecting_pairs;
+use crate::algo::lst::vertex_normals;
 use crate::algo::intersection_removal::{
     remove_self_intersections, ComponentContacts, IntersectionRemovalOptions,
 };
@@ -877,15 +878,7 @@ impl<'a> Input<'a> {
         // error stays below ε (isotropic: half the tolerance, adaptive: a quarter); then dilated
         // over one ring and graded (neighbouring bounds differ by at most half their distance)
         let mut curvature_length = vec![target; nv];
-        let mut vn = vec![[0.0; 3]; nv];
-        for (f, face) in mesh.faces.iter().enumerate() {
-            let t = mesh.triangle(f);
-            let an = cross(sub(t[1], t[0]), sub(t[2], t[0]));
-            for &v in face {
-                vn[v as usize] = add(vn[v as usize], an);
-            }
-        }
-        let vn: Vec<Vec3> = vn.into_iter().map(unit).collect();
+        let vn = vertex_normals(mesh);
         if options.adaptive {
             let mut kappa = vec![0.0f64; nv];
             for &[a, b] in &table.edges {

@@ -115,6 +115,24 @@ impl EdgeTable {
         Self::build(&mesh.faces)
     }
 
+    /// Mean length of the edges at every vertex of `mesh` (whose faces built this table); 0 for
+    /// a vertex without edges.
+    pub fn mean_length_at_vertices(&self, mesh: &SurfaceMesh) -> Vec<f64> {
+        let mut sum = vec![0.0; mesh.n_vertices()];
+        let mut count = vec![0usize; mesh.n_vertices()];
+        for &[a, b] in &self.edges {
+            let l = crate::geometry::dist(mesh.positions[a as usize], mesh.positions[b as usize]);
+            for v in [a, b] {
+                sum[v as usize] += l;
+                count[v as usize] += 1;
+            }
+        }
+        sum.iter()
+            .zip(&count)
+            .map(|(s, &c)| if c == 0 { 0.0 } else { s / c as f64 })
+            .collect()
+    }
+
     /// Number of unique undirected edges.
     pub fn n_edges(&self) -> usize {
         self.edges.len()
