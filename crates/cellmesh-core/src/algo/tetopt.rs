@@ -420,6 +420,24 @@ impl Work {
         self.bounds.limit(region)
     }
 
+    /// Replace the tets `old` by `new` (region `region`, quality keys `keys`), unless their total
+    /// volumes differ by more than 1e-9 relative: then nothing changes and the answer is false.
+    fn replace_cavity(&mut self, old: &[u32], new: &[[u32; 4]], keys: &[Key], region: i32) -> bool {
+        let olds: Vec<[u32; 4]> = old.iter().map(|&x| self.t[x as usize]).collect();
+        let old_vol = self.volume_of(&olds);
+        let new_vol = self.volume_of(new);
+        if (new_vol - old_vol).abs() > 1e-9 * old_vol.abs() {
+            return false;
+        }
+        for &x in old {
+            self.kill(x);
+        }
+        for (nt, &k) in new.iter().zip(keys) {
+            self.add(*nt, region, k);
+        }
+        true
+    }
+
     fn volume_of(&self, tets: &[[u32; 4]]) -> f64 {
         tets.iter().map(|t| tet_quality(&self.pts(t)).2).sum()
     }
@@ -479,15 +497,8 @@ impl Work {
         if !key.better(self.key_of(&[t, u])) {
             return false;
         }
-        let old_vol = self.volume_of(&[self.t[t as usize], self.t[u as usize]]);
-        let new_vol = self.volume_of(&new);
-        if (new_vol - old_vol).abs() > 1e-9 * old_vol.abs() {
+        if !self.replace_cavity(&[t, u], &new, &nk, reg) {
             return false;
-        }
-        self.kill(t);
-        self.kill(u);
-        for (i, nt) in new.iter().enumerate() {
-            self.add(*nt, reg, nk[i]);
         }
         self.rep.flips23 += 1;
         true
@@ -656,17 +667,8 @@ impl Work {
                 new.push(nt);
             }
         }
-        let olds: Vec<[u32; 4]> = ring.iter().map(|&x| self.t[x as usize]).collect();
-        let old_vol = self.volume_of(&olds);
-        let new_vol = self.volume_of(&new);
-        if (new_vol - old_vol).abs() > 1e-9 * old_vol.abs() {
+        if !self.replace_cavity(&ring, &new, &keys, reg) {
             return false;
-        }
-        for &x in &ring {
-            self.kill(x);
-        }
-        for (nt, k) in new.iter().zip(keys) {
-            self.add(*nt, reg, k);
         }
         match m {
             3 => self.rep.flips32 += 1,
@@ -1150,17 +1152,8 @@ impl Work {
         if !key.better(old) {
             return false;
         }
-        let olds: Vec<[u32; 4]> = star.iter().map(|&s| self.t[s as usize]).collect();
-        let old_vol = self.volume_of(&olds);
-        let new_vol = self.volume_of(&new);
-        if (new_vol - old_vol).abs() > 1e-9 * old_vol.abs() {
+        if !self.replace_cavity(&star, &new, &keys, reg) {
             return false;
-        }
-        for &s in &star {
-            self.kill(s);
-        }
-        for (nt, k) in new.iter().zip(keys) {
-            self.add(*nt, reg, k);
         }
         self.rep.vertex_removals += 1;
         self.removed.insert(x);
