@@ -396,8 +396,9 @@ fn sign(x: f64) -> i8 {
     }
 }
 
+/// A point as the `robust` crate's coordinate type.
 #[inline]
-fn c3(p: Vec3) -> Coord3D<f64> {
+pub(crate) fn c3(p: Vec3) -> Coord3D<f64> {
     Coord3D {
         x: p[0],
         y: p[1],

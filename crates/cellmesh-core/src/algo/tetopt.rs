@@ -55,7 +55,9 @@
 use std::collections::HashSet;
 
 use rayon::prelude::*;
-use robust::{orient3d, Coord3D};
+use robust::orient3d;
+
+use crate::algo::intersection::c3;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
@@ -196,15 +198,6 @@ impl Key {
     #[inline]
     fn above(self, o: Key) -> bool {
         self.d > o.d || (self.d == o.d && self.r > o.r)
-    }
-}
-
-#[inline]
-fn c3(p: Vec3) -> Coord3D<f64> {
-    Coord3D {
-        x: p[0],
-        y: p[1],
-        z: p[2],
     }
 }
 
