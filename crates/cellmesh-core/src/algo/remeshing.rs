@@ -27,10 +27,10 @@ use rayon::prelude::*;
 
 use crate::algo::bvh::{closest_point_on_segment, closest_point_on_triangle, Aabb, Bvh};
 use crate::algo::intersection::self_intersecting_pairs;
-use crate::algo::lst::vertex_normals;
 use crate::algo::intersection_removal::{
     remove_self_intersections, ComponentContacts, IntersectionRemovalOptions,
 };
+use crate::algo::lst::vertex_normals;
 use crate::algo::validate::analyze;
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dist, dot, norm, scale, sub, Vec3};
@@ -99,6 +99,9 @@ pub struct RemeshReport {
     pub n_splits: usize,
     /// Edge collapses.
     pub n_collapses: usize,
+    /// Of those, collapses that removed valence defects (see the angle pass): two opposite
+    /// 5–7 pairs meeting across an edge, which flips cannot remove.
+    pub n_valence_collapses: usize,
     /// Edge flips.
     pub n_flips: usize,
     /// Vertex relocations of the angle pass.
@@ -190,6 +193,11 @@ const POLISH_ROUNDS: usize = 4;
 const RETRY_FEATURE_ANGLE: f64 = 60.0;
 /// Crease angle of the later far retries (an icosahedron's edges turn by 41.8°).
 const RETRY_FEATURE_ANGLE_FLAT: f64 = 35.0;
+/// Small isotropic outputs (at most `SMALL_RETRY_FACES` faces, no caller-given target length)
+/// whose angle standard deviation exceeds this (degrees) are retried with a shorter length,
+/// like runs that miss the tolerance: curved and faceted parts take up a smaller share of a
+/// finer mesh.
+const RETRY_ANGLE_STD: f64 = 6.0;
 
 /// Remesh `mesh` isotropically (or adaptively) with bounded deviation; see the module docs.
 ///
@@ -317,8 +325,18 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         // (a run that reached the face cap is retried too: the cap grows as L shrinks)
         let large = chosen.as_ref().map_or(0, |c| c.0.mesh.n_faces()) > SMALL_RETRY_FACES;
         let best_dev = chosen.as_ref().map_or(dev, |c| c.0.deviation.max);
-        if best_dev <= aim * tolerance || retry == retries || (retry >= 2 && large) {
+        let spread = !options.adaptive
+            && !large
+            && chosen
+                .as_ref()
+                .is_some_and(|c| c.0.angle_std > RETRY_ANGLE_STD);
+        if (best_dev <= aim * tolerance && !spread) || retry == retries || (retry >= 2 && large) {
             break;
+        }
+        if best_dev <= aim * tolerance {
+            // within the tolerance, but the angles spread too much: only shorten L
+            target *= 0.8;
+            continue;
         }
         if creases_hurt {
             run_options.feature_angle = None;
@@ -468,7 +486,7 @@ fn attempt(
         st.round(&input, report, false);
     }
     st.improve_angles(&input, options.min_angle, tolerance, report);
-    st.polish(&input, options.min_angle, POLISH_ROUNDS, report);
+    st.polish(&input, options.min_angle, tolerance, POLISH_ROUNDS, report);
     st.compact();
 
     // repair rounds: refine where the deviation or self-intersections are, keep the best output
@@ -529,7 +547,7 @@ fn attempt(
             st.round(&input, report, false);
         }
         st.improve_angles(&input, options.min_angle, tolerance, report);
-        st.polish(&input, options.min_angle, POLISH_ROUNDS, report);
+        st.polish(&input, options.min_angle, tolerance, POLISH_ROUNDS, report);
         st.compact();
     }
     let best = best.expect("at least one candidate");
@@ -2361,12 +2379,226 @@ impl State {
 
     /// Relaxation rounds after the angle pass that even out the angles (lower their spread)
     /// without taking any face below `min_angle` that was above it.
-    fn polish(&mut self, input: &Input, min_angle: f64, rounds: usize, report: &mut RemeshReport) {
+    fn polish(
+        &mut self,
+        input: &Input,
+        min_angle: f64,
+        tolerance: f64,
+        rounds: usize,
+        report: &mut RemeshReport,
+    ) {
+        self.regularize(input, min_angle, tolerance, report);
         self.guard_angle = Some(min_angle);
         for _ in 0..rounds {
             self.round(input, report, false);
         }
         self.guard_angle = None;
+    }
+
+    /// The four vertices around interior edge `e` (its ends, then the two opposite vertices),
+    /// when all four are free interior vertices; the valence operations leave others alone.
+    fn free_quad(&self, e: EdgeId) -> Option<[VertexId; 4]> {
+        if self.hm.is_edge_deleted(e)
+            || self.edge_curve[e.idx()] != NONE
+            || self.hm.is_boundary_edge(e)
+        {
+            return None;
+        }
+        let h = e.halfedge(0);
+        let vs = [
+            self.hm.from_vertex(h),
+            self.hm.to_vertex(h),
+            self.hm.to_vertex(self.hm.next(h)),
+            self.hm.to_vertex(self.hm.next(h.twin())),
+        ];
+        if vs
+            .iter()
+            .any(|&v| self.kind(v) != Kind::Free || self.hm.is_boundary_vertex(v))
+        {
+            return None;
+        }
+        Some(vs)
+    }
+
+    /// Change of Σ(valence − 6)² over the quad of `e` if `e` were collapsed and if it were
+    /// flipped.
+    fn valence_gains(&self, vs: [VertexId; 4]) -> (i64, i64) {
+        let irr = |v: usize| (v as i64 - 6).pow(2);
+        let [va, vb, vc, vd] = vs.map(|v| self.hm.valence(v));
+        let before = irr(va) + irr(vb) + irr(vc) + irr(vd);
+        let collapse = if vc < 4 || vd < 4 || va + vb < 7 {
+            i64::MAX
+        } else {
+            irr(va + vb - 4) + irr(vc - 1) + irr(vd - 1) - before
+        };
+        let flip = if va < 4 || vb < 4 {
+            i64::MAX
+        } else {
+            irr(va - 1) + irr(vb - 1) + irr(vc + 1) + irr(vd + 1) - before
+        };
+        (collapse, flip)
+    }
+
+    /// Collapse `e` to its midpoint on the input when that lowers the valence irregularity by
+    /// at least 2, no face of the merged ring falls below `min_angle` (or below the ring's old
+    /// smallest angle) and the new edges stay within the tolerance.
+    fn valence_collapse(
+        &mut self,
+        input: &Input,
+        e: EdgeId,
+        min_angle: f64,
+        tolerance: f64,
+    ) -> bool {
+        let Some(vs) = self.free_quad(e) else {
+            return false;
+        };
+        let h = e.halfedge(0);
+        if self.valence_gains(vs).0 > -2 || self.hm.collapse_obstacle(h).is_some() {
+            return false;
+        }
+        let [a, b] = [vs[0], vs[1]];
+        let (pa, pb) = (self.hm.position(a), self.hm.position(b));
+        let region = self.region_of_vertex(b);
+        let Some((p, face)) =
+            input.project_surface_near(scale(add(pa, pb), 0.5), region, dist(pa, pb))
+        else {
+            return false;
+        };
+        let (Some(ga), Some(gb)) = (
+            self.collapse_geometry(a, b, p, 1.6),
+            self.collapse_geometry(b, a, p, 1.6),
+        ) else {
+            return false;
+        };
+        let old = self.ring_min_angle(a).min(self.ring_min_angle(b));
+        if ga.min(gb) < min_angle.min(old) + 1e-9 {
+            return false;
+        }
+        let within = [a, b].iter().all(|&x| {
+            self.hm.outgoing_halfedges(x).all(|g| {
+                let w = self.hm.to_vertex(g);
+                w == a
+                    || w == b
+                    || input.distance(scale(add(p, self.hm.position(w)), 0.5)) <= 0.5 * tolerance
+            })
+        });
+        if !within {
+            return false;
+        }
+        let Ok(c) = self.hm.collapse(h, p) else {
+            return false;
+        };
+        for (gone, kept) in c.merged.into_iter().flatten() {
+            if self.edge_curve[kept.idx()] == NONE {
+                self.edge_curve[kept.idx()] = self.edge_curve[gone.idx()];
+            }
+        }
+        self.anchor[b.idx()] = input.mesh.faces[face as usize][0];
+        true
+    }
+
+    /// Flip `e` when its quad's valence irregularity changes by at most `max_gain`, the flip is
+    /// geometrically safe, keeps the faces at or above `min_angle` (or above their old smallest
+    /// angle) and its new edge stays within the tolerance.
+    fn valence_flip(
+        &mut self,
+        input: &Input,
+        e: EdgeId,
+        max_gain: i64,
+        angle_floor: f64,
+        tolerance: f64,
+    ) -> bool {
+        let Some(vs) = self.free_quad(e) else {
+            return false;
+        };
+        if self.valence_gains(vs).1 > max_gain || self.hm.flip_obstacle(e).is_some() {
+            return false;
+        }
+        let [pa, pb, pc, pd] = vs.map(|v| self.hm.position(v));
+        let new = min_angle(pc, pa, pd).min(min_angle(pd, pb, pc));
+        let old = min_angle(pa, pb, pc).min(min_angle(pb, pa, pd));
+        if new < angle_floor.min(old) + 1e-9 || !self.flip_geometry_ok(e) {
+            return false;
+        }
+        if input.distance(scale(add(pc, pd), 0.5)) > 0.5 * tolerance {
+            return false;
+        }
+        self.hm.flip(e).is_ok()
+    }
+
+    /// Remove valence defects that flips alone cannot: collapse edges where two opposite 5–7
+    /// pairs meet (a 5–5 edge between two valence-7 vertices becomes four valence-6
+    /// vertices), and glide a defect by a flip that keeps the irregularity when the flip lets
+    /// such a collapse, or a flip that lowers the irregularity, follow next to it (the glide
+    /// is undone otherwise). Every step keeps the angles at or above `min_angle` (or their old
+    /// value) and the tolerance.
+    fn regularize(
+        &mut self,
+        input: &Input,
+        min_angle: f64,
+        tolerance: f64,
+        report: &mut RemeshReport,
+    ) {
+        for _pass in 0..3 {
+            let mut n = 0;
+            let ne = self.hm.edge_capacity();
+            for e in 0..ne as u32 {
+                let e = EdgeId(e);
+                if self.valence_collapse(input, e, min_angle, tolerance) {
+                    n += 1;
+                    report.n_collapses += 1;
+                    report.n_valence_collapses += 1;
+                } else if self.valence_flip(input, e, -1, min_angle, tolerance) {
+                    report.n_flips += 1;
+                    n += 1;
+                }
+            }
+            // glides
+            for e in 0..ne as u32 {
+                let e = EdgeId(e);
+                let Some(vs) = self.free_quad(e) else {
+                    continue;
+                };
+                if self.valence_gains(vs).1 != 0 {
+                    continue;
+                }
+                if !self.valence_flip(input, e, 0, min_angle, tolerance) {
+                    continue;
+                }
+                let mut near: Vec<EdgeId> = Vec::new();
+                for v in vs {
+                    for g in self.hm.outgoing_halfedges(v) {
+                        if g.edge() != e {
+                            near.push(g.edge());
+                        }
+                    }
+                }
+                near.sort_unstable_by_key(|x| x.0);
+                near.dedup();
+                let mut followed = false;
+                for &x in &near {
+                    if self.valence_collapse(input, x, min_angle, tolerance) {
+                        report.n_collapses += 1;
+                        report.n_valence_collapses += 1;
+                        followed = true;
+                        break;
+                    }
+                    if self.valence_flip(input, x, -1, min_angle, tolerance) {
+                        followed = true;
+                        break;
+                    }
+                }
+                if followed {
+                    report.n_flips += 2;
+                    n += 1;
+                } else {
+                    let _ = self.hm.flip(e);
+                }
+            }
+            if n == 0 {
+                break;
+            }
+        }
     }
 
     /// Raise the smallest angles with flips, relocations, collapses and splits (Hu et al. 2017):
