@@ -102,8 +102,10 @@ def remesh(
     Parameters
     ----------
     target_edge_length : float, optional
-        Target edge length L (default: the input's mean edge length); in adaptive mode the length on
-        flat parts.
+        Target edge length L (default: the input's mean edge length; with the default, a run that
+        misses the tolerance, or an isotropic output of at most 50k faces whose angle standard
+        deviation exceeds 6°, is repeated with a shorter L and the best run is kept); in adaptive mode
+        the length on flat parts.
     adaptive : bool
         Shrink edges where the surface bends so the chord error stays below a quarter of the tolerance
         (down to ``adaptive_min_ratio`` × L, default 0.2).
