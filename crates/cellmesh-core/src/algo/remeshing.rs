@@ -309,6 +309,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             &mut report,
         )?;
         let dev = cand.deviation.max;
+        let run_faces = cand.mesh.n_faces();
         let far_input = cand.deviation.input_to_output > RETRY_MARGIN * tolerance;
         // a run with retry creases that crosses itself or leaves more thin faces than the best
         // run so far (the creases of a raw mesh are noise, not features) turns them off again
@@ -327,6 +328,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         let best_dev = chosen.as_ref().map_or(dev, |c| c.0.deviation.max);
         let spread = !options.adaptive
             && !large
+            && run_faces <= SMALL_RETRY_FACES
             && chosen
                 .as_ref()
                 .is_some_and(|c| c.0.angle_std > RETRY_ANGLE_STD);
