@@ -10,7 +10,7 @@ One HTML file, PNG figures embedded as ``data:`` URIs, no scripts and no externa
   Betti numbers at each stage (GAMer 2, Table 2), with units;
 - every check, passed or failed, in plain words.
 
-Figures are drawn with Pillow (:mod:`cellmesh._figures`): orthographic renders with faces sorted
+Figures are drawn with Pillow (:mod:`cellmesh.figures`): orthographic renders with faces sorted
 far to near and shaded by a head light (back faces darker), so no display, no OpenGL and no
 plotting library are needed.
 Table cells carry ``data-surface``, ``data-stage`` and ``data-key`` attributes so that programs can
@@ -51,7 +51,7 @@ class SurfaceStages:
 
 def _marker_colors(markers: np.ndarray, table) -> tuple[np.ndarray, list[tuple[str, tuple]]]:
     """RGB 0..255 per face and legend entries (label, colour) for the marker ids present."""
-    from ._figures import PALETTE, UNMARKED
+    from .figures import PALETTE, UNMARKED
 
     ids = sorted(set(np.unique(markers).tolist()))
     colors, legend = {}, []
@@ -85,7 +85,7 @@ def _ascii(s: str) -> str:
 
 def _renders(s: SurfaceStages, unit: str) -> str:
     """One figure: first and last stage coloured by marker, last stage by smallest angle (colour bar)."""
-    from ._figures import Figure, viridis
+    from .figures import Figure, rgb255
 
     panels = [s.stages[0], s.stages[-1]] if len(s.stages) > 1 else [s.stages[0]]
     W, H = 330, 330
@@ -101,9 +101,9 @@ def _renders(s: SurfaceStages, unit: str) -> str:
     fig.legend((8, H + 40), list(legend.items()))
     stage, m = panels[-1]
     x = len(panels) * W
-    fig.render((x, 30, W, H), m.vertices, m.faces, viridis(_min_angles(m) / 60.0), bounds=bounds)
+    fig.render((x, 30, W, H), m.vertices, m.faces, rgb255(_min_angles(m) / 60.0), bounds=bounds)
     fig.text((x + W / 2, 26), _ascii(f"{stage}: smallest angle per triangle"), size=12, anchor="md")
-    fig.colorbar((x + W + 6, 60, 0, H - 80), 0, 60, "deg")
+    fig.colorbar((x + W + 6, 60, 14, H - 80), 0, 60, "deg")
     ext = bounds[1] - bounds[0]
     fig.text((8, H + 40 + 17 * len(legend) + 4),
              _ascii(f"{s.name}: {ext[0]:.3g} x {ext[1]:.3g} x {ext[2]:.3g} {unit} (x, y, z extent)"), size=11)
@@ -111,7 +111,7 @@ def _renders(s: SurfaceStages, unit: str) -> str:
 
 
 def _angle_histogram(surfaces: Sequence[SurfaceStages]) -> str:
-    from ._figures import Figure
+    from .figures import Figure
     from .algorithms import face_angles
 
     def degrees(m):
@@ -133,7 +133,7 @@ def _angle_histogram(surfaces: Sequence[SurfaceStages]) -> str:
 
 
 def _tet_histograms(tet: TetMesh) -> str:
-    from ._figures import Figure
+    from .figures import Figure
     from .algorithms import tet_quality
 
     q = tet_quality(tet)
@@ -153,7 +153,7 @@ def _tet_histograms(tet: TetMesh) -> str:
 
 def _tet_render(tet: TetMesh, unit: str) -> str:
     """The boundary triangles coloured by boundary marker, and a cut through the middle by region."""
-    from ._figures import PALETTE, Figure
+    from .figures import PALETTE, Figure
     W, H = 430, 360
     fig = Figure(2 * W, H + 110)
     rgb, legend = _marker_colors(tet.boundary_markers, tet.boundary_table)

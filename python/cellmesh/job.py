@@ -89,7 +89,7 @@ OPTIONS: tuple[Option, ...] = (
     Option("output", "name", "mesh", "base name of the tet-mesh files"),
     Option("output", "formats", list(EXPORT_FOLDERS), "tet-mesh exports, one folder each: " + ", ".join(f"{k} ({v}/)" for k, v in EXPORT_FOLDERS.items())),
     Option("output", "surface_formats", ["ply", "xdmf"], "formats of the conditioned surfaces in surfaces/: " + ", ".join(SURFACE_FORMATS)),
-    Option("output", "report", True, "write report.html (figures need matplotlib; renders use pyvista when it works)"),
+    Option("output", "report", True, "write report.html (figures drawn with Pillow, embedded as PNGs)"),
 )
 
 _OPTION = {(o.section, o.key): o for o in OPTIONS}
