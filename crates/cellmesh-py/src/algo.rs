@@ -6,17 +6,11 @@ use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{array1, array2, surface_from, tet_from};
+use crate::convert::{array1, array2, fields_dict, report_dict, set_fields, surface_in, tet_from};
 use crate::error::IntoPyResult;
 
 fn summary<'py>(py: Python<'py>, s: &quality::Summary) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    d.set_item("min", s.min)?;
-    d.set_item("max", s.max)?;
-    d.set_item("mean", s.mean)?;
-    d.set_item("std", s.std)?;
-    d.set_item("count", s.count)?;
-    Ok(d)
+    Ok(fields_dict!(py, s; min, max, mean, std, count))
 }
 
 /// info(vertices, faces, markers, *, weld, self_intersections, histogram_bins) -> dict
@@ -31,7 +25,7 @@ pub fn info<'py>(
     self_intersections: bool,
     histogram_bins: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let mesh = surface_in(py, &vertices, &faces, &markers)?;
     let options = report::InfoOptions {
         weld,
         self_intersections,
@@ -42,23 +36,12 @@ pub fn info<'py>(
     let d = PyDict::new(py);
     d.set_item("n_vertices", a.n_vertices)?;
     d.set_item("n_vertices_before_weld", r.n_vertices_before_weld)?;
-    d.set_item("n_faces", a.n_faces)?;
-    d.set_item("n_edges", a.n_edges)?;
-    d.set_item("n_boundary_edges", a.n_boundary_edges)?;
-    d.set_item("n_boundary_loops", a.n_boundary_loops)?;
-    d.set_item("n_nonmanifold_edges", a.n_nonmanifold_edges)?;
-    d.set_item("n_nonmanifold_vertices", a.n_nonmanifold_vertices)?;
-    d.set_item("n_unreferenced_vertices", a.n_unreferenced_vertices)?;
-    d.set_item("n_nonfinite_vertices", a.n_nonfinite_vertices)?;
-    d.set_item("n_degenerate_faces", a.n_degenerate_faces)?;
-    d.set_item("n_zero_area_faces", a.n_zero_area_faces)?;
-    d.set_item("n_duplicate_faces", a.n_duplicate_faces)?;
-    d.set_item("n_inconsistently_oriented_edges", a.n_inconsistently_oriented_edges)?;
-    d.set_item("is_orientable", a.is_orientable)?;
+    set_fields!(d, a;
+        n_faces, n_edges, n_boundary_edges, n_boundary_loops, n_nonmanifold_edges,
+        n_nonmanifold_vertices, n_unreferenced_vertices, n_nonfinite_vertices, n_degenerate_faces,
+        n_zero_area_faces, n_duplicate_faces, n_inconsistently_oriented_edges, is_orientable);
     d.set_item("is_closed_oriented_manifold", a.is_closed_oriented_manifold())?;
-    d.set_item("n_components", a.n_components)?;
-    d.set_item("n_closed_components", a.n_closed_components)?;
-    d.set_item("euler_characteristic", a.euler_characteristic)?;
+    set_fields!(d, a; n_components, n_closed_components, euler_characteristic);
     match &a.betti {
         Ok(b) => {
             d.set_item("betti", b.to_vec())?;
@@ -107,7 +90,7 @@ pub fn face_angles<'py>(
     faces: PyReadonlyArray2<'py, u32>,
     markers: PyReadonlyArray1<'py, i32>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let mesh = surface_in(py, &vertices, &faces, &markers)?;
     Ok(array2(py, py.detach(|| quality::face_angles(&mesh))))
 }
 
@@ -119,7 +102,7 @@ pub fn face_radius_ratios<'py>(
     faces: PyReadonlyArray2<'py, u32>,
     markers: PyReadonlyArray1<'py, i32>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let mesh = surface_in(py, &vertices, &faces, &markers)?;
     Ok(array1(py, py.detach(|| quality::face_radius_ratios(&mesh))))
 }
 
@@ -131,7 +114,7 @@ pub fn self_intersecting_faces<'py>(
     faces: PyReadonlyArray2<'py, u32>,
     markers: PyReadonlyArray1<'py, i32>,
 ) -> PyResult<Bound<'py, PyArray1<u32>>> {
-    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let mesh = surface_in(py, &vertices, &faces, &markers)?;
     Ok(array1(
         py,
         py.detach(|| intersection::self_intersecting_faces(&mesh)),
@@ -146,7 +129,7 @@ pub fn self_intersecting_pairs<'py>(
     faces: PyReadonlyArray2<'py, u32>,
     markers: PyReadonlyArray1<'py, i32>,
 ) -> PyResult<Bound<'py, PyArray2<u32>>> {
-    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let mesh = surface_in(py, &vertices, &faces, &markers)?;
     Ok(array2(
         py,
         py.detach(|| intersection::self_intersecting_pairs(&mesh)),
@@ -192,10 +175,10 @@ pub fn surface_distance<'py>(
     fb: PyReadonlyArray2<'py, u32>,
     mb: PyReadonlyArray1<'py, i32>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let a = surface_from(&va, &fa, &ma).into_py_result(py)?;
-    let b = surface_from(&vb, &fb, &mb).into_py_result(py)?;
+    let a = surface_in(py, &va, &fa, &ma)?;
+    let b = surface_in(py, &vb, &fb, &mb)?;
     let d = py
         .detach(|| cellmesh_core::algo::distance::surface_distance(&a, &b))
         .into_py_result(py)?;
-    crate::convert::report_dict(py, &d)
+    report_dict(py, &d)
 }

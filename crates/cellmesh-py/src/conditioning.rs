@@ -5,36 +5,15 @@
 //! report's fields (the Python layer turns it into a typed dataclass).
 
 use cellmesh_core::algo::{decimation, flips, holes, refinement, repair, smoothing};
-use cellmesh_core::{Error, SurfaceMesh};
-use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use cellmesh_core::Error;
+use numpy::{PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{array1, array2, surface_from};
+use crate::convert::{
+    choice, fields_dict, mask, mesh_out, run_surface_op, run_surface_op_with, surface_in, MeshOut,
+};
 use crate::error::IntoPyResult;
-
-pub type MeshOut<'py> = (
-    Bound<'py, PyArray2<f64>>,
-    Bound<'py, PyArray2<u32>>,
-    Bound<'py, PyArray1<i32>>,
-    Bound<'py, PyDict>,
-);
-
-pub fn mesh_out<'py>(
-    py: Python<'py>,
-    m: SurfaceMesh,
-    report: Bound<'py, PyDict>,
-) -> MeshOut<'py> {
-    (array2(py, m.positions), array2(py, m.faces), array1(py, m.markers), report)
-}
-
-pub fn mask(m: Option<PyReadonlyArray1<'_, bool>>) -> Option<Vec<bool>> {
-    m.map(|a| a.as_array().iter().copied().collect())
-}
-
-fn bad(msg: String) -> Error {
-    Error::InvalidArgument(msg)
-}
 
 /// refine(vertices, faces, markers, *, faces_mask, max_edge_length, max_rounds, placement, two_split)
 #[pyfunction]
@@ -51,36 +30,26 @@ pub fn refine<'py>(
     placement: &str,
     two_split: &str,
 ) -> PyResult<MeshOut<'py>> {
-    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
-    let placement = match placement {
-        "butterfly" => Ok(refinement::Placement::Butterfly),
-        "midpoint" => Ok(refinement::Placement::Midpoint),
-        o => Err(bad(format!("placement must be 'butterfly' or 'midpoint', not {o:?}"))),
-    }
-    .into_py_result(py)?;
-    let two_split = match two_split {
-        "best_diagonal" => Ok(refinement::TwoSplitRule::BestDiagonal),
-        "promote" => Ok(refinement::TwoSplitRule::Promote),
-        o => Err(bad(format!("two_split must be 'best_diagonal' or 'promote', not {o:?}"))),
-    }
-    .into_py_result(py)?;
+    let mesh = surface_in(py, &vertices, &faces, &markers)?;
+    use refinement::{Placement, TwoSplitRule};
+    let placement = choice(
+        "placement",
+        placement,
+        &[("butterfly", Placement::Butterfly), ("midpoint", Placement::Midpoint)],
+    );
+    let two_split = choice(
+        "two_split",
+        two_split,
+        &[("best_diagonal", TwoSplitRule::BestDiagonal), ("promote", TwoSplitRule::Promote)],
+    );
     let options = refinement::RefineOptions {
         faces: mask(faces_mask),
         max_edge_length,
         max_rounds,
-        placement,
-        two_split,
+        placement: placement.into_py_result(py)?,
+        two_split: two_split.into_py_result(py)?,
     };
-    let (out, r) = py
-        .detach(|| refinement::refine(&mesh, &options))
-        .into_py_result(py)?;
-    let d = PyDict::new(py);
-    d.set_item("faces_before", r.faces_before)?;
-    d.set_item("faces_after", r.faces_after)?;
-    d.set_item("vertices_added", r.vertices_added)?;
-    d.set_item("rounds", r.rounds)?;
-    d.set_item("longest_edge", r.longest_edge)?;
-    Ok(mesh_out(py, out, d))
+    run_surface_op(py, || refinement::refine(&mesh, &options))
 }
 
 /// fill_holes(vertices, faces, markers, *, max_loop_edges, max_hole_diameter, marker, patch)
@@ -99,37 +68,38 @@ pub fn fill_holes<'py>(
     marker: Option<i32>,
     patch: &str,
 ) -> PyResult<MeshOut<'py>> {
-    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
-    let patch = match patch {
-        "faired" => Ok(holes::PatchShape::Faired),
-        "refined" => Ok(holes::PatchShape::Refined),
-        "triangulation" => Ok(holes::PatchShape::Triangulation),
-        o => Err(bad(format!(
-            "patch must be 'faired', 'refined' or 'triangulation', not {o:?}"
-        ))),
-    }
-    .into_py_result(py)?;
+    let mesh = surface_in(py, &vertices, &faces, &markers)?;
+    use holes::PatchShape;
+    let patch = choice(
+        "patch",
+        patch,
+        &[
+            ("faired", PatchShape::Faired),
+            ("refined", PatchShape::Refined),
+            ("triangulation", PatchShape::Triangulation),
+        ],
+    );
     let options = holes::FillHolesOptions {
         max_loop_edges,
         max_hole_diameter,
         marker: marker.map_or(holes::FillMarker::FromNeighbours, holes::FillMarker::Fixed),
-        patch,
+        patch: patch.into_py_result(py)?,
     };
-    let (out, r) = py
-        .detach(|| holes::fill_holes(&mesh, &options))
-        .into_py_result(py)?;
-    let d = PyDict::new(py);
-    d.set_item("holes_found", r.holes_found)?;
-    d.set_item("holes_filled", r.holes_filled)?;
-    d.set_item("faces_added", r.faces_added)?;
-    d.set_item("vertices_added", r.vertices_added)?;
-    let skipped: Vec<(usize, f64, String)> = r
-        .holes_skipped
-        .iter()
-        .map(|s| (s.n_edges, s.diameter, format!("{:?}", s.reason)))
-        .collect();
-    d.set_item("holes_skipped", skipped)?;
-    Ok(mesh_out(py, out, d))
+    // holes_skipped as (n_edges, diameter, reason) tuples, as the Python layer documents them
+    run_surface_op_with(
+        py,
+        || holes::fill_holes(&mesh, &options),
+        |py, r| {
+            let d = fields_dict!(py, r; holes_found, holes_filled, faces_added, vertices_added);
+            let skipped: Vec<(usize, f64, String)> = r
+                .holes_skipped
+                .iter()
+                .map(|s| (s.n_edges, s.diameter, format!("{:?}", s.reason)))
+                .collect();
+            d.set_item("holes_skipped", skipped)?;
+            Ok(d)
+        },
+    )
 }
 
 /// flip_edges(vertices, faces, markers, *, criterion, max_sweeps, feature_angle_deg, max_normal_change_deg, vertex_mask)
@@ -147,61 +117,34 @@ pub fn flip_edges<'py>(
     max_normal_change_deg: f64,
     vertex_mask: Option<PyReadonlyArray1<'py, bool>>,
 ) -> PyResult<MeshOut<'py>> {
-    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
-    let criterion = match criterion {
-        "max_min_angle" => Ok(flips::FlipCriterion::MaxMinAngle),
-        "delaunay" => Ok(flips::FlipCriterion::Delaunay),
-        o => Err(bad(format!(
-            "criterion must be 'max_min_angle' or 'delaunay', not {o:?}"
-        ))),
-    }
-    .into_py_result(py)?;
-    let options = flips::FlipOptions {
+    let mesh = surface_in(py, &vertices, &faces, &markers)?;
+    use flips::FlipCriterion;
+    let criterion = choice(
+        "criterion",
         criterion,
+        &[("max_min_angle", FlipCriterion::MaxMinAngle), ("delaunay", FlipCriterion::Delaunay)],
+    );
+    let options = flips::FlipOptions {
+        criterion: criterion.into_py_result(py)?,
         max_sweeps,
         feature_angle_deg,
         max_normal_change_deg,
         vertex_mask: mask(vertex_mask),
         ..Default::default()
     };
-    let (out, r) = py
-        .detach(|| flips::flip_edges(&mesh, &options))
-        .into_py_result(py)?;
-    let d = PyDict::new(py);
-    d.set_item("flips", r.flips)?;
-    d.set_item("sweeps", r.sweeps)?;
-    d.set_item("skipped_boundary", r.skipped_boundary)?;
-    d.set_item("skipped_marker_boundary", r.skipped_marker_boundary)?;
-    d.set_item("skipped_feature", r.skipped_feature)?;
-    d.set_item("skipped_nonmanifold", r.skipped_nonmanifold)?;
-    d.set_item("skipped_fold_or_degenerate", r.skipped_fold_or_degenerate)?;
-    Ok(mesh_out(py, out, d))
+    run_surface_op(py, || flips::flip_edges(&mesh, &options))
 }
 
 fn boundary_mode(s: &str) -> Result<smoothing::BoundaryMode, Error> {
-    match s {
-        "slide" => Ok(smoothing::BoundaryMode::Slide),
-        "fixed" => Ok(smoothing::BoundaryMode::Fixed),
-        o => Err(bad(format!("boundary must be 'slide' or 'fixed', not {o:?}"))),
-    }
+    use smoothing::BoundaryMode;
+    choice("boundary", s, &[("slide", BoundaryMode::Slide), ("fixed", BoundaryMode::Fixed)])
 }
 
 fn smooth_report<'py>(py: Python<'py>, r: &smoothing::SmoothReport) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    d.set_item("iterations", r.iterations)?;
-    d.set_item("flips", r.flips)?;
-    d.set_item("max_displacement", r.max_displacement)?;
-    d.set_item("vertices_moved", r.vertices_moved)?;
-    d.set_item("skipped_fold", r.skipped_fold)?;
-    d.set_item("skipped_degenerate", r.skipped_degenerate)?;
-    d.set_item("skipped_angle", r.skipped_angle)?;
-    d.set_item("fixed_vertices", r.fixed_vertices)?;
-    d.set_item("curve_vertices", r.curve_vertices)?;
-    d.set_item("flips_skipped_nonmanifold", r.flips_skipped_nonmanifold)?;
-    d.set_item("closed_components", r.closed_components)?;
-    d.set_item("max_volume_change", r.max_volume_change)?;
-    d.set_item("volume_corrections_skipped", r.volume_corrections_skipped)?;
-    Ok(d)
+    Ok(fields_dict!(py, r;
+        iterations, flips, max_displacement, vertices_moved, skipped_fold, skipped_degenerate,
+        skipped_angle, fixed_vertices, curve_vertices, flips_skipped_nonmanifold,
+        closed_components, max_volume_change, volume_corrections_skipped))
 }
 
 /// smooth(vertices, faces, markers, *, iterations, rings, lst_damping, flips, feature_angle_deg, boundary, vertex_mask)
@@ -223,7 +166,7 @@ pub fn smooth<'py>(
     preserve_volume: bool,
     guard_min_angle: bool,
 ) -> PyResult<MeshOut<'py>> {
-    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let mesh = surface_in(py, &vertices, &faces, &markers)?;
     let options = smoothing::SmoothOptions {
         preserve_volume,
         guard_min_angle,
@@ -236,11 +179,7 @@ pub fn smooth<'py>(
         vertex_mask: mask(vertex_mask),
         ..Default::default()
     };
-    let (out, r) = py
-        .detach(|| smoothing::smooth(&mesh, &options))
-        .into_py_result(py)?;
-    let d = smooth_report(py, &r)?;
-    Ok(mesh_out(py, out, d))
+    run_surface_op_with(py, || smoothing::smooth(&mesh, &options), smooth_report)
 }
 
 /// smooth_normals(vertices, faces, markers, *, iterations, k, boundary, vertex_mask)
@@ -259,7 +198,7 @@ pub fn smooth_normals<'py>(
     preserve_volume: bool,
     guard_min_angle: bool,
 ) -> PyResult<MeshOut<'py>> {
-    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let mesh = surface_in(py, &vertices, &faces, &markers)?;
     let options = smoothing::NormalSmoothOptions {
         preserve_volume,
         guard_min_angle,
@@ -269,11 +208,7 @@ pub fn smooth_normals<'py>(
         vertex_mask: mask(vertex_mask),
         ..Default::default()
     };
-    let (out, r) = py
-        .detach(|| smoothing::smooth_normals(&mesh, &options))
-        .into_py_result(py)?;
-    let d = smooth_report(py, &r)?;
-    Ok(mesh_out(py, out, d))
+    run_surface_op_with(py, || smoothing::smooth_normals(&mesh, &options), smooth_report)
 }
 
 /// decimate(vertices, faces, markers, *, flatness, edge_length_ratio, selection, rings,
@@ -297,17 +232,15 @@ pub fn decimate<'py>(
     smooth_after: bool,
     vertex_mask: Option<PyReadonlyArray1<'py, bool>>,
 ) -> PyResult<MeshOut<'py>> {
-    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
-    let selection = match selection {
-        "all" => Ok(decimation::Selection::All),
-        "any" => Ok(decimation::Selection::Any),
-        o => Err(bad(format!("selection must be 'all' or 'any', not {o:?}"))),
-    }
-    .into_py_result(py)?;
+    let mesh = surface_in(py, &vertices, &faces, &markers)?;
+    use decimation::Selection;
+    let selection = choice("selection", selection, &[("all", Selection::All), ("any", Selection::Any)])
+        .into_py_result(py)?;
     let target = match (target_ratio, target_faces) {
-        (Some(_), Some(_)) => {
-            Err(bad("give target_ratio or target_faces, not both".into())).into_py_result(py)?
-        }
+        (Some(_), Some(_)) => Err(Error::InvalidArgument(
+            "give target_ratio or target_faces, not both".into(),
+        ))
+        .into_py_result(py)?,
         (Some(r), None) => Some(decimation::Target::Ratio(r)),
         (None, Some(n)) => Some(decimation::Target::Faces(n)),
         (None, None) => None,
@@ -323,26 +256,7 @@ pub fn decimate<'py>(
         smooth_after,
         vertex_mask: mask(vertex_mask),
     };
-    let (out, r) = py
-        .detach(|| decimation::decimate(&mesh, &options))
-        .into_py_result(py)?;
-    let d = PyDict::new(py);
-    d.set_item("iterations", r.iterations)?;
-    d.set_item("vertices_removed", r.vertices_removed)?;
-    d.set_item("vertices_before", r.vertices_before)?;
-    d.set_item("vertices_after", r.vertices_after)?;
-    d.set_item("faces_before", r.faces_before)?;
-    d.set_item("faces_after", r.faces_after)?;
-    d.set_item("flips", r.flips)?;
-    d.set_item("vertices_smoothed", r.vertices_smoothed)?;
-    let s = PyDict::new(py);
-    s.set_item("boundary", r.skipped.boundary)?;
-    s.set_item("marker_boundary", r.skipped.marker_boundary)?;
-    s.set_item("topology", r.skipped.topology)?;
-    s.set_item("nonmanifold", r.skipped.nonmanifold)?;
-    s.set_item("fold_or_degenerate", r.skipped.fold_or_degenerate)?;
-    d.set_item("skipped", s)?;
-    Ok(mesh_out(py, out, d))
+    run_surface_op(py, || decimation::decimate(&mesh, &options))
 }
 
 /// orient(vertices, faces, markers, *, outward) -> (vertices, faces, markers, report)
@@ -355,16 +269,13 @@ pub fn orient<'py>(
     markers: PyReadonlyArray1<'py, i32>,
     outward: bool,
 ) -> PyResult<MeshOut<'py>> {
-    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let mesh = surface_in(py, &vertices, &faces, &markers)?;
     let options = repair::OrientOptions { outward };
-    let (out, r) = py
-        .detach(|| repair::orient(&mesh, &options))
-        .into_py_result(py)?;
-    let d = PyDict::new(py);
-    d.set_item("faces_flipped", r.faces_flipped)?;
-    d.set_item("pieces", r.pieces)?;
-    d.set_item("non_orientable_pieces", r.non_orientable_pieces)?;
-    Ok(mesh_out(py, out, d))
+    run_surface_op_with(
+        py,
+        || repair::orient(&mesh, &options),
+        |py, r| Ok(fields_dict!(py, r; faces_flipped, pieces, non_orientable_pieces)),
+    )
 }
 
 /// restore_volumes(vertices, faces, markers, ref_vertices, ref_faces, ref_markers) -> (vertices, faces, markers, report)
@@ -382,17 +293,13 @@ pub fn restore_volumes<'py>(
     ref_faces: PyReadonlyArray2<'py, u32>,
     ref_markers: PyReadonlyArray1<'py, i32>,
 ) -> PyResult<MeshOut<'py>> {
-    let mut mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
-    let reference = surface_from(&ref_vertices, &ref_faces, &ref_markers).into_py_result(py)?;
+    let mut mesh = surface_in(py, &vertices, &faces, &markers)?;
+    let reference = surface_in(py, &ref_vertices, &ref_faces, &ref_markers)?;
     let r = py
         .detach(|| smoothing::restore_volumes(&mut mesh, &reference))
         .into_py_result(py)?;
-    let d = PyDict::new(py);
-    d.set_item("closed_components", r.closed_components)?;
-    d.set_item("max_volume_change_before", r.max_volume_change_before)?;
-    d.set_item("max_volume_change", r.max_volume_change)?;
-    d.set_item("corrections_skipped", r.corrections_skipped)?;
-    d.set_item("vertices_moved", r.vertices_moved)?;
-    d.set_item("max_displacement", r.max_displacement)?;
+    let d = fields_dict!(py, r;
+        closed_components, max_volume_change_before, max_volume_change, corrections_skipped,
+        vertices_moved, max_displacement);
     Ok(mesh_out(py, mesh, d))
 }

@@ -1,11 +1,20 @@
-//! numpy ↔ core array conversions. Shapes and dtypes are checked by the Python layer; these
-//! functions check them again and fail with `InvalidMeshError` rather than panic.
+//! numpy ↔ core array conversions and the steps every binding shares. Shapes and dtypes are
+//! checked by the Python layer; these functions check them again and fail with
+//! `InvalidMeshError` rather than panic.
+//!
+//! A surface operation's binding is: [`surface_in`] (arrays → core mesh), its options from the
+//! keyword arguments ([`choice`] for string options, [`mask`] for boolean arrays), then
+//! [`run_surface_op`] (the core call with the GIL released, the report as a dict through serde,
+//! and `(vertices, faces, markers, report)` back); [`run_surface_op_with`] and [`fields_dict!`]
+//! / [`set_fields!`] serve core reports without `serde::Serialize`.
 
 use cellmesh_core::{Error, MarkerTable, SurfaceMesh, TetMesh};
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
-use pyo3::types::{PyList, PyTuple};
+use pyo3::types::{PyDict, PyList, PyTuple};
+
+use crate::error::IntoPyResult;
 
 fn rows<const N: usize, T: Copy + numpy::Element + Default>(
     a: &PyReadonlyArray2<'_, T>,
@@ -104,6 +113,90 @@ pub fn surface_from(
     mesh.check_indices()?;
     Ok(mesh)
 }
+
+/// [`surface_from`] with the error as the Python exception.
+pub fn surface_in(
+    py: Python<'_>,
+    positions: &PyReadonlyArray2<'_, f64>,
+    faces: &PyReadonlyArray2<'_, u32>,
+    markers: &PyReadonlyArray1<'_, i32>,
+) -> PyResult<SurfaceMesh> {
+    surface_from(positions, faces, markers).into_py_result(py)
+}
+
+/// An optional boolean array (per face or per vertex) as a mask.
+pub fn mask(m: Option<PyReadonlyArray1<'_, bool>>) -> Option<Vec<bool>> {
+    m.map(|a| a.as_array().iter().copied().collect())
+}
+
+/// The value named `value` among `options` (name, value), or `InvalidArgument` naming the
+/// option `what` and its choices: "placement must be 'butterfly' or 'midpoint', not \"x\"".
+pub fn choice<T: Copy>(what: &str, value: &str, options: &[(&str, T)]) -> Result<T, Error> {
+    if let Some((_, v)) = options.iter().find(|(name, _)| *name == value) {
+        return Ok(*v);
+    }
+    let names: Vec<String> = options.iter().map(|(name, _)| format!("'{name}'")).collect();
+    let listed = match names.split_last() {
+        Some((last, rest)) if !rest.is_empty() => format!("{} or {last}", rest.join(", ")),
+        _ => names.concat(),
+    };
+    Err(Error::InvalidArgument(format!(
+        "{what} must be {listed}, not {value:?}"
+    )))
+}
+
+/// What a mesh operation returns to Python: `(vertices, faces (or tets), markers (or regions),
+/// report)`.
+pub type MeshOut<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<u32>>,
+    Bound<'py, PyArray1<i32>>,
+    Bound<'py, PyDict>,
+);
+
+pub fn mesh_out<'py>(py: Python<'py>, m: SurfaceMesh, report: Bound<'py, PyDict>) -> MeshOut<'py> {
+    (array2(py, m.positions), array2(py, m.faces), array1(py, m.markers), report)
+}
+
+/// Run the core operation `op` with the GIL released and return its mesh with its report
+/// converted by `report`.
+pub fn run_surface_op_with<'py, R: Send>(
+    py: Python<'py>,
+    op: impl FnOnce() -> Result<(SurfaceMesh, R), Error> + Send,
+    report: impl FnOnce(Python<'py>, &R) -> PyResult<Bound<'py, PyDict>>,
+) -> PyResult<MeshOut<'py>> {
+    let (out, r) = py.detach(op).into_py_result(py)?;
+    let d = report(py, &r)?;
+    Ok(mesh_out(py, out, d))
+}
+
+/// [`run_surface_op_with`] for a core report that derives `serde::Serialize` ([`report_dict`]).
+pub fn run_surface_op<'py, R: serde::Serialize + Send>(
+    py: Python<'py>,
+    op: impl FnOnce() -> Result<(SurfaceMesh, R), Error> + Send,
+) -> PyResult<MeshOut<'py>> {
+    run_surface_op_with(py, op, |py, r| report_dict(py, r))
+}
+
+/// Set the named fields of a report in the dict `d`: `set_fields!(d, r; a, b)` sets `"a"` to
+/// `r.a` and `"b"` to `r.b` (errors leave the calling function through `?`).
+macro_rules! set_fields {
+    ($d:expr, $r:expr; $($field:ident),+ $(,)?) => {
+        $($d.set_item(stringify!($field), $r.$field)?;)+
+    };
+}
+pub(crate) use set_fields;
+
+/// A new dict of the named fields of a report (in that order), for core reports without
+/// `serde::Serialize`: `fields_dict!(py, r; a, b)` is `{"a": r.a, "b": r.b}`.
+macro_rules! fields_dict {
+    ($py:expr, $r:expr; $($field:ident),+ $(,)?) => {{
+        let d = pyo3::types::PyDict::new($py);
+        $crate::convert::set_fields!(d, $r; $($field),+);
+        d
+    }};
+}
+pub(crate) use fields_dict;
 
 /// Build a core tet mesh from Python arrays (no boundary faces).
 pub fn tet_from(

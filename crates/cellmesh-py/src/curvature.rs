@@ -9,7 +9,7 @@ use numpy::{PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{array1, array2, report_dict, surface_from};
+use crate::convert::{array1, array2, choice, report_dict, surface_in};
 use crate::error::IntoPyResult;
 
 fn options(
@@ -20,24 +20,19 @@ fn options(
     smoothing: u32,
     sign: &str,
 ) -> Result<CurvatureOptions, Error> {
-    let method = match method {
-        "mdsb" => CurvatureMethod::Mdsb,
-        "jets" => CurvatureMethod::Jets,
-        o => {
-            return Err(Error::InvalidArgument(format!(
-                "method must be 'mdsb' or 'jets', not {o:?}"
-            )))
-        }
-    };
-    let sign = match sign {
-        "convex-positive" => CurvatureSign::ConvexPositive,
-        "convex-negative" => CurvatureSign::ConvexNegative,
-        o => {
-            return Err(Error::InvalidArgument(format!(
-                "sign must be 'convex-positive' or 'convex-negative', not {o:?}"
-            )))
-        }
-    };
+    let method = choice(
+        "method",
+        method,
+        &[("mdsb", CurvatureMethod::Mdsb), ("jets", CurvatureMethod::Jets)],
+    )?;
+    let sign = choice(
+        "sign",
+        sign,
+        &[
+            ("convex-positive", CurvatureSign::ConvexPositive),
+            ("convex-negative", CurvatureSign::ConvexNegative),
+        ],
+    )?;
     Ok(CurvatureOptions {
         method,
         degree,
@@ -69,7 +64,7 @@ pub fn curvature<'py>(
     smoothing: u32,
     sign: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let mesh = surface_in(py, &vertices, &faces, &markers)?;
     let o = options(method, degree, rings, radius, smoothing, sign).into_py_result(py)?;
     let (c, r) = py
         .detach(|| core::curvature(&mesh, &o))
@@ -108,7 +103,7 @@ pub fn umbilics<'py>(
     index_rings: u32,
     min_separation: Option<f64>,
 ) -> PyResult<Vec<Bound<'py, PyDict>>> {
-    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let mesh = surface_in(py, &vertices, &faces, &markers)?;
     let o = UmbilicOptions {
         curvature: options(method, degree, rings, radius, smoothing, "convex-positive")
             .into_py_result(py)?,

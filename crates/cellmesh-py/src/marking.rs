@@ -4,7 +4,7 @@ use cellmesh_core::algo::marking;
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
-use crate::convert::{array1, array2, positions_from, surface_from};
+use crate::convert::{array1, array2, positions_from, surface_in};
 use crate::error::IntoPyResult;
 
 /// Arrays answering `closest_points_on_patch`: distances, patch faces, closest points, border flags.
@@ -27,7 +27,7 @@ pub fn closest_points_on_patch<'py>(
     markers: PyReadonlyArray1<'py, i32>,
     points: PyReadonlyArray2<'py, f64>,
 ) -> PyResult<PatchAnswer<'py>> {
-    let patch = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let patch = surface_in(py, &vertices, &faces, &markers)?;
     let points = positions_from(&points).into_py_result(py)?;
     let answers = py
         .detach(|| marking::closest_points_on_patch(&patch, &points))
@@ -50,7 +50,7 @@ pub fn region_measures<'py>(
     faces: PyReadonlyArray2<'py, u32>,
     markers: PyReadonlyArray1<'py, i32>,
 ) -> PyResult<Vec<(i32, usize, f64, f64)>> {
-    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let mesh = surface_in(py, &vertices, &faces, &markers)?;
     let r = py
         .detach(|| marking::region_measures(&mesh))
         .into_py_result(py)?;

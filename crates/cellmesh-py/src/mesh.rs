@@ -9,7 +9,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyList;
 
-use crate::convert::{array1, array2, surface_from, table_from, table_to};
+use crate::convert::{array1, array2, surface_in, table_from, table_to};
 use crate::error::IntoPyResult;
 
 type MeshTuple<'py> = (
@@ -70,7 +70,7 @@ pub fn write_surface(
     ply_encoding: &str,
     stl_encoding: &str,
 ) -> PyResult<()> {
-    let mut mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let mut mesh = surface_in(py, &vertices, &faces, &markers)?;
     mesh.marker_table = table_from(&marker_table)?;
     let options = WriteOptions {
         ply: parse_ply(ply_encoding)?,

@@ -11,12 +11,10 @@ use cellmesh_core::algo::intersection_removal::{
 };
 use cellmesh_core::algo::remeshing::{self, RemeshOptions};
 use cellmesh_core::algo::repair::{self as core_repair, OpenSheets, RepairOptions};
-use cellmesh_core::Error;
 use numpy::{PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
-use crate::conditioning::{mesh_out, MeshOut};
-use crate::convert::{report_dict, surface_from};
+use crate::convert::{choice, run_surface_op, surface_in, MeshOut};
 use crate::error::IntoPyResult;
 
 fn fill_marker(marker: Option<i32>) -> FillMarker {
@@ -55,15 +53,13 @@ pub fn repair<'py>(
     separate_components: bool,
     gap: Option<f64>,
 ) -> PyResult<MeshOut<'py>> {
-    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let mesh = surface_in(py, &vertices, &faces, &markers)?;
     let d = RepairOptions::default();
-    let open_sheets = match open_sheets {
-        "keep" => Ok(OpenSheets::Keep),
-        "drop" => Ok(OpenSheets::Drop),
-        o => Err(Error::InvalidArgument(format!(
-            "open_sheets must be 'keep' or 'drop', not {o:?}"
-        ))),
-    }
+    let open_sheets = choice(
+        "open_sheets",
+        open_sheets,
+        &[("keep", OpenSheets::Keep), ("drop", OpenSheets::Drop)],
+    )
     .into_py_result(py)?;
     let mut holes = d.holes.clone();
     holes.marker = fill_marker(hole_marker);
@@ -83,11 +79,7 @@ pub fn repair<'py>(
         intersection_removal,
         ..d
     };
-    let (out, r) = py
-        .detach(|| core_repair::repair(&mesh, &options))
-        .into_py_result(py)?;
-    let dict = report_dict(py, &r)?;
-    Ok(mesh_out(py, out, dict))
+    run_surface_op(py, || core_repair::repair(&mesh, &options))
 }
 
 /// remove_self_intersections(vertices, faces, markers, *, separate_components, gap, max_rounds,
@@ -105,7 +97,7 @@ pub fn remove_self_intersections<'py>(
     max_rounds: Option<usize>,
     patch_marker: Option<i32>,
 ) -> PyResult<MeshOut<'py>> {
-    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let mesh = surface_in(py, &vertices, &faces, &markers)?;
     let d = IntersectionRemovalOptions::default();
     let mut fill = d.fill.clone();
     fill.marker = fill_marker(patch_marker);
@@ -116,11 +108,7 @@ pub fn remove_self_intersections<'py>(
         fill,
         ..d
     };
-    let (out, r) = py
-        .detach(|| ir::remove_self_intersections(&mesh, &options))
-        .into_py_result(py)?;
-    let dict = report_dict(py, &r)?;
-    Ok(mesh_out(py, out, dict))
+    run_surface_op(py, || ir::remove_self_intersections(&mesh, &options))
 }
 
 /// remesh(vertices, faces, markers, *, target_edge_length, adaptive, tolerance, iterations,
@@ -144,7 +132,7 @@ pub fn remesh<'py>(
     smoothing_iterations: Option<usize>,
     repair_rounds: Option<usize>,
 ) -> PyResult<MeshOut<'py>> {
-    let mesh = surface_from(&vertices, &faces, &markers).into_py_result(py)?;
+    let mesh = surface_in(py, &vertices, &faces, &markers)?;
     let d = RemeshOptions::default();
     let options = RemeshOptions {
         target_edge_length,
@@ -158,9 +146,5 @@ pub fn remesh<'py>(
         repair_rounds: repair_rounds.unwrap_or(d.repair_rounds),
         ..d
     };
-    let (out, r) = py
-        .detach(|| remeshing::remesh(&mesh, &options))
-        .into_py_result(py)?;
-    let dict = report_dict(py, &r)?;
-    Ok(mesh_out(py, out, dict))
+    run_surface_op(py, || remeshing::remesh(&mesh, &options))
 }

@@ -5,21 +5,13 @@
 
 use cellmesh_core::algo::tetopt::{self, TetOptOptions};
 use cellmesh_core::TetMesh;
-use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
 
 use crate::convert::{
-    array1, array2, faces_from, markers_from, positions_from, report_dict, tets_from,
+    array1, array2, faces_from, markers_from, positions_from, report_dict, tets_from, MeshOut,
 };
 use crate::error::IntoPyResult;
-
-type TetOptOut<'py> = (
-    Bound<'py, PyArray2<f64>>,
-    Bound<'py, PyArray2<u32>>,
-    Bound<'py, PyArray1<i32>>,
-    Bound<'py, PyDict>,
-);
 
 /// optimize_tets(vertices, tets, regions, fixed_faces, *, min_dihedral=10, min_radius_ratio=1/3,
 /// dihedral_margin=2, radius_ratio_margin=0.03, max_passes=16, steiner_points=True,
@@ -46,7 +38,7 @@ pub fn optimize_tets<'py>(
     max_volume: Option<std::collections::BTreeMap<i32, f64>>,
     global_max_volume: Option<f64>,
     work_budget: Option<u64>,
-) -> PyResult<TetOptOut<'py>> {
+) -> PyResult<MeshOut<'py>> {
     let built = (|| {
         let faces = faces_from(&fixed_faces)?;
         let mesh = TetMesh {

@@ -119,7 +119,7 @@ impl Default for DecimateOptions {
 /// Why selected vertices were kept, summed over iterations: a vertex counts once per iteration in
 /// which it met the selection criteria and could not be removed for that reason (for the last
 /// three reasons: once it had been chosen for the independent set).
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
 pub struct DecimateSkipped {
     /// On the boundary or next to it.
     pub boundary: usize,
@@ -135,7 +135,7 @@ pub struct DecimateSkipped {
 }
 
 /// What [`decimate`] did.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct DecimateReport {
     /// Passes run.
     pub iterations: usize,

@@ -76,7 +76,7 @@ impl Default for FlipOptions {
 /// (an edge keeps its id through flips). Boundary and marker-boundary edges are counted whether
 /// or not a flip would have improved them (among the edges judged); the feature, non-manifold
 /// and fold reasons only for flips that would have improved the mesh.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
 pub struct FlipReport {
     pub flips: usize,
     pub sweeps: usize,

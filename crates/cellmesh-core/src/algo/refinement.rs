@@ -108,7 +108,7 @@ impl Default for RefineOptions {
 }
 
 /// What [`refine`] did.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct RefineReport {
     pub faces_before: usize,
     pub faces_after: usize,
