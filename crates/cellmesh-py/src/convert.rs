@@ -198,6 +198,44 @@ macro_rules! fields_dict {
 }
 pub(crate) use fields_dict;
 
+/// A `#[pyfunction]` whose first parameters are the arrays `vertices`, `faces`, `markers` of a
+/// surface mesh, converted into the core mesh `$mesh` (an `InvalidMeshError` for bad arrays)
+/// before the body runs:
+///
+/// ```ignore
+/// surface_fn! {
+///     /// face_angles(vertices, faces, markers) -> (m, 3) float64 radians
+///     fn face_angles<'py>(py, mesh) -> PyResult<Bound<'py, PyArray2<f64>>> {
+///         Ok(array2(py, py.detach(|| quality::face_angles(&mesh))))
+///     }
+/// }
+/// ```
+///
+/// Further parameters follow `mesh` (`fn smooth<'py>(py, mesh, iterations: usize, ...)`); a
+/// `#[pyo3(signature = (vertices, faces, markers, *, ...))]` attribute names all of them.
+macro_rules! surface_fn {
+    (
+        $(#[$attr:meta])*
+        fn $name:ident<$lt:lifetime>($py:ident, $mesh:ident $(, $arg:ident: $ty:ty)* $(,)?) -> $ret:ty
+        $body:block
+    ) => {
+        #[pyfunction]
+        $(#[$attr])*
+        #[allow(clippy::too_many_arguments)]
+        pub fn $name<$lt>(
+            $py: Python<$lt>,
+            vertices: numpy::PyReadonlyArray2<$lt, f64>,
+            faces: numpy::PyReadonlyArray2<$lt, u32>,
+            markers: numpy::PyReadonlyArray1<$lt, i32>,
+            $($arg: $ty),*
+        ) -> $ret {
+            let $mesh = $crate::convert::surface_in($py, &vertices, &faces, &markers)?;
+            $body
+        }
+    };
+}
+pub(crate) use surface_fn;
+
 /// Build a core tet mesh from Python arrays (no boundary faces).
 pub fn tet_from(
     positions: &PyReadonlyArray2<'_, f64>,
