@@ -6,20 +6,22 @@
 //! the patch faces that fold (normal against the mean normal of their patch, for patches whose
 //! rim is nearly planar) and the number of self-intersecting faces of the result.
 
+mod common;
+
 use std::path::Path;
 use std::time::Instant;
 
 use cellmesh_core::algo::holes::{fill_holes, FillHolesOptions, PatchShape};
 use cellmesh_core::algo::intersection::self_intersecting_faces;
 use cellmesh_core::algo::validate::analyze;
+use cellmesh_core::geometry::{cross, dot, norm, sub};
 use cellmesh_core::io;
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.is_empty() {
-        eprintln!("usage: bench_holes IN [--runs N] [--refined|--triangulation] [--out OUT]");
-        std::process::exit(2);
-    }
+    let args = common::args(
+        1,
+        "usage: bench_holes IN [--runs N] [--refined|--triangulation] [--out OUT]",
+    );
     let mut runs = 3usize;
     let mut options = FillHolesOptions::default();
     let mut out_path = None;
@@ -36,20 +38,11 @@ fn main() {
                 out_path = args.get(i + 1).cloned();
                 i += 1;
             }
-            other => {
-                eprintln!("unknown option {other}");
-                std::process::exit(2);
-            }
+            other => common::unknown_option(other),
         }
         i += 1;
     }
-    let mesh = match io::read(Path::new(&args[0])) {
-        Ok(m) => m,
-        Err(e) => {
-            eprintln!("{e}");
-            std::process::exit(1);
-        }
-    };
+    let mesh = common::read_mesh(&args[0]);
     let mut times = Vec::new();
     let mut result = None;
     for _ in 0..runs.max(1) {
@@ -82,14 +75,8 @@ fn main() {
     }
     let normal = |f: &[u32; 3]| {
         let p = |v: u32| filled.positions[v as usize];
-        let (a, b, c) = (p(f[0]), p(f[1]), p(f[2]));
-        let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-        let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-        [
-            u[1] * v[2] - u[2] * v[1],
-            u[2] * v[0] - u[0] * v[2],
-            u[0] * v[1] - u[1] * v[0],
-        ]
+        let a = p(f[0]);
+        cross(sub(p(f[1]), a), sub(p(f[2]), a))
     };
     let mut mean: std::collections::HashMap<u32, [f64; 3]> = Default::default();
     for f in patch {
@@ -105,9 +92,8 @@ fn main() {
         let r = find(&mut parent, f[0]);
         let m = mean[&r];
         let n = normal(f);
-        let lm = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
-        let ln = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-        if lm > 0.0 && ln > 0.0 && (m[0] * n[0] + m[1] * n[1] + m[2] * n[2]) / (lm * ln) < 0.0 {
+        let (lm, ln) = (norm(m), norm(n));
+        if lm > 0.0 && ln > 0.0 && dot(m, n) / (lm * ln) < 0.0 {
             folded += 1;
         }
     }

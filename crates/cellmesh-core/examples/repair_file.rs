@@ -7,6 +7,8 @@
 //! after, the sampled distances between input and output surfaces, and the time the repair
 //! took.
 
+mod common;
+
 use std::path::Path;
 use std::time::Instant;
 
@@ -40,11 +42,7 @@ fn summary(label: &str, s: &TopologySummary, self_intersecting: usize) {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.len() < 2 {
-        eprintln!("usage: repair_file IN OUT [--keep-self-intersections] [--no-fill] [--drop-sheets] [--refined-patches] [--weld TOL] [--min-area FRACTION]");
-        std::process::exit(2);
-    }
+    let args = common::args(2, "usage: repair_file IN OUT [--keep-self-intersections] [--no-fill] [--drop-sheets] [--refined-patches] [--weld TOL] [--min-area FRACTION]");
     let mut options = RepairOptions::default();
     let mut i = 2;
     while i < args.len() {
@@ -55,10 +53,7 @@ fn main() {
             "--refined-patches" => options.holes.patch = PatchShape::Refined,
             "--triangulated-patches" => options.holes.patch = PatchShape::Triangulation,
             "--weld" | "--min-area" => {
-                let Some(v) = args.get(i + 1).and_then(|v| v.parse::<f64>().ok()) else {
-                    eprintln!("{} needs a number", args[i]);
-                    std::process::exit(2);
-                };
+                let v = common::number_after(&args, i);
                 if args[i] == "--weld" {
                     options.weld_tolerance = v;
                 } else {
@@ -66,20 +61,11 @@ fn main() {
                 }
                 i += 1;
             }
-            other => {
-                eprintln!("unknown option {other}");
-                std::process::exit(2);
-            }
+            other => common::unknown_option(other),
         }
         i += 1;
     }
-    let mesh = match io::read(Path::new(&args[0])) {
-        Ok(m) => m,
-        Err(e) => {
-            eprintln!("{e}");
-            std::process::exit(1);
-        }
-    };
+    let mesh = common::read_mesh(&args[0]);
     let si_before = self_intersecting_faces(&mesh).len();
     let start = Instant::now();
     let result = repair(&mesh, &options);
