@@ -5,9 +5,9 @@ use std::collections::HashMap;
 use cellmesh_core::algo::intersection::self_intersecting_pairs;
 use cellmesh_core::algo::intersection_removal::{
     remove_self_intersections, ComponentContacts, Detection, IntersectionRemovalOptions,
-    UnresolvedReason,
+    IntersectionRemovalReport, UnresolvedReason,
 };
-use cellmesh_core::algo::validate::analyze;
+use cellmesh_core::algo::validate::{analyze, Analysis};
 use cellmesh_core::mesh::SurfaceMesh;
 use cellmesh_core::shapes::{icosphere, torus};
 use cellmesh_core::Error;
@@ -49,16 +49,33 @@ fn is_closed_manifold(m: &SurfaceMesh) -> bool {
     analyze(m).unwrap().is_closed_oriented_manifold()
 }
 
+/// The centroid of face `f`.
+fn centroid(m: &SurfaceMesh, f: usize) -> [f64; 3] {
+    let t = m.triangle(f);
+    [0, 1, 2].map(|k| (t[0][k] + t[1][k] + t[2][k]) / 3.0)
+}
+
+/// `remove_self_intersections` with the default options.
+fn remove(mesh: &SurfaceMesh) -> (SurfaceMesh, IntersectionRemovalReport) {
+    remove_self_intersections(mesh, &IntersectionRemovalOptions::default()).unwrap()
+}
+
+/// [`remove`], asserting that no intersecting pair is left (by the report and by the exact
+/// test); with the analysis of the result.
+fn remove_all(mesh: &SurfaceMesh) -> (SurfaceMesh, IntersectionRemovalReport, Analysis) {
+    let (out, report) = remove(mesh);
+    assert_eq!(report.pairs_after, 0);
+    assert!(self_intersecting_pairs(&out).is_empty());
+    let a = analyze(&out).unwrap();
+    (out, report, a)
+}
+
 #[test]
 fn interpenetrating_spheres_are_separated() {
     let mesh = union(&icosphere(1.0, 3), &icosphere(0.8, 3), [1.2, 0.3, 0.1]);
     assert!(!self_intersecting_pairs(&mesh).is_empty());
-    let (out, report) =
-        remove_self_intersections(&mesh, &IntersectionRemovalOptions::default()).unwrap();
-    assert_eq!(report.pairs_after, 0);
+    let (_, report, a) = remove_all(&mesh);
     assert!(report.unresolved.is_empty());
-    assert!(self_intersecting_pairs(&out).is_empty());
-    let a = analyze(&out).unwrap();
     assert!(a.is_closed_oriented_manifold());
     assert_eq!(a.n_components, 2);
     assert_eq!(a.n_closed_components, 2);
@@ -80,11 +97,7 @@ fn vertex_pushed_through_the_sphere_is_fixed() {
     let mesh = spiked_sphere();
     let before = self_intersecting_pairs(&mesh).len();
     assert!(before > 0);
-    let (out, report) =
-        remove_self_intersections(&mesh, &IntersectionRemovalOptions::default()).unwrap();
-    assert_eq!(report.pairs_after, 0);
-    assert!(self_intersecting_pairs(&out).is_empty());
-    let a = analyze(&out).unwrap();
+    let (out, report, a) = remove_all(&mesh);
     assert!(a.is_closed_oriented_manifold());
     assert_eq!(a.euler_characteristic, 2);
     assert_eq!(report.betti_before, Some([1, 0, 1]));
@@ -110,11 +123,7 @@ fn crossing_small_sphere_is_separated_nested_one_untouched() {
     // Crossing the big surface, centre inside: pushed inside.
     let crossing = union(&big, &small, [0.85, 0.0, 0.0]);
     assert!(!self_intersecting_pairs(&crossing).is_empty());
-    let (out, report) =
-        remove_self_intersections(&crossing, &IntersectionRemovalOptions::default()).unwrap();
-    assert_eq!(report.pairs_after, 0);
-    assert!(self_intersecting_pairs(&out).is_empty());
-    let a = analyze(&out).unwrap();
+    let (out, report, a) = remove_all(&crossing);
     assert!(a.is_closed_oriented_manifold());
     assert_eq!(a.betti, Ok([2, 0, 2]));
     assert_eq!(report.separations.len(), 1);
@@ -134,8 +143,7 @@ fn crossing_small_sphere_is_separated_nested_one_untouched() {
 
     // Nested well inside: nothing to do, nothing done.
     let nested = union(&big, &small, [0.3, 0.0, 0.0]);
-    let (out, report) =
-        remove_self_intersections(&nested, &IntersectionRemovalOptions::default()).unwrap();
+    let (out, report) = remove(&nested);
     assert_eq!(out, nested);
     assert_eq!(report.pairs_before, 0);
     assert_eq!(report.rounds, 0);
@@ -153,8 +161,7 @@ fn crossing_small_sphere_is_separated_nested_one_untouched() {
 #[test]
 fn clean_mesh_is_returned_unchanged() {
     let mesh = torus(1.0, 0.3, 24, 12);
-    let (out, report) =
-        remove_self_intersections(&mesh, &IntersectionRemovalOptions::default()).unwrap();
+    let (out, report) = remove(&mesh);
     assert_eq!(out, mesh);
     assert_eq!(report.pairs_before, 0);
     assert_eq!(report.pairs_after, 0);
@@ -172,14 +179,7 @@ fn markers_of_surviving_faces_are_kept_patches_take_neighbours() {
     let mut mesh = spiked_sphere();
     // Marker by the side of the centroid's x coordinate: 1 or 2; patches must take one of them.
     mesh.markers = (0..mesh.n_faces())
-        .map(|f| {
-            let t = mesh.triangle(f);
-            if t[0][0] + t[1][0] + t[2][0] > 0.0 {
-                1
-            } else {
-                2
-            }
-        })
+        .map(|f| if centroid(&mesh, f)[0] > 0.0 { 1 } else { 2 })
         .collect();
     let key = |t: [[f64; 3]; 3]| {
         let mut k: Vec<[u64; 3]> = t
@@ -192,9 +192,7 @@ fn markers_of_surviving_faces_are_kept_patches_take_neighbours() {
     let input: HashMap<Vec<[u64; 3]>, i32> = (0..mesh.n_faces())
         .map(|f| (key(mesh.triangle(f)), mesh.markers[f]))
         .collect();
-    let (out, report) =
-        remove_self_intersections(&mesh, &IntersectionRemovalOptions::default()).unwrap();
-    assert_eq!(report.pairs_after, 0);
+    let (out, report, _) = remove_all(&mesh);
     let mut survivors = 0;
     for f in 0..out.n_faces() {
         match input.get(&key(out.triangle(f))) {
@@ -217,9 +215,7 @@ fn same_result_for_one_and_two_threads() {
             .num_threads(threads)
             .build()
             .unwrap();
-        pool.install(|| {
-            remove_self_intersections(&mesh, &IntersectionRemovalOptions::default()).unwrap()
-        })
+        pool.install(|| remove(&mesh))
     };
     let (m1, r1) = run(1);
     let (m2, r2) = run(2);
@@ -291,10 +287,8 @@ fn strict_detection_finds_coplanar_faces_in_an_axis_plane() {
     };
     let (_, r) = remove_self_intersections(&mesh, &meshlab).unwrap();
     assert_eq!(r.pairs_before, 0);
-    let (out, r) =
-        remove_self_intersections(&mesh, &IntersectionRemovalOptions::default()).unwrap();
+    let (out, r, _) = remove_all(&mesh);
     assert!(r.pairs_before > 0);
-    assert_eq!(r.pairs_after, 0);
     assert_eq!(r.separations.len(), 1);
     assert!(is_closed_manifold(&out));
 }
@@ -359,10 +353,7 @@ fn open_input_keeps_its_own_hole() {
     // The spiked sphere with a hole cut at +x, far from the spike and from the bottom.
     let mut mesh = spiked_sphere();
     let keep: Vec<bool> = (0..mesh.n_faces())
-        .map(|f| {
-            let t = mesh.triangle(f);
-            (t[0][0] + t[1][0] + t[2][0]) / 3.0 < 0.9
-        })
+        .map(|f| centroid(&mesh, f)[0] < 0.9)
         .collect();
     mesh.faces = mesh
         .faces
@@ -374,10 +365,7 @@ fn open_input_keeps_its_own_hole() {
     mesh.markers = vec![0; mesh.faces.len()];
     let before = analyze(&mesh).unwrap();
     assert_eq!(before.n_boundary_loops, 1);
-    let (out, report) =
-        remove_self_intersections(&mesh, &IntersectionRemovalOptions::default()).unwrap();
-    assert_eq!(report.pairs_after, 0);
-    let after = analyze(&out).unwrap();
+    let (_, report, after) = remove_all(&mesh);
     assert_eq!(after.n_boundary_loops, 1);
     assert_eq!(after.n_boundary_edges, before.n_boundary_edges);
     assert_eq!(after.n_nonmanifold_edges + after.n_nonmanifold_vertices, 0);
@@ -400,11 +388,7 @@ fn mcell_axon_healed_is_fixed() {
     mesh.positions = positions;
     cellmesh_core::mesh::weld::remap_faces(&mut mesh.faces, &map);
     assert!(!self_intersecting_pairs(&mesh).is_empty());
-    let (out, report) =
-        remove_self_intersections(&mesh, &IntersectionRemovalOptions::default()).unwrap();
-    assert_eq!(report.pairs_after, 0);
-    assert!(self_intersecting_pairs(&out).is_empty());
-    let a = analyze(&out).unwrap();
+    let (_, report, a) = remove_all(&mesh);
     assert!(a.is_closed_oriented_manifold());
     assert_eq!(a.betti, Ok([1, 0, 1]));
     let (v0, v1) = (report.volume_before.unwrap(), report.volume_after.unwrap());
