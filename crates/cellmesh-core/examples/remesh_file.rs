@@ -5,6 +5,8 @@
 //! Inconsistently oriented inputs are oriented first (`algo::repair::orient`). Prints the report
 //! and the time.
 
+mod common;
+
 use std::path::Path;
 use std::time::Instant;
 
@@ -13,61 +15,43 @@ use cellmesh_core::algo::repair::{orient, OrientOptions};
 use cellmesh_core::io;
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.len() < 2 {
-        eprintln!("usage: remesh_file IN OUT [--target L] [--tolerance T] [--adaptive] [--iterations N] [--feature-angle A]");
-        std::process::exit(2);
-    }
+    let args = common::args(2, "usage: remesh_file IN OUT [--target L] [--tolerance T] [--adaptive] [--iterations N] [--feature-angle A]");
     let mut options = RemeshOptions::default();
     let mut i = 2;
     while i < args.len() {
-        let value = |k: usize| -> f64 {
-            args.get(k).and_then(|s| s.parse().ok()).unwrap_or_else(|| {
-                eprintln!("{} needs a number", args[k - 1]);
-                std::process::exit(2)
-            })
-        };
+        let value = || -> f64 { common::number_after(&args, i) };
         match args[i].as_str() {
             "--target" => {
-                options.target_edge_length = Some(value(i + 1));
+                options.target_edge_length = Some(value());
                 i += 1;
             }
             "--tolerance" => {
-                options.tolerance = Some(value(i + 1));
+                options.tolerance = Some(value());
                 i += 1;
             }
             "--iterations" => {
-                options.iterations = value(i + 1) as usize;
+                options.iterations = value() as usize;
                 i += 1;
             }
             "--feature-angle" => {
-                options.feature_angle = Some(value(i + 1));
+                options.feature_angle = Some(value());
                 i += 1;
             }
             "--repair" => {
-                options.repair_rounds = value(i + 1) as usize;
+                options.repair_rounds = value() as usize;
                 i += 1;
             }
             "--smoothing" => {
-                options.smoothing_iterations = value(i + 1) as usize;
+                options.smoothing_iterations = value() as usize;
                 i += 1;
             }
             "--adaptive" => options.adaptive = true,
-            other => {
-                eprintln!("unknown option {other}");
-                std::process::exit(2);
-            }
+            other => common::unknown_option(other),
         }
         i += 1;
     }
     let t = Instant::now();
-    let mesh = match io::read(Path::new(&args[0])) {
-        Ok(m) => m,
-        Err(e) => {
-            eprintln!("{e}");
-            std::process::exit(1);
-        }
-    };
+    let mesh = common::read_mesh(&args[0]);
     let (mesh, orient_report) = orient(&mesh, &OrientOptions::default()).expect("orient");
     let t_read = t.elapsed().as_secs_f64();
     let t = Instant::now();
