@@ -139,6 +139,7 @@ class TetOptReport:
     edge_removals: int  #: removals of edges with 5 to 7 tets
     vertex_moves: int  #: interior vertices moved
     vertex_removals: int  #: interior vertices removed (collapsed onto a neighbour)
+    joint_moves: int  #: joint moves of several interior vertices (a bad tet's and their neighbours)
     edge_splits: int  #: vertices inserted on an edge
     face_splits: int  #: vertices inserted on a face
     tet_splits: int  #: vertices inserted inside a tet

@@ -67,6 +67,9 @@ use crate::mesh::TetMesh;
 /// Largest ring of tets around an edge that edge removal considers.
 pub const MAX_RING: usize = 7;
 
+/// Most interior vertices a joint move displaces together.
+const JOINT_CAP: usize = 16;
+
 const EDGES: [(usize, usize); 6] = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)];
 const DEAD: [u32; 4] = [u32::MAX; 4];
 const EPS: f64 = 1e-9;
@@ -126,6 +129,8 @@ pub struct TetOptReport {
     pub edge_removals: usize,
     /// Interior vertices moved.
     pub vertex_moves: usize,
+    /// Joint moves of several interior vertices (a bad tet's and their interior neighbours).
+    pub joint_moves: usize,
     /// Interior vertices removed by collapsing them onto a neighbour.
     pub vertex_removals: usize,
     /// Vertices inserted on an edge.
@@ -939,6 +944,214 @@ impl Work {
     }
 
     // ------------------------------------------------------------------------------------------
+    // joint moves of several interior vertices
+
+    /// The tets of the stars of `free`, sorted and without repeats.
+    fn stars_of(&self, free: &[u32]) -> Vec<u32> {
+        let mut s: Vec<u32> = free
+            .iter()
+            .flat_map(|&v| self.vt[v as usize].iter().copied())
+            .collect();
+        s.sort_unstable();
+        s.dedup();
+        s
+    }
+
+    /// The interior vertices of `seeds`, then their interior neighbours (in id order), at most
+    /// `cap` of them.
+    fn neighbourhood(&self, seeds: &[u32], cap: usize) -> Vec<u32> {
+        let mut free: Vec<u32> = seeds
+            .iter()
+            .copied()
+            .filter(|&v| !self.fixed_v[v as usize])
+            .collect();
+        free.sort_unstable();
+        free.dedup();
+        let mut nbr: Vec<u32> = self
+            .stars_of(&free)
+            .iter()
+            .flat_map(|&s| self.t[s as usize])
+            .filter(|&w| !self.fixed_v[w as usize] && free.binary_search(&w).is_err())
+            .collect();
+        nbr.sort_unstable();
+        nbr.dedup();
+        for w in nbr {
+            if free.len() >= cap {
+                break;
+            }
+            free.push(w);
+        }
+        free
+    }
+
+    /// Key of the tets `tets` at the current positions, `Key::BOTTOM` as soon as it cannot beat
+    /// `bar` or more than `max_hard` of them miss the targets themselves.
+    fn eval_set(&mut self, tets: &[u32], bar: Key, max_hard: usize) -> Key {
+        let mut k = Key::TOP;
+        let mut hard = 0;
+        for &s in tets {
+            let tet = self.t[s as usize];
+            let limit = self.bound(self.r[s as usize]);
+            let ks = self.eval(&tet, limit);
+            hard += usize::from(self.misses_hard(ks));
+            k = k.meet(ks);
+            if k.d <= 0.0 || !k.better(bar) || hard > max_hard {
+                return Key::BOTTOM;
+            }
+        }
+        k
+    }
+
+    /// A key below the targets themselves (without the margins).
+    #[inline]
+    fn misses_hard(&self, k: Key) -> bool {
+        k.d < self.hard_d || k.r < self.hard_r
+    }
+
+    /// Unclipped (min dihedral, radius ratio) of tet `s` at the current positions.
+    fn raw_tet(&mut self, s: u32) -> (f64, f64) {
+        self.work += 1;
+        let p = self.pts(&self.t[s as usize]);
+        let (d, r, _) = tet_quality(&p);
+        if d <= 0.0 || !positively_oriented(&p) {
+            return (0.0, 0.0);
+        }
+        (d, r)
+    }
+
+    /// Steepest ascent of the worst tet of `tets` (the stars of `free`) over the positions of all
+    /// vertices of `free` together, starting from the current positions whose key is `cur_k`:
+    /// the direction is the point of least norm in the convex hull of the gradients (in
+    /// `R^(3 × free)`, numerical) of the tets within a tolerance of the worst, the step halves
+    /// until the key improves and no more tets miss the targets themselves than at the start.
+    /// The vertices are left at the best positions found; returns their key.
+    fn joint_ascent(&mut self, free: &[u32], tets: &[u32], mut cur_k: Key, h: f64) -> Key {
+        let n = 3 * free.len();
+        // no step may leave more tets missing the targets than there are now
+        let max_hard = tets
+            .iter()
+            .filter(|&&s| self.misses_hard(self.q[s as usize]))
+            .count();
+        let delta = 1e-6 * h;
+        let mut vals = vec![(0.0, 0.0); tets.len()];
+        for _ in 0..40 {
+            let by_d = cur_k.d < self.dt;
+            if !by_d && cur_k.r >= self.rt {
+                break;
+            }
+            for (i, &s) in tets.iter().enumerate() {
+                vals[i] = self.raw_tet(s);
+            }
+            let f = |x: (f64, f64)| if by_d { x.0 } else { x.1 };
+            let fmin = vals.iter().map(|&x| f(x)).fold(f64::INFINITY, f64::min);
+            let tol = if by_d { 0.5 } else { 0.02 };
+            let mut grads: Vec<Vec<f64>> = Vec::new();
+            for (i, &s) in tets.iter().enumerate() {
+                if f(vals[i]) > fmin + tol {
+                    continue;
+                }
+                let mut g = vec![0.0; n];
+                let tet = self.t[s as usize];
+                for &v in &tet {
+                    let Ok(j) = free.binary_search(&v) else {
+                        continue;
+                    };
+                    let x0 = self.x[v as usize];
+                    for a in 0..3 {
+                        self.x[v as usize][a] = x0[a] + delta;
+                        let fp = f(self.raw_tet(s));
+                        self.x[v as usize][a] = x0[a] - delta;
+                        let fm = f(self.raw_tet(s));
+                        self.x[v as usize] = x0;
+                        g[3 * j + a] = (fp - fm) / (2.0 * delta);
+                    }
+                }
+                grads.push(g);
+            }
+            let d = min_norm_point_n(&grads, n);
+            let dn2: f64 = d.iter().map(|x| x * x).sum();
+            if !(dn2 > 0.0 && dn2.is_finite()) {
+                break;
+            }
+            let target = if by_d { self.dt } else { self.rt };
+            let mut alpha = ((target - fmin) / dn2).min(0.3 * h / dn2.sqrt());
+            let saved: Vec<Vec3> = free.iter().map(|&v| self.x[v as usize]).collect();
+            let mut moved = false;
+            for _ in 0..12 {
+                for (j, &v) in free.iter().enumerate() {
+                    let s = saved[j];
+                    self.x[v as usize] = [
+                        s[0] + alpha * d[3 * j],
+                        s[1] + alpha * d[3 * j + 1],
+                        s[2] + alpha * d[3 * j + 2],
+                    ];
+                }
+                let k = self.eval_set(tets, cur_k, max_hard);
+                if k.d > 0.0 && k.better(cur_k) {
+                    cur_k = k;
+                    moved = true;
+                    break;
+                }
+                alpha *= 0.5;
+            }
+            if !moved {
+                for (j, &v) in free.iter().enumerate() {
+                    self.x[v as usize] = saved[j];
+                }
+                break;
+            }
+        }
+        cur_k
+    }
+
+    /// Mean edge length of the tets `tets`.
+    fn mean_edge(&self, tets: &[u32]) -> f64 {
+        let mut s = 0.0;
+        for &t in tets {
+            let p = self.pts(&self.t[t as usize]);
+            for &(i, j) in &EDGES {
+                s += norm(sub(p[i], p[j]));
+            }
+        }
+        s / (6.0 * tets.len().max(1) as f64)
+    }
+
+    /// Store the current positions of `free` as moved: refresh the keys of `tets` (their stars).
+    fn commit_positions(&mut self, tets: &[u32]) {
+        for &s in tets {
+            let tet = self.t[s as usize];
+            let limit = self.bound(self.r[s as usize]);
+            self.q[s as usize] = self.eval(&tet, limit);
+            for &w in &tet {
+                self.vstamp[w as usize] = self.clock;
+            }
+        }
+    }
+
+    /// Move the interior vertices of tet `t` and their interior neighbours together
+    /// ([`Work::joint_ascent`]); kept when the tets they touch improve.
+    fn try_joint_move(&mut self, t: u32) -> bool {
+        let free = self.neighbourhood(&self.t[t as usize], JOINT_CAP);
+        if free.len() < 2 {
+            return false;
+        }
+        let tets = self.stars_of(&free);
+        let old = self.key_of(&tets);
+        let saved: Vec<Vec3> = free.iter().map(|&v| self.x[v as usize]).collect();
+        let h = self.mean_edge(&tets);
+        let k = self.joint_ascent(&free, &tets, old, h);
+        if k.d > 0.0 && k.better(old) {
+            self.commit_positions(&tets);
+            self.rep.joint_moves += 1;
+            return true;
+        }
+        for (j, &v) in free.iter().enumerate() {
+            self.x[v as usize] = saved[j];
+        }
+        false
+    }
+
+    // ------------------------------------------------------------------------------------------
     // vertex insertion on an edge, a face or inside a tet
 
     /// Insert a vertex at the centroid of the simplex `sim` (2, 3 or 4 vertices): every tet
@@ -1192,6 +1405,9 @@ impl Work {
                 return true;
             }
         }
+        if self.try_joint_move(t) {
+            return true;
+        }
         if self.try_collapses(t) {
             return true;
         }
@@ -1232,6 +1448,39 @@ fn min_norm_point(g: &[Vec3]) -> Vec3 {
         }
         let t = (-dot(x, e) / ee).clamp(0.0, 1.0);
         x = add(x, scale(e, t));
+    }
+    x
+}
+
+/// [`min_norm_point`] in `R^n`: the point of least norm in the convex hull of `g`.
+fn min_norm_point_n(g: &[Vec<f64>], n: usize) -> Vec<f64> {
+    let Some(first) = g.first() else {
+        return vec![0.0; n];
+    };
+    let dotn = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let mut x = first.clone();
+    for _ in 0..64 {
+        let (mut bi, mut bv) = (0, f64::INFINITY);
+        for (i, gi) in g.iter().enumerate() {
+            let v = dotn(gi, &x);
+            if v < bv {
+                bv = v;
+                bi = i;
+            }
+        }
+        let xx = dotn(&x, &x);
+        if xx - bv <= 1e-12 * xx {
+            break;
+        }
+        let e: Vec<f64> = g[bi].iter().zip(&x).map(|(a, b)| a - b).collect();
+        let ee = dotn(&e, &e);
+        if ee <= 0.0 {
+            break;
+        }
+        let t = (-dotn(&x, &e) / ee).clamp(0.0, 1.0);
+        for (xi, ei) in x.iter_mut().zip(&e) {
+            *xi += t * ei;
+        }
     }
     x
 }
