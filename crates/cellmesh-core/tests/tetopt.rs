@@ -545,3 +545,69 @@ fn bad_input_is_refused_with_the_element() {
         Err(Error::InvalidMesh(_))
     ));
 }
+
+#[test]
+fn a_cap_triangle_in_the_interface_is_met_by_joint_moves() {
+    // move an interface vertex c (in the plane x = 1/2, so both regions keep volume 1/2) toward
+    // the midpoint of the opposite edge a–b of one of its interface triangles: that triangle gets
+    // an angle of about 173° at c, and the tet on each side of it needs its apex within a few
+    // times the triangle's height of c while its neighbours keep the tets around that short
+    // edge well shaped
+    let mut m = kuhn_cube(6);
+    let on_plane = |m: &TetMesh, v: u32| m.positions[v as usize][0] == 0.5;
+    let interface: Vec<[u32; 3]> = m
+        .boundary_faces
+        .iter()
+        .copied()
+        .filter(|f| f.iter().all(|&v| on_plane(&m, v)))
+        .collect();
+    let c = (0..m.positions.len() as u32)
+        .filter(|&v| on_plane(&m, v))
+        .min_by(|&u, &v| {
+            let d = |w: u32| {
+                let p = m.positions[w as usize];
+                (p[1] - 0.5).powi(2) + (p[2] - 0.5).powi(2)
+            };
+            d(u).total_cmp(&d(v)).then(u.cmp(&v))
+        })
+        .unwrap();
+    let mut planted = false;
+    for f in interface.iter().filter(|f| f.contains(&c)) {
+        let ab: Vec<u32> = f.iter().copied().filter(|&v| v != c).collect();
+        let (pa, pb) = (m.positions[ab[0] as usize], m.positions[ab[1] as usize]);
+        let old = m.positions[c as usize];
+        let mid = [0.5, 0.5 * (pa[1] + pb[1]), 0.5 * (pa[2] + pb[2])];
+        m.positions[c as usize] = [
+            0.5,
+            old[1] + 0.97 * (mid[1] - old[1]),
+            old[2] + 0.97 * (mid[2] - old[2]),
+        ];
+        if m.tets
+            .iter()
+            .all(|t| positively_oriented(&pts(&m.positions, t)))
+        {
+            let p = m.positions[c as usize];
+            let (u, w) = (
+                [pa[0] - p[0], pa[1] - p[1], pa[2] - p[2]],
+                [pb[0] - p[0], pb[1] - p[1], pb[2] - p[2]],
+            );
+            let cos = (u[0] * w[0] + u[1] * w[1] + u[2] * w[2])
+                / ((u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt()
+                    * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt());
+            assert!(cos.acos().to_degrees() > 170.0);
+            planted = true;
+            break;
+        }
+        m.positions[c as usize] = old;
+    }
+    assert!(planted, "no interface triangle at {c} could be made a cap");
+    assert!(min_dihedral(&m) < 2.0);
+    let (out, rep) = optimize_tets(&m, &TetOptOptions::default()).unwrap();
+    assert_guarantees(&m, &out, &rep);
+    assert!(rep.min_dihedral_after >= 10.0, "{rep:?}");
+    assert_eq!(rep.n_below_min_dihedral_after, 0);
+    assert!(rep.joint_moves > 0, "{rep:?}");
+    for v in region_volumes(&out).values() {
+        assert!((v - 0.5).abs() < 1e-12, "{v}");
+    }
+}

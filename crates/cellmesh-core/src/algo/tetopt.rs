@@ -14,9 +14,17 @@
 //!    neighbours, away from the worst tet's opposite face, toward the apex of a regular tet on that
 //!    face), then a compass search and a steepest ascent of the worst angle of the vertex's star
 //!    (the direction of least norm in the convex hull of the gradients of the nearly worst tets);
-//! 4. removing one of its interior vertices by collapsing it onto a neighbour (when the link
+//! 4. moving its interior vertices and their interior neighbours (at most 16) together: a
+//!    steepest ascent of the worst tet of their stars over all their positions at once (the
+//!    direction of least norm in the convex hull of the gradients in `R^(3k)`), where no step
+//!    may leave more tets of the stars below the targets themselves than before. It reaches
+//!    configurations that no single vertex can, e.g. the apex of the tet on a boundary
+//!    triangle with an angle near 180° must sit within a few times that triangle's height of
+//!    the obtuse corner, while the tets around the resulting short edge need their other
+//!    vertices moved out of the way;
+//! 5. removing one of its interior vertices by collapsing it onto a neighbour (when the link
 //!    condition holds): this merges tets that split a narrow wedge of the boundary;
-//! 5. with `steiner_points`, and only for a tet below `min_dihedral_deg` or below half of
+//! 6. with `steiner_points`, and only for a tet below `min_dihedral_deg` or below half of
 //!    `min_radius_ratio`, inserting a vertex on one of its free edges (longest first), then on one
 //!    of its free faces, then inside it, and moving that vertex to its best place.
 //!
@@ -957,8 +965,8 @@ impl Work {
         s
     }
 
-    /// The interior vertices of `seeds`, then their interior neighbours (in id order), at most
-    /// `cap` of them.
+    /// The interior vertices of `seeds` and their interior neighbours (the lowest ids first) up to
+    /// `cap` vertices in all, sorted.
     fn neighbourhood(&self, seeds: &[u32], cap: usize) -> Vec<u32> {
         let mut free: Vec<u32> = seeds
             .iter()
@@ -981,6 +989,7 @@ impl Work {
             }
             free.push(w);
         }
+        free.sort_unstable();
         free
     }
 
