@@ -183,7 +183,9 @@ def optimize_tets(
     Only tets with a dihedral angle below ``min_dihedral`` + 2° or a radius ratio below
     ``min_radius_ratio`` + 0.03 are worked on, worst first: 2-3 flips, removal of edges with 3 to 7
     tets (3-2 and 4-4 flips and their generalisation), moves of interior vertices (trial points,
-    steepest ascent of the worst angle, compass search), removal of an interior vertex by
+    steepest ascent of the worst angle, compass search), joint moves of a bad tet's interior vertices
+    and their interior neighbours (steepest ascent of the worst tet over all their positions; no
+    step adds tets below the targets), removal of an interior vertex by
     collapsing it onto a neighbour and, with ``steiner_points``, a new interior vertex on one of the
     tet's edges or faces or inside it. A
     change is applied only if it improves the tets it touches (smallest dihedral first, then radius
