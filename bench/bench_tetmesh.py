@@ -125,7 +125,7 @@ def main() -> int:
             met_all &= met
             o = c.optimization
             print(f"  optimizer: {o.get('flips23', 0)} 2-3, {o.get('flips32', 0)} 3-2, {o.get('flips44', 0)} 4-4 flips, "
-                  f"{o.get('vertex_moves', 0)} moves, {o.get('edge_splits', 0)} splits, {o.get('steiner_points', 0)} inserted points; "
+                  f"{o.get('vertex_moves', 0)} moves, {o.get('joint_moves', 0)} joint moves, {o.get('edge_splits', 0)} splits, {o.get('steiner_points', 0)} inserted points; "
                   f"{o.get('vertex_removals', 0)} vertices removed; {o.get('n_below_min_dihedral_after', '?')} tets below 10° left; "
                   f"the surface allows at most {o.get('surface_bound_deg', float('nan')):.2f}° (boundary edge {o.get('surface_bound_edge')})")
             print(f"  ratio cellmesh/baseline: min dihedral x{c.min_dihedral_deg / max(b.min_dihedral_deg, 1e-9):.1f}, "
