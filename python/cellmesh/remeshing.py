@@ -73,6 +73,8 @@ class RemeshReport:
     #: faces cut out / filled in by the last-resort self-intersection removal
     untangled_faces_removed: int = 0
     untangled_faces_added: int = 0
+    #: thin faces of that refill that its local smoothing raised above ``min_angle``
+    untangled_faces_shaped: int = 0
     #: collapses that removed two opposite valence 5-7 pairs meeting across an edge
     n_valence_collapses: int = 0
     marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input

@@ -99,6 +99,9 @@ pub struct RemeshReport {
     pub n_splits: usize,
     /// Edge collapses.
     pub n_collapses: usize,
+    /// Faces below `min_angle` left by the last-resort untangle's refill that its local
+    /// smoothing (with flips) raised above it.
+    pub untangled_faces_shaped: usize,
     /// Of those, collapses that removed valence defects (see the angle pass): two opposite
     /// 5–7 pairs meeting across an edge, which flips cannot remove.
     pub n_valence_collapses: usize,
@@ -391,8 +394,10 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
                     .collect();
                 report.untangled_faces_removed = rep.faces_removed;
                 report.untangled_faces_added = rep.faces_added;
-                out = fixed;
-                pairs_left = self_intersecting_pairs(&out).len();
+                let (shaped, untangled_pairs) = shape_refill(&out, fixed, options.min_angle, &opts);
+                report.untangled_faces_shaped = shaped.1;
+                out = shaped.0;
+                pairs_left = untangled_pairs;
             }
         }
     }
@@ -418,8 +423,99 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             report.volume_change = (vout - vin) / vin.abs();
         }
     }
-    let _ = analyze; // topology is kept by construction (link condition); see the tests
     Ok((out, report))
+}
+
+/// The refill of the last-resort untangle comes straight from hole filling, not from the angle
+/// pass: smooth the faces it added and two rings around them (angle-weighted smoothing with
+/// flips, open and marker boundaries sliding), and keep that when it crosses nothing and leaves
+/// fewer faces below `min_angle`. Returns the mesh, how many thin faces that removed, and the
+/// number of self-intersecting pairs of the returned mesh.
+fn shape_refill(
+    before: &SurfaceMesh,
+    fixed: SurfaceMesh,
+    min_angle: f64,
+    strict: &IntersectionRemovalOptions,
+) -> ((SurfaceMesh, usize), usize) {
+    use crate::algo::smoothing::{smooth, SmoothOptions};
+    let key = |p: &Vec3| p.map(f64::to_bits);
+    let old_vertex: std::collections::HashMap<[u64; 3], u32> = before
+        .positions
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (key(p), i as u32))
+        .collect();
+    let mut old_faces: std::collections::HashSet<[u32; 3]> = std::collections::HashSet::new();
+    for f in &before.faces {
+        let mut k = *f;
+        k.sort_unstable();
+        old_faces.insert(k);
+    }
+    let as_old: Vec<Option<u32>> = fixed
+        .positions
+        .iter()
+        .map(|p| old_vertex.get(&key(p)).copied())
+        .collect();
+    let mut mask = vec![false; fixed.n_vertices()];
+    for f in &fixed.faces {
+        let old = f.map(|v| as_old[v as usize]);
+        let is_new = match old {
+            [Some(a), Some(b), Some(c)] => {
+                let mut k = [a, b, c];
+                k.sort_unstable();
+                !old_faces.contains(&k)
+            }
+            _ => true,
+        };
+        if is_new {
+            for &v in f {
+                mask[v as usize] = true;
+            }
+        }
+    }
+    for _ring in 0..2 {
+        let grown: Vec<bool> = mask.clone();
+        for f in &fixed.faces {
+            if f.iter().any(|&v| grown[v as usize]) {
+                for &v in f {
+                    mask[v as usize] = true;
+                }
+            }
+        }
+    }
+    let thin = |m: &SurfaceMesh| {
+        (0..m.n_faces())
+            .filter(|&f| {
+                let t = m.triangle(f);
+                self::min_angle(t[0], t[1], t[2]) < min_angle
+            })
+            .count()
+    };
+    let pairs_fixed = self_intersecting_pairs(&fixed).len();
+    let n_before = thin(&fixed);
+    if n_before == 0 || !mask.iter().any(|&m| m) {
+        return ((fixed, 0), pairs_fixed);
+    }
+    let options = SmoothOptions {
+        iterations: 10,
+        vertex_mask: Some(mask),
+        preserve_volume: false,
+        ..SmoothOptions::default()
+    };
+    if let Ok((smoothed, _)) = smooth(&fixed, &options) {
+        let n_after = thin(&smoothed);
+        let pairs = self_intersecting_pairs(&smoothed).len();
+        // the strict rules too (near contacts TetGen rejects), as the untangle used them
+        let strict_clean = remove_self_intersections(&smoothed, strict)
+            .map(|(_, r)| r.pairs_before == 0)
+            .unwrap_or(false);
+        let same_topology =
+            analyze(&smoothed).ok().map(|a| a.betti) == analyze(&fixed).ok().map(|a| a.betti);
+        if n_after < n_before && pairs <= pairs_fixed && strict_clean && same_topology {
+            return ((smoothed, n_before - n_after), pairs);
+        }
+    }
+    ((fixed, 0), pairs_fixed)
 }
 
 /// One remeshing run at target length `target`: main rounds, smoothing, the angle pass and the
@@ -2878,5 +2974,53 @@ impl State {
         } else {
             false
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::shapes;
+
+    #[test]
+    fn shape_refill_smooths_only_new_faces_and_keeps_the_surface_clean() {
+        // a "refill" that left a thin face: one vertex of an icosphere moved next to a neighbour
+        let before = shapes::icosphere(1.0, 3);
+        let mut fixed = before.clone();
+        let [a, b, _] = fixed.faces[0];
+        let (pa, pb) = (fixed.positions[a as usize], fixed.positions[b as usize]);
+        let moved = add(scale(pa, 0.1), scale(pb, 0.9));
+        fixed.positions[a as usize] = scale(moved, 1.0 / norm(moved));
+        let thin = |m: &SurfaceMesh| {
+            (0..m.n_faces())
+                .filter(|&f| {
+                    let t = m.triangle(f);
+                    min_angle(t[0], t[1], t[2]) < 30.0
+                })
+                .count()
+        };
+        let n0 = thin(&fixed);
+        assert!(n0 > 0);
+        let strict = IntersectionRemovalOptions {
+            contacts: ComponentContacts::Separate,
+            ..IntersectionRemovalOptions::default()
+        };
+        let ((out, shaped), pairs) = shape_refill(&before, fixed.clone(), 30.0, &strict);
+        assert!(shaped > 0 && shaped <= n0);
+        assert_eq!(thin(&out), n0 - shaped);
+        assert_eq!(pairs, 0);
+        assert_eq!(out.n_faces(), fixed.n_faces());
+        // vertices far from the moved one (outside its rings) did not move
+        let far: Vec<usize> = (0..out.n_vertices())
+            .filter(|&v| dist(before.positions[v], before.positions[a as usize]) > 0.8)
+            .collect();
+        assert!(!far.is_empty());
+        for v in far {
+            assert_eq!(out.positions[v], before.positions[v]);
+        }
+        // nothing new: returned as it is
+        let ((same, none), _) = shape_refill(&before, before.clone(), 30.0, &strict);
+        assert_eq!(none, 0);
+        assert_eq!(same.positions, before.positions);
     }
 }
