@@ -380,6 +380,8 @@ def condition(
     strict: bool = True,
     on_stage=None,
     on_step=None,
+    open_sheets: str = "drop",
+    sheet_gap: float = 0.1,
 ) -> Conditioned:
     """Condition a mesh in one call.
 
@@ -393,6 +395,13 @@ def condition(
     :class:`~cellmesh.VerificationError` naming it. ``on_stage(i, n, name)`` is called before each
     stage.
 
+    ``open_sheets`` says what happens to open sheets (open components that enclose no volume):
+    ``"drop"`` (default; the output is closed), ``"refuse"`` (an error naming the largest) or
+    ``"keep"``: they are kept, trimmed ``sheet_gap`` mean edge lengths (default 0.1) back from
+    closed surfaces they reach, remeshed with their boundary as a constrained curve and verified
+    as open sheets (see :mod:`cellmesh.sheets`); :func:`~cellmesh.tetmesh` embeds them as internal
+    facets.
+
     ``recipe="gamer"`` runs BlendGAMer's recipe (see :mod:`cellmesh.recipes`) instead and returns a
     :class:`~cellmesh.recipes.ConditionReport` with every step's report and time; ``on_step(i, n,
     step)`` is called before each step.
@@ -400,12 +409,13 @@ def condition(
     if recipe is not None:
         from .recipes import run_recipe
 
-        if target_edge_length is not None or adaptive or tolerance is not None or repair_options or remesh_options:
-            raise InvalidArgumentError("target_edge_length, adaptive, tolerance, repair_options and remesh_options "
-                                       "belong to the default pipeline, not to a recipe")
+        if (target_edge_length is not None or adaptive or tolerance is not None or repair_options or remesh_options
+                or open_sheets != "drop"):
+            raise InvalidArgumentError("target_edge_length, adaptive, tolerance, repair_options, remesh_options and "
+                                       "open_sheets belong to the default pipeline, not to a recipe")
         return run_recipe(mesh, recipe, on_step=on_step)
     from .pipeline import run_pipeline
 
     return run_pipeline(mesh, target_edge_length=target_edge_length, adaptive=adaptive, tolerance=tolerance,
                         repair_options=repair_options, remesh_options=remesh_options, strict=strict,
-                        on_stage=on_stage)
+                        on_stage=on_stage, open_sheets=open_sheets, sheet_gap=sheet_gap)

@@ -27,6 +27,15 @@ Surfaces
     named ``names[i]``; a component of an input with several is named after its face markers (its
     only marker's name, or the common ``group/`` prefix of their names), else ``"<name>_<k>"``;
     without ``names``: after its markers, else ``surface<i>``.
+Open sheets
+    A component with boundary edges that is edge- and vertex-manifold and consistently oriented
+    is an *open sheet* (what ``cellmesh.condition(..., open_sheets="keep")`` keeps). A sheet lying
+    inside a region is embedded in it as internal facets of the PLC (TetGen ``-p``): its triangles
+    become interior facets of the tet mesh, listed in ``boundary_faces`` with its face markers (or
+    its default marker), so dolfinx facet tags carry it. A sheet must lie in one region: one that
+    crosses a surface is an error naming both and a face pair; one inside a hole, or outside every
+    surface without ``enclose``, is an error too. ``open_sheets="refuse"`` treats every open
+    component as an error, as before.
 """
 
 from __future__ import annotations
@@ -45,7 +54,7 @@ from .exceptions import InvalidArgumentError, InvalidMeshError, MissingDependenc
 from .marking import region_stats
 from .mesh import MarkerTable, SurfaceMesh, TetMesh
 
-__all__ = ["tetmesh", "TetReport", "TetSurface", "TETGEN_LOCK", "winding_numbers", "apply_face_groups", "optimize_tets",
+__all__ = ["tetmesh", "TetReport", "TetSurface", "TetSheet", "TETGEN_LOCK", "winding_numbers", "apply_face_groups", "optimize_tets",
            "TetOptReport"]
 
 #: TetGen is not thread-safe: every call from cellmesh holds this process-wide lock.
@@ -71,6 +80,21 @@ class TetSurface:
     default_marker: int  #: marker given to its faces with marker 0
     region_point: list[float] | None  #: where TetGen was told the region is (``None`` for a hole)
     region_point_clearance: float  #: distance from the region point to the nearest surface
+
+
+@dataclass(frozen=True)
+class TetSheet:
+    """One open sheet :func:`tetmesh` embedded as internal facets."""
+
+    name: str
+    input_index: int  #: which entry of ``surfaces`` it came from
+    n_faces: int
+    area: float
+    n_boundary_edges: int
+    region: int  #: id of the region it lies in
+    surface: str | None  #: the surface whose region it lies in (``None``: the enclosure's exterior)
+    markers: list  #: facet markers of its triangles (after the default)
+    default_marker: int  #: marker given to its faces with marker 0
 
 
 @dataclass(frozen=True)
@@ -108,6 +132,8 @@ class TetReport:
     #: boundary triangles: faces, area, boundary length of every boundary marker
     marker_regions_before: dict = field(default_factory=dict)
     marker_regions_after: dict = field(default_factory=dict)
+    #: open sheets embedded as internal facets (:class:`TetSheet`)
+    sheets: list = field(default_factory=list)
 
     @property
     def max_relative_volume_error(self) -> float:
@@ -356,6 +382,7 @@ class _Surf:
     region: int | None = None
     default_marker: int = 0
     depth: int = 0
+    sheet: bool = False  # an open sheet, embedded as internal facets
 
 
 def _split_surfaces(surfaces: Sequence[SurfaceMesh], names: Sequence[str] | None) -> list[_Surf]:
@@ -416,6 +443,22 @@ def _check_closed(s: _Surf) -> None:
         raise InvalidMeshError(f"surface {s.name!r} is not consistently oriented: orient it first (cellmesh.orient)")
 
 
+def _is_sheet(s: _Surf) -> bool:
+    """Whether ``s`` is an open, edge- and vertex-manifold, consistently oriented sheet."""
+    e = np.sort(np.concatenate([s.faces[:, [0, 1]], s.faces[:, [1, 2]], s.faces[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(e, axis=0, return_counts=True)
+    if not np.any(counts == 1) or np.any(counts > 2):
+        return False
+    d = np.concatenate([s.faces[:, [0, 1]], s.faces[:, [1, 2]], s.faces[:, [2, 0]]])
+    _, c = np.unique(d, axis=0, return_counts=True)
+    if np.any(c != 1):
+        return False
+    from .algorithms import info
+
+    i = info(SurfaceMesh(s.vertices, s.faces.astype(np.uint32)), self_intersections=False)
+    return i.n_nonmanifold_vertices == 0
+
+
 def _check_intersections(surfs: list[_Surf]) -> None:
     from .algorithms import self_intersecting_pairs
 
@@ -436,10 +479,19 @@ def _check_intersections(surfs: list[_Surf]) -> None:
     fb = int(surfs[b].input_face_ids[j - starts[b]])
     if a == b:
         raise InvalidMeshError(
-            f"surface {surfs[a].name!r} intersects itself ({len(pairs)} face pairs, e.g. faces {fa} and {fb} of "
+            f"{'open sheet' if surfs[a].sheet else 'surface'} {surfs[a].name!r} intersects itself ({len(pairs)} face pairs, e.g. faces {fa} and {fb} of "
             f"input {surfs[a].input_index}): remove self-intersections first (cellmesh.remove_self_intersections)"
         )
     n_between = int(np.sum(owner[pairs[:, 0]] != owner[pairs[:, 1]]))
+    if surfs[a].sheet or surfs[b].sheet:
+        if not surfs[a].sheet:
+            a, b, fa, fb = b, a, fb, fa
+        other = f"sheet {surfs[b].name!r}" if surfs[b].sheet else f"surface {surfs[b].name!r}"
+        raise InvalidMeshError(
+            f"open sheet {surfs[a].name!r} crosses {other} ({n_between} face pairs between them), e.g. face {fa} of "
+            f"input {surfs[a].input_index} and face {fb} of input {surfs[b].input_index}: a sheet must lie inside one "
+            "region (cellmesh.condition(..., open_sheets='keep') trims sheets back from the surfaces they reach)"
+        )
     raise InvalidMeshError(
         f"surfaces {surfs[a].name!r} and {surfs[b].name!r} intersect ({n_between} face pairs between surfaces), "
         f"e.g. face {fa} of input {surfs[a].input_index} and face {fb} of input {surfs[b].input_index}"
@@ -659,6 +711,7 @@ def tetmesh(
     optimize: bool = True,
     check_intersections: bool = True,
     switches: str | None = None,
+    open_sheets: str = "embed",
 ) -> tuple[TetMesh, TetReport]:
     """Tetrahedralize the volume bounded by closed surfaces, with regions and boundary markers.
 
@@ -707,6 +760,10 @@ def tetmesh(
         Check, before TetGen, that no two surfaces intersect (and none intersects itself).
     switches : str, optional
         Exact TetGen switches, overriding the ones built from the options (``Q`` is always added).
+    open_sheets : {"embed", "refuse"}
+        ``"embed"`` (default): open, manifold, oriented components lying inside a region become
+        internal facets (see *Open sheets* in the module docstring; ``report.sheets`` lists them).
+        ``"refuse"``: every open component is an error.
 
     Returns
     -------
@@ -718,8 +775,8 @@ def tetmesh(
     Raises
     ------
     InvalidMeshError
-        A surface is not closed or oriented, two surfaces intersect, the nesting is not the one
-        given, or TetGen fails.
+        A surface is not closed or oriented, two surfaces intersect, an open sheet crosses a surface
+        or lies in no region, the nesting is not the one given, or TetGen fails.
     MissingDependencyError
         The ``tetgen`` package is not installed.
     """
@@ -736,7 +793,21 @@ def tetmesh(
     if not 0 <= min_dihedral < 35:
         raise InvalidArgumentError(f"min_dihedral must be in [0, 35) degrees, got {min_dihedral}")
 
+    if open_sheets not in ("embed", "refuse"):
+        raise InvalidArgumentError(f"open_sheets must be 'embed' or 'refuse', not {open_sheets!r}")
     surfs = _split_surfaces(surfaces, names)
+    sheets = [s for s in surfs if open_sheets == "embed" and _is_sheet(s)]
+    for s in sheets:
+        s.sheet = True
+        s.area = float(_face_areas(s.vertices, s.faces).sum())
+    surfs = [s for s in surfs if not s.sheet]
+    if sheets and not surfs and not enclose:
+        e = np.sort(np.concatenate([sheets[0].faces[:, [0, 1]], sheets[0].faces[:, [1, 2]], sheets[0].faces[:, [2, 0]]]), axis=1)
+        nb = int(np.sum(np.unique(e, axis=0, return_counts=True)[1] == 1))
+        raise InvalidMeshError(
+            f"surface {sheets[0].name!r} is not a closed manifold ({nb} boundary edges) and there is no closed surface "
+            "to embed it in as an internal sheet: condition it first (cellmesh.condition), give the surface it lies "
+            "in, or enclose='box'")
     for s in surfs:
         _check_closed(s)
         vol = _signed_volume(s.vertices, s.faces)
@@ -748,7 +819,7 @@ def tetmesh(
         s.volume = vol
         s.area = float(_face_areas(s.vertices, s.faces).sum())
     if check_intersections:
-        _check_intersections(surfs)
+        _check_intersections(surfs + sheets)
     _detect_nesting(surfs)
     by_name = {s.name: k for k, s in enumerate(surfs)}
 
@@ -772,6 +843,7 @@ def tetmesh(
                 raise InvalidMeshError(f"surface {surfs[c].name!r} lies directly inside {have}, but the nesting given says {said}")
     for h in holes:
         surfs[surf_index(h)].hole = True
+    sheet_parent = [_sheet_parent(sh, surfs, bool(enclose)) for sh in sheets]
 
     # --- region ids: outermost first (depth), input order within a depth
     order = sorted(range(len(surfs)), key=lambda k: (surfs[k].depth, k))
@@ -808,12 +880,24 @@ def tetmesh(
                 free += 1
             s.default_marker = free
             used.add(free)
-    all_used = used | {s.default_marker for s in surfs}
+    used |= {s.default_marker for s in surfs}
+    used |= set(int(x) for s in sheets for x in np.unique(s.markers)) - {0}
+    free = 1
+    for s in sheets:
+        if np.any(s.markers == 0):
+            while free in used:
+                free += 1
+            s.default_marker = free
+            used.add(free)
+    all_used = used | {s.default_marker for s in surfs + sheets}
     btable = MarkerTable()
     for s in surfs:
         for m in surfaces[s.input_index].marker_table:
             btable.set(m.id, m.name, m.color)
-    for s in surfs:
+    for s in sheets:
+        for m in surfaces[s.input_index].marker_table:
+            btable.set(m.id, m.name, m.color)
+    for s in surfs + sheets:
         if np.any(s.markers == 0) and s.default_marker not in btable:
             btable.set(s.default_marker, s.name)
 
@@ -850,6 +934,13 @@ def tetmesh(
     if boundary_names:
         for k, v in boundary_names.items():
             btable.set(int(k), str(v))
+    n_enclosure = len(faces[-1]) if enclose else 0
+    # open sheets last: internal facets of the PLC
+    for sh in sheets:
+        faces.append(sh.faces + offset)
+        marks.append(np.where(sh.markers == 0, sh.default_marker, sh.markers).astype(np.int32))
+        verts.append(sh.vertices)
+        offset += len(sh.vertices)
     plc_v = np.concatenate(verts)
     plc_f = np.concatenate(faces)
     plc_m = np.concatenate(marks)
@@ -859,7 +950,8 @@ def tetmesh(
 
     all_tri = plc_v[plc_f]
     owner = np.concatenate([np.full(len(s.faces), k) for k, s in enumerate(surfs)]
-                           + ([np.full(len(faces[-1]), -1)] if enclose else []))
+                           + ([np.full(n_enclosure, -1)] if enclose else [])
+                           + [np.full(len(sh.faces), -2) for sh in sheets])
     tree = cKDTree(all_tri.mean(axis=1))
     rpoints: dict[int, tuple[np.ndarray, float]] = {}
     for k, s in enumerate(surfs):
@@ -972,7 +1064,7 @@ def tetmesh(
             continue
         expected_region_volumes[s.region] = s.volume - sum(c.volume for c in surfs if c.parent == k)
     if enclose:
-        enc_vol = _signed_volume(verts[-1], faces[-1] - (len(plc_v) - len(verts[-1])))
+        enc_vol = _signed_volume(ev, ef)
         expected_region_volumes[1] = enc_vol - sum(s.volume for s in surfs if s.parent is None)
     bareas = _face_areas(nodes, bfaces)
     boundary_areas = {int(m): float(bareas[bmarks == m].sum()) for m in np.unique(bmarks)}
@@ -1010,8 +1102,41 @@ def tetmesh(
         seconds=time.perf_counter() - t_start,
         marker_regions_before=region_stats(plc_v, plc_f, plc_m, btable),
         marker_regions_after=region_stats(nodes, bfaces, bmarks, btable),
+        sheets=[TetSheet(sh.name, sh.input_index, len(sh.faces), sh.area, _n_boundary_edges(sh.faces),
+                         1 if p is None else surfs[p].region, None if p is None else surfs[p].name,
+                         sorted(int(x) for x in np.unique(np.where(sh.markers == 0, sh.default_marker, sh.markers))),
+                         sh.default_marker)
+                for sh, p in zip(sheets, sheet_parent)],
     )
     return mesh, report
+
+
+def _n_boundary_edges(faces: np.ndarray) -> int:
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    return int(np.sum(np.unique(e, axis=0, return_counts=True)[1] == 1))
+
+
+def _sheet_parent(sh: _Surf, surfs: list[_Surf], enclosed: bool) -> int | None:
+    """The closed surface whose region the open sheet ``sh`` lies in (``None``: the exterior,
+    only with an enclosure). Probed with winding numbers at a few of its face centroids (the
+    exact intersection check has made sure it crosses no surface)."""
+    cen = sh.vertices[sh.faces].mean(axis=1)
+    probe = cen[:: max(1, len(cen) // 7)][:8]
+    enclosing = []
+    for j, t in enumerate(surfs):
+        lo, hi = t.vertices.min(0), t.vertices.max(0)
+        if np.any(probe.min(0) < lo) or np.any(probe.max(0) > hi):
+            continue
+        if np.median(winding_numbers(t.vertices, t.faces, probe)) > 0.5:
+            enclosing.append(j)
+    parent = min(enclosing, key=lambda j: surfs[j].volume) if enclosing else None
+    if parent is not None and surfs[parent].hole:
+        raise InvalidMeshError(f"open sheet {sh.name!r} lies inside surface {surfs[parent].name!r}, which is a hole "
+                               "(not meshed): it cannot be embedded")
+    if parent is None and not enclosed:
+        raise InvalidMeshError(f"open sheet {sh.name!r} lies inside no closed surface, so no region holds it: give "
+                               "the surface it lies in, or enclose='box'")
+    return parent
 
 
 def _boundary_faces(nodes, tri, trim, plc_v, plc_f, plc_m, keep_surface):

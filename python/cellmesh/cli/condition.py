@@ -6,7 +6,10 @@ self-intersections), remesh within --tolerance of the repaired input (isotropic 
 curvature-adaptive with --adaptive) and verify (closed, oriented, no self-intersections, Betti numbers
 and markers kept; quality bar reported). If a required check fails nothing is written and the message
 says which check failed and why. A non-orientable input is refused; open sheets that enclose no
-volume are dropped and reported (--refuse-open-sheets refuses them).
+volume are dropped and reported (--refuse-open-sheets refuses them; --keep-sheets keeps them open:
+trimmed back a little where they reach a closed surface, remeshed with their boundary kept, checked
+to be manifold, oriented and free of intersections; the output is then not closed, and cellmesh
+tetmesh embeds them as internal facets).
 
 --recipe gamer runs BlendGAMer's recipe instead: smooth 15; decimate by edge length (rate 1.5, 5
 iterations); smooth 15; decimate (rate 1.0, 5 iterations); smooth 20; normal smoothing K=1.
@@ -38,6 +41,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--refuse-open-sheets", action="store_true",
                    help="refuse a mesh with open components that enclose no volume instead of dropping them "
                         "(they are always reported)")
+    p.add_argument("--keep-sheets", action="store_true",
+                   help="keep open sheets (open components that enclose no volume) instead of dropping them: the "
+                        "output is then not closed; cellmesh tetmesh embeds them as internal facets")
+    p.add_argument("--sheet-gap", metavar="G", type=float, default=0.1,
+                   help="with --keep-sheets: clearance kept between a sheet and the closed surfaces it reaches, in "
+                        "mean edge lengths of the sheets (default %(default)s)")
     p.add_argument("--report", metavar="JSON", help="write the full report (every stage and check) as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress, no summary")
 
@@ -114,6 +123,8 @@ def pipeline_report_dict(report) -> dict:
         "seconds": report.seconds,
         "repair": report_dict(report.repair),
         "remesh": report_dict(report.remesh),
+        "open_sheets": report.open_sheets,
+        "sheets": report_dict(report.sheets) if report.sheets is not None else None,
         "verification": {"ok": v.ok, "quality_ok": v.quality_ok, "figures": v.figures,
                          "checks": [{"name": c.name, "passed": c.passed, "required": c.required, "detail": c.detail}
                                     for c in v.checks]},
@@ -133,15 +144,19 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidArgumentError(f"{args.output}: output is the input; give another OUT so the input is kept")
     mesh = read(args.input)
     if args.recipe is not None:
-        if args.target_edge is not None or args.tolerance is not None or args.adaptive or args.refuse_open_sheets:
-            raise InvalidArgumentError("--target-edge, --tolerance, --adaptive and --refuse-open-sheets belong to the default pipeline, "
-                                       "not to --recipe")
+        if (args.target_edge is not None or args.tolerance is not None or args.adaptive or args.refuse_open_sheets
+                or args.keep_sheets):
+            raise InvalidArgumentError("--target-edge, --tolerance, --adaptive, --refuse-open-sheets and --keep-sheets "
+                                       "belong to the default pipeline, not to --recipe")
+    if args.keep_sheets and args.refuse_open_sheets:
+        raise InvalidArgumentError("--keep-sheets and --refuse-open-sheets contradict each other; give one")
         return _run_recipe(args, mesh)
     show = not args.quiet and sys.stderr.isatty() and mesh.n_faces > PROGRESS_FACES
     with _progress(show, mesh.n_faces) as on_stage:
         out, report = condition(mesh, target_edge_length=args.target_edge, tolerance=args.tolerance,
                                 adaptive=args.adaptive, on_stage=on_stage,
-                                repair_options={"open_sheets": "keep"} if args.refuse_open_sheets else None)
+                                open_sheets="keep" if args.keep_sheets else "refuse" if args.refuse_open_sheets else "drop",
+                                sheet_gap=args.sheet_gap)
     write(out, args.output)
     if args.report:
         with atomic_path(Path(args.report)) as tmp:
@@ -157,7 +172,13 @@ def run(args: argparse.Namespace) -> int:
         if changes:
             print("  repair: " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in changes.items()))
         for s in report.repair.open_sheets:
-            print(f"  dropped an open sheet that encloses no volume: {s['n_faces']} faces, area {s['area']:.4g}")
+            verb = "dropped" if s["dropped"] else "kept"
+            print(f"  {verb} an open sheet that encloses no volume: {s['n_faces']} faces, area {s['area']:.4g}")
+        if report.sheets is not None:
+            sp = report.sheets
+            print(f"  sheets: area {sp.area_before:.4g} → {sp.area_after:.4g} before remeshing (trimmed "
+                  f"{sp.area_trimmed:.4g} within {sp.gap:.3g} of closed surfaces, {sp.vertices_pushed} vertices "
+                  f"moved off them, {sp.self_intersecting_pairs_removed} self-intersecting pairs removed)")
         for line in format_region_changes(report.marker_regions_before, report.marker_regions_after):
             print(f"  {line}")
         for c in report.verification.checks:
