@@ -2,7 +2,10 @@
 pipeline), tetrahedralize and export (dolfinx XDMF); print every region's faces, area and boundary
 length at each stage and the relative area change. Uses ../shared/data; prints figures only.
 
-    python bench/bench_mark_rat_nmj.py [--out DIR] [--export-surface-only]
+With --keep-sheets the open lamina_layer sheet is kept (`cellmesh condition --keep-sheets`) and
+embedded in the tet mesh as internal facets; without it the default pipeline drops it.
+
+    python bench/bench_mark_rat_nmj.py [--out DIR] [--export-surface-only] [--keep-sheets [--sheet-gap G]]
 """
 
 from __future__ import annotations
@@ -29,6 +32,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, help="keep the outputs here (default: a temporary folder)")
     ap.add_argument("--export-surface-only", action="store_true", help="export the conditioned surface, no tetmesh")
+    ap.add_argument("--keep-sheets", action="store_true", help="condition with --keep-sheets (keep the open lamina)")
+    ap.add_argument("--sheet-gap", type=float, help="condition's --sheet-gap (with --keep-sheets)")
     a = ap.parse_args()
     import cellmesh
 
@@ -45,7 +50,9 @@ def main() -> int:
     exact = all(sorted(groups[m.marker_table.name_of(i)]) == [int(x) for x in (m.markers == i).nonzero()[0]]
                 for i in range(1, len(groups) + 1))
     print(f"--faces marks exactly the listed faces: {exact}")
-    seconds["condition"] = cli("condition", str(marked), str(cond), "--quiet", "--report", str(out / "condition.json"))
+    extra = (["--keep-sheets"] if a.keep_sheets else []) + (["--sheet-gap", str(a.sheet_gap)] if a.sheet_gap else [])
+    seconds["condition"] = cli("condition", str(marked), str(cond), "--quiet", "--report", str(out / "condition.json"),
+                               *extra)
     c = cellmesh.read(cond)
     stages = {"input": cellmesh.marker_regions(m), "conditioned": cellmesh.marker_regions(c)}
     if a.export_surface_only:
@@ -55,6 +62,19 @@ def main() -> int:
         seconds["tetmesh+export"] = cli("tetmesh", str(cond), "-o", str(out / "nmj.xdmf"), "--quiet")
         table = json.loads((out / "nmj.markers.json").read_text())["boundaries"]
     print("seconds: " + ", ".join(f"{k} {v:.1f}" for k, v in seconds.items()))
+    rep = json.loads((out / "condition.json").read_text())
+    v = rep["verification"]
+    print(f"conditioned: {c.n_faces} faces; verification ok {v['ok']}; "
+          + "; ".join(f"{k['name']} {'ok' if k['passed'] else 'FAIL'}" for k in v["checks"]))
+    for k in v["checks"]:
+        if k["name"] in ("closed", "open_sheets", "input_markers_kept"):
+            print(f"  {k['name']}: {k['detail']}")
+    if rep.get("sheets"):
+        sp = rep["sheets"]
+        print(f"sheets before remeshing: area {sp['area_before']:.4f} → {sp['area_after']:.4f} "
+              f"(trimmed {sp['area_trimmed']:.4f} within {sp['gap']:.4g} of closed surfaces, "
+              f"{sp['self_intersecting_pairs_removed']} self-intersecting pairs removed, "
+              f"{sp['pairs_untangled_after_remesh']} after remeshing)")
     print(f"{'id':>3} {'name':28s} {'faces in':>9} {'cond':>7} {'export':>7} {'area in':>9} {'cond':>9} "
           f"{'export':>9} {'Δ area':>8} {'bnd in':>8} {'bnd out':>8}")
     for i, st in stages["input"].items():

@@ -381,7 +381,7 @@ def condition(
     on_stage=None,
     on_step=None,
     open_sheets: str = "drop",
-    sheet_gap: float = 0.1,
+    sheet_gap: float = 0.02,
 ) -> Conditioned:
     """Condition a mesh in one call.
 
@@ -397,7 +397,7 @@ def condition(
 
     ``open_sheets`` says what happens to open sheets (open components that enclose no volume):
     ``"drop"`` (default; the output is closed), ``"refuse"`` (an error naming the largest) or
-    ``"keep"``: they are kept, trimmed ``sheet_gap`` mean edge lengths (default 0.1) back from
+    ``"keep"``: they are kept, trimmed ``sheet_gap`` mean edge lengths (default 0.02) back from
     closed surfaces they reach, remeshed with their boundary as a constrained curve and verified
     as open sheets (see :mod:`cellmesh.sheets`); :func:`~cellmesh.tetmesh` embeds them as internal
     facets.

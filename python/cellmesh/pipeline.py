@@ -129,7 +129,7 @@ def run_pipeline(
     strict: bool = True,
     on_stage: Callable[[int, int, str], None] | None = None,
     open_sheets: str = "drop",
-    sheet_gap: float = 0.1,
+    sheet_gap: float = 0.02,
 ):
     """The default pipeline behind :func:`cellmesh.condition`; see the module documentation.
 

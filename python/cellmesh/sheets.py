@@ -280,9 +280,10 @@ def _mean_edge(mesh: SurfaceMesh) -> float:
     return float(np.linalg.norm(mesh.vertices[uniq[:, 1]] - mesh.vertices[uniq[:, 0]], axis=1).mean())
 
 
-def _trim(sheet: SurfaceMesh, closed: SurfaceMesh, gap: float, max_rounds: int = 6):
+def _trim(sheet: SurfaceMesh, closed: SurfaceMesh, gap: float, edge: float, max_rounds: int = 6):
     """Cut ``sheet`` back to at least ``gap`` from ``closed``, on the side of each closed component
-    that most of the sheet's vertices near it lie on. Returns (sheet, edges cut, rounds, specks,
+    that most of the sheet near it lies on (by area); ``edge`` is the sheet's mean edge length.
+    Returns (sheet, edges cut, rounds, specks,
     vertices pushed)."""
     from .algorithms import self_intersecting_pairs
 
@@ -294,11 +295,15 @@ def _trim(sheet: SurfaceMesh, closed: SurfaceMesh, gap: float, max_rounds: int =
     # each sheet vertex's sheet component (any face using it)
     vcomp = np.zeros(sheet.n_vertices, dtype=np.int64)
     vcomp[sheet.faces.ravel()] = np.repeat(scomp, 3)
+    # vertex areas (a third of each incident face) weigh the vote for the side to keep
+    sv, sf = sheet.vertices, sheet.faces.astype(np.int64)
+    farea = 0.5 * np.linalg.norm(np.cross(sv[sf[:, 1]] - sv[sf[:, 0]], sv[sf[:, 2]] - sv[sf[:, 0]]), axis=1)
+    varea = np.bincount(sf.ravel(), weights=np.repeat(farea / 3.0, 3), minlength=sheet.n_vertices)
     side = np.ones(sheet.n_vertices)
     keys = vcomp * (int(ccomp.max()) + 1) + ccomp
     for key in np.unique(keys).tolist():
         sel = keys == key
-        side[sel] = 1.0 if np.count_nonzero(sd[sel] > 0) >= np.count_nonzero(sd[sel] < 0) else -1.0
+        side[sel] = 1.0 if varea[sel & (sd > 0)].sum() >= varea[sel & (sd < 0)].sum() else -1.0
     h = side * sd - gap
     # keep cut points away from the corners (no needle faces): values within delta of the cut
     # level count as beyond it
@@ -324,6 +329,8 @@ def _trim(sheet: SurfaceMesh, closed: SurfaceMesh, gap: float, max_rounds: int =
         _, lab = connected_components(g, directed=False)
         rim = np.zeros(lab.max() + 1, dtype=bool)
         rim[lab[border & close]] = True
+        # a cluster reaching deeper than half an edge beyond the wall is cut, not pushed
+        rim[lab[side * sd < -0.5 * edge]] = True
         # where the sheet runs along the wall (its normal within 60° of the wall's), moving it
         # off the wall bends it a little and keeps its area; where it meets the wall steeply it
         # is cut
@@ -383,7 +390,7 @@ def _trim(sheet: SurfaceMesh, closed: SurfaceMesh, gap: float, max_rounds: int =
     return current, n_cut, rounds, specks, n_pushed
 
 
-def prepare_sheets(mesh: SurfaceMesh, sheet_faces, *, gap: float = 0.1) -> tuple[SurfaceMesh, SheetPreparation]:
+def prepare_sheets(mesh: SurfaceMesh, sheet_faces, *, gap: float = 0.02) -> tuple[SurfaceMesh, SheetPreparation]:
     """Make the open sheets of a repaired mesh ready for remeshing and tetrahedral meshing.
 
     Parameters
@@ -395,7 +402,8 @@ def prepare_sheets(mesh: SurfaceMesh, sheet_faces, *, gap: float = 0.1) -> tuple
         The faces of the sheets (``repair``'s ``open_sheets[k]["faces"]``).
     gap : float
         Clearance kept between a sheet and every closed surface, in mean edge lengths of the
-        sheets (default 0.1, as the gap of :func:`cellmesh.repair`).
+        sheets (default 0.02: small, since the band it removes where a sheet meets a wall at an
+        angle is proportional to it).
 
     Returns
     -------
@@ -435,7 +443,7 @@ def prepare_sheets(mesh: SurfaceMesh, sheet_faces, *, gap: float = 0.1) -> tuple
         if rep.pairs_after < rep.pairs_before and rep.holes_left_open == 0:
             sheet, removed = fixed, rep.pairs_before - rep.pairs_after
     area1 = _area(sheet.vertices, sheet.faces)
-    trimmed, n_cut, rounds, specks, pushed = _trim(sheet, closed, length)
+    trimmed, n_cut, rounds, specks, pushed = _trim(sheet, closed, length, _mean_edge(sheet))
     area2 = _area(trimmed.vertices, trimmed.faces) if trimmed.n_faces else 0.0
     out = _append(closed, trimmed)
     out = SurfaceMesh._trusted(out.vertices, out.faces, out.markers, mesh.marker_table.copy())

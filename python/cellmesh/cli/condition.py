@@ -44,7 +44,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--keep-sheets", action="store_true",
                    help="keep open sheets (open components that enclose no volume) instead of dropping them: the "
                         "output is then not closed; cellmesh tetmesh embeds them as internal facets")
-    p.add_argument("--sheet-gap", metavar="G", type=float, default=0.1,
+    p.add_argument("--sheet-gap", metavar="G", type=float, default=0.02,
                    help="with --keep-sheets: clearance kept between a sheet and the closed surfaces it reaches, in "
                         "mean edge lengths of the sheets (default %(default)s)")
     p.add_argument("--report", metavar="JSON", help="write the full report (every stage and check) as JSON")

@@ -27,10 +27,10 @@ use rayon::prelude::*;
 
 use crate::algo::bvh::{closest_point_on_segment, closest_point_on_triangle, Aabb, Bvh};
 use crate::algo::intersection::self_intersecting_pairs;
-use crate::algo::lst::vertex_normals;
 use crate::algo::intersection_removal::{
     remove_self_intersections, ComponentContacts, IntersectionRemovalOptions,
 };
+use crate::algo::lst::vertex_normals;
 use crate::algo::validate::analyze;
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dist, dot, norm, scale, sub, Vec3};
@@ -1040,6 +1040,22 @@ impl<'a> Input<'a> {
         ))
     }
 
+    /// The curve through input vertex `iv` when it lies inside one (on a curve, not a corner).
+    fn curve_through_vertex(&self, iv: u32) -> Option<u32> {
+        if !self.on_curve[iv as usize] || self.corner[iv as usize] {
+            return None;
+        }
+        let mut found = None;
+        let p = self.mesh.positions[iv as usize];
+        self.segment_bvh.for_each_in_box(&Aabb::from_point(p), |s| {
+            let [a, b] = self.segments[s as usize];
+            if (a == iv || b == iv) && found.is_none() {
+                found = Some(self.segment_curve[s as usize]);
+            }
+        });
+        found
+    }
+
     /// Distance from `p` to the whole input surface.
     fn distance(&self, p: Vec3) -> f64 {
         self.bvh
@@ -1344,7 +1360,10 @@ impl State {
             input.vertex_region[iv as usize],
             input.on_curve[iv as usize],
         );
-        if on_curve || region == NONE || self.hm.is_face_deleted(FaceId(f)) {
+        if on_curve {
+            return self.pin_on_curve(input, iv, f);
+        }
+        if region == NONE || self.hm.is_face_deleted(FaceId(f)) {
             return false;
         }
         let target = input.mesh.positions[iv as usize];
@@ -1362,17 +1381,65 @@ impl State {
             {
                 continue;
             }
-            let ok = self.hm.faces_around(v).iter().all(|&g| {
-                let n_old = self.hm.face_area_normal(g);
-                let t =
-                    self.hm
-                        .face_vertices(g)
-                        .map(|x| if x == v { target } else { self.hm.position(x) });
-                let n_new = cross(sub(t[1], t[0]), sub(t[2], t[0]));
-                let (a, b) = (norm(n_old), norm(n_new));
-                b > 1e-12 * a && dot(n_old, n_new) > 0.5 * a * b
-            });
-            if ok {
+            if self.move_keeps_faces(v, target) {
+                self.hm.set_position(v, target);
+                self.corner[v.idx()] = true;
+                self.anchor[v.idx()] = iv;
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Whether moving `v` to `p` keeps every face around it non-degenerate and turned by less
+    /// than 60°.
+    fn move_keeps_faces(&self, v: VertexId, p: Vec3) -> bool {
+        self.hm.faces_around(v).iter().all(|&g| {
+            let n_old = self.hm.face_area_normal(g);
+            let t = self
+                .hm
+                .face_vertices(g)
+                .map(|x| if x == v { p } else { self.hm.position(x) });
+            let n_new = cross(sub(t[1], t[0]), sub(t[2], t[0]));
+            let (a, b) = (norm(n_old), norm(n_new));
+            b > 1e-12 * a && dot(n_old, n_new) > 0.5 * a * b
+        })
+    }
+
+    /// [`Self::pin`] for an input vertex inside a constrained curve (an open boundary or a
+    /// marker interface): the output vertex of the same curve nearest to it, among the vertices
+    /// of output face `f` and their neighbours and within its local length, slides along the
+    /// curve onto it and is fixed there. So the output curve passes through the input curve's
+    /// vertices that stuck out (the turns of a jagged open rim, which the output's chords would
+    /// cut off by more than the tolerance). False when there is no such vertex or a face would
+    /// fold.
+    fn pin_on_curve(&mut self, input: &Input, iv: u32, f: u32) -> bool {
+        let Some(curve) = input.curve_through_vertex(iv) else {
+            return false;
+        };
+        if self.hm.is_face_deleted(FaceId(f)) {
+            return false;
+        }
+        let target = input.mesh.positions[iv as usize];
+        let mut near: Vec<VertexId> = Vec::new();
+        for v in self.hm.face_vertices(FaceId(f)) {
+            near.push(v);
+            near.extend(self.hm.vertices_around(v));
+        }
+        near.sort_unstable();
+        near.dedup();
+        let mut near: Vec<(f64, VertexId)> = near
+            .into_iter()
+            .filter(|&v| {
+                self.kind(v) == Kind::Curve
+                    && self.curve_neighbours(v).map(|c| c.0) == Some(curve)
+                    && dist(self.hm.position(v), target) <= self.size[v.idx()]
+            })
+            .map(|v| (dist(self.hm.position(v), target), v))
+            .collect();
+        near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        for (_, v) in near {
+            if self.move_keeps_faces(v, target) {
                 self.hm.set_position(v, target);
                 self.corner[v.idx()] = true;
                 self.anchor[v.idx()] = iv;
