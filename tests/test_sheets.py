@@ -341,3 +341,17 @@ def test_cli_keep_sheets(tmp_path, capsys):
     assert r["open_sheets"] == "keep" and r["sheets"]["n_sheets"] == 1 and r["verification"]["ok"]
     assert main(["condition", str(src), str(tmp_path / "x.ply"), "--keep-sheets", "--refuse-open-sheets"]) == 1
     assert "contradict" in capsys.readouterr().err
+
+
+def test_cli_tetmesh_embeds_the_kept_sheet(tmp_path, capsys):
+    from cellmesh.cli import main
+
+    src, cond = tmp_path / "in.ply", tmp_path / "cond.ply"
+    cellmesh.write(sphere_with_disk(), src)
+    assert main(["condition", str(src), str(cond), "--keep-sheets", "--quiet"]) == 0
+    assert main(["tetmesh", str(cond), "-o", str(tmp_path / "t.vtu")]) == 0
+    text = capsys.readouterr().out
+    assert "open sheet disk" in text and "embedded as internal facets of region 1" in text
+    assert main(["tetmesh", str(cond), "-o", str(tmp_path / "u.vtu"), "--refuse-open-sheets"]) == 1
+    assert "not a closed manifold" in capsys.readouterr().err
+    assert cellmesh.find_open_sheets is find_open_sheets

@@ -54,6 +54,7 @@ from .export import export as export_tetmesh, export_surface
 from .export.vertex_function import export_vertex_function
 from .tetmesh import TetOptReport, TetReport, apply_face_groups, optimize_tets, tetmesh  # binds cellmesh.tetmesh to the function
 from .verification import Check, Verification, verify
+from .sheets import OpenSheet, find_open_sheets
 
 __version__: str = _core.__version__
 
@@ -102,6 +103,8 @@ __all__ = [
     "MarkReport",
     "RegionStats",
     "marker_regions",
+    "find_open_sheets",
+    "OpenSheet",
     "Conditioned",
     "refine",
     "fill_holes",

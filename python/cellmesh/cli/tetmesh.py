@@ -10,6 +10,11 @@ markers (marker 0 gets the surface's default). The output's extension picks the 
 dolfinx, .msh Gmsh 4.1, .vtu, .xml legacy DOLFIN, .h5 SMART); a JSON marker table is written
 beside it. TetGen comes from the separately installed (AGPL) tetgen package.
 
+Open sheets (open, manifold, oriented components, e.g. from ``cellmesh condition --keep-sheets``)
+that lie inside a region are embedded as internal facets with their face markers, so the facet
+tags hold them as interior facets; a sheet crossing a surface is an error naming both and a face
+pair. ``--refuse-open-sheets`` makes every open component an error.
+
 A TOML spec (``--spec``) may hold ``[[surface]]`` tables (``path``, ``name``, ``hole``,
 ``default_marker``, ``face_groups``), ``[regions]`` (surface name or region id = name),
 ``[boundaries]`` (marker id = name) and ``[options]`` (the long options below, with ``_``);
@@ -24,7 +29,7 @@ from pathlib import Path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("surfaces", metavar="SURFACE", nargs="*", help="closed surface meshes (each split into components)")
+    p.add_argument("surfaces", metavar="SURFACE", nargs="*", help="closed surface meshes (each split into components; open sheets inside them are embedded)")
     p.add_argument("-o", "--output", metavar="OUT", required=True, help="output tet mesh (.xdmf .msh .vtu .xml .h5)")
     p.add_argument("--format", choices=["xdmf", "msh", "vtu", "dolfin-xml", "smart-h5"], help="override the extension")
     p.add_argument("--min-dihedral", type=float, metavar="D", help="target minimum dihedral angle in degrees (default 10)")
@@ -41,6 +46,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--allow-steiner", action="store_true",
                    help="let TetGen split surface triangles (better tets; the surface is then not kept exactly)")
     p.add_argument("--no-optimize", action="store_true", help="skip cellmesh's sliver removal after TetGen")
+    p.add_argument("--refuse-open-sheets", action="store_true",
+                   help="refuse open components instead of embedding open sheets as internal facets")
     p.add_argument("--spec", metavar="TOML", help="surfaces, names and options from a TOML file")
     p.add_argument("--report", metavar="JSON", help="also write the TetReport as JSON")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
@@ -115,8 +122,10 @@ def run(args: argparse.Namespace) -> int:
         opts["keep_surface"] = False
     if args.no_optimize:
         opts["optimize"] = False
+    if args.refuse_open_sheets:
+        opts["open_sheets"] = "refuse"
     known = {"min_dihedral", "radius_edge", "max_volume", "enclose", "margin", "enclose_marker", "keep_surface",
-             "optimize", "check_intersections", "switches"}
+             "optimize", "check_intersections", "switches", "open_sheets"}
     bad = set(opts) - known
     if bad:
         raise InvalidArgumentError(f"unknown option(s) in spec: {', '.join(sorted(bad))}")
@@ -152,6 +161,10 @@ def run(args: argparse.Namespace) -> int:
                 length = f", boundary length {st.boundary_length:.6g}" if st is not None else ""
                 print(f"  boundary {bid} {name}: area {report.boundary_areas[bid]:.6g} "
                       f"(surfaces {report.expected_boundary_areas.get(bid, 0.0):.6g}){length}")
+        for sh in report.sheets:
+            where = f"region {sh.region}" + (f" (inside {sh.surface})" if sh.surface else "")
+            print(f"  open sheet {sh.name}: {sh.n_faces} faces, area {sh.area:.6g}, embedded as internal facets of "
+                  f"{where}, markers {sh.markers}")
         print(f"  min dihedral {report.min_dihedral_deg:.2f}°, {100 * report.fraction_radius_ratio_above_third:.2f}% "
               f"of tets with radius ratio > 1/3, {report.seconds:.1f} s (TetGen {report.tetgen_seconds:.1f} s)")
     return 0
