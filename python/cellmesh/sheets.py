@@ -192,8 +192,9 @@ def _closest(closed: SurfaceMesh, points: np.ndarray):
         np.ascontiguousarray(closed.markers, dtype=np.int32), np.ascontiguousarray(points, dtype=np.float64))
 
 
-def _signed_distances(closed: SurfaceMesh, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Signed distance of ``points`` to the closed surface (negative inside) and the closest face.
+def _signed_distances(closed: SurfaceMesh, points: np.ndarray):
+    """Signed distance of ``points`` to the closed surface (negative inside), the closest face,
+    the closest point and that face's unit normal.
 
     The sign comes from the closest face's normal; where the closest point lies on an edge or a
     vertex and that normal does not decide (the offset is nearly tangential to it), the
@@ -215,7 +216,7 @@ def _signed_distances(closed: SurfaceMesh, points: np.ndarray) -> tuple[np.ndarr
             pick = np.flatnonzero(unsure & (comp[face] == c))
             w = winding_numbers(v, f[comp == c], points[pick])
             sign[pick] = np.where(w > 0.5, -1.0, 1.0)
-    return d * sign, face
+    return d * sign, face, q, n
 
 
 def _clip(sheet: SurfaceMesh, h: np.ndarray) -> tuple[SurfaceMesh, int]:
@@ -283,13 +284,12 @@ def _mean_edge(mesh: SurfaceMesh) -> float:
 def _trim(sheet: SurfaceMesh, closed: SurfaceMesh, gap: float, edge: float, max_rounds: int = 6):
     """Cut ``sheet`` back to at least ``gap`` from ``closed``, on the side of each closed component
     that most of the sheet near it lies on (by area); ``edge`` is the sheet's mean edge length.
-    Returns (sheet, edges cut, rounds, specks,
-    vertices pushed)."""
+    Returns (sheet, edges cut, rounds, specks, vertices pushed)."""
     from .algorithms import self_intersecting_pairs
 
     if closed.n_faces == 0 or sheet.n_faces == 0:
         return sheet, 0, 0, 0, 0
-    sd, face = _signed_distances(closed, sheet.vertices)
+    sd, face, foot, wall_normal = _signed_distances(closed, sheet.vertices)
     ccomp = edge_components(closed.faces)[face]
     scomp = edge_components(sheet.faces)
     # each sheet vertex's sheet component (any face using it)
@@ -334,15 +334,11 @@ def _trim(sheet: SurfaceMesh, closed: SurfaceMesh, gap: float, edge: float, max_
         # where the sheet runs along the wall (its normal within 60° of the wall's), moving it
         # off the wall bends it a little and keeps its area; where it meets the wall steeply it
         # is cut
-        _, wface, _, _ = _closest(closed, sheet.vertices)
-        cv, cf = closed.vertices, closed.faces.astype(np.int64)
-        wn = np.cross(cv[cf[wface, 1]] - cv[cf[wface, 0]], cv[cf[wface, 2]] - cv[cf[wface, 0]])
-        wn /= np.maximum(np.linalg.norm(wn, axis=1, keepdims=True), 1e-300)
-        grazing = np.abs(np.einsum("ij,ij->i", _vertex_normals(sheet), wn)) >= 0.5
+        grazing = np.abs(np.einsum("ij,ij->i", _vertex_normals(sheet), wall_normal)) >= 0.5
         push = close & (~rim[lab] | grazing)
         if push.any():
             pts = sheet.vertices[push]
-            _, _, q, _ = _closest(closed, pts)
+            q = foot[push]
             d = side[push] * sd[push]
             nrm = pts - q
             ln = np.linalg.norm(nrm, axis=1)
