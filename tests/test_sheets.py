@@ -355,3 +355,15 @@ def test_cli_tetmesh_embeds_the_kept_sheet(tmp_path, capsys):
     assert main(["tetmesh", str(cond), "-o", str(tmp_path / "u.vtu"), "--refuse-open-sheets"]) == 1
     assert "not a closed manifold" in capsys.readouterr().err
     assert cellmesh.find_open_sheets is find_open_sheets
+
+
+def test_mesh_job_keeps_sheets_when_asked(tmp_path):
+    src = tmp_path / "cell_disk.ply"
+    cellmesh.write(sphere_with_disk(), src)
+    dv, df = disk(0.5, 6, 0.1)
+    job = cellmesh.mesh_job(src, tmp_path / "out", config={"condition": {"open_sheets": "keep"},
+                                                           "output": {"formats": ["xdmf"], "report": False}})
+    b = job.summary()["tet"]["boundaries"]
+    assert b["7"]["name"] == "disk" and b["7"]["area"] == pytest.approx(area(dv, df), rel=0.02)
+    with pytest.raises(InvalidArgumentError, match="open_sheets"):
+        cellmesh.mesh_job(src, tmp_path / "out2", config={"condition": {"open_sheets": "maybe"}})

@@ -80,6 +80,7 @@ OPTIONS: tuple[Option, ...] = (
     Option("condition", "target_edge_length", 0.0, "target edge length in output.unit (0 = automatic: the repaired input's mean edge length; 2.5 voxels for label volumes)"),
     Option("condition", "tolerance", "0.5%", "largest distance from the repaired input: a length in output.unit or a percentage of the bounding-box diagonal"),
     Option("condition", "adaptive", False, "curvature-adaptive edge lengths (smaller where the surface bends)"),
+    Option("condition", "open_sheets", "drop", "open sheets that enclose no volume: \"drop\" them (closed surfaces) or \"keep\" them (embedded in the tet mesh as internal facets)", ("drop", "keep")),
     Option("tetmesh", "min_dihedral", 10.0, "target minimum dihedral angle of the tets, degrees"),
     Option("tetmesh", "radius_edge", 1.4, "TetGen's bound on circumradius / shortest edge (0 = no refinement)"),
     Option("tetmesh", "max_volume", 0.0, "largest tet volume in output.unit^3 (0 = no bound)"),
@@ -516,7 +517,7 @@ def mesh_job(
                             steps.index("condition"), len(steps))
             try:
                 after, rep = condition(s.before, target_edge_length=_auto_target(s, cfg), tolerance=_tolerance(cfg),
-                                       adaptive=cfg["condition"]["adaptive"])
+                                       adaptive=cfg["condition"]["adaptive"], open_sheets=cfg["condition"]["open_sheets"])
             except CellmeshError as e:
                 raise type(e)(f"{s.source} ({s.name}): {e}; cellmesh mesh needs closed membranes "
                               f"(cellmesh info {Path(s.source).name} shows what is wrong)") from None
