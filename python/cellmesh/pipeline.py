@@ -174,7 +174,8 @@ def run_pipeline(
     seconds["repair"] = time.perf_counter() - t
     if repaired.n_faces == 0:
         raise InvalidMeshError("nothing is left after repair: the input has no closed surface (only open sheets "
-                               "that enclose no volume, or components too small to keep)")
+                               "that enclose no volume, or components too small to keep); open_sheets='keep' "
+                               "(--keep-sheets) keeps open sheets")
 
     t = stage(1, "remesh")
     tol = resolve_tolerance(tolerance, repaired)

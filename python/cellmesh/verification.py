@@ -254,7 +254,8 @@ def _verify_with_sheets(mesh, reference, *, min_angle_deg, max_angle_std_deg, ma
     if sheets:
         loops = sum(sh.n_boundary_loops for sh in sheets)
         what = (f"the output is not closed because of {len(sheets)} kept open sheet(s) ({n_sf} faces, "
-                f"{loops} boundary loop(s)); the other {closed.n_faces} faces form closed 2-manifolds")
+                f"{loops} boundary loop(s)); " + (f"the other {closed.n_faces} faces form closed 2-manifolds"
+                                                  if closed.n_faces else "there is no closed part"))
     else:
         what = "closed 2-manifold (no open sheet left)"
     checks.append(Check("closed", not defects, "; ".join(defects) or what, True))
@@ -302,8 +303,8 @@ def _verify_with_sheets(mesh, reference, *, min_angle_deg, max_angle_std_deg, ma
         same = (rb == got) if (rb is not None or got is not None) else True
         checks.append(Check("topology", same,
                             (f"Betti numbers of the closed part {rb} → {got}" if not same else
-                             f"Betti numbers of the closed part {got} kept") + f" ({len(rsheets)} → {len(sheets)} "
-                            "open sheets, not counted)", True))
+                             f"Betti numbers of the closed part {got} kept" if got is not None else
+                             "no closed part") + f" ({len(rsheets)} → {len(sheets)} open sheets, not counted)", True))
         lost = sorted(_marker_ids(reference) - _marker_ids(mesh))
         names = {m.id: m.name for m in reference.marker_table}
         checks.append(Check("markers", not lost,
