@@ -367,3 +367,26 @@ def test_mesh_job_keeps_sheets_when_asked(tmp_path):
     assert b["7"]["name"] == "disk" and b["7"]["area"] == pytest.approx(area(dv, df), rel=0.02)
     with pytest.raises(InvalidArgumentError, match="open_sheets"):
         cellmesh.mesh_job(src, tmp_path / "out2", config={"condition": {"open_sheets": "maybe"}})
+
+
+def test_tetmesh_puts_each_sheet_in_its_own_region():
+    """Nested spheres (radii 1 and 0.5) with one disk between them and one inside the inner one:
+    each disk lies in the region that holds it; inside a hole it is an error."""
+    outer, inner = icosphere(1.0, 3), icosphere(0.5, 2)
+    d1v, d1f = disk(0.15, 3, 0.7)  # between the spheres
+    d2v, d2f = disk(0.2, 3, 0.0)  # inside the inner sphere
+    parts = [(outer.vertices, outer.faces, 0), (inner.vertices, inner.faces, 0), (d1v, d1f, 21), (d2v, d2f, 22)]
+    v, f, m, off = [], [], [], 0
+    for pv, pf, mk in parts:
+        v.append(pv)
+        f.append(np.asarray(pf, dtype=np.int64) + off)
+        m.append(np.full(len(pf), mk, np.int32))
+        off += len(pv)
+    mesh = SurfaceMesh(np.concatenate(v), np.concatenate(f), np.concatenate(m))
+    tets, rep = cellmesh.tetmesh(mesh)
+    where = {sh.markers[0]: (sh.region, sh.surface) for sh in rep.sheets}
+    assert where[21][0] == 1 and where[22][0] == 2 and where[21][1] != where[22][1]
+    for mk, (dv, df) in ((21, (d1v, d1f)), (22, (d2v, d2f))):
+        assert abs(rep.boundary_areas[mk] - area(dv, df)) < 1e-9
+    with pytest.raises(InvalidMeshError, match="which is a hole"):
+        cellmesh.tetmesh(mesh, holes=[1])
