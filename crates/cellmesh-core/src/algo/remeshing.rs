@@ -189,8 +189,11 @@ const RETRY_MARGIN: f64 = 0.9;
 /// while the best output has at most `SMALL_RETRY_FACES` faces.
 const MAX_RETRIES: usize = 5;
 const SMALL_RETRY_FACES: usize = 50_000;
-/// Guarded relaxation rounds after each angle pass (see `State::polish`).
-const POLISH_ROUNDS: usize = 4;
+/// Guarded relaxation rounds after each angle pass (see `State::polish`): 12 up to
+/// `POLISH_LARGE_FACES` faces, 4 above (where each round costs seconds).
+const POLISH_ROUNDS: usize = 12;
+const POLISH_ROUNDS_LARGE: usize = 4;
+const POLISH_LARGE_FACES: usize = 500_000;
 
 /// Feature angle (degrees) of the retries when the first run rounded off sharp input edges.
 const RETRY_FEATURE_ANGLE: f64 = 60.0;
@@ -584,7 +587,13 @@ fn attempt(
         st.round(&input, report, false);
     }
     st.improve_angles(&input, options.min_angle, tolerance, report);
-    st.polish(&input, options.min_angle, tolerance, POLISH_ROUNDS, report);
+    st.polish(
+        &input,
+        options.min_angle,
+        tolerance,
+        st.polish_rounds(),
+        report,
+    );
     st.compact();
 
     // repair rounds: refine where the deviation or self-intersections are, keep the best output
@@ -645,7 +654,13 @@ fn attempt(
             st.round(&input, report, false);
         }
         st.improve_angles(&input, options.min_angle, tolerance, report);
-        st.polish(&input, options.min_angle, tolerance, POLISH_ROUNDS, report);
+        st.polish(
+            &input,
+            options.min_angle,
+            tolerance,
+            st.polish_rounds(),
+            report,
+        );
         st.compact();
     }
     let best = best.expect("at least one candidate");
@@ -2544,6 +2559,14 @@ impl State {
 
     /// Relaxation rounds after the angle pass that even out the angles (lower their spread)
     /// without taking any face below `min_angle` that was above it.
+    fn polish_rounds(&self) -> usize {
+        if self.hm.n_faces() <= POLISH_LARGE_FACES {
+            POLISH_ROUNDS
+        } else {
+            POLISH_ROUNDS_LARGE
+        }
+    }
+
     fn polish(
         &mut self,
         input: &Input,
