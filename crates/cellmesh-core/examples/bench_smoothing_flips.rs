@@ -1,5 +1,6 @@
 //! Default `smooth` (with flips) on the jittered 1M-face torus of `bench_smoothing`, once, for
-//! profiling: `cargo run --release -p cellmesh-core --example bench_smoothing_flips [threads]`.
+//! profiling: `cargo run --release -p cellmesh-core --example bench_smoothing_flips [threads]
+//! [iterations]` (default 2 threads, the default 10 iterations).
 
 use std::time::Instant;
 
@@ -15,13 +16,21 @@ fn main() {
         .num_threads(threads)
         .build()
         .unwrap();
+    let iterations: usize = std::env::args()
+        .nth(2)
+        .and_then(|a| a.parse().ok())
+        .unwrap_or(SmoothOptions::default().iterations);
     let mesh = shapes::jittered_torus(2.0, 0.6, 1000, 500, 0.002, 12345);
     let nv = mesh.n_vertices() as f64;
     pool.install(|| {
         let t = Instant::now();
-        let (_, r) = smooth(&mesh, &SmoothOptions::default()).unwrap();
+        let options = SmoothOptions {
+            iterations,
+            ..Default::default()
+        };
+        let (_, r) = smooth(&mesh, &options).unwrap();
         let s = t.elapsed().as_secs_f64();
-        let it = SmoothOptions::default().iterations;
+        let it = iterations;
         println!(
             "smooth, flips, LST (default): {s:.3} s, {:.2} M vertex updates/s, {} flips",
             nv * it as f64 / s / 1e6,

@@ -188,34 +188,38 @@ pub(crate) fn flip_edges_tracked(
     let mask = options.vertex_mask.as_deref();
     // edges to judge: all in the first sweep, then those of the faces a flip changed
     let mut dirty = edges;
+    let mut marked = EdgeSet::new(ne);
     for _ in 0..options.max_sweeps {
         if dirty.is_empty() {
             break;
         }
         report.sweeps += 1;
-        // verdicts on the state at the start of the sweep, in parallel ...
+        // verdicts on the state at the start of the sweep, in parallel (only the edges that
+        // are not kept, in ascending edge id) ...
         let he = &*mesh;
-        let verdicts: Vec<Verdict> = dirty
+        let verdicts: Vec<(u32, Verdict)> = dirty
             .par_iter()
-            .map(|&e| {
+            .filter_map(|&e| {
                 let edge = EdgeId(e);
                 if he.is_edge_deleted(edge) {
-                    return Verdict::Keep;
+                    return None;
                 }
                 if let Some(mask) = mask {
                     let [a, b] = he.edge_vertices(edge);
                     if !mask[a.idx()] || !mask[b.idx()] {
-                        return Verdict::Keep;
+                        return None;
                     }
                 }
-                evaluate(he, edge, options, cos_feature, cos_change)
+                match evaluate(he, edge, options, cos_feature, cos_change) {
+                    Verdict::Keep => None,
+                    v => Some((e, v)),
+                }
             })
             .collect();
         // ... then the flips in ascending edge id, each re-evaluated on the current state
         // (an earlier flip of the sweep may have changed its triangles)
         let mut flipped = 0;
-        let mut next_dirty = Vec::new();
-        for (&e, verdict) in dirty.iter().zip(verdicts) {
+        for (e, verdict) in verdicts {
             let edge = EdgeId(e);
             let verdict = match verdict {
                 Verdict::Flip => evaluate(mesh, edge, options, cos_feature, cos_change),
@@ -229,22 +233,60 @@ pub(crate) fn flip_edges_tracked(
                         .expect("evaluate checked every precondition of flip");
                     flipped += 1;
                     flipped_edges.push(e);
+                    marked.insert(e);
                     for side in [edge.halfedge(0), edge.halfedge(1)] {
                         let n = mesh.next(side);
-                        next_dirty.push(e);
-                        next_dirty.push(n.edge().0);
-                        next_dirty.push(mesh.next(n).edge().0);
+                        marked.insert(n.edge().0);
+                        marked.insert(mesh.next(n).edge().0);
                     }
                 }
             }
         }
         report.flips += flipped;
-        next_dirty.sort_unstable();
-        next_dirty.dedup();
-        dirty = next_dirty;
+        marked.drain_into(&mut dirty);
     }
     debug_assert!(mesh.check().is_ok());
     Ok(report)
+}
+
+/// A set of edge ids (a bit per edge) that hands its members out in ascending order: the edges
+/// of the faces the flips of a sweep changed, without sorting them.
+pub(crate) struct EdgeSet {
+    bits: Vec<u64>,
+    /// Words with a bit set.
+    words: Vec<u32>,
+}
+
+impl EdgeSet {
+    pub(crate) fn new(n: usize) -> Self {
+        EdgeSet {
+            bits: vec![0; n.div_ceil(64)],
+            words: Vec::new(),
+        }
+    }
+
+    #[inline]
+    pub(crate) fn insert(&mut self, e: u32) {
+        let w = &mut self.bits[(e >> 6) as usize];
+        if *w == 0 {
+            self.words.push(e >> 6);
+        }
+        *w |= 1u64 << (e & 63);
+    }
+
+    /// Replace `out` by the members, ascending, and empty the set.
+    pub(crate) fn drain_into(&mut self, out: &mut Vec<u32>) {
+        out.clear();
+        self.words.sort_unstable();
+        for &w in &self.words {
+            let mut bits = std::mem::take(&mut self.bits[w as usize]);
+            while bits != 0 {
+                out.push((w << 6) | bits.trailing_zeros());
+                bits &= bits - 1;
+            }
+        }
+        self.words.clear();
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

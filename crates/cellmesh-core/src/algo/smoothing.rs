@@ -1318,39 +1318,19 @@ impl Flipper {
     }
 }
 
-/// Update, in place, the vertex → face incidences `vf` of `faces` after a change of the faces
-/// `changed_faces` (ascending ids), whose old and new vertices are marked in `changed`: the
-/// lists of the marked vertices are filtered and completed with the changed faces, which gives
-/// [`VertexFaces::build`]'s lists. Faces with a repeated vertex id must not be among the
-/// changed ones (flips make none).
-fn update_vertex_faces(
-    vf: &mut Slots,
-    changed: &[bool],
-    changed_faces: &[u32],
-    faces: &[[u32; 3]],
-) {
-    // (vertex, face) of the changed faces' new corners, by vertex then face
-    let mut added: Vec<(u32, u32)> = changed_faces
-        .iter()
-        .flat_map(|&f| faces[f as usize].map(|v| (v, f)))
-        .collect();
-    added.par_sort_unstable();
+/// Update, in place, the vertex → face incidences `vf` after flips: the lists of the vertices
+/// marked in `changed` are read off the flipped halfedge mesh `h` (whose face ids are those of
+/// the surface mesh) and sorted, which gives [`VertexFaces::build`]'s lists.
+fn update_vertex_faces(vf: &mut Slots, changed: &[bool], h: &HalfedgeMesh) {
     let mut side = vec![(); changed.len()];
-    vf.update(changed, &mut side, SLACK_RING, |v, old, _: &mut (), out| {
+    vf.update(changed, &mut side, SLACK_RING, |v, _, _: &mut (), out| {
         out.extend(
-            old.iter()
-                .copied()
-                .filter(|&f| faces[f as usize].contains(&(v as u32))),
-        );
-        let start = added.partition_point(|&(w, _)| (w as usize) < v);
-        out.extend(
-            added[start..]
-                .iter()
-                .take_while(|&&(w, _)| w as usize == v)
-                .map(|&(_, f)| f),
+            h.outgoing_halfedges(VertexId(v as u32))
+                .map(|x| h.face(x))
+                .filter(|f| !f.is_none())
+                .map(|f| f.0),
         );
         out.sort_unstable();
-        out.dedup();
     });
 }
 
@@ -1425,7 +1405,8 @@ fn smooth_mesh(
             if n > 0 {
                 // flips change only the faces in `changed_faces` and the incidences of the
                 // vertices in `changed`; the rest is kept (the same as a full build)
-                update_vertex_faces(&mut vf, &changed, &changed_faces, &mesh.faces);
+                let h = &flipper.as_ref().expect("flips ran").mesh;
+                update_vertex_faces(&mut vf, &changed, h);
                 let fresh = face_area_normals(
                     &mesh.positions,
                     &changed_faces
