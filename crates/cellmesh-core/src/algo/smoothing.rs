@@ -222,11 +222,11 @@ struct Slots {
     blocks: Vec<SlotBlock>,
 }
 
-/// One block of [`Slots`]: slot `i` is `data[start[i]..start[i + 1]]`, its list the first
-/// `len[i]` entries.
+/// One block of [`Slots`]: with `slot[i] = [start, len]`, slot `i` is
+/// `data[start..slot[i + 1][0]]`, its list the first `len` entries (start and length side by
+/// side: one cache line for both). `slot` has one more entry than the block has lists.
 struct SlotBlock {
-    start: Vec<u32>,
-    len: Vec<u32>,
+    slot: Vec<[u32; 2]>,
     data: Vec<u32>,
 }
 
@@ -244,23 +244,27 @@ impl SlotBlock {
         mut lists: impl FnMut(usize, &mut Vec<u32>),
     ) -> Self {
         let mut data = Vec::with_capacity(size_hint + n * slack as usize);
-        let mut start = Vec::with_capacity(n + 1);
-        let mut len = Vec::with_capacity(n);
-        start.push(0u32);
+        let mut slot = Vec::with_capacity(n + 1);
         for i in 0..n {
             let before = data.len();
             lists(i, &mut data);
-            len.push((data.len() - before) as u32);
+            slot.push([before as u32, (data.len() - before) as u32]);
             data.resize(data.len() + slack as usize, 0);
-            start.push(data.len() as u32);
         }
-        SlotBlock { start, len, data }
+        slot.push([data.len() as u32, 0]);
+        SlotBlock { slot, data }
+    }
+
+    /// Number of lists.
+    #[inline]
+    fn n(&self) -> usize {
+        self.slot.len() - 1
     }
 
     #[inline]
     fn of(&self, i: usize) -> &[u32] {
-        let s = self.start[i] as usize;
-        &self.data[s..s + self.len[i] as usize]
+        let [s, n] = self.slot[i];
+        &self.data[s as usize..(s + n) as usize]
     }
 }
 
@@ -332,16 +336,16 @@ impl Slots {
                 // lists that did not fit: (slot, offset in `spill`, length)
                 let mut spilled: Vec<(usize, usize, usize)> = Vec::new();
                 let mut spill: Vec<u32> = Vec::new();
-                for i in 0..block.len.len() {
+                for i in 0..block.n() {
                     if !which[lo + i] {
                         continue;
                     }
                     out.clear();
                     side[i] = fill(lo + i, block.of(i), &mut scratch, &mut out);
-                    let s = block.start[i] as usize;
-                    if out.len() <= block.start[i + 1] as usize - s {
+                    let s = block.slot[i][0] as usize;
+                    if out.len() <= block.slot[i + 1][0] as usize - s {
                         block.data[s..s + out.len()].copy_from_slice(&out);
-                        block.len[i] = out.len() as u32;
+                        block.slot[i][1] = out.len() as u32;
                     } else {
                         spilled.push((i, spill.len(), out.len()));
                         spill.extend_from_slice(&out);
@@ -351,7 +355,7 @@ impl Slots {
                     let old = std::mem::replace(block, SlotBlock::layout(0, 0, 0, |_, _| {}));
                     let mut next = spilled.iter().peekable();
                     *block = SlotBlock::layout(
-                        old.len.len(),
+                        old.n(),
                         slack,
                         old.data.len() + spill.len(),
                         |i, dst| match next.peek() {
@@ -1021,6 +1025,12 @@ struct Skipped {
 /// Undo the updates that would fold or degenerate a face (or, with `angle_cos`, shrink its
 /// smallest angle below the threshold), until no face is bad. Returns the reverted vertex
 /// counts.
+///
+/// Also gives, for the final `new` positions, every face's area normal in `normals` and, with
+/// `comps`, its volume term in `terms` ([`face_area_normal`], [`ClosedComponents::volume_term`]),
+/// so the caller needs no other pass over the faces: they come out of the check of the
+/// proposed positions and are computed again around the reverted vertices.
+#[allow(clippy::too_many_arguments)]
 fn guard<I: Incidence>(
     faces: &[[u32; 3]],
     vf: &I,
@@ -1028,20 +1038,34 @@ fn guard<I: Incidence>(
     old: &[Vec3],
     new: &mut [Vec3],
     angle_cos: Option<f64>,
+    comps: Option<&ClosedComponents>,
+    normals: &mut Vec<Vec3>,
+    terms: &mut Vec<f64>,
 ) -> Skipped {
     let moved = |v: u32, new: &[Vec3]| new[v as usize] != old[v as usize];
+    normals.resize(faces.len(), [0.0; 3]);
+    terms.resize(faces.len(), 0.0);
+    let new_ref = &*new;
     let mut bad: Vec<(u32, Bad)> = faces
         .par_iter()
+        .zip(normals.par_iter_mut())
+        .zip(terms.par_iter_mut())
         .enumerate()
-        .filter_map(|(f, face)| {
-            let any = face.iter().any(|&v| moved(v, new));
-            if !any {
+        .filter_map(|(f, ((face, n), t))| {
+            *n = face_area_normal(new_ref, face);
+            if let Some(c) = comps {
+                *t = c.volume_term(new_ref, face);
+            }
+            let any = face.iter().any(|&v| moved(v, new_ref));
+            if !any || face[0] == face[1] || face[1] == face[2] || face[0] == face[2] {
                 return None;
             }
-            check_face(*face, old_normals[f], old, new, angle_cos).map(|b| (f as u32, b))
+            check_face_with(*face, *n, old_normals[f], old, new_ref, angle_cos)
+                .map(|b| (f as u32, b))
         })
         .collect();
     let mut skipped = Skipped::default();
+    let mut all_reverted = Vec::new();
     while !bad.is_empty() {
         let mut reverted = Vec::new();
         for &(f, why) in &bad {
@@ -1057,6 +1081,7 @@ fn guard<I: Incidence>(
                 }
             }
         }
+        all_reverted.extend_from_slice(&reverted);
         let mut check: Vec<u32> = reverted
             .iter()
             .flat_map(|&v| vf.faces_of(v as usize).iter().copied())
@@ -1073,6 +1098,16 @@ fn guard<I: Incidence>(
                 check_face(face, old_normals[f as usize], old, new, angle_cos).map(|b| (f, b))
             })
             .collect();
+    }
+    // the faces around the reverted vertices changed again
+    for &v in &all_reverted {
+        for &f in vf.faces_of(v as usize) {
+            let face = &faces[f as usize];
+            normals[f as usize] = face_area_normal(new, face);
+            if let Some(c) = comps {
+                terms[f as usize] = c.volume_term(new, face);
+            }
+        }
     }
     skipped
 }
@@ -1382,6 +1417,7 @@ fn smooth_mesh(
     let mut volume_scratch = VolumeScratch::default();
     let mut new = Vec::new();
     let mut vertex_normals = vec![[0.0; 3]; nv];
+    let mut next_normals = Vec::new();
     for it in 0..options.iterations {
         if it > 0 && flips {
             let result = match flipper.as_mut() {
@@ -1464,6 +1500,7 @@ fn smooth_mesh(
         }
         let lst = nbhd.as_ref().map(|n| (&vertex_normals[..], n));
         propose_angle_weighted(&mesh.positions, &frame, lst, &curves, &mut new);
+        let with_volume = options.preserve_volume && comps.len() > 0;
         let skipped = guard(
             &mesh.faces,
             &vf,
@@ -1471,21 +1508,20 @@ fn smooth_mesh(
             &mesh.positions,
             &mut new,
             angle_cos,
+            with_volume.then_some(&comps),
+            &mut next_normals,
+            &mut volume_scratch.terms,
         );
+        // the area normals of the new positions
+        std::mem::swap(&mut area_normals, &mut next_normals);
         curves.update(&mesh.positions, &new);
         report.skipped_fold += skipped.fold;
         report.skipped_degenerate += skipped.degenerate;
         report.skipped_angle += skipped.angle;
         // `new` keeps the old positions as the buffer of the next proposal
         std::mem::swap(&mut mesh.positions, &mut new);
-        if options.preserve_volume && comps.len() > 0 {
-            let volumes = normals_and_volumes(
-                &mesh.positions,
-                &mesh.faces,
-                &comps,
-                &mut area_normals,
-                &mut volume_scratch.terms,
-            );
+        if with_volume {
+            let volumes = comps.sum_terms(&mesh.faces, &volume_scratch.terms);
             report.volume_corrections_skipped += correct_volumes(
                 &mut mesh.positions,
                 &mut area_normals,
@@ -1498,8 +1534,6 @@ fn smooth_mesh(
                 VOLUME_STEPS_SMOOTH,
                 &mut volume_scratch,
             );
-        } else {
-            area_normals = face_area_normals(&mesh.positions, &mesh.faces);
         }
         report.iterations += 1;
     }
@@ -1778,6 +1812,7 @@ pub fn smooth_normals(
     };
     let k = options.k;
     let mut volume_scratch = VolumeScratch::default();
+    let mut next_normals = Vec::new();
     for _ in 0..options.iterations {
         let unit: Vec<Vec3> = area_normals
             .par_iter()
@@ -1866,20 +1901,26 @@ pub fn smooth_normals(
                 }
             })
             .collect();
-        let skipped = guard(faces, &vf, &area_normals, positions, &mut new, angle_cos);
+        let with_volume = options.preserve_volume && comps.len() > 0;
+        let skipped = guard(
+            faces,
+            &vf,
+            &area_normals,
+            positions,
+            &mut new,
+            angle_cos,
+            with_volume.then_some(&comps),
+            &mut next_normals,
+            &mut volume_scratch.terms,
+        );
+        std::mem::swap(&mut area_normals, &mut next_normals);
         curves.update(positions, &new);
         report.skipped_fold += skipped.fold;
         report.skipped_degenerate += skipped.degenerate;
         report.skipped_angle += skipped.angle;
         out.positions = new;
-        if options.preserve_volume && comps.len() > 0 {
-            let volumes = normals_and_volumes(
-                &out.positions,
-                &out.faces,
-                &comps,
-                &mut area_normals,
-                &mut volume_scratch.terms,
-            );
+        if with_volume {
+            let volumes = comps.sum_terms(&out.faces, &volume_scratch.terms);
             report.volume_corrections_skipped += correct_volumes(
                 &mut out.positions,
                 &mut area_normals,
@@ -1892,8 +1933,6 @@ pub fn smooth_normals(
                 VOLUME_STEPS_SMOOTH,
                 &mut volume_scratch,
             );
-        } else {
-            area_normals = face_area_normals(&out.positions, &out.faces);
         }
         report.iterations += 1;
     }
@@ -2113,29 +2152,6 @@ fn max_relative_change(volumes: &[f64], targets: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Area normals of `faces` ([`face_area_normals`]) into `normals`, and the volumes of the
-/// closed components ([`ClosedComponents::volumes`]), in one pass over the faces; the same
-/// values bit for bit. `terms` is scratch.
-fn normals_and_volumes(
-    positions: &[Vec3],
-    faces: &[[u32; 3]],
-    comps: &ClosedComponents,
-    normals: &mut Vec<Vec3>,
-    terms: &mut Vec<f64>,
-) -> Vec<f64> {
-    normals.resize(faces.len(), [0.0; 3]);
-    terms.resize(faces.len(), 0.0);
-    faces
-        .par_iter()
-        .zip(normals.par_iter_mut())
-        .zip(terms.par_iter_mut())
-        .for_each(|((f, n), t)| {
-            *n = face_area_normal(positions, f);
-            *t = comps.volume_term(positions, f);
-        });
-    comps.sum_terms(faces, terms)
-}
-
 /// Buffers of [`correct_volumes`], kept across calls so the large arrays are not allocated
 /// (and faulted in) again every iteration.
 #[derive(Default)]
@@ -2168,7 +2184,7 @@ fn face_area_normal(positions: &[Vec3], f: &[u32; 3]) -> Vec3 {
 /// [`VOLUME_HALVINGS`] times and then dropped for that component; a component with no movable
 /// vertex is left as it is. Returns the number of steps scaled down, dropped or impossible.
 ///
-/// `area_normals` and `volumes` are those of `positions` on entry ([`normals_and_volumes`]);
+/// `area_normals` and `volumes` are those of `positions` on entry (as [`guard`] gives them);
 /// `area_normals` are those of the corrected positions on return. Each step's check of the
 /// faces also gives their new normals and volume terms, so a step costs one pass over the
 /// faces.
