@@ -222,6 +222,11 @@ pub(crate) fn flip_edges_tracked(
         for (e, verdict) in verdicts {
             let edge = EdgeId(e);
             let verdict = match verdict {
+                // unless a flip of this sweep changed the two triangles of `e`, its geometry
+                // is the one it was judged on: only the connectivity preconditions may have
+                // changed since (another flip may have joined c–d or lowered a valence),
+                // and `flip` checks those
+                Verdict::Flip if !marked.contains(e) => Verdict::Flip,
                 Verdict::Flip => evaluate(mesh, edge, options, cos_feature, cos_change),
                 other => other,
             };
@@ -229,8 +234,11 @@ pub(crate) fn flip_edges_tracked(
                 Verdict::Keep => {}
                 Verdict::Refuse(r) => count(&mut report, e as usize, r),
                 Verdict::Flip => {
-                    mesh.flip(edge)
-                        .expect("evaluate checked every precondition of flip");
+                    if mesh.flip(edge).is_err() {
+                        // `flip` refuses exactly what `flip_obstacle` names
+                        count(&mut report, e as usize, Refusal::NonManifold);
+                        continue;
+                    }
                     flipped += 1;
                     flipped_edges.push(e);
                     marked.insert(e);
@@ -272,6 +280,11 @@ impl EdgeSet {
             self.words.push(e >> 6);
         }
         *w |= 1u64 << (e & 63);
+    }
+
+    #[inline]
+    pub(crate) fn contains(&self, e: u32) -> bool {
+        self.bits[(e >> 6) as usize] & (1u64 << (e & 63)) != 0
     }
 
     /// Replace `out` by the members, ascending, and empty the set.

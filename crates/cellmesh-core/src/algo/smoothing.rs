@@ -589,14 +589,16 @@ fn build_frame<I: Incidence>(
     Frame { rings, kind }
 }
 
-/// Rebuild, in place, the frames of the vertices marked in `changed` after a change of the
-/// faces around them. Only valid without dihedral features (`rules.feature_cos` is `None`),
-/// where a frame depends on the faces around its vertex only.
+/// Rebuild, in place, the frames of the vertices marked in `changed` after flips changed the
+/// faces around them; `h` is the flipped halfedge mesh (face ids those of `mesh`). Only valid
+/// without dihedral features (`rules.feature_cos` is `None`), where a frame depends on the
+/// faces around its vertex only.
 fn rebuild_frame<I: Incidence>(
     frame: &mut Frame,
     changed: &[bool],
     mesh: &SurfaceMesh,
     vf: &I,
+    h: &HalfedgeMesh,
     rules: &Rules,
 ) {
     debug_assert!(rules.feature_cos.is_none());
@@ -605,9 +607,86 @@ fn rebuild_frame<I: Incidence>(
         &mut frame.kind,
         SLACK_RING,
         |v, _, scratch: &mut FrameScratch, out| {
-            vertex_frame(v as u32, mesh, vf, &[], rules, scratch, out)
+            interior_frame(v as u32, mesh, h, rules, scratch, out)
+                .unwrap_or_else(|| vertex_frame(v as u32, mesh, vf, &[], rules, scratch, out))
         },
     );
+}
+
+/// [`vertex_frame`] (without dihedral features) of a vertex inside the halfedge mesh `h`,
+/// read off its halfedges: the same ring and kind. `None` (and `out` unchanged) for a vertex
+/// on an open boundary, without faces or with a non-finite position, which
+/// [`vertex_frame`] handles.
+///
+/// The faces around an interior vertex of a halfedge mesh form one closed, consistently
+/// oriented fan without repeated vertex ids, so [`vertex_frame`]'s ring is the fan's
+/// counter-clockwise ring starting at the face of lowest id, `[v, r_0, r_1]`.
+fn interior_frame(
+    v: u32,
+    mesh: &SurfaceMesh,
+    h: &HalfedgeMesh,
+    rules: &Rules,
+    scratch: &mut FrameScratch,
+    out: &mut Vec<u32>,
+) -> Option<Kind> {
+    let vid = VertexId(v);
+    if h.is_boundary_vertex(vid) || mesh.positions[v as usize].iter().any(|x| !x.is_finite()) {
+        return None;
+    }
+    // outgoing halfedges clockwise; start at the one in the lowest face, then go
+    // counter-clockwise (the next outgoing halfedge counter-clockwise is the twin of the
+    // previous one in the face)
+    let mut start = h.outgoing(vid);
+    let mut best = h.face(start).0;
+    for x in h.outgoing_halfedges(vid) {
+        let f = h.face(x).0;
+        if f < best {
+            best = f;
+            start = x;
+        }
+    }
+    let chain = &mut scratch.chain_faces;
+    chain.clear();
+    let start_len = out.len();
+    let mut x = start;
+    loop {
+        out.push(h.to_vertex(x).0);
+        chain.push(h.face(x).0);
+        x = h.prev(x).twin();
+        if x == start {
+            break;
+        }
+    }
+    // marker boundaries: the edge (v, ring[i]) lies between chain[i − 1] and chain[i]
+    let n = chain.len();
+    let mut n_boundary = 0usize;
+    let mut ends = [u32::MAX; 2];
+    for i in 0..n {
+        let (f0, f1) = (chain[(i + n - 1) % n], chain[i]);
+        if mesh.markers[f0 as usize] != mesh.markers[f1 as usize] {
+            if n_boundary < 2 {
+                ends[n_boundary] = out[start_len + i];
+            }
+            n_boundary += 1;
+        }
+    }
+    if let Some(mask) = rules.mask {
+        if !mask.get(v as usize).copied().unwrap_or(false) {
+            return Some(Kind::Fixed);
+        }
+    }
+    if rules.boundary == BoundaryMode::Fixed && n_boundary > 0 {
+        return Some(Kind::Fixed);
+    }
+    Some(match n_boundary {
+        0 => Kind::Free,
+        2 => Kind::Curve {
+            a: ends[0],
+            b: ends[1],
+            closed: true,
+        },
+        _ => Kind::Fixed,
+    })
 }
 
 /// Unit vertex normals from face area-normals into `out` (one per vertex), as
@@ -1469,7 +1548,8 @@ fn smooth_mesh(
                     // without dihedral features, a vertex's frame depends on its faces only:
                     // only those around a flip are built again, and the neighbourhoods of the
                     // vertices within `rings − 1` rings of them
-                    rebuild_frame(&mut frame, &changed, mesh, &vf, &rules);
+                    let h = &flipper.as_ref().expect("flips ran").mesh;
+                    rebuild_frame(&mut frame, &changed, mesh, &vf, h, &rules);
                     if let Some(n) = nbhd.as_mut() {
                         let affected = dilate(&changed, &frame, options.rings.saturating_sub(1));
                         n.rebuild(&frame, options.rings, &affected);
