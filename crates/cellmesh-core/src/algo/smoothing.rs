@@ -838,9 +838,11 @@ impl Curves {
                 segment[v] = [v as u32, a];
             }
         }
+        // only curve vertices and their curve neighbours are ever looked up
+        let any = segment.iter().any(|s| s[0] != u32::MAX);
         Curves {
             neighbours,
-            origin: positions.to_vec(),
+            origin: if any { positions.to_vec() } else { Vec::new() },
             segment,
         }
     }
@@ -1367,7 +1369,9 @@ impl Flipper {
     /// that changed (their rings changed) and the ids of the changed faces (ascending).
     fn run(&mut self, mesh: &mut SurfaceMesh) -> Result<(usize, Vec<bool>, Vec<u32>)> {
         let edges: Vec<u32> = if !self.started {
+            // built on the positions before the first smoothing iteration
             self.started = true;
+            self.mesh.set_positions(&mesh.positions);
             (0..self.mesh.edge_capacity() as u32).collect()
         } else {
             let h = &self.mesh;
@@ -1471,41 +1475,54 @@ fn smooth_mesh(
         let vf = VertexFaces::build(mesh.n_vertices(), &mesh.faces);
         Slots::from_csr(&vf.offsets, &vf.faces, if flips { SLACK_RING } else { 0 })
     };
-    let mut vf = full_vf(mesh);
-    let mut area_normals = face_area_normals(&mesh.positions, &mesh.faces);
     let ring_slack = if flips { SLACK_RING } else { 0 };
-    let mut frame = build_frame(mesh, &vf, &area_normals, &rules, ring_slack);
-    count_kinds(&frame, &mut report);
-    let mut curves = Curves::new(&frame, &mesh.positions);
     let neighbourhoods = |frame: &Frame| {
         options
             .lst_damping
             .then(|| Neighbourhoods::build(frame, options.rings))
     };
-    let mut nbhd = neighbourhoods(&frame);
-    // one edge table serves the closed components and the halfedge mesh of the flips (built
-    // before any flip, on the same faces)
-    let mut edges = Some(EdgeTable::build(&mesh.faces));
-    let comps = ClosedComponents::build_with(mesh, edges.as_ref().unwrap());
-    if !flips {
-        edges = None;
-    }
-    let targets = comps.volumes(&mesh.positions, &mesh.faces);
+    // two independent set-ups side by side (the first is mostly serial): the edge table, the
+    // closed components and the halfedge mesh of the flips (one edge table serves both); and
+    // the incidences, frames and neighbourhoods
+    let input: &SurfaceMesh = mesh;
+    let want_flipper = flips && options.iterations > 1;
+    let ((comps, targets, flipper_built), (mut vf, mut area_normals, mut frame, mut nbhd)) =
+        rayon::join(
+            || {
+                let edges = EdgeTable::build(&input.faces);
+                let comps = ClosedComponents::build_with(input, &edges);
+                let targets = comps.volumes(&input.positions, &input.faces);
+                let flipper = want_flipper.then(|| Flipper::new(input, options, Some(&edges)));
+                (comps, targets, flipper)
+            },
+            || {
+                let vf = full_vf(input);
+                let area_normals = face_area_normals(&input.positions, &input.faces);
+                let frame = build_frame(input, &vf, &area_normals, &rules, ring_slack);
+                let nbhd = neighbourhoods(&frame);
+                (vf, area_normals, frame, nbhd)
+            },
+        );
+    count_kinds(&frame, &mut report);
+    let mut curves = Curves::new(&frame, &mesh.positions);
     let mut flips = flips;
-    let mut flipper: Option<Flipper> = None;
+    // a halfedge mesh that cannot be built turns the flips off at their first round
+    let (mut flipper, mut flipper_error) = match flipper_built {
+        Some(Ok(f)) => (Some(f), None),
+        Some(Err(e)) => (None, Some(e)),
+        None => (None, None),
+    };
     let mut volume_scratch = VolumeScratch::default();
     let mut new = Vec::new();
     let mut vertex_normals = vec![[0.0; 3]; nv];
-    let mut next_normals = Vec::new();
+    // the volume correction's movable vertices (they change only with the frame)
+    let mut free = free_vertices(&frame);
     for it in 0..options.iterations {
         if it > 0 && flips {
-            let result = match flipper.as_mut() {
-                Some(f) => f.run(mesh),
-                None => Flipper::new(mesh, options, edges.take().as_ref()).and_then(|mut f| {
-                    let n = f.run(mesh);
-                    flipper = Some(f);
-                    n
-                }),
+            let result = match (flipper_error.take(), flipper.as_mut()) {
+                (Some(e), _) => Err(e),
+                (None, Some(f)) => f.run(mesh),
+                (None, None) => unreachable!("built for flips with more than one iteration"),
             };
             let (n, changed, changed_faces) = match result {
                 Ok(r) => r,
@@ -1573,6 +1590,7 @@ fn smooth_mesh(
                     frame = build_frame(mesh, &vf, &area_normals, &rules, ring_slack);
                     nbhd = neighbourhoods(&frame);
                 }
+                free = free_vertices(&frame);
             }
         }
         if options.lst_damping {
@@ -1589,11 +1607,11 @@ fn smooth_mesh(
             &mut new,
             angle_cos,
             with_volume.then_some(&comps),
-            &mut next_normals,
+            &mut volume_scratch.normals,
             &mut volume_scratch.terms,
         );
-        // the area normals of the new positions
-        std::mem::swap(&mut area_normals, &mut next_normals);
+        // the area normals of the new positions (the old ones are scratch now)
+        std::mem::swap(&mut area_normals, &mut volume_scratch.normals);
         curves.update(&mesh.positions, &new);
         report.skipped_fold += skipped.fold;
         report.skipped_degenerate += skipped.degenerate;
@@ -1610,7 +1628,7 @@ fn smooth_mesh(
                 &vf,
                 &comps,
                 &targets,
-                &free_vertices(&frame),
+                &free,
                 VOLUME_STEPS_SMOOTH,
                 &mut volume_scratch,
             );
@@ -1892,7 +1910,6 @@ pub fn smooth_normals(
     };
     let k = options.k;
     let mut volume_scratch = VolumeScratch::default();
-    let mut next_normals = Vec::new();
     for _ in 0..options.iterations {
         let unit: Vec<Vec3> = area_normals
             .par_iter()
@@ -1990,10 +2007,10 @@ pub fn smooth_normals(
             &mut new,
             angle_cos,
             with_volume.then_some(&comps),
-            &mut next_normals,
+            &mut volume_scratch.normals,
             &mut volume_scratch.terms,
         );
-        std::mem::swap(&mut area_normals, &mut next_normals);
+        std::mem::swap(&mut area_normals, &mut volume_scratch.normals);
         curves.update(positions, &new);
         report.skipped_fold += skipped.fold;
         report.skipped_degenerate += skipped.degenerate;
