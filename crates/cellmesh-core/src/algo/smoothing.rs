@@ -46,7 +46,9 @@
 //!   move anywhere: not on a boundary, marker or feature curve, not fixed or masked out) move by
 //!   one uniform offset `δ` along their unit area-weighted vertex normals, `δ = (V₀ − V) /
 //!   Σ_free |∇_v V|` with `∇_v V = Σ_{f∋v} (b − a) × (c − a) / 6`, the first-order volume change
-//!   per unit offset; up to three such Newton steps bring the error below `10⁻¹²` relative.
+//!   per unit offset, refined by solving the exact volume `V(δ)`, a cubic in `δ`, by Newton's
+//!   method; one such step usually brings the error to rounding level, and up to three are
+//!   made until it is below `10⁻¹²` relative.
 //!   Curve and fixed vertices are excluded, so curves stay on their polylines. A step that would
 //!   fold or degenerate a face (the guard above, judged against the positions before the step)
 //!   is halved, up to 6 times, and otherwise dropped for that component and iteration
@@ -2045,7 +2047,8 @@ pub fn smooth_normals(
 
 /// Relative volume error below which a component needs no further correction step.
 const VOLUME_TOL: f64 = 1e-12;
-/// Correction steps after each smoothing iteration (two reach ~1e-12; the third is a reserve).
+/// Correction steps after each smoothing iteration (one reaches rounding level; the others are
+/// a reserve for steps the guard scaled down).
 const VOLUME_STEPS_SMOOTH: usize = 3;
 /// Correction steps of [`restore_volumes`] (larger changes, and halved steps to make up).
 const VOLUME_STEPS_RESTORE: usize = 16;
@@ -2275,8 +2278,9 @@ fn face_area_normal(positions: &[Vec3], f: &[u32; 3]) -> Vec3 {
 /// Bring every closed component's volume back to its target: each step moves the component's
 /// `movable` vertices by a uniform `δ` along their unit area-weighted vertex normals, with
 /// `δ = (V_target − V) / Σ |∇_v V|` (`∇_v V = Σ_{f∋v} (b − a) × (c − a) / 6`, so the volume
-/// changes by `δ Σ |∇_v V|` to first order), and repeats for up to `steps` steps until the
-/// relative error is below [`VOLUME_TOL`]. A step that would fold or degenerate a face (the
+/// changes by `δ Σ |∇_v V|` to first order) as the start of Newton's method on the exact
+/// volume along those directions, a cubic in `δ` ([`volume_cubics`]), and repeats for up to
+/// `steps` steps until the relative error is below [`VOLUME_TOL`]. A step that would fold or degenerate a face (the
 /// guard of [`smooth`], judged against the positions before the step) is halved up to
 /// [`VOLUME_HALVINGS`] times and then dropped for that component; a component with no movable
 /// vertex is left as it is. Returns the number of steps scaled down, dropped or impossible.
@@ -2359,6 +2363,15 @@ fn correct_volumes(
                 skipped += 1;
             }
         }
+        // with every movable vertex moving by δ along its fixed direction, a component's
+        // volume is a cubic in δ: solve it rather than take the first-order step, so that one
+        // step reaches the target up to rounding
+        let cubics = volume_cubics(positions, faces, comps, grad, &delta);
+        for c in 0..nc {
+            if delta[c] != 0.0 {
+                delta[c] = solve_volume_cubic(vol[c], cubics[c], targets[c], delta[c]);
+            }
+        }
         let old = &*positions;
         let new = &mut scratch.positions;
         new.resize(nv, [0.0; 3]);
@@ -2423,6 +2436,91 @@ fn correct_volumes(
         std::mem::swap(area_normals, &mut scratch.normals);
     }
     skipped
+}
+
+/// Coefficients `[k1, k2, k3]` of every closed component's volume `V(δ) = V + k1 δ + k2 δ² +
+/// k3 δ³` when each vertex `v` moves to `x_v + δ d_v`, with `d_v = grad[v].0` (zero for the
+/// vertices that stay), for the components with `delta ≠ 0` (zeros for the others). Each face
+/// `(a, b, c)` (about its component's centre) adds the expansion of `det(a + δA, b + δB, c +
+/// δC) / 6`. Summed in fixed chunks of faces, so the result does not depend on the number of
+/// threads.
+fn volume_cubics(
+    positions: &[Vec3],
+    faces: &[[u32; 3]],
+    comps: &ClosedComponents,
+    grad: &[(Vec3, f64)],
+    delta: &[f64],
+) -> Vec<[f64; 3]> {
+    const CHUNK: usize = 8192;
+    let nc = comps.len();
+    let partial: Vec<Vec<[f64; 3]>> = faces
+        .par_chunks(CHUNK)
+        .map(|chunk| {
+            let mut sums = vec![[0.0; 3]; nc];
+            for f in chunk {
+                let c = comps.of_face(f);
+                if c == u32::MAX || delta[c as usize] == 0.0 {
+                    continue;
+                }
+                if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
+                    continue;
+                }
+                let o = comps.centre[c as usize];
+                let a = sub(positions[f[0] as usize], o);
+                let b = sub(positions[f[1] as usize], o);
+                let d = sub(positions[f[2] as usize], o);
+                let (da, db, dd) = (
+                    grad[f[0] as usize].0,
+                    grad[f[1] as usize].0,
+                    grad[f[2] as usize].0,
+                );
+                let bd = cross(b, d);
+                let bd_ = cross(db, d);
+                let b_d = cross(b, dd);
+                let dbdd = cross(db, dd);
+                let k1 = dot(da, bd) + dot(a, bd_) + dot(a, b_d);
+                let k2 = dot(da, bd_) + dot(da, b_d) + dot(a, dbdd);
+                let k3 = dot(da, dbdd);
+                let s = &mut sums[c as usize];
+                s[0] += k1 / 6.0;
+                s[1] += k2 / 6.0;
+                s[2] += k3 / 6.0;
+            }
+            sums
+        })
+        .collect();
+    let mut total = vec![[0.0; 3]; nc];
+    for sums in &partial {
+        for (t, s) in total.iter_mut().zip(sums) {
+            for k in 0..3 {
+                t[k] += s[k];
+            }
+        }
+    }
+    total
+}
+
+/// The offset `δ` with `v + k1 δ + k2 δ² + k3 δ³ = target`, by Newton's method from the
+/// first-order guess `guess`; the guess itself when Newton does not settle on a root near it.
+fn solve_volume_cubic(v: f64, [k1, k2, k3]: [f64; 3], target: f64, guess: f64) -> f64 {
+    let mut d = guess;
+    for _ in 0..30 {
+        let g = v - target + d * (k1 + d * (k2 + d * k3));
+        let dg = k1 + d * (2.0 * k2 + d * 3.0 * k3);
+        if !(dg != 0.0) || !dg.is_finite() {
+            break;
+        }
+        let step = g / dg;
+        d -= step;
+        if !(step.abs() > 1e-15 * d.abs()) {
+            break;
+        }
+    }
+    if d.is_finite() && (d - guess).abs() <= 0.5 * guess.abs() {
+        d
+    } else {
+        guess
+    }
 }
 
 /// Movable vertices for the volume correction: the free ones (not on a curve, not fixed).
