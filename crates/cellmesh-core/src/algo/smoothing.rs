@@ -46,7 +46,9 @@
 //!   move anywhere: not on a boundary, marker or feature curve, not fixed or masked out) move by
 //!   one uniform offset `δ` along their unit area-weighted vertex normals, `δ = (V₀ − V) /
 //!   Σ_free |∇_v V|` with `∇_v V = Σ_{f∋v} (b − a) × (c − a) / 6`, the first-order volume change
-//!   per unit offset; up to three such Newton steps bring the error below `10⁻¹²` relative.
+//!   per unit offset, refined by solving the exact volume `V(δ)`, a cubic in `δ`, by Newton's
+//!   method; one such step usually brings the error to rounding level, and up to three are
+//!   made until it is below `10⁻¹²` relative.
 //!   Curve and fixed vertices are excluded, so curves stay on their polylines. A step that would
 //!   fold or degenerate a face (the guard above, judged against the positions before the step)
 //!   is halved, up to 6 times, and otherwise dropped for that component and iteration
@@ -222,11 +224,11 @@ struct Slots {
     blocks: Vec<SlotBlock>,
 }
 
-/// One block of [`Slots`]: slot `i` is `data[start[i]..start[i + 1]]`, its list the first
-/// `len[i]` entries.
+/// One block of [`Slots`]: with `slot[i] = [start, len]`, slot `i` is
+/// `data[start..slot[i + 1][0]]`, its list the first `len` entries (start and length side by
+/// side: one cache line for both). `slot` has one more entry than the block has lists.
 struct SlotBlock {
-    start: Vec<u32>,
-    len: Vec<u32>,
+    slot: Vec<[u32; 2]>,
     data: Vec<u32>,
 }
 
@@ -244,23 +246,27 @@ impl SlotBlock {
         mut lists: impl FnMut(usize, &mut Vec<u32>),
     ) -> Self {
         let mut data = Vec::with_capacity(size_hint + n * slack as usize);
-        let mut start = Vec::with_capacity(n + 1);
-        let mut len = Vec::with_capacity(n);
-        start.push(0u32);
+        let mut slot = Vec::with_capacity(n + 1);
         for i in 0..n {
             let before = data.len();
             lists(i, &mut data);
-            len.push((data.len() - before) as u32);
+            slot.push([before as u32, (data.len() - before) as u32]);
             data.resize(data.len() + slack as usize, 0);
-            start.push(data.len() as u32);
         }
-        SlotBlock { start, len, data }
+        slot.push([data.len() as u32, 0]);
+        SlotBlock { slot, data }
+    }
+
+    /// Number of lists.
+    #[inline]
+    fn n(&self) -> usize {
+        self.slot.len() - 1
     }
 
     #[inline]
     fn of(&self, i: usize) -> &[u32] {
-        let s = self.start[i] as usize;
-        &self.data[s..s + self.len[i] as usize]
+        let [s, n] = self.slot[i];
+        &self.data[s as usize..(s + n) as usize]
     }
 }
 
@@ -332,16 +338,16 @@ impl Slots {
                 // lists that did not fit: (slot, offset in `spill`, length)
                 let mut spilled: Vec<(usize, usize, usize)> = Vec::new();
                 let mut spill: Vec<u32> = Vec::new();
-                for i in 0..block.len.len() {
+                for i in 0..block.n() {
                     if !which[lo + i] {
                         continue;
                     }
                     out.clear();
                     side[i] = fill(lo + i, block.of(i), &mut scratch, &mut out);
-                    let s = block.start[i] as usize;
-                    if out.len() <= block.start[i + 1] as usize - s {
+                    let s = block.slot[i][0] as usize;
+                    if out.len() <= block.slot[i + 1][0] as usize - s {
                         block.data[s..s + out.len()].copy_from_slice(&out);
-                        block.len[i] = out.len() as u32;
+                        block.slot[i][1] = out.len() as u32;
                     } else {
                         spilled.push((i, spill.len(), out.len()));
                         spill.extend_from_slice(&out);
@@ -351,7 +357,7 @@ impl Slots {
                     let old = std::mem::replace(block, SlotBlock::layout(0, 0, 0, |_, _| {}));
                     let mut next = spilled.iter().peekable();
                     *block = SlotBlock::layout(
-                        old.len.len(),
+                        old.n(),
                         slack,
                         old.data.len() + spill.len(),
                         |i, dst| match next.peek() {
@@ -585,14 +591,16 @@ fn build_frame<I: Incidence>(
     Frame { rings, kind }
 }
 
-/// Rebuild, in place, the frames of the vertices marked in `changed` after a change of the
-/// faces around them. Only valid without dihedral features (`rules.feature_cos` is `None`),
-/// where a frame depends on the faces around its vertex only.
+/// Rebuild, in place, the frames of the vertices marked in `changed` after flips changed the
+/// faces around them; `h` is the flipped halfedge mesh (face ids those of `mesh`). Only valid
+/// without dihedral features (`rules.feature_cos` is `None`), where a frame depends on the
+/// faces around its vertex only.
 fn rebuild_frame<I: Incidence>(
     frame: &mut Frame,
     changed: &[bool],
     mesh: &SurfaceMesh,
     vf: &I,
+    h: &HalfedgeMesh,
     rules: &Rules,
 ) {
     debug_assert!(rules.feature_cos.is_none());
@@ -601,9 +609,86 @@ fn rebuild_frame<I: Incidence>(
         &mut frame.kind,
         SLACK_RING,
         |v, _, scratch: &mut FrameScratch, out| {
-            vertex_frame(v as u32, mesh, vf, &[], rules, scratch, out)
+            interior_frame(v as u32, mesh, h, rules, scratch, out)
+                .unwrap_or_else(|| vertex_frame(v as u32, mesh, vf, &[], rules, scratch, out))
         },
     );
+}
+
+/// [`vertex_frame`] (without dihedral features) of a vertex inside the halfedge mesh `h`,
+/// read off its halfedges: the same ring and kind. `None` (and `out` unchanged) for a vertex
+/// on an open boundary, without faces or with a non-finite position, which
+/// [`vertex_frame`] handles.
+///
+/// The faces around an interior vertex of a halfedge mesh form one closed, consistently
+/// oriented fan without repeated vertex ids, so [`vertex_frame`]'s ring is the fan's
+/// counter-clockwise ring starting at the face of lowest id, `[v, r_0, r_1]`.
+fn interior_frame(
+    v: u32,
+    mesh: &SurfaceMesh,
+    h: &HalfedgeMesh,
+    rules: &Rules,
+    scratch: &mut FrameScratch,
+    out: &mut Vec<u32>,
+) -> Option<Kind> {
+    let vid = VertexId(v);
+    if h.is_boundary_vertex(vid) || mesh.positions[v as usize].iter().any(|x| !x.is_finite()) {
+        return None;
+    }
+    // outgoing halfedges clockwise; start at the one in the lowest face, then go
+    // counter-clockwise (the next outgoing halfedge counter-clockwise is the twin of the
+    // previous one in the face)
+    let mut start = h.outgoing(vid);
+    let mut best = h.face(start).0;
+    for x in h.outgoing_halfedges(vid) {
+        let f = h.face(x).0;
+        if f < best {
+            best = f;
+            start = x;
+        }
+    }
+    let chain = &mut scratch.chain_faces;
+    chain.clear();
+    let start_len = out.len();
+    let mut x = start;
+    loop {
+        out.push(h.to_vertex(x).0);
+        chain.push(h.face(x).0);
+        x = h.prev(x).twin();
+        if x == start {
+            break;
+        }
+    }
+    // marker boundaries: the edge (v, ring[i]) lies between chain[i − 1] and chain[i]
+    let n = chain.len();
+    let mut n_boundary = 0usize;
+    let mut ends = [u32::MAX; 2];
+    for i in 0..n {
+        let (f0, f1) = (chain[(i + n - 1) % n], chain[i]);
+        if mesh.markers[f0 as usize] != mesh.markers[f1 as usize] {
+            if n_boundary < 2 {
+                ends[n_boundary] = out[start_len + i];
+            }
+            n_boundary += 1;
+        }
+    }
+    if let Some(mask) = rules.mask {
+        if !mask.get(v as usize).copied().unwrap_or(false) {
+            return Some(Kind::Fixed);
+        }
+    }
+    if rules.boundary == BoundaryMode::Fixed && n_boundary > 0 {
+        return Some(Kind::Fixed);
+    }
+    Some(match n_boundary {
+        0 => Kind::Free,
+        2 => Kind::Curve {
+            a: ends[0],
+            b: ends[1],
+            closed: true,
+        },
+        _ => Kind::Fixed,
+    })
 }
 
 /// Unit vertex normals from face area-normals into `out` (one per vertex), as
@@ -755,9 +840,11 @@ impl Curves {
                 segment[v] = [v as u32, a];
             }
         }
+        // only curve vertices and their curve neighbours are ever looked up
+        let any = segment.iter().any(|s| s[0] != u32::MAX);
         Curves {
             neighbours,
-            origin: positions.to_vec(),
+            origin: if any { positions.to_vec() } else { Vec::new() },
             segment,
         }
     }
@@ -1021,6 +1108,12 @@ struct Skipped {
 /// Undo the updates that would fold or degenerate a face (or, with `angle_cos`, shrink its
 /// smallest angle below the threshold), until no face is bad. Returns the reverted vertex
 /// counts.
+///
+/// Also gives, for the final `new` positions, every face's area normal in `normals` and, with
+/// `comps`, its volume term in `terms` ([`face_area_normal`], [`ClosedComponents::volume_term`]),
+/// so the caller needs no other pass over the faces: they come out of the check of the
+/// proposed positions and are computed again around the reverted vertices.
+#[allow(clippy::too_many_arguments)]
 fn guard<I: Incidence>(
     faces: &[[u32; 3]],
     vf: &I,
@@ -1028,20 +1121,34 @@ fn guard<I: Incidence>(
     old: &[Vec3],
     new: &mut [Vec3],
     angle_cos: Option<f64>,
+    comps: Option<&ClosedComponents>,
+    normals: &mut Vec<Vec3>,
+    terms: &mut Vec<f64>,
 ) -> Skipped {
     let moved = |v: u32, new: &[Vec3]| new[v as usize] != old[v as usize];
+    normals.resize(faces.len(), [0.0; 3]);
+    terms.resize(faces.len(), 0.0);
+    let new_ref = &*new;
     let mut bad: Vec<(u32, Bad)> = faces
         .par_iter()
+        .zip(normals.par_iter_mut())
+        .zip(terms.par_iter_mut())
         .enumerate()
-        .filter_map(|(f, face)| {
-            let any = face.iter().any(|&v| moved(v, new));
-            if !any {
+        .filter_map(|(f, ((face, n), t))| {
+            *n = face_area_normal(new_ref, face);
+            if let Some(c) = comps {
+                *t = c.volume_term(new_ref, face);
+            }
+            let any = face.iter().any(|&v| moved(v, new_ref));
+            if !any || face[0] == face[1] || face[1] == face[2] || face[0] == face[2] {
                 return None;
             }
-            check_face(*face, old_normals[f], old, new, angle_cos).map(|b| (f as u32, b))
+            check_face_with(*face, *n, old_normals[f], old, new_ref, angle_cos)
+                .map(|b| (f as u32, b))
         })
         .collect();
     let mut skipped = Skipped::default();
+    let mut all_reverted = Vec::new();
     while !bad.is_empty() {
         let mut reverted = Vec::new();
         for &(f, why) in &bad {
@@ -1057,6 +1164,7 @@ fn guard<I: Incidence>(
                 }
             }
         }
+        all_reverted.extend_from_slice(&reverted);
         let mut check: Vec<u32> = reverted
             .iter()
             .flat_map(|&v| vf.faces_of(v as usize).iter().copied())
@@ -1073,6 +1181,16 @@ fn guard<I: Incidence>(
                 check_face(face, old_normals[f as usize], old, new, angle_cos).map(|b| (f, b))
             })
             .collect();
+    }
+    // the faces around the reverted vertices changed again
+    for &v in &all_reverted {
+        for &f in vf.faces_of(v as usize) {
+            let face = &faces[f as usize];
+            normals[f as usize] = face_area_normal(new, face);
+            if let Some(c) = comps {
+                terms[f as usize] = c.volume_term(new, face);
+            }
+        }
     }
     skipped
 }
@@ -1253,7 +1371,9 @@ impl Flipper {
     /// that changed (their rings changed) and the ids of the changed faces (ascending).
     fn run(&mut self, mesh: &mut SurfaceMesh) -> Result<(usize, Vec<bool>, Vec<u32>)> {
         let edges: Vec<u32> = if !self.started {
+            // built on the positions before the first smoothing iteration
             self.started = true;
+            self.mesh.set_positions(&mesh.positions);
             (0..self.mesh.edge_capacity() as u32).collect()
         } else {
             let h = &self.mesh;
@@ -1318,39 +1438,19 @@ impl Flipper {
     }
 }
 
-/// Update, in place, the vertex → face incidences `vf` of `faces` after a change of the faces
-/// `changed_faces` (ascending ids), whose old and new vertices are marked in `changed`: the
-/// lists of the marked vertices are filtered and completed with the changed faces, which gives
-/// [`VertexFaces::build`]'s lists. Faces with a repeated vertex id must not be among the
-/// changed ones (flips make none).
-fn update_vertex_faces(
-    vf: &mut Slots,
-    changed: &[bool],
-    changed_faces: &[u32],
-    faces: &[[u32; 3]],
-) {
-    // (vertex, face) of the changed faces' new corners, by vertex then face
-    let mut added: Vec<(u32, u32)> = changed_faces
-        .iter()
-        .flat_map(|&f| faces[f as usize].map(|v| (v, f)))
-        .collect();
-    added.par_sort_unstable();
+/// Update, in place, the vertex → face incidences `vf` after flips: the lists of the vertices
+/// marked in `changed` are read off the flipped halfedge mesh `h` (whose face ids are those of
+/// the surface mesh) and sorted, which gives [`VertexFaces::build`]'s lists.
+fn update_vertex_faces(vf: &mut Slots, changed: &[bool], h: &HalfedgeMesh) {
     let mut side = vec![(); changed.len()];
-    vf.update(changed, &mut side, SLACK_RING, |v, old, _: &mut (), out| {
+    vf.update(changed, &mut side, SLACK_RING, |v, _, _: &mut (), out| {
         out.extend(
-            old.iter()
-                .copied()
-                .filter(|&f| faces[f as usize].contains(&(v as u32))),
-        );
-        let start = added.partition_point(|&(w, _)| (w as usize) < v);
-        out.extend(
-            added[start..]
-                .iter()
-                .take_while(|&&(w, _)| w as usize == v)
-                .map(|&(_, f)| f),
+            h.outgoing_halfedges(VertexId(v as u32))
+                .map(|x| h.face(x))
+                .filter(|f| !f.is_none())
+                .map(|f| f.0),
         );
         out.sort_unstable();
-        out.dedup();
     });
 }
 
@@ -1377,40 +1477,54 @@ fn smooth_mesh(
         let vf = VertexFaces::build(mesh.n_vertices(), &mesh.faces);
         Slots::from_csr(&vf.offsets, &vf.faces, if flips { SLACK_RING } else { 0 })
     };
-    let mut vf = full_vf(mesh);
-    let mut area_normals = face_area_normals(&mesh.positions, &mesh.faces);
     let ring_slack = if flips { SLACK_RING } else { 0 };
-    let mut frame = build_frame(mesh, &vf, &area_normals, &rules, ring_slack);
-    count_kinds(&frame, &mut report);
-    let mut curves = Curves::new(&frame, &mesh.positions);
     let neighbourhoods = |frame: &Frame| {
         options
             .lst_damping
             .then(|| Neighbourhoods::build(frame, options.rings))
     };
-    let mut nbhd = neighbourhoods(&frame);
-    // one edge table serves the closed components and the halfedge mesh of the flips (built
-    // before any flip, on the same faces)
-    let mut edges = Some(EdgeTable::build(&mesh.faces));
-    let comps = ClosedComponents::build_with(mesh, edges.as_ref().unwrap());
-    if !flips {
-        edges = None;
-    }
-    let targets = comps.volumes(&mesh.positions, &mesh.faces);
+    // two independent set-ups side by side (the first is mostly serial): the edge table, the
+    // closed components and the halfedge mesh of the flips (one edge table serves both); and
+    // the incidences, frames and neighbourhoods
+    let input: &SurfaceMesh = mesh;
+    let want_flipper = flips && options.iterations > 1;
+    let ((comps, targets, flipper_built), (mut vf, mut area_normals, mut frame, mut nbhd)) =
+        rayon::join(
+            || {
+                let edges = EdgeTable::build(&input.faces);
+                let comps = ClosedComponents::build_with(input, &edges);
+                let targets = comps.volumes(&input.positions, &input.faces);
+                let flipper = want_flipper.then(|| Flipper::new(input, options, Some(&edges)));
+                (comps, targets, flipper)
+            },
+            || {
+                let vf = full_vf(input);
+                let area_normals = face_area_normals(&input.positions, &input.faces);
+                let frame = build_frame(input, &vf, &area_normals, &rules, ring_slack);
+                let nbhd = neighbourhoods(&frame);
+                (vf, area_normals, frame, nbhd)
+            },
+        );
+    count_kinds(&frame, &mut report);
+    let mut curves = Curves::new(&frame, &mesh.positions);
     let mut flips = flips;
-    let mut flipper: Option<Flipper> = None;
+    // a halfedge mesh that cannot be built turns the flips off at their first round
+    let (mut flipper, mut flipper_error) = match flipper_built {
+        Some(Ok(f)) => (Some(f), None),
+        Some(Err(e)) => (None, Some(e)),
+        None => (None, None),
+    };
     let mut volume_scratch = VolumeScratch::default();
     let mut new = Vec::new();
     let mut vertex_normals = vec![[0.0; 3]; nv];
+    // the volume correction's movable vertices (they change only with the frame)
+    let mut free = free_vertices(&frame);
     for it in 0..options.iterations {
         if it > 0 && flips {
-            let result = match flipper.as_mut() {
-                Some(f) => f.run(mesh),
-                None => Flipper::new(mesh, options, edges.take().as_ref()).and_then(|mut f| {
-                    let n = f.run(mesh);
-                    flipper = Some(f);
-                    n
-                }),
+            let result = match (flipper_error.take(), flipper.as_mut()) {
+                (Some(e), _) => Err(e),
+                (None, Some(f)) => f.run(mesh),
+                (None, None) => unreachable!("built for flips with more than one iteration"),
             };
             let (n, changed, changed_faces) = match result {
                 Ok(r) => r,
@@ -1425,7 +1539,8 @@ fn smooth_mesh(
             if n > 0 {
                 // flips change only the faces in `changed_faces` and the incidences of the
                 // vertices in `changed`; the rest is kept (the same as a full build)
-                update_vertex_faces(&mut vf, &changed, &changed_faces, &mesh.faces);
+                let h = &flipper.as_ref().expect("flips ran").mesh;
+                update_vertex_faces(&mut vf, &changed, h);
                 let fresh = face_area_normals(
                     &mesh.positions,
                     &changed_faces
@@ -1452,7 +1567,8 @@ fn smooth_mesh(
                     // without dihedral features, a vertex's frame depends on its faces only:
                     // only those around a flip are built again, and the neighbourhoods of the
                     // vertices within `rings − 1` rings of them
-                    rebuild_frame(&mut frame, &changed, mesh, &vf, &rules);
+                    let h = &flipper.as_ref().expect("flips ran").mesh;
+                    rebuild_frame(&mut frame, &changed, mesh, &vf, h, &rules);
                     if let Some(n) = nbhd.as_mut() {
                         let affected = dilate(&changed, &frame, options.rings.saturating_sub(1));
                         n.rebuild(&frame, options.rings, &affected);
@@ -1476,6 +1592,7 @@ fn smooth_mesh(
                     frame = build_frame(mesh, &vf, &area_normals, &rules, ring_slack);
                     nbhd = neighbourhoods(&frame);
                 }
+                free = free_vertices(&frame);
             }
         }
         if options.lst_damping {
@@ -1483,6 +1600,7 @@ fn smooth_mesh(
         }
         let lst = nbhd.as_ref().map(|n| (&vertex_normals[..], n));
         propose_angle_weighted(&mesh.positions, &frame, lst, &curves, &mut new);
+        let with_volume = options.preserve_volume && comps.len() > 0;
         let skipped = guard(
             &mesh.faces,
             &vf,
@@ -1490,21 +1608,20 @@ fn smooth_mesh(
             &mesh.positions,
             &mut new,
             angle_cos,
+            with_volume.then_some(&comps),
+            &mut volume_scratch.normals,
+            &mut volume_scratch.terms,
         );
+        // the area normals of the new positions (the old ones are scratch now)
+        std::mem::swap(&mut area_normals, &mut volume_scratch.normals);
         curves.update(&mesh.positions, &new);
         report.skipped_fold += skipped.fold;
         report.skipped_degenerate += skipped.degenerate;
         report.skipped_angle += skipped.angle;
         // `new` keeps the old positions as the buffer of the next proposal
         std::mem::swap(&mut mesh.positions, &mut new);
-        if options.preserve_volume && comps.len() > 0 {
-            let volumes = normals_and_volumes(
-                &mesh.positions,
-                &mesh.faces,
-                &comps,
-                &mut area_normals,
-                &mut volume_scratch.terms,
-            );
+        if with_volume {
+            let volumes = comps.sum_terms(&mesh.faces, &volume_scratch.terms);
             report.volume_corrections_skipped += correct_volumes(
                 &mut mesh.positions,
                 &mut area_normals,
@@ -1513,12 +1630,10 @@ fn smooth_mesh(
                 &vf,
                 &comps,
                 &targets,
-                &free_vertices(&frame),
+                &free,
                 VOLUME_STEPS_SMOOTH,
                 &mut volume_scratch,
             );
-        } else {
-            area_normals = face_area_normals(&mesh.positions, &mesh.faces);
         }
         report.iterations += 1;
     }
@@ -1885,20 +2000,26 @@ pub fn smooth_normals(
                 }
             })
             .collect();
-        let skipped = guard(faces, &vf, &area_normals, positions, &mut new, angle_cos);
+        let with_volume = options.preserve_volume && comps.len() > 0;
+        let skipped = guard(
+            faces,
+            &vf,
+            &area_normals,
+            positions,
+            &mut new,
+            angle_cos,
+            with_volume.then_some(&comps),
+            &mut volume_scratch.normals,
+            &mut volume_scratch.terms,
+        );
+        std::mem::swap(&mut area_normals, &mut volume_scratch.normals);
         curves.update(positions, &new);
         report.skipped_fold += skipped.fold;
         report.skipped_degenerate += skipped.degenerate;
         report.skipped_angle += skipped.angle;
         out.positions = new;
-        if options.preserve_volume && comps.len() > 0 {
-            let volumes = normals_and_volumes(
-                &out.positions,
-                &out.faces,
-                &comps,
-                &mut area_normals,
-                &mut volume_scratch.terms,
-            );
+        if with_volume {
+            let volumes = comps.sum_terms(&out.faces, &volume_scratch.terms);
             report.volume_corrections_skipped += correct_volumes(
                 &mut out.positions,
                 &mut area_normals,
@@ -1911,8 +2032,6 @@ pub fn smooth_normals(
                 VOLUME_STEPS_SMOOTH,
                 &mut volume_scratch,
             );
-        } else {
-            area_normals = face_area_normals(&out.positions, &out.faces);
         }
         report.iterations += 1;
     }
@@ -1928,7 +2047,8 @@ pub fn smooth_normals(
 
 /// Relative volume error below which a component needs no further correction step.
 const VOLUME_TOL: f64 = 1e-12;
-/// Correction steps after each smoothing iteration (two reach ~1e-12; the third is a reserve).
+/// Correction steps after each smoothing iteration (one reaches rounding level; the others are
+/// a reserve for steps the guard scaled down).
 const VOLUME_STEPS_SMOOTH: usize = 3;
 /// Correction steps of [`restore_volumes`] (larger changes, and halved steps to make up).
 const VOLUME_STEPS_RESTORE: usize = 16;
@@ -2132,29 +2252,6 @@ fn max_relative_change(volumes: &[f64], targets: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Area normals of `faces` ([`face_area_normals`]) into `normals`, and the volumes of the
-/// closed components ([`ClosedComponents::volumes`]), in one pass over the faces; the same
-/// values bit for bit. `terms` is scratch.
-fn normals_and_volumes(
-    positions: &[Vec3],
-    faces: &[[u32; 3]],
-    comps: &ClosedComponents,
-    normals: &mut Vec<Vec3>,
-    terms: &mut Vec<f64>,
-) -> Vec<f64> {
-    normals.resize(faces.len(), [0.0; 3]);
-    terms.resize(faces.len(), 0.0);
-    faces
-        .par_iter()
-        .zip(normals.par_iter_mut())
-        .zip(terms.par_iter_mut())
-        .for_each(|((f, n), t)| {
-            *n = face_area_normal(positions, f);
-            *t = comps.volume_term(positions, f);
-        });
-    comps.sum_terms(faces, terms)
-}
-
 /// Buffers of [`correct_volumes`], kept across calls so the large arrays are not allocated
 /// (and faulted in) again every iteration.
 #[derive(Default)]
@@ -2181,13 +2278,14 @@ fn face_area_normal(positions: &[Vec3], f: &[u32; 3]) -> Vec3 {
 /// Bring every closed component's volume back to its target: each step moves the component's
 /// `movable` vertices by a uniform `δ` along their unit area-weighted vertex normals, with
 /// `δ = (V_target − V) / Σ |∇_v V|` (`∇_v V = Σ_{f∋v} (b − a) × (c − a) / 6`, so the volume
-/// changes by `δ Σ |∇_v V|` to first order), and repeats for up to `steps` steps until the
-/// relative error is below [`VOLUME_TOL`]. A step that would fold or degenerate a face (the
+/// changes by `δ Σ |∇_v V|` to first order) as the start of Newton's method on the exact
+/// volume along those directions, a cubic in `δ` ([`volume_cubics`]), and repeats for up to
+/// `steps` steps until the relative error is below [`VOLUME_TOL`]. A step that would fold or degenerate a face (the
 /// guard of [`smooth`], judged against the positions before the step) is halved up to
 /// [`VOLUME_HALVINGS`] times and then dropped for that component; a component with no movable
 /// vertex is left as it is. Returns the number of steps scaled down, dropped or impossible.
 ///
-/// `area_normals` and `volumes` are those of `positions` on entry ([`normals_and_volumes`]);
+/// `area_normals` and `volumes` are those of `positions` on entry (as [`guard`] gives them);
 /// `area_normals` are those of the corrected positions on return. Each step's check of the
 /// faces also gives their new normals and volume terms, so a step costs one pass over the
 /// faces.
@@ -2265,6 +2363,15 @@ fn correct_volumes(
                 skipped += 1;
             }
         }
+        // with every movable vertex moving by δ along its fixed direction, a component's
+        // volume is a cubic in δ: solve it rather than take the first-order step, so that one
+        // step reaches the target up to rounding
+        let cubics = volume_cubics(positions, faces, comps, grad, &delta);
+        for c in 0..nc {
+            if delta[c] != 0.0 {
+                delta[c] = solve_volume_cubic(vol[c], cubics[c], targets[c], delta[c]);
+            }
+        }
         let old = &*positions;
         let new = &mut scratch.positions;
         new.resize(nv, [0.0; 3]);
@@ -2329,6 +2436,91 @@ fn correct_volumes(
         std::mem::swap(area_normals, &mut scratch.normals);
     }
     skipped
+}
+
+/// Coefficients `[k1, k2, k3]` of every closed component's volume `V(δ) = V + k1 δ + k2 δ² +
+/// k3 δ³` when each vertex `v` moves to `x_v + δ d_v`, with `d_v = grad[v].0` (zero for the
+/// vertices that stay), for the components with `delta ≠ 0` (zeros for the others). Each face
+/// `(a, b, c)` (about its component's centre) adds the expansion of `det(a + δA, b + δB, c +
+/// δC) / 6`. Summed in fixed chunks of faces, so the result does not depend on the number of
+/// threads.
+fn volume_cubics(
+    positions: &[Vec3],
+    faces: &[[u32; 3]],
+    comps: &ClosedComponents,
+    grad: &[(Vec3, f64)],
+    delta: &[f64],
+) -> Vec<[f64; 3]> {
+    const CHUNK: usize = 8192;
+    let nc = comps.len();
+    let partial: Vec<Vec<[f64; 3]>> = faces
+        .par_chunks(CHUNK)
+        .map(|chunk| {
+            let mut sums = vec![[0.0; 3]; nc];
+            for f in chunk {
+                let c = comps.of_face(f);
+                if c == u32::MAX || delta[c as usize] == 0.0 {
+                    continue;
+                }
+                if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
+                    continue;
+                }
+                let o = comps.centre[c as usize];
+                let a = sub(positions[f[0] as usize], o);
+                let b = sub(positions[f[1] as usize], o);
+                let d = sub(positions[f[2] as usize], o);
+                let (da, db, dd) = (
+                    grad[f[0] as usize].0,
+                    grad[f[1] as usize].0,
+                    grad[f[2] as usize].0,
+                );
+                let bd = cross(b, d);
+                let bd_ = cross(db, d);
+                let b_d = cross(b, dd);
+                let dbdd = cross(db, dd);
+                let k1 = dot(da, bd) + dot(a, bd_) + dot(a, b_d);
+                let k2 = dot(da, bd_) + dot(da, b_d) + dot(a, dbdd);
+                let k3 = dot(da, dbdd);
+                let s = &mut sums[c as usize];
+                s[0] += k1 / 6.0;
+                s[1] += k2 / 6.0;
+                s[2] += k3 / 6.0;
+            }
+            sums
+        })
+        .collect();
+    let mut total = vec![[0.0; 3]; nc];
+    for sums in &partial {
+        for (t, s) in total.iter_mut().zip(sums) {
+            for k in 0..3 {
+                t[k] += s[k];
+            }
+        }
+    }
+    total
+}
+
+/// The offset `δ` with `v + k1 δ + k2 δ² + k3 δ³ = target`, by Newton's method from the
+/// first-order guess `guess`; the guess itself when Newton does not settle on a root near it.
+fn solve_volume_cubic(v: f64, [k1, k2, k3]: [f64; 3], target: f64, guess: f64) -> f64 {
+    let mut d = guess;
+    for _ in 0..30 {
+        let g = v - target + d * (k1 + d * (k2 + d * k3));
+        let dg = k1 + d * (2.0 * k2 + d * 3.0 * k3);
+        if !(dg != 0.0) || !dg.is_finite() {
+            break;
+        }
+        let step = g / dg;
+        d -= step;
+        if !(step.abs() > 1e-15 * d.abs()) {
+            break;
+        }
+    }
+    if d.is_finite() && (d - guess).abs() <= 0.5 * guess.abs() {
+        d
+    } else {
+        guess
+    }
 }
 
 /// Movable vertices for the volume correction: the free ones (not on a curve, not fixed).
