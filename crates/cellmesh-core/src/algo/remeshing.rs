@@ -323,7 +323,8 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             && chosen
                 .as_ref()
                 .is_some_and(|c| cand.pairs.len() > c.0.pairs.len() || cand.n_below > c.0.n_below);
-        let better = chosen.as_ref().map_or(true, |c| cand.score() < c.0.score());
+        // (such a run is not kept either: it trades the tolerance for thin faces)
+        let better = !creases_hurt && chosen.as_ref().map_or(true, |c| cand.score() < c.0.score());
         if better {
             chosen = Some((cand, cap, target));
         }
@@ -1492,7 +1493,11 @@ impl State {
             input.on_curve[iv as usize],
         );
         if on_curve {
-            return self.pin_on_curve(input, iv, f);
+            // only the rims of open components (sheets): on the creases of closed surfaces
+            // pinning makes thin faces where the crease is noise
+            let open = region != NONE
+                && !input.component_closed[input.region_component[region as usize] as usize];
+            return open && self.pin_on_curve(input, iv, f);
         }
         if region == NONE || self.hm.is_face_deleted(FaceId(f)) {
             return false;
