@@ -73,6 +73,8 @@ class RemeshReport:
     #: faces cut out / filled in by the last-resort self-intersection removal
     untangled_faces_removed: int = 0
     untangled_faces_added: int = 0
+    #: wall time per step, seconds ({step: seconds}, in run order; ignored by ==)
+    seconds: dict = field(default_factory=dict, compare=False)
     marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
     marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 

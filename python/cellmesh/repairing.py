@@ -60,6 +60,8 @@ class IntersectionRemovalReport:
     vertices_added: int = 0
     max_ring_used: int = 0
     holes_left_open: int = 0
+    #: wall time per step, seconds ({step: seconds}, in run order; ignored by ==)
+    seconds: dict = field(default_factory=dict, compare=False)
     marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
     marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 
@@ -96,6 +98,8 @@ class RepairReport:
     nonmanifold_edges_cut: int = 0
     faces_flipped_after_intersection_removal: int = 0
     planar_holes_filled_flat: int = 0
+    #: wall time per step, seconds ({step: seconds}, in run order; ignored by ==)
+    seconds: dict = field(default_factory=dict, compare=False)
     marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
     marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 

@@ -65,6 +65,7 @@ use rayon::prelude::*;
 use crate::algo::bvh::{closest_point_on_triangle, Aabb, Bvh};
 use crate::algo::holes::{fill_holes, FillHolesOptions, FillMarker, PatchShape};
 use crate::algo::intersection::{faces_intersect, triangles_intersect};
+use crate::algo::timing::{PhaseSeconds, Stopwatch};
 use crate::algo::validate::analyze;
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dist, dot, norm, scale, sub, Vec3};
@@ -232,6 +233,9 @@ pub struct IntersectionRemovalReport {
     pub volume_before: Option<f64>,
     pub volume_after: Option<f64>,
     pub unresolved: Vec<Unresolved>,
+    /// Wall time per step (`analyze`, `detect`, `remove`, `finish`, `summary`), seconds.
+    /// Ignored by `==`.
+    pub seconds: PhaseSeconds,
 }
 
 /// Remove self-intersections and separate touching or crossing components (see the module
@@ -282,7 +286,10 @@ pub fn remove_self_intersections(
     options: &IntersectionRemovalOptions,
 ) -> Result<(SurfaceMesh, IntersectionRemovalReport)> {
     check_options(options)?;
+    let mut watch = Stopwatch::start();
+    let mut seconds = PhaseSeconds::default();
     let before = analyze(mesh)?;
+    watch.lap(&mut seconds, "analyze");
     if before.n_nonmanifold_edges > 0 {
         return Err(Error::InvalidMesh(format!(
             "{} edges have more than two faces: remove_self_intersections needs an edge-manifold mesh (repair it first)",
@@ -308,12 +315,14 @@ pub fn remove_self_intersections(
         )));
     }
     let pairs = detect_all(&mesh.positions, &mesh.faces, Detector::of(options));
+    watch.lap(&mut seconds, "detect");
     let mut report = IntersectionRemovalReport {
         pairs_before: pairs.len(),
         faces_before: count_faces(&pairs),
         full_checks: 1,
         betti_before: before.betti.clone().ok(),
         volume_before: before.volume(),
+        seconds,
         ..Default::default()
     };
     if pairs.is_empty() {
@@ -328,13 +337,16 @@ pub fn remove_self_intersections(
         options.max_removed_fraction,
     );
     let pairs_after = state.run(pairs, options, &mut report)?;
+    watch.lap(&mut report.seconds, "remove");
     let out = state.finish(mesh, &pairs_after, options, &mut report);
+    watch.lap(&mut report.seconds, "finish");
     let after = analyze(&out)?;
     report.betti_after = after.betti.clone().ok();
     report.volume_after = after.volume();
     report.holes_left_open = after
         .n_boundary_loops
         .saturating_sub(before.n_boundary_loops);
+    watch.lap(&mut report.seconds, "summary");
     Ok((out, report))
 }
 

@@ -17,4 +17,5 @@ pub mod repair;
 pub mod report;
 pub mod smoothing;
 pub mod tetopt;
+pub mod timing;
 pub mod validate;

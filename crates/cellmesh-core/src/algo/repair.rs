@@ -66,6 +66,7 @@ use super::holes::{fill_holes, FillHolesOptions, FillHolesReport, FillMarker, Pa
 use super::intersection_removal::{
     remove_self_intersections, IntersectionRemovalOptions, IntersectionRemovalReport,
 };
+use super::timing::{PhaseSeconds, Stopwatch};
 use super::validate::{analyze, orient_pieces};
 use crate::error::{Error, Result};
 use crate::geometry::{cross, dist, dot, sub, triangle_area};
@@ -273,6 +274,9 @@ pub struct RepairReport {
     pub before: TopologySummary,
     /// The output.
     pub after: TopologySummary,
+    /// Wall time per step (`check`, `weld`, `stitch`, `duplicates`, `manifold` (with orientation),
+    /// `components`, `holes`, `self_intersections`, `summary`), seconds. Ignored by `==`.
+    pub seconds: PhaseSeconds,
 }
 
 /// Repair a raw surface mesh (see the module documentation for the steps).
@@ -311,6 +315,7 @@ pub struct RepairReport {
 pub fn repair(mesh: &SurfaceMesh, options: &RepairOptions) -> Result<(SurfaceMesh, RepairReport)> {
     mesh.check_indices()?;
     check_options(options)?;
+    let mut watch = Stopwatch::start();
     let before = TopologySummary::of(mesh)?;
     let mut w = Work::new(mesh);
     let mut report = RepairReport {
@@ -336,7 +341,9 @@ pub fn repair(mesh: &SurfaceMesh, options: &RepairOptions) -> Result<(SurfaceMes
         self_intersections: None,
         before: before.clone(),
         after: before,
+        seconds: PhaseSeconds::default(),
     };
+    watch.lap(&mut report.seconds, "check");
 
     // 0. faces on non-finite vertices cannot be repaired geometrically
     let finite: Vec<bool> = w
@@ -371,6 +378,7 @@ pub fn repair(mesh: &SurfaceMesh, options: &RepairOptions) -> Result<(SurfaceMes
     }
     let keep: Vec<bool> = w.faces.iter().map(|f| !repeats(f)).collect();
     report.repeated_vertex_faces_removed = w.retain(&keep);
+    watch.lap(&mut report.seconds, "weld");
 
     // 2. flat faces and T-junctions
     if tolerance > 0.0 {
@@ -389,10 +397,13 @@ pub fn repair(mesh: &SurfaceMesh, options: &RepairOptions) -> Result<(SurfaceMes
         }
     }
 
+    watch.lap(&mut report.seconds, "stitch");
+
     // 3. duplicate faces
     let (duplicates, walls) = remove_duplicate_faces(&mut w);
     report.duplicate_faces_removed = duplicates;
     report.internal_wall_pairs_removed = walls;
+    watch.lap(&mut report.seconds, "duplicates");
 
     // 4. non-manifold edges and vertices; 5. orientation
     w.orient(true);
@@ -421,12 +432,16 @@ pub fn repair(mesh: &SurfaceMesh, options: &RepairOptions) -> Result<(SurfaceMes
         }
     }
 
+    watch.lap(&mut report.seconds, "manifold");
+
     // 6. tiny components
     if options.min_component_area > 0.0 {
         let (dropped, area) = drop_tiny_components(&mut w, options.min_component_area);
         report.components_dropped = dropped;
         report.area_dropped = area;
     }
+
+    watch.lap(&mut report.seconds, "components");
 
     // 7. holes and open sheets
     if options.fill_holes {
@@ -439,6 +454,7 @@ pub fn repair(mesh: &SurfaceMesh, options: &RepairOptions) -> Result<(SurfaceMes
 
     let (mut out, flipped) = w.into_mesh(&mesh.marker_table);
     report.faces_flipped = flipped;
+    watch.lap(&mut report.seconds, "holes");
     // 8. self-intersections, on everything but the open sheets kept, which stay as they are
     // (appended after the rest) for the caller to judge
     if options.remove_self_intersections && !out.faces.is_empty() {
@@ -478,7 +494,9 @@ pub fn repair(mesh: &SurfaceMesh, options: &RepairOptions) -> Result<(SurfaceMes
             next += n;
         }
     }
+    watch.lap(&mut report.seconds, "self_intersections");
     report.after = TopologySummary::of(&out)?;
+    watch.lap(&mut report.seconds, "summary");
     Ok((out, report))
 }
 
