@@ -27,10 +27,11 @@ use rayon::prelude::*;
 
 use crate::algo::bvh::{closest_point_on_segment, closest_point_on_triangle, Aabb, Bvh};
 use crate::algo::intersection::self_intersecting_pairs;
-use crate::algo::lst::vertex_normals;
 use crate::algo::intersection_removal::{
     remove_self_intersections, ComponentContacts, IntersectionRemovalOptions,
 };
+use crate::algo::lst::vertex_normals;
+use crate::algo::timing::{PhaseSeconds, Stopwatch};
 use crate::algo::validate::analyze;
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dist, dot, norm, scale, sub, Vec3};
@@ -171,6 +172,12 @@ pub struct RemeshReport {
     pub max_faces: usize,
     /// Whether a split was refused because the mesh reached `max_faces`.
     pub face_cap_reached: bool,
+    /// Wall time per phase, seconds, summed over the runs and rounds: `setup` (checks, input
+    /// measures, its self-intersection check), `input` (projection targets: BVHs, curves, local
+    /// lengths, the initial jitter), `split`, `collapse`, `flip`, `relax`, `compact`, `angles`
+    /// (the angle pass), `deviation` and `self_intersections` (measuring each candidate),
+    /// `untangle` (the last resort), `summary`. Ignored by `==`.
+    pub seconds: PhaseSeconds,
 }
 
 const NONE: u32 = u32::MAX;
@@ -235,6 +242,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             options.adaptive_min_ratio
         )));
     }
+    let mut watch = Stopwatch::start();
     HalfedgeMesh::from_surface(mesh)?; // manifold and oriented, or a clear error
     let mut report = RemeshReport::default();
     if mesh.n_faces() == 0 {
@@ -271,6 +279,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
 
     let in_closed = !table.edges.is_empty() && (0..table.n_edges()).all(|e| table.valence(e) == 2);
     let input_had_selfint = !self_intersecting_pairs(mesh).is_empty();
+    watch.lap(&mut report.seconds, "setup");
     // When the caller gives no target and the mean input edge length misses the tolerance, the
     // run is repeated with a shorter length (the chord error scales with L², so L shrinks by
     // sqrt(tolerance / deviation), between 0.4 and 0.8), at most twice for large outputs and
@@ -340,6 +349,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     let mut out = best.mesh;
     let mut exempt_corners = best.exempt_corners;
     let mut pairs_left = best.pairs.len();
+    watch.reset();
     // last resort: self-intersections the repair rounds left (the face cap or the round budget
     // stopped them) are cut out and refilled locally, when that keeps the topology
     // (under the strict rules: also the near contacts and touching faces TetGen rejects, which
@@ -376,6 +386,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             }
         }
     }
+    watch.lap(&mut report.seconds, "untangle");
     let dev = best.deviation;
     report.max_deviation = dev.max;
     report.max_deviation_input_to_output = dev.input_to_output;
@@ -399,6 +410,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         }
     }
     let _ = analyze; // topology is kept by construction (link condition); see the tests
+    watch.lap(&mut report.seconds, "summary");
     Ok((out, report))
 }
 
@@ -414,6 +426,7 @@ fn attempt(
     input_had_selfint: bool,
     report: &mut RemeshReport,
 ) -> Result<(Candidate, bool)> {
+    let mut watch = Stopwatch::start();
     let input = Input::new(mesh, table, options, target, tolerance)?;
     // the working mesh carries region ids as face markers
     let mut regioned = mesh.clone();
@@ -460,6 +473,7 @@ fn attempt(
     st.update_sizes(&input, options.adaptive, target, min_len);
 
     st.jitter(&input, 0.3 * target);
+    watch.lap(&mut report.seconds, "input");
     for _ in 0..options.iterations {
         st.round(&input, report, true);
         st.update_sizes(&input, options.adaptive, target, min_len);
@@ -467,9 +481,7 @@ fn attempt(
     for _ in 0..options.smoothing_iterations {
         st.round(&input, report, false);
     }
-    st.improve_angles(&input, options.min_angle, tolerance, report);
-    st.polish(&input, options.min_angle, POLISH_ROUNDS, report);
-    st.compact();
+    st.angle_pass(&input, options.min_angle, tolerance, report);
 
     // repair rounds: refine where the deviation or self-intersections are, keep the best output
     let closed_any = input.component_closed.iter().any(|&c| c);
@@ -482,6 +494,7 @@ fn attempt(
             tolerance,
             options.min_angle,
             input_had_selfint,
+            &mut report.seconds,
         );
         let done = cand.pairs.is_empty() || input_had_selfint;
         let done = done && cand.deviation.max <= 0.8 * tolerance;
@@ -528,9 +541,7 @@ fn attempt(
         for _ in 0..6 {
             st.round(&input, report, false);
         }
-        st.improve_angles(&input, options.min_angle, tolerance, report);
-        st.polish(&input, options.min_angle, POLISH_ROUNDS, report);
-        st.compact();
+        st.angle_pass(&input, options.min_angle, tolerance, report);
     }
     let best = best.expect("at least one candidate");
     Ok((best, st.cap_reached))
@@ -1475,19 +1486,42 @@ impl State {
     /// One round: (split, collapse,) flip, relax.
     fn round(&mut self, input: &Input, report: &mut RemeshReport, resample: bool) {
         self.resampling = resample;
+        let mut watch = Stopwatch::start();
         if resample {
             report.iterations += 1;
             self.split_long(input, report);
+            watch.lap(&mut report.seconds, "split");
             self.collapse_short(report);
+            watch.lap(&mut report.seconds, "collapse");
         }
         self.flip_valence(report);
         if self.delaunay && !resample {
             self.flip_delaunay(report);
         }
+        watch.lap(&mut report.seconds, "flip");
         self.relax(input, report);
+        watch.lap(&mut report.seconds, "relax");
         if resample {
             self.compact();
+            watch.lap(&mut report.seconds, "compact");
         }
+    }
+
+    /// The angle pass (timed as `angles`), the polish rounds and a compaction.
+    fn angle_pass(
+        &mut self,
+        input: &Input,
+        min_angle: f64,
+        tolerance: f64,
+        report: &mut RemeshReport,
+    ) {
+        let mut watch = Stopwatch::start();
+        self.improve_angles(input, min_angle, tolerance, report);
+        watch.lap(&mut report.seconds, "angles");
+        self.polish(input, min_angle, POLISH_ROUNDS, report);
+        watch.reset();
+        self.compact();
+        watch.lap(&mut report.seconds, "compact");
     }
 
     fn split_long(&mut self, input: &Input, report: &mut RemeshReport) {
@@ -2276,7 +2310,9 @@ impl State {
         tolerance: f64,
         min_angle_target: f64,
         input_had_selfint: bool,
+        seconds: &mut PhaseSeconds,
     ) -> Candidate {
+        let mut watch = Stopwatch::start();
         let plain = self.output(input);
         let mut mesh = plain.clone();
         if closed_any {
@@ -2286,11 +2322,15 @@ impl State {
             self.hm.set_positions(&before);
         }
         let mut deviation = deviation_of(input, &mesh, 0.8 * tolerance, tolerance);
+        watch.lap(seconds, "deviation");
         let mut pairs = self_intersecting_pairs(&mesh);
+        watch.lap(seconds, "self_intersections");
         if closed_any && (deviation.max > tolerance || !pairs.is_empty()) {
             // the shift may be what breaks the bounds: measure the unshifted mesh too
             let d0 = deviation_of(input, &plain, 0.8 * tolerance, tolerance);
+            watch.lap(seconds, "deviation");
             let p0 = self_intersecting_pairs(&plain);
+            watch.lap(seconds, "self_intersections");
             if (p0.len(), d0.max > tolerance) < (pairs.len(), deviation.max > tolerance) {
                 mesh = plain;
                 deviation = d0;
@@ -2316,6 +2356,7 @@ impl State {
         let exempt_corners = (0..self.hm.vertex_capacity() as u32)
             .filter(|&v| self.exempt[v as usize] && !self.hm.is_vertex_deleted(VertexId(v)))
             .collect();
+        watch.lap(seconds, "deviation");
         Candidate {
             mesh,
             deviation,
