@@ -154,6 +154,42 @@ impl Aabb {
 
 /// Most items in one leaf.
 const LEAF_SIZE: usize = 4;
+/// Capacity of the fixed traversal stacks of the point and box queries. A depth-first walk
+/// holds at most one pending sibling per level plus the current node, and the tree is at most
+/// 64 (one level per Morton code bit) + 32 (halving runs of equal codes, at most 2^32 items)
+/// levels deep, so 128 entries always suffice and queries never allocate.
+const STACK: usize = 128;
+
+/// A fixed-capacity stack for tree walks (see [`STACK`]).
+struct Stack<T: Copy> {
+    items: [T; STACK],
+    len: usize,
+}
+
+impl<T: Copy> Stack<T> {
+    #[inline]
+    fn new(first: T) -> Self {
+        Stack {
+            items: [first; STACK],
+            len: 1,
+        }
+    }
+
+    #[inline]
+    fn push(&mut self, x: T) {
+        self.items[self.len] = x;
+        self.len += 1;
+    }
+
+    #[inline]
+    fn pop(&mut self) -> Option<T> {
+        if self.len == 0 {
+            return None;
+        }
+        self.len -= 1;
+        Some(self.items[self.len])
+    }
+}
 /// Pair queries are cut into about this many independent tasks for the thread pool.
 const PARALLEL_TASKS: usize = 256;
 
@@ -395,7 +431,7 @@ impl Bvh {
         if self.nodes.is_empty() {
             return;
         }
-        let mut stack = vec![0usize];
+        let mut stack = Stack::new(0usize);
         while let Some(n) = stack.pop() {
             let node = &self.nodes[n];
             if !node.bounds.overlaps(query) {
@@ -418,16 +454,36 @@ impl Bvh {
     /// `point` to item `i`, which must be at least the squared distance to its box. Returns
     /// `(item, squared distance)`; among items at the same distance the smallest id wins.
     /// `None` when there are no items or every distance is NaN.
-    pub fn nearest<F>(&self, point: Vec3, mut item_squared_distance: F) -> Option<(u32, f64)>
+    pub fn nearest<F>(&self, point: Vec3, item_squared_distance: F) -> Option<(u32, f64)>
+    where
+        F: FnMut(u32) -> f64,
+    {
+        self.nearest_from(point, None, item_squared_distance)
+    }
+
+    /// [`Bvh::nearest`] starting from the bound given by the item `hint` (an item believed to be
+    /// near `point`, e.g. the answer for a neighbouring point): the same answer, found faster
+    /// when the hint is close, since farther subtrees are pruned from the start.
+    pub fn nearest_from<F>(
+        &self,
+        point: Vec3,
+        hint: Option<u32>,
+        mut item_squared_distance: F,
+    ) -> Option<(u32, f64)>
     where
         F: FnMut(u32) -> f64,
     {
         if self.nodes.is_empty() {
             return None;
         }
-        let mut best: Option<(u32, f64)> = None;
-        let mut stack: Vec<(usize, f64)> =
-            vec![(0, self.nodes[0].bounds.squared_distance_to_point(point))];
+        let mut best: Option<(u32, f64)> = hint
+            .filter(|&h| (h as usize) < self.items.len())
+            .map(|h| (h, item_squared_distance(h)))
+            .filter(|x| !x.1.is_nan());
+        let mut stack = Stack::new((
+            0usize,
+            self.nodes[0].bounds.squared_distance_to_point(point),
+        ));
         while let Some((n, d2)) = stack.pop() {
             if let Some((_, bd)) = best {
                 if d2 > bd {
@@ -473,9 +529,20 @@ impl Bvh {
     /// face boxes of `mesh` ([`Bvh::of_faces`]). Ties go to the smallest face id. `None` for a
     /// mesh without (valid) faces.
     pub fn closest_point_on_mesh(&self, mesh: &SurfaceMesh, point: Vec3) -> Option<ClosestPoint> {
+        self.closest_point_on_mesh_from(mesh, point, None)
+    }
+
+    /// [`Bvh::closest_point_on_mesh`] with a hint face (see [`Bvh::nearest_from`]): the same
+    /// answer.
+    pub fn closest_point_on_mesh_from(
+        &self,
+        mesh: &SurfaceMesh,
+        point: Vec3,
+        hint: Option<u32>,
+    ) -> Option<ClosestPoint> {
         let n = mesh.positions.len();
         let (face, squared_distance) =
-            self.nearest(point, |f| match valid_triangle(mesh, f as usize, n) {
+            self.nearest_from(point, hint, |f| match valid_triangle(mesh, f as usize, n) {
                 Some(t) => {
                     let q = closest_point_on_triangle(point, &t);
                     let d = sub(q, point);
