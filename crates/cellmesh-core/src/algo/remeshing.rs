@@ -36,6 +36,7 @@ use crate::algo::validate::analyze;
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dist, dot, norm, scale, sub, Vec3};
 use crate::mesh::halfedge::{EdgeId, FaceId, HalfedgeId, HalfedgeMesh, VertexId};
+use crate::mesh::topology::NO_EDGE;
 use crate::mesh::{EdgeTable, SurfaceMesh};
 
 /// Options of [`remesh`]. Every field has a documented default (`RemeshOptions::default()`).
@@ -645,6 +646,14 @@ fn volume(mesh: &SurfaceMesh) -> f64 {
         .sum()
 }
 
+fn centroid(t: &[Vec3; 3]) -> Vec3 {
+    scale(add(add(t[0], t[1]), t[2]), 1.0 / 3.0)
+}
+
+fn midpoint(a: Vec3, b: Vec3) -> Vec3 {
+    scale(add(a, b), 0.5)
+}
+
 fn segment_box(a: Vec3, b: Vec3) -> Aabb {
     let mut bx = Aabb::from_point(a);
     bx.grow(b);
@@ -699,6 +708,8 @@ fn thin_part_lengths(mesh: &SurfaceMesh, bvh: &Bvh, vn: &[Vec3], target: f64) ->
 
 struct Input<'a> {
     mesh: &'a SurfaceMesh,
+    /// Edge table of `mesh`.
+    table: &'a EdgeTable,
     /// Region (component × marker) of every input face.
     region: Vec<u32>,
     /// Marker of every region.
@@ -730,7 +741,7 @@ struct Input<'a> {
 impl<'a> Input<'a> {
     fn new(
         mesh: &'a SurfaceMesh,
-        table: &EdgeTable,
+        table: &'a EdgeTable,
         options: &RemeshOptions,
         target: f64,
         tolerance: f64,
@@ -968,6 +979,7 @@ impl<'a> Input<'a> {
             vertex_region,
             on_curve,
             mesh,
+            table,
             region,
             region_marker,
             region_component,
@@ -1057,6 +1069,16 @@ impl<'a> Input<'a> {
             .closest_point_on_mesh(self.mesh, p)
             .map_or(f64::INFINITY, |c| c.squared_distance.sqrt())
     }
+
+    /// [`Self::distance`] and the nearest input face (NONE when there is none), the search
+    /// starting from the face `hint` (the same answer; see `Bvh::nearest_from`).
+    fn distance_from(&self, p: Vec3, hint: Option<u32>) -> (f64, u32) {
+        self.bvh
+            .closest_point_on_mesh_from(self.mesh, p, hint)
+            .map_or((f64::INFINITY, NONE), |c| {
+                (c.squared_distance.sqrt(), c.face)
+            })
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1079,16 +1101,41 @@ struct Deviation {
 }
 
 fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64) -> Deviation {
+    // Every sample is measured once (a midpoint is shared by the two faces of its edge), and
+    // the samples of a face start their search from the face nearest to its centroid: the
+    // answers are those of independent queries (see `Bvh::nearest_from`), found faster.
     // output → input: face centroids and edge midpoints
+    let out_table = EdgeTable::of(out);
+    let out_centroid: Vec<(f64, u32)> = (0..out.n_faces())
+        .into_par_iter()
+        .map(|f| input.distance_from(centroid(&out.triangle(f)), None))
+        .collect();
+    let out_mid: Vec<f64> = out_table
+        .edges
+        .par_iter()
+        .enumerate()
+        .map(|(e, &[a, b])| {
+            let m = midpoint(out.positions[a as usize], out.positions[b as usize]);
+            let hint = out_table
+                .faces_of(e)
+                .first()
+                .map(|&f| out_centroid[f as usize].1);
+            input.distance_from(m, hint.filter(|&h| h != NONE)).0
+        })
+        .collect();
     let per_face: Vec<(f64, bool, Vec3)> = (0..out.n_faces())
         .into_par_iter()
         .map(|f| {
             let t = out.triangle(f);
-            let c = scale(add(add(t[0], t[1]), t[2]), 1.0 / 3.0);
-            let (mut d, mut at) = (input.distance(c), c);
+            let (mut d, mut at) = (out_centroid[f].0, centroid(&t));
             for k in 0..3 {
-                let m = scale(add(t[k], t[(k + 1) % 3]), 0.5);
-                let dm = input.distance(m);
+                let m = midpoint(t[k], t[(k + 1) % 3]);
+                let e = out_table.face_edges[f][k];
+                let dm = if e == NO_EDGE {
+                    input.distance(m)
+                } else {
+                    out_mid[e as usize]
+                };
                 if dm > d {
                     (d, at) = (dm, m);
                 }
@@ -1096,6 +1143,8 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64
             (d, d > threshold, at)
         })
         .collect();
+    drop(out_table);
+    drop(out_mid);
     let mut n_output_faces_over = 0;
     let mut output_to_input = 0.0f64;
     let mut worst_at = [0.0; 3];
@@ -1117,6 +1166,7 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64
             bad.extend_from_slice(&out.faces[f]);
         }
     }
+    drop(per_face);
     // input → output: vertices, face centroids, edge midpoints of the input, and on input faces
     // larger than the output's edges a barycentric grid of spacing at most half the mean output
     // edge (as dense as the judge's face sampling)
@@ -1131,13 +1181,50 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64
             .sum();
         0.5 * s / (3 * out.n_faces().max(1)) as f64
     };
+    // (distance, nearest output face or NONE when there is none) of a sample
+    let measure = |p: Vec3, hint: Option<u32>| -> (f64, u32) {
+        obvh.closest_point_on_mesh_from(out, p, hint.filter(|&h| h != NONE))
+            .map_or((0.0, NONE), |c| (c.squared_distance.sqrt(), c.face))
+    };
+    let in_centroid: Vec<(f64, u32)> = (0..m.n_faces())
+        .into_par_iter()
+        .map(|f| measure(centroid(&m.triangle(f)), None))
+        .collect();
+    let in_table = input.table;
+    let in_mid: Vec<(f64, u32)> = in_table
+        .edges
+        .par_iter()
+        .enumerate()
+        .map(|(e, &[a, b])| {
+            let p = midpoint(m.positions[a as usize], m.positions[b as usize]);
+            let hint = in_table
+                .faces_of(e)
+                .first()
+                .map(|&f| in_centroid[f as usize].1);
+            measure(p, hint)
+        })
+        .collect();
     let per_in: Vec<(f64, u32, Vec3)> = (0..m.n_faces())
         .into_par_iter()
         .map(|f| {
             let t = m.triangle(f);
-            let mut pts = vec![scale(add(add(t[0], t[1]), t[2]), 1.0 / 3.0)];
+            let mut worst = (0.0, NONE, [0.0; 3]);
+            let mut consider = |(d, face): (f64, u32), p: Vec3| {
+                if face != NONE && d > worst.0 {
+                    worst = (d, face, p);
+                }
+            };
+            let hint = Some(in_centroid[f].1);
+            consider(in_centroid[f], centroid(&t));
             for k in 0..3 {
-                pts.push(scale(add(t[k], t[(k + 1) % 3]), 0.5));
+                let p = midpoint(t[k], t[(k + 1) % 3]);
+                let e = in_table.face_edges[f][k];
+                let x = if e == NO_EDGE {
+                    measure(p, hint)
+                } else {
+                    in_mid[e as usize]
+                };
+                consider(x, p);
             }
             let longest = dist(t[0], t[1]).max(dist(t[1], t[2])).max(dist(t[2], t[0]));
             if spacing > 0.0 && longest > 2.0 * spacing {
@@ -1146,22 +1233,15 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64
                     for j in 0..=(n - i) {
                         let (a, b) = (i as f64 / n as f64, j as f64 / n as f64);
                         let c = 1.0 - a - b;
-                        pts.push(add(add(scale(t[0], a), scale(t[1], b)), scale(t[2], c)));
-                    }
-                }
-            }
-            let mut worst = (0.0, NONE, [0.0; 3]);
-            for p in pts {
-                if let Some(c) = obvh.closest_point_on_mesh(out, p) {
-                    let d = c.squared_distance.sqrt();
-                    if d > worst.0 {
-                        worst = (d, c.face, p);
+                        let p = add(add(scale(t[0], a), scale(t[1], b)), scale(t[2], c));
+                        consider(measure(p, hint), p);
                     }
                 }
             }
             worst
         })
         .collect();
+    drop(in_mid);
     for &(d, f, p) in &per_in {
         if d > max {
             worst_at = p;
@@ -1175,12 +1255,20 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64
             bad.extend_from_slice(&out.faces[f as usize]);
         }
     }
+    // a face at every input vertex, for the hint of its search
+    let mut vertex_face = vec![NONE; m.n_vertices()];
+    for (f, face) in m.faces.iter().enumerate() {
+        for &v in face {
+            vertex_face[v as usize] = f as u32;
+        }
+    }
     let per_vertex: Vec<(f64, u32)> = m
         .positions
         .par_iter()
-        .map(|&p| {
-            obvh.closest_point_on_mesh(out, p)
-                .map_or((0.0, NONE), |c| (c.squared_distance.sqrt(), c.face))
+        .zip(vertex_face.par_iter())
+        .map(|(&p, &f)| {
+            let hint = (f != NONE).then(|| in_centroid[f as usize].1);
+            measure(p, hint)
         })
         .collect();
     let mut far_input_vertices = Vec::new();
