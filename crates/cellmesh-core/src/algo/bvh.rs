@@ -932,6 +932,27 @@ mod tests {
     }
 
     #[test]
+    fn a_hint_never_changes_the_nearest_face() {
+        // points near the surface, at its vertices (where several faces tie: the smallest id
+        // wins) and far away, each with hints near and far
+        let m = crate::shapes::icosphere(1.0, 3);
+        let bvh = Bvh::of_faces(&m);
+        let mut points: Vec<Vec3> = m.positions.clone();
+        for (i, p) in m.positions.iter().enumerate() {
+            let s = 0.9 + 0.3 * ((i * 37 % 17) as f64 / 17.0);
+            points.push(p.map(|x| x * s + 0.01 * (i % 5) as f64));
+        }
+        points.push([7.0, -3.0, 2.0]);
+        for (i, &p) in points.iter().enumerate() {
+            let plain = bvh.closest_point_on_mesh(&m, p).unwrap();
+            for hint in [0u32, (i * 13 % m.n_faces()) as u32, plain.face, u32::MAX] {
+                let hinted = bvh.closest_point_on_mesh_from(&m, p, Some(hint)).unwrap();
+                assert_eq!(hinted, plain, "point {i}, hint {hint}");
+            }
+        }
+    }
+
+    #[test]
     fn closest_point_regions() {
         let close = |p: Vec3, q: Vec3| (0..3).all(|k| (p[k] - q[k]).abs() < 1e-12);
         let t = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];

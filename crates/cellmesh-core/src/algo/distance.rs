@@ -21,7 +21,8 @@ use rayon::prelude::*;
 use crate::algo::bvh::Bvh;
 use crate::error::{Error, Result};
 use crate::geometry::{add, scale, Vec3};
-use crate::mesh::SurfaceMesh;
+use crate::mesh::topology::NO_EDGE;
+use crate::mesh::{EdgeTable, SurfaceMesh};
 
 /// Statistics of a one-sided distance (see the module documentation).
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
@@ -119,20 +120,13 @@ pub fn one_sided_distance(from: &SurfaceMesh, to: &SurfaceMesh) -> Result<OneSid
             "distance to a mesh without faces is undefined".into(),
         ));
     }
-    let samples = sample_points(from);
     let bvh = Bvh::of_faces(to);
-    let d2: Vec<f64> = samples
-        .par_iter()
-        .map(|&p| {
-            bvh.closest_point_on_mesh(to, p)
-                .map_or(f64::INFINITY, |c| c.squared_distance)
-        })
-        .collect();
+    let d2 = sample_squared_distances(from, to, &bvh);
     let mut out = OneSidedDistance {
-        n_samples: samples.len(),
+        n_samples: d2.len(),
         ..Default::default()
     };
-    if samples.is_empty() {
+    if d2.is_empty() {
         return Ok(out);
     }
     let (mut sum, mut sum2) = (0.0, 0.0);
@@ -145,12 +139,109 @@ pub fn one_sided_distance(from: &SurfaceMesh, to: &SurfaceMesh) -> Result<OneSid
             best = i;
         }
     }
-    let n = samples.len() as f64;
+    let n = d2.len() as f64;
     out.max = d2[best].sqrt();
     out.mean = sum / n;
     out.rms = (sum2 / n).sqrt();
-    out.argmax = samples[best];
+    out.argmax = sample_point(from, best);
     Ok(out)
+}
+
+/// Sample `i` of [`sample_points`] (`i` below their number), without building them all.
+fn sample_point(mesh: &SurfaceMesh, i: usize) -> Vec3 {
+    let mut used = vec![false; mesh.positions.len()];
+    for f in &mesh.faces {
+        for &v in f {
+            used[v as usize] = true;
+        }
+    }
+    let n_used = used.iter().filter(|&&u| u).count();
+    if i < n_used {
+        let v = used
+            .iter()
+            .enumerate()
+            .filter(|(_, &u)| u)
+            .nth(i)
+            .expect("a used vertex")
+            .0;
+        return mesh.positions[v];
+    }
+    let nf = mesh.faces.len();
+    let t = |f: usize| mesh.faces[f].map(|v| mesh.positions[v as usize]);
+    if i < n_used + nf {
+        let [a, b, c] = t(i - n_used);
+        return scale(add(add(a, b), c), 1.0 / 3.0);
+    }
+    let j = i - n_used - nf;
+    let p = t(j / 3);
+    let k = j % 3;
+    scale(add(p[k], p[(k + 1) % 3]), 0.5)
+}
+
+/// Squared distances from the samples of `from` (in the order of [`sample_points`]) to `to`.
+///
+/// The same values as one closest-point query per sample, with less work: a midpoint shared by
+/// two faces is measured once, and the searches for a face's midpoints and vertices start from
+/// the face nearest to its centroid ([`Bvh::closest_point_on_mesh_from`], same answers).
+fn sample_squared_distances(from: &SurfaceMesh, to: &SurfaceMesh, bvh: &Bvh) -> Vec<f64> {
+    const NONE: u32 = u32::MAX;
+    let measure = |p: Vec3, hint: Option<u32>| -> (f64, u32) {
+        bvh.closest_point_on_mesh_from(to, p, hint)
+            .map_or((f64::INFINITY, NONE), |c| (c.squared_distance, c.face))
+    };
+    let hint = |f: u32| (f != NONE).then_some(f);
+    let centroids: Vec<(f64, u32)> = from
+        .faces
+        .par_iter()
+        .map(|f| {
+            let [a, b, c] = f.map(|v| from.positions[v as usize]);
+            measure(scale(add(add(a, b), c), 1.0 / 3.0), None)
+        })
+        .collect();
+    let table = EdgeTable::of(from);
+    let edges: Vec<f64> = table
+        .edges
+        .par_iter()
+        .enumerate()
+        .map(|(e, &[a, b])| {
+            let p = scale(
+                add(from.positions[a as usize], from.positions[b as usize]),
+                0.5,
+            );
+            let near = table
+                .faces_of(e)
+                .first()
+                .and_then(|&f| hint(centroids[f as usize].1));
+            measure(p, near).0
+        })
+        .collect();
+    let mut vertex_face = vec![NONE; from.positions.len()];
+    for (f, face) in from.faces.iter().enumerate() {
+        for &v in face {
+            vertex_face[v as usize] = f as u32;
+        }
+    }
+    let mut out: Vec<f64> = vertex_face
+        .par_iter()
+        .enumerate()
+        .filter(|(_, &f)| f != NONE)
+        .map(|(v, &f)| measure(from.positions[v], hint(centroids[f as usize].1)).0)
+        .collect();
+    out.reserve(from.faces.len() * 4);
+    out.extend(centroids.iter().map(|x| x.0));
+    for (f, face) in from.faces.iter().enumerate() {
+        for k in 0..3 {
+            let e = table.face_edges[f][k];
+            out.push(if e == NO_EDGE {
+                // both ends are the same vertex: the midpoint is that vertex
+                let p = from.positions[face[k] as usize];
+                measure(scale(add(p, p), 0.5), hint(centroids[f].1)).0
+            } else {
+                edges[e as usize]
+            });
+        }
+    }
+    out
 }
 
 /// Both one-sided distances between `a` and `b` (see the module documentation).
@@ -216,6 +307,33 @@ mod tests {
         assert!(d.a_to_b.max > 0.01 && d.a_to_b.max < 0.1, "{:?}", d.a_to_b);
         // the coarse vertices are on the fine mesh's vertex set, centroids slightly inside
         assert!(d.b_to_a.max < d.a_to_b.max);
+    }
+
+    #[test]
+    fn shared_and_hinted_queries_give_the_plain_answers() {
+        // a noisy sphere (with an unreferenced vertex and a face repeating a vertex) against a
+        // coarser one: every sample's value equals an independent query, every argmax a sample
+        let mut a = icosphere(1.0, 3);
+        for (i, p) in a.positions.iter_mut().enumerate() {
+            let s = 1.0 + 0.02 * ((i * 7919 % 101) as f64 / 101.0 - 0.5);
+            *p = p.map(|x| x * s);
+        }
+        a.positions.push([5.0, 5.0, 5.0]);
+        a.faces.push([0, 0, 1]);
+        a.markers.push(0);
+        let b = icosphere(1.0, 2);
+        let bvh = Bvh::of_faces(&b);
+        let samples = sample_points(&a);
+        let fast = sample_squared_distances(&a, &b, &bvh);
+        assert_eq!(fast.len(), samples.len());
+        for (i, p) in samples.iter().enumerate() {
+            let plain = bvh.closest_point_on_mesh(&b, *p).unwrap().squared_distance;
+            assert_eq!(fast[i].to_bits(), plain.to_bits(), "sample {i}");
+            assert_eq!(sample_point(&a, i), *p);
+        }
+        let d = one_sided_distance(&a, &b).unwrap();
+        assert_eq!(d.n_samples, samples.len());
+        assert!(samples.contains(&d.argmax));
     }
 
     #[test]
