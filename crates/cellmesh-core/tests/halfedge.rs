@@ -46,7 +46,10 @@ fn counts_and_valences_of_icosphere() {
     let total: usize = (0..162).map(|v| h.valence(VertexId(v))).sum();
     assert_eq!(total, 2 * 480);
     // the 12 original icosahedron vertices keep valence 5
-    assert_eq!((0..162).filter(|&v| h.valence(VertexId(v)) == 5).count(), 12);
+    assert_eq!(
+        (0..162).filter(|&v| h.valence(VertexId(v)) == 5).count(),
+        12
+    );
     assert!((0..162).all(|v| !h.is_boundary_vertex(VertexId(v))));
 }
 
@@ -85,34 +88,62 @@ fn one_ring_is_ordered_with_the_gap_last() {
 fn non_manifold_input_is_refused_with_the_element() {
     // bow-tie: non-manifold vertex 0
     let e = HalfedgeMesh::from_surface(&shapes::bowtie_tetrahedra()).unwrap_err();
-    assert!(matches!(&e, Error::InvalidMesh(s) if s.contains("vertex 0") && s.contains("repair")), "{e}");
+    assert!(
+        matches!(&e, Error::InvalidMesh(s) if s.contains("vertex 0") && s.contains("repair")),
+        "{e}"
+    );
     // three faces on edge [0, 1]
     let m = SurfaceMesh::new(
-        vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]],
+        vec![
+            [0.0; 3],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, -1.0, 0.0],
+            [0.0, 0.0, 1.0],
+        ],
         vec![[0, 1, 2], [1, 0, 3], [0, 1, 4]],
     )
     .unwrap();
     let e = HalfedgeMesh::from_surface(&m).unwrap_err();
-    assert!(matches!(&e, Error::InvalidMesh(s) if s.contains("[0, 1]")), "{e}");
+    assert!(
+        matches!(&e, Error::InvalidMesh(s) if s.contains("[0, 1]")),
+        "{e}"
+    );
     // repeated index
     let m = SurfaceMesh::new(vec![[0.0; 3], [1.0, 0.0, 0.0]], vec![[0, 1, 1]]).unwrap();
     let e = HalfedgeMesh::from_surface(&m).unwrap_err();
-    assert!(matches!(&e, Error::InvalidMesh(s) if s.contains("face 0")), "{e}");
+    assert!(
+        matches!(&e, Error::InvalidMesh(s) if s.contains("face 0")),
+        "{e}"
+    );
     // a flipped face: inconsistent orientation
     let mut m = shapes::icosphere(1.0, 1);
     m.faces[3].swap(1, 2);
     let e = HalfedgeMesh::from_surface(&m).unwrap_err();
-    assert!(matches!(&e, Error::InvalidMesh(s) if s.contains("orientation")), "{e}");
+    assert!(
+        matches!(&e, Error::InvalidMesh(s) if s.contains("orientation")),
+        "{e}"
+    );
     // two cones touching at their apex (boundary fans): non-manifold vertex
     let mut m = shapes::open_cone(1.0, 1.0, 5);
     let n = m.positions.len() as u32;
-    let mut p2: Vec<[f64; 3]> = m.positions[1..].iter().map(|p| [p[0], p[1], 2.0 - p[2]]).collect();
+    let mut p2: Vec<[f64; 3]> = m.positions[1..]
+        .iter()
+        .map(|p| [p[0], p[1], 2.0 - p[2]])
+        .collect();
     m.positions.append(&mut p2);
-    let extra: Vec<[u32; 3]> = m.faces.iter().map(|f| [0, f[2] + n - 1, f[1] + n - 1]).collect();
+    let extra: Vec<[u32; 3]> = m
+        .faces
+        .iter()
+        .map(|f| [0, f[2] + n - 1, f[1] + n - 1])
+        .collect();
     m.faces.extend(extra);
     m.markers.resize(m.faces.len(), 0);
     let e = HalfedgeMesh::from_surface(&m).unwrap_err();
-    assert!(matches!(&e, Error::InvalidMesh(s) if s.contains("vertex 0")), "{e}");
+    assert!(
+        matches!(&e, Error::InvalidMesh(s) if s.contains("vertex 0")),
+        "{e}"
+    );
 }
 
 #[test]
@@ -186,7 +217,11 @@ fn split_interior_and_boundary_edges() {
     let (m0, m1) = (h.marker(f0), h.marker(f1));
     let mid = {
         let (p, q) = (h.position(a), h.position(b));
-        [(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0, (p[2] + q[2]) / 2.0]
+        [
+            (p[0] + q[0]) / 2.0,
+            (p[1] + q[1]) / 2.0,
+            (p[2] + q[2]) / 2.0,
+        ]
     };
     let v = h.split_edge(e, mid).unwrap();
     h.check().unwrap();
@@ -228,8 +263,12 @@ fn remove_vertex_and_fill_loop() {
     assert_eq!(h.n_faces(), m.n_faces() - n);
     // an invalid triangulation is refused and changes nothing
     let before = h.to_surface();
-    assert!(h.fill_loop(&hole, &[[0, 1, 2], [0, 1, 3], [0, 3, 4]], 7).is_err());
-    assert!(h.fill_loop(&hole, &[[0, 2, 1], [0, 3, 2], [0, 4, 3]], 7).is_err());
+    assert!(h
+        .fill_loop(&hole, &[[0, 1, 2], [0, 1, 3], [0, 3, 4]], 7)
+        .is_err());
+    assert!(h
+        .fill_loop(&hole, &[[0, 2, 1], [0, 3, 2], [0, 4, 3]], 7)
+        .is_err());
     assert_eq!(h.to_surface(), before);
     // fan from hole[0]
     let tris: Vec<[usize; 3]> = (1..n - 1).map(|i| [0, i, i + 1]).collect();
@@ -303,5 +342,35 @@ proptest! {
         prop_assert_eq!(a.n_nonmanifold_edges, 0);
         prop_assert_eq!(a.n_nonmanifold_vertices, 0);
         prop_assert_eq!(a.n_inconsistently_oriented_edges, 0);
+    }
+}
+
+#[test]
+fn undo_split_restores_the_mesh_exactly() {
+    // on closed and open meshes, also after edits that leave deleted elements behind
+    let mut all = closed_shapes();
+    all.push(shapes::open_cone(1.0, 1.0, 9));
+    for s in all {
+        let mut m = HalfedgeMesh::from_surface(&s).unwrap();
+        let _ = m.flip(EdgeId(3));
+        let h = EdgeId(5).halfedge(0);
+        if m.collapse_obstacle(h).is_none() {
+            m.collapse(h, m.position(m.to_vertex(h))).unwrap();
+        }
+        for e in 0..m.edge_capacity() as u32 {
+            let e = EdgeId(e);
+            if m.is_edge_deleted(e) {
+                assert!(m.split_checkpoint(e).is_none());
+                continue;
+            }
+            let before = format!("{m:?}");
+            let checkpoint = m.split_checkpoint(e).unwrap();
+            let [a, b] = m.edge_vertices(e);
+            let mid = [0, 1, 2].map(|k| 0.5 * (m.position(a)[k] + m.position(b)[k]));
+            let v = m.split_edge(e, mid).unwrap();
+            m.set_position(v, [mid[0] + 0.01, mid[1], mid[2]]);
+            m.undo_split(checkpoint);
+            assert_eq!(format!("{m:?}"), before, "edge {}", e.0);
+        }
     }
 }

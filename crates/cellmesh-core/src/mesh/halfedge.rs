@@ -632,6 +632,94 @@ impl HalfedgeMesh {
         Ok(())
     }
 
+    /// What a [`Self::split_edge`] of `e` will change, to undo it exactly with
+    /// [`Self::undo_split`] (instead of cloning the whole mesh to try a split). `None` when the
+    /// edge does not exist.
+    pub fn split_checkpoint(&self, e: EdgeId) -> Option<SplitCheckpoint> {
+        if e.idx() >= self.edge_deleted.len() || self.edge_deleted[e.idx()] {
+            return None;
+        }
+        let (h, t) = (e.halfedge(0).0, e.halfedge(1).0);
+        let hs = [
+            h,
+            t,
+            self.halfedge_next[h as usize],
+            self.halfedge_prev[h as usize],
+            self.halfedge_next[t as usize],
+            self.halfedge_prev[t as usize],
+        ];
+        let halfedges = hs.map(|x| {
+            if x == NONE {
+                return (NONE, [NONE; 4]);
+            }
+            let i = x as usize;
+            (
+                x,
+                [
+                    self.halfedge_to[i],
+                    self.halfedge_next[i],
+                    self.halfedge_prev[i],
+                    self.halfedge_face[i],
+                ],
+            )
+        });
+        let faces = [h, t].map(|x| {
+            let f = self.halfedge_face[x as usize];
+            (
+                f,
+                if f == NONE {
+                    NONE
+                } else {
+                    self.face_halfedge[f as usize]
+                },
+            )
+        });
+        let b = self.halfedge_to[h as usize];
+        Some(SplitCheckpoint {
+            n_vertices: self.positions.len(),
+            n_halfedges: self.halfedge_to.len(),
+            n_faces: self.face_halfedge.len(),
+            halfedges,
+            faces,
+            outgoing: (b, self.vertex_outgoing[b as usize]),
+        })
+    }
+
+    /// Put the mesh back as it was when `checkpoint` was taken, which must be just before one
+    /// [`Self::split_edge`] of its edge (moving the new vertex in between is allowed; any other
+    /// edit is not).
+    pub fn undo_split(&mut self, checkpoint: SplitCheckpoint) {
+        let c = checkpoint;
+        self.positions.truncate(c.n_vertices);
+        self.vertex_deleted.truncate(c.n_vertices);
+        self.vertex_outgoing.truncate(c.n_vertices);
+        self.halfedge_to.truncate(c.n_halfedges);
+        self.halfedge_next.truncate(c.n_halfedges);
+        self.halfedge_prev.truncate(c.n_halfedges);
+        self.halfedge_face.truncate(c.n_halfedges);
+        self.edge_deleted.truncate(c.n_halfedges / 2);
+        self.face_halfedge.truncate(c.n_faces);
+        self.face_marker.truncate(c.n_faces);
+        self.face_deleted.truncate(c.n_faces);
+        // every record holds the value from before the split, so duplicates restore alike
+        for &(x, [to, next, prev, face]) in &c.halfedges {
+            if x == NONE {
+                continue;
+            }
+            let i = x as usize;
+            self.halfedge_to[i] = to;
+            self.halfedge_next[i] = next;
+            self.halfedge_prev[i] = prev;
+            self.halfedge_face[i] = face;
+        }
+        for &(f, h) in &c.faces {
+            if f != NONE {
+                self.face_halfedge[f as usize] = h;
+            }
+        }
+        self.vertex_outgoing[c.outgoing.0 as usize] = c.outgoing.1;
+    }
+
     /// Split edge `e` at `position` with a new vertex joined to the opposite vertex of each face
     /// on the edge. Each new face takes the marker of the face it was cut from. Returns the new
     /// vertex.
@@ -1257,6 +1345,20 @@ impl std::fmt::Display for FlipObstacle {
             FlipObstacle::LowValence => "an end vertex would drop below valence 3",
         })
     }
+}
+
+/// The state a [`HalfedgeMesh::split_edge`] changes (see [`HalfedgeMesh::split_checkpoint`]).
+#[derive(Debug, Clone, Copy)]
+pub struct SplitCheckpoint {
+    n_vertices: usize,
+    n_halfedges: usize,
+    n_faces: usize,
+    /// (halfedge, [to, next, prev, face]) of the edge's halfedges and their neighbours.
+    halfedges: [(u32, [u32; 4]); 6],
+    /// (face, its halfedge) of the faces on the edge (NONE on a boundary).
+    faces: [(u32, u32); 2],
+    /// (vertex, outgoing halfedge) of the edge's head.
+    outgoing: (u32, u32),
 }
 
 /// What [`HalfedgeMesh::collapse`] did.

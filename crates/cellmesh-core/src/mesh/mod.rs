@@ -7,7 +7,7 @@ pub mod tet;
 pub mod topology;
 pub mod weld;
 
-pub use halfedge::{EdgeId, FaceId, HalfedgeId, HalfedgeMesh, VertexId};
+pub use halfedge::{EdgeId, FaceId, HalfedgeId, HalfedgeMesh, SplitCheckpoint, VertexId};
 pub use markers::{Marker, MarkerTable};
 pub use surface::SurfaceMesh;
 pub use tet::TetMesh;
