@@ -1,5 +1,7 @@
 """Benchmark: the default `condition` pipeline on a large (≈1M-face) raw-like input: wall time and peak
-memory, in a fresh process so the peak is the pipeline's own.
+memory, in a fresh process so the peak is the pipeline's own, with the time of every stage and of
+the phases of repair and remesh (their reports' ``seconds``) and the CPU time (the machine may be
+shared: CPU time / 2 bounds the wall time on 2 idle cores from below).
 
 The input is a jagged marching-cubes surface of a noisy voxelised ball (cellmesh.datasets.noisy_sphere)
 at a voxel size that gives about --faces faces, like a raw segmentation mesh. Target: under 60 s on
@@ -23,13 +25,19 @@ from cellmesh import datasets
 voxel = float(sys.argv[1])
 m = datasets.noisy_sphere(1.0, voxel_size=voxel, noise=0.25, seed=1)
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+r0 = resource.getrusage(resource.RUSAGE_SELF)
 t = time.perf_counter()
-out, report = cellmesh.condition(m)
+out, report = cellmesh.condition(m, strict=False)
 dt = time.perf_counter() - t
-print(json.dumps({"faces_in": int(m.n_faces), "faces_out": int(out.n_faces), "seconds": dt,
-                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-                  "rss_before_mb": base / 1024, "ok": report.verification.ok,
-                  "steps": {k: round(v, 3) for k, v in report.seconds.items()}}))
+r1 = resource.getrusage(resource.RUSAGE_SELF)
+cpu = (r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime)
+phases = lambda r: {k: round(v, 2) for k, v in (getattr(r, "seconds", None) or {}).items()}
+print(json.dumps({"faces_in": int(m.n_faces), "faces_out": int(out.n_faces), "seconds": dt, "cpu_seconds": cpu,
+                  "peak_rss_mb": r1.ru_maxrss / 1024, "rss_before_mb": base / 1024,
+                  "ok": report.verification.ok,
+                  "failed": [str(c) for c in report.verification.failed if c.required],
+                  "steps": {k: round(v, 3) for k, v in report.seconds.items()},
+                  "repair_steps": phases(report.repair), "remesh_phases": phases(report.remesh)}))
 """
 
 
@@ -49,10 +57,16 @@ def main(argv=None) -> None:
         runs.append(json.loads(p.stdout.strip().splitlines()[-1]))
         print(json.dumps(runs[-1]))
     med = statistics.median(r["seconds"] for r in runs)
+    cpu = statistics.median(r["cpu_seconds"] for r in runs)
     peak = max(r["peak_rss_mb"] for r in runs)
     print(f"condition on {runs[0]['faces_in']} faces → {runs[0]['faces_out']}: median {med:.1f} s "
-          f"(target < 60 s), peak RSS {peak:.0f} MB including the input's construction (target < 2048 MB), "
-          f"verification {'passed' if all(r['ok'] for r in runs) else 'FAILED'}")
+          f"(target < 60 s; CPU {cpu:.1f} s, i.e. ≥ {cpu / 2:.1f} s on 2 idle cores), "
+          f"peak RSS {peak:.0f} MB including the input's construction (target < 2048 MB), "
+          f"verification {'passed' if all(r['ok'] for r in runs) else 'FAILED: ' + '; '.join(runs[0]['failed'])}")
+    for stage, secs in runs[0]["steps"].items():
+        inner = runs[0]["repair_steps"] if stage == "repair" else runs[0]["remesh_phases"] if stage == "remesh" else {}
+        detail = ", ".join(f"{k} {v:.1f}" for k, v in inner.items() if v >= 0.05)
+        print(f"  {stage:8s} {secs:7.1f} s" + (f"  ({detail})" if detail else ""))
 
 
 if __name__ == "__main__":
