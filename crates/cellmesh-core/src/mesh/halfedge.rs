@@ -825,16 +825,31 @@ impl HalfedgeMesh {
                 return Some(CollapseObstacle::LowValence);
             }
         }
-        // common neighbours of v0 and v1 other than c and d break the link condition
+        // common neighbours of v0 and v1 other than c and d break the link condition (v1's ring
+        // is listed once in a fixed buffer instead of walking every neighbour's ring)
+        const RING: usize = 64;
+        let mut ring1 = [VertexId::NONE; RING];
+        let mut n1 = 0;
+        for h1 in self.outgoing_halfedges(v1) {
+            if n1 == RING {
+                n1 = usize::MAX;
+                break;
+            }
+            ring1[n1] = self.to_vertex(h1);
+            n1 += 1;
+        }
         for h0 in self.outgoing_halfedges(v0) {
             let w = self.to_vertex(h0);
             if w == v1 || Some(w) == c || Some(w) == d {
                 continue;
             }
-            if self
-                .outgoing_halfedges(w)
-                .any(|hw| self.to_vertex(hw) == v1)
-            {
+            let common = if n1 == usize::MAX {
+                self.outgoing_halfedges(w)
+                    .any(|hw| self.to_vertex(hw) == v1)
+            } else {
+                ring1[..n1].contains(&w)
+            };
+            if common {
                 return Some(CollapseObstacle::LinkCondition);
             }
         }
