@@ -230,8 +230,7 @@ fn sample_squared_distances(from: &SurfaceMesh, to: &SurfaceMesh, bvh: &Bvh) -> 
     out.reserve(from.faces.len() * 4);
     out.extend(centroids.iter().map(|x| x.0));
     for (f, face) in from.faces.iter().enumerate() {
-        for k in 0..3 {
-            let e = table.face_edges[f][k];
+        for (k, &e) in table.face_edges[f].iter().enumerate() {
             out.push(if e == NO_EDGE {
                 // both ends are the same vertex: the midpoint is that vertex
                 let p = from.positions[face[k] as usize];
