@@ -75,6 +75,10 @@ class RemeshReport:
     untangled_faces_added: int = 0
     #: wall time per step, seconds ({step: seconds}, in run order; ignored by ==)
     seconds: dict = field(default_factory=dict, compare=False)
+    #: thin faces of that refill that its local smoothing raised above ``min_angle``
+    untangled_faces_shaped: int = 0
+    #: collapses that removed two opposite valence 5-7 pairs meeting across an edge
+    n_valence_collapses: int = 0
     marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
     marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 
@@ -102,8 +106,10 @@ def remesh(
     Parameters
     ----------
     target_edge_length : float, optional
-        Target edge length L (default: the input's mean edge length); in adaptive mode the length on
-        flat parts.
+        Target edge length L (default: the input's mean edge length; with the default, a run that
+        misses the tolerance, or an isotropic output of at most 50k faces whose angle standard
+        deviation exceeds 6°, is repeated with a shorter L and the best run is kept); in adaptive mode
+        the length on flat parts.
     adaptive : bool
         Shrink edges where the surface bends so the chord error stays below a quarter of the tolerance
         (down to ``adaptive_min_ratio`` × L, default 0.2).

@@ -101,6 +101,12 @@ pub struct RemeshReport {
     pub n_splits: usize,
     /// Edge collapses.
     pub n_collapses: usize,
+    /// Faces below `min_angle` left by the last-resort untangle's refill that its local
+    /// smoothing (with flips) raised above it.
+    pub untangled_faces_shaped: usize,
+    /// Of those, collapses that removed valence defects (see the angle pass): two opposite
+    /// 5–7 pairs meeting across an edge, which flips cannot remove.
+    pub n_valence_collapses: usize,
     /// Edge flips.
     pub n_flips: usize,
     /// Vertex relocations of the angle pass.
@@ -191,13 +197,21 @@ const RETRY_MARGIN: f64 = 0.9;
 /// while the best output has at most `SMALL_RETRY_FACES` faces.
 const MAX_RETRIES: usize = 5;
 const SMALL_RETRY_FACES: usize = 50_000;
-/// Guarded relaxation rounds after each angle pass (see `State::polish`).
-const POLISH_ROUNDS: usize = 4;
+/// Guarded relaxation rounds after each angle pass (see `State::polish`): 12 up to
+/// `POLISH_LARGE_FACES` faces, 4 above (where each round costs seconds).
+const POLISH_ROUNDS: usize = 12;
+const POLISH_ROUNDS_LARGE: usize = 4;
+const POLISH_LARGE_FACES: usize = 500_000;
 
 /// Feature angle (degrees) of the retries when the first run rounded off sharp input edges.
 const RETRY_FEATURE_ANGLE: f64 = 60.0;
 /// Crease angle of the later far retries (an icosahedron's edges turn by 41.8°).
 const RETRY_FEATURE_ANGLE_FLAT: f64 = 35.0;
+/// Small isotropic outputs (at most `SMALL_RETRY_FACES` faces, no caller-given target length)
+/// whose angle standard deviation exceeds this (degrees) are retried with a shorter length,
+/// like runs that miss the tolerance: curved and faceted parts take up a smaller share of a
+/// finer mesh.
+const RETRY_ANGLE_STD: f64 = 6.0;
 
 /// Remesh `mesh` isotropically (or adaptively) with bounded deviation; see the module docs.
 ///
@@ -311,6 +325,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             &mut report,
         )?;
         let dev = cand.deviation.max;
+        let run_faces = cand.mesh.n_faces();
         let far_input = cand.deviation.input_to_output > RETRY_MARGIN * tolerance;
         // a run with retry creases that crosses itself or leaves more thin faces than the best
         // run so far (the creases of a raw mesh are noise, not features) turns them off again
@@ -327,8 +342,19 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         // (a run that reached the face cap is retried too: the cap grows as L shrinks)
         let large = chosen.as_ref().map_or(0, |c| c.0.mesh.n_faces()) > SMALL_RETRY_FACES;
         let best_dev = chosen.as_ref().map_or(dev, |c| c.0.deviation.max);
-        if best_dev <= aim * tolerance || retry == retries || (retry >= 2 && large) {
+        let spread = !options.adaptive
+            && !large
+            && run_faces <= SMALL_RETRY_FACES
+            && chosen
+                .as_ref()
+                .is_some_and(|c| c.0.angle_std > RETRY_ANGLE_STD);
+        if (best_dev <= aim * tolerance && !spread) || retry == retries || (retry >= 2 && large) {
             break;
+        }
+        if best_dev <= aim * tolerance {
+            // within the tolerance, but the angles spread too much: only shorten L
+            target *= 0.8;
+            continue;
         }
         if creases_hurt {
             run_options.feature_angle = None;
@@ -382,8 +408,10 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
                     .collect();
                 report.untangled_faces_removed = rep.faces_removed;
                 report.untangled_faces_added = rep.faces_added;
-                out = fixed;
-                pairs_left = self_intersecting_pairs(&out).len();
+                let (shaped, untangled_pairs) = shape_refill(&out, fixed, options.min_angle, &opts);
+                report.untangled_faces_shaped = shaped.1;
+                out = shaped.0;
+                pairs_left = untangled_pairs;
             }
         }
     }
@@ -410,9 +438,100 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             report.volume_change = (vout - vin) / vin.abs();
         }
     }
-    let _ = analyze; // topology is kept by construction (link condition); see the tests
     watch.lap(&mut report.seconds, "summary");
     Ok((out, report))
+}
+
+/// The refill of the last-resort untangle comes straight from hole filling, not from the angle
+/// pass: smooth the faces it added and two rings around them (angle-weighted smoothing with
+/// flips, open and marker boundaries sliding), and keep that when it crosses nothing and leaves
+/// fewer faces below `min_angle`. Returns the mesh, how many thin faces that removed, and the
+/// number of self-intersecting pairs of the returned mesh.
+fn shape_refill(
+    before: &SurfaceMesh,
+    fixed: SurfaceMesh,
+    min_angle: f64,
+    strict: &IntersectionRemovalOptions,
+) -> ((SurfaceMesh, usize), usize) {
+    use crate::algo::smoothing::{smooth, SmoothOptions};
+    let key = |p: &Vec3| p.map(f64::to_bits);
+    let old_vertex: std::collections::HashMap<[u64; 3], u32> = before
+        .positions
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (key(p), i as u32))
+        .collect();
+    let mut old_faces: std::collections::HashSet<[u32; 3]> = std::collections::HashSet::new();
+    for f in &before.faces {
+        let mut k = *f;
+        k.sort_unstable();
+        old_faces.insert(k);
+    }
+    let as_old: Vec<Option<u32>> = fixed
+        .positions
+        .iter()
+        .map(|p| old_vertex.get(&key(p)).copied())
+        .collect();
+    let mut mask = vec![false; fixed.n_vertices()];
+    for f in &fixed.faces {
+        let old = f.map(|v| as_old[v as usize]);
+        let is_new = match old {
+            [Some(a), Some(b), Some(c)] => {
+                let mut k = [a, b, c];
+                k.sort_unstable();
+                !old_faces.contains(&k)
+            }
+            _ => true,
+        };
+        if is_new {
+            for &v in f {
+                mask[v as usize] = true;
+            }
+        }
+    }
+    for _ring in 0..2 {
+        let grown: Vec<bool> = mask.clone();
+        for f in &fixed.faces {
+            if f.iter().any(|&v| grown[v as usize]) {
+                for &v in f {
+                    mask[v as usize] = true;
+                }
+            }
+        }
+    }
+    let thin = |m: &SurfaceMesh| {
+        (0..m.n_faces())
+            .filter(|&f| {
+                let t = m.triangle(f);
+                self::min_angle(t[0], t[1], t[2]) < min_angle
+            })
+            .count()
+    };
+    let pairs_fixed = self_intersecting_pairs(&fixed).len();
+    let n_before = thin(&fixed);
+    if n_before == 0 || !mask.iter().any(|&m| m) {
+        return ((fixed, 0), pairs_fixed);
+    }
+    let options = SmoothOptions {
+        iterations: 10,
+        vertex_mask: Some(mask),
+        preserve_volume: false,
+        ..SmoothOptions::default()
+    };
+    if let Ok((smoothed, _)) = smooth(&fixed, &options) {
+        let n_after = thin(&smoothed);
+        let pairs = self_intersecting_pairs(&smoothed).len();
+        // the strict rules too (near contacts TetGen rejects), as the untangle used them
+        let strict_clean = remove_self_intersections(&smoothed, strict)
+            .map(|(_, r)| r.pairs_before == 0)
+            .unwrap_or(false);
+        let same_topology =
+            analyze(&smoothed).ok().map(|a| a.betti) == analyze(&fixed).ok().map(|a| a.betti);
+        if n_after < n_before && pairs <= pairs_fixed && strict_clean && same_topology {
+            return ((smoothed, n_before - n_after), pairs);
+        }
+    }
+    ((fixed, 0), pairs_fixed)
 }
 
 /// One remeshing run at target length `target`: main rounds, smoothing, the angle pass and the
@@ -1063,6 +1182,22 @@ impl<'a> Input<'a> {
         ))
     }
 
+    /// The curve through input vertex `iv` when it lies inside one (on a curve, not a corner).
+    fn curve_through_vertex(&self, iv: u32) -> Option<u32> {
+        if !self.on_curve[iv as usize] || self.corner[iv as usize] {
+            return None;
+        }
+        let mut found = None;
+        let p = self.mesh.positions[iv as usize];
+        self.segment_bvh.for_each_in_box(&Aabb::from_point(p), |s| {
+            let [a, b] = self.segments[s as usize];
+            if (a == iv || b == iv) && found.is_none() {
+                found = Some(self.segment_curve[s as usize]);
+            }
+        });
+        found
+    }
+
     /// Distance from `p` to the whole input surface.
     fn distance(&self, p: Vec3) -> f64 {
         self.bvh
@@ -1443,7 +1578,10 @@ impl State {
             input.vertex_region[iv as usize],
             input.on_curve[iv as usize],
         );
-        if on_curve || region == NONE || self.hm.is_face_deleted(FaceId(f)) {
+        if on_curve {
+            return self.pin_on_curve(input, iv, f);
+        }
+        if region == NONE || self.hm.is_face_deleted(FaceId(f)) {
             return false;
         }
         let target = input.mesh.positions[iv as usize];
@@ -1461,17 +1599,65 @@ impl State {
             {
                 continue;
             }
-            let ok = self.hm.faces_around(v).iter().all(|&g| {
-                let n_old = self.hm.face_area_normal(g);
-                let t =
-                    self.hm
-                        .face_vertices(g)
-                        .map(|x| if x == v { target } else { self.hm.position(x) });
-                let n_new = cross(sub(t[1], t[0]), sub(t[2], t[0]));
-                let (a, b) = (norm(n_old), norm(n_new));
-                b > 1e-12 * a && dot(n_old, n_new) > 0.5 * a * b
-            });
-            if ok {
+            if self.move_keeps_faces(v, target) {
+                self.hm.set_position(v, target);
+                self.corner[v.idx()] = true;
+                self.anchor[v.idx()] = iv;
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Whether moving `v` to `p` keeps every face around it non-degenerate and turned by less
+    /// than 60°.
+    fn move_keeps_faces(&self, v: VertexId, p: Vec3) -> bool {
+        self.hm.faces_around(v).iter().all(|&g| {
+            let n_old = self.hm.face_area_normal(g);
+            let t = self
+                .hm
+                .face_vertices(g)
+                .map(|x| if x == v { p } else { self.hm.position(x) });
+            let n_new = cross(sub(t[1], t[0]), sub(t[2], t[0]));
+            let (a, b) = (norm(n_old), norm(n_new));
+            b > 1e-12 * a && dot(n_old, n_new) > 0.5 * a * b
+        })
+    }
+
+    /// [`Self::pin`] for an input vertex inside a constrained curve (an open boundary or a
+    /// marker interface): the output vertex of the same curve nearest to it, among the vertices
+    /// of output face `f` and their neighbours and within its local length, slides along the
+    /// curve onto it and is fixed there. So the output curve passes through the input curve's
+    /// vertices that stuck out (the turns of a jagged open rim, which the output's chords would
+    /// cut off by more than the tolerance). False when there is no such vertex or a face would
+    /// fold.
+    fn pin_on_curve(&mut self, input: &Input, iv: u32, f: u32) -> bool {
+        let Some(curve) = input.curve_through_vertex(iv) else {
+            return false;
+        };
+        if self.hm.is_face_deleted(FaceId(f)) {
+            return false;
+        }
+        let target = input.mesh.positions[iv as usize];
+        let mut near: Vec<VertexId> = Vec::new();
+        for v in self.hm.face_vertices(FaceId(f)) {
+            near.push(v);
+            near.extend(self.hm.vertices_around(v));
+        }
+        near.sort_unstable();
+        near.dedup();
+        let mut near: Vec<(f64, VertexId)> = near
+            .into_iter()
+            .filter(|&v| {
+                self.kind(v) == Kind::Curve
+                    && self.curve_neighbours(v).map(|c| c.0) == Some(curve)
+                    && dist(self.hm.position(v), target) <= self.size[v.idx()]
+            })
+            .map(|v| (dist(self.hm.position(v), target), v))
+            .collect();
+        near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        for (_, v) in near {
+            if self.move_keeps_faces(v, target) {
                 self.hm.set_position(v, target);
                 self.corner[v.idx()] = true;
                 self.anchor[v.idx()] = iv;
@@ -1606,7 +1792,8 @@ impl State {
         let mut watch = Stopwatch::start();
         self.improve_angles(input, min_angle, tolerance, report);
         watch.lap(&mut report.seconds, "angles");
-        self.polish(input, min_angle, POLISH_ROUNDS, report);
+        let rounds = self.polish_rounds();
+        self.polish(input, min_angle, tolerance, rounds, report);
         watch.reset();
         self.compact();
         watch.lap(&mut report.seconds, "compact");
@@ -2490,12 +2677,234 @@ impl State {
 
     /// Relaxation rounds after the angle pass that even out the angles (lower their spread)
     /// without taking any face below `min_angle` that was above it.
-    fn polish(&mut self, input: &Input, min_angle: f64, rounds: usize, report: &mut RemeshReport) {
+    fn polish_rounds(&self) -> usize {
+        if self.hm.n_faces() <= POLISH_LARGE_FACES {
+            POLISH_ROUNDS
+        } else {
+            POLISH_ROUNDS_LARGE
+        }
+    }
+
+    fn polish(
+        &mut self,
+        input: &Input,
+        min_angle: f64,
+        tolerance: f64,
+        rounds: usize,
+        report: &mut RemeshReport,
+    ) {
+        self.regularize(input, min_angle, tolerance, report);
         self.guard_angle = Some(min_angle);
         for _ in 0..rounds {
             self.round(input, report, false);
         }
         self.guard_angle = None;
+    }
+
+    /// The four vertices around interior edge `e` (its ends, then the two opposite vertices),
+    /// when all four are free interior vertices; the valence operations leave others alone.
+    fn free_quad(&self, e: EdgeId) -> Option<[VertexId; 4]> {
+        if self.hm.is_edge_deleted(e)
+            || self.edge_curve[e.idx()] != NONE
+            || self.hm.is_boundary_edge(e)
+        {
+            return None;
+        }
+        let h = e.halfedge(0);
+        let vs = [
+            self.hm.from_vertex(h),
+            self.hm.to_vertex(h),
+            self.hm.to_vertex(self.hm.next(h)),
+            self.hm.to_vertex(self.hm.next(h.twin())),
+        ];
+        if vs
+            .iter()
+            .any(|&v| self.kind(v) != Kind::Free || self.hm.is_boundary_vertex(v))
+        {
+            return None;
+        }
+        Some(vs)
+    }
+
+    /// Change of Σ(valence − 6)² over the quad of `e` if `e` were collapsed and if it were
+    /// flipped.
+    fn valence_gains(&self, vs: [VertexId; 4]) -> (i64, i64) {
+        let irr = |v: usize| (v as i64 - 6).pow(2);
+        let [va, vb, vc, vd] = vs.map(|v| self.hm.valence(v));
+        let before = irr(va) + irr(vb) + irr(vc) + irr(vd);
+        let collapse = if vc < 4 || vd < 4 || va + vb < 7 {
+            i64::MAX
+        } else {
+            irr(va + vb - 4) + irr(vc - 1) + irr(vd - 1) - before
+        };
+        let flip = if va < 4 || vb < 4 {
+            i64::MAX
+        } else {
+            irr(va - 1) + irr(vb - 1) + irr(vc + 1) + irr(vd + 1) - before
+        };
+        (collapse, flip)
+    }
+
+    /// Collapse `e` to its midpoint on the input when that lowers the valence irregularity by
+    /// at least 2, no face of the merged ring falls below `min_angle` (or below the ring's old
+    /// smallest angle) and the new edges stay within the tolerance.
+    fn valence_collapse(
+        &mut self,
+        input: &Input,
+        e: EdgeId,
+        min_angle: f64,
+        tolerance: f64,
+    ) -> bool {
+        let Some(vs) = self.free_quad(e) else {
+            return false;
+        };
+        let h = e.halfedge(0);
+        if self.valence_gains(vs).0 > -2 || self.hm.collapse_obstacle(h).is_some() {
+            return false;
+        }
+        let [a, b] = [vs[0], vs[1]];
+        let (pa, pb) = (self.hm.position(a), self.hm.position(b));
+        let region = self.region_of_vertex(b);
+        let Some((p, face)) =
+            input.project_surface_near(scale(add(pa, pb), 0.5), region, dist(pa, pb))
+        else {
+            return false;
+        };
+        let (Some(ga), Some(gb)) = (
+            self.collapse_geometry(a, b, p, 1.6),
+            self.collapse_geometry(b, a, p, 1.6),
+        ) else {
+            return false;
+        };
+        let old = self.ring_min_angle(a).min(self.ring_min_angle(b));
+        if ga.min(gb) < min_angle.min(old) + 1e-9 {
+            return false;
+        }
+        let within = [a, b].iter().all(|&x| {
+            self.hm.outgoing_halfedges(x).all(|g| {
+                let w = self.hm.to_vertex(g);
+                w == a
+                    || w == b
+                    || input.distance(scale(add(p, self.hm.position(w)), 0.5)) <= 0.5 * tolerance
+            })
+        });
+        if !within {
+            return false;
+        }
+        let Ok(c) = self.hm.collapse(h, p) else {
+            return false;
+        };
+        for (gone, kept) in c.merged.into_iter().flatten() {
+            if self.edge_curve[kept.idx()] == NONE {
+                self.edge_curve[kept.idx()] = self.edge_curve[gone.idx()];
+            }
+        }
+        self.anchor[b.idx()] = input.mesh.faces[face as usize][0];
+        true
+    }
+
+    /// Flip `e` when its quad's valence irregularity changes by at most `max_gain`, the flip is
+    /// geometrically safe, keeps the faces at or above `min_angle` (or above their old smallest
+    /// angle) and its new edge stays within the tolerance.
+    fn valence_flip(
+        &mut self,
+        input: &Input,
+        e: EdgeId,
+        max_gain: i64,
+        angle_floor: f64,
+        tolerance: f64,
+    ) -> bool {
+        let Some(vs) = self.free_quad(e) else {
+            return false;
+        };
+        if self.valence_gains(vs).1 > max_gain || self.hm.flip_obstacle(e).is_some() {
+            return false;
+        }
+        let [pa, pb, pc, pd] = vs.map(|v| self.hm.position(v));
+        let new = min_angle(pc, pa, pd).min(min_angle(pd, pb, pc));
+        let old = min_angle(pa, pb, pc).min(min_angle(pb, pa, pd));
+        if new < angle_floor.min(old) + 1e-9 || !self.flip_geometry_ok(e) {
+            return false;
+        }
+        if input.distance(scale(add(pc, pd), 0.5)) > 0.5 * tolerance {
+            return false;
+        }
+        self.hm.flip(e).is_ok()
+    }
+
+    /// Remove valence defects that flips alone cannot: collapse edges where two opposite 5–7
+    /// pairs meet (a 5–5 edge between two valence-7 vertices becomes four valence-6
+    /// vertices), and glide a defect by a flip that keeps the irregularity when the flip lets
+    /// such a collapse, or a flip that lowers the irregularity, follow next to it (the glide
+    /// is undone otherwise). Every step keeps the angles at or above `min_angle` (or their old
+    /// value) and the tolerance.
+    fn regularize(
+        &mut self,
+        input: &Input,
+        min_angle: f64,
+        tolerance: f64,
+        report: &mut RemeshReport,
+    ) {
+        for _pass in 0..3 {
+            let mut n = 0;
+            let ne = self.hm.edge_capacity();
+            for e in 0..ne as u32 {
+                let e = EdgeId(e);
+                if self.valence_collapse(input, e, min_angle, tolerance) {
+                    n += 1;
+                    report.n_collapses += 1;
+                    report.n_valence_collapses += 1;
+                } else if self.valence_flip(input, e, -1, min_angle, tolerance) {
+                    report.n_flips += 1;
+                    n += 1;
+                }
+            }
+            // glides
+            for e in 0..ne as u32 {
+                let e = EdgeId(e);
+                let Some(vs) = self.free_quad(e) else {
+                    continue;
+                };
+                if self.valence_gains(vs).1 != 0 {
+                    continue;
+                }
+                if !self.valence_flip(input, e, 0, min_angle, tolerance) {
+                    continue;
+                }
+                let mut near: Vec<EdgeId> = Vec::new();
+                for v in vs {
+                    for g in self.hm.outgoing_halfedges(v) {
+                        if g.edge() != e {
+                            near.push(g.edge());
+                        }
+                    }
+                }
+                near.sort_unstable_by_key(|x| x.0);
+                near.dedup();
+                let mut followed = false;
+                for &x in &near {
+                    if self.valence_collapse(input, x, min_angle, tolerance) {
+                        report.n_collapses += 1;
+                        report.n_valence_collapses += 1;
+                        followed = true;
+                        break;
+                    }
+                    if self.valence_flip(input, x, -1, min_angle, tolerance) {
+                        followed = true;
+                        break;
+                    }
+                }
+                if followed {
+                    report.n_flips += 2;
+                    n += 1;
+                } else {
+                    let _ = self.hm.flip(e);
+                }
+            }
+            if n == 0 {
+                break;
+            }
+        }
     }
 
     /// Raise the smallest angles with flips, relocations, collapses and splits (Hu et al. 2017):
@@ -2777,5 +3186,53 @@ impl State {
         } else {
             false
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::shapes;
+
+    #[test]
+    fn shape_refill_smooths_only_new_faces_and_keeps_the_surface_clean() {
+        // a "refill" that left a thin face: one vertex of an icosphere moved next to a neighbour
+        let before = shapes::icosphere(1.0, 3);
+        let mut fixed = before.clone();
+        let [a, b, _] = fixed.faces[0];
+        let (pa, pb) = (fixed.positions[a as usize], fixed.positions[b as usize]);
+        let moved = add(scale(pa, 0.1), scale(pb, 0.9));
+        fixed.positions[a as usize] = scale(moved, 1.0 / norm(moved));
+        let thin = |m: &SurfaceMesh| {
+            (0..m.n_faces())
+                .filter(|&f| {
+                    let t = m.triangle(f);
+                    min_angle(t[0], t[1], t[2]) < 30.0
+                })
+                .count()
+        };
+        let n0 = thin(&fixed);
+        assert!(n0 > 0);
+        let strict = IntersectionRemovalOptions {
+            contacts: ComponentContacts::Separate,
+            ..IntersectionRemovalOptions::default()
+        };
+        let ((out, shaped), pairs) = shape_refill(&before, fixed.clone(), 30.0, &strict);
+        assert!(shaped > 0 && shaped <= n0);
+        assert_eq!(thin(&out), n0 - shaped);
+        assert_eq!(pairs, 0);
+        assert_eq!(out.n_faces(), fixed.n_faces());
+        // vertices far from the moved one (outside its rings) did not move
+        let far: Vec<usize> = (0..out.n_vertices())
+            .filter(|&v| dist(before.positions[v], before.positions[a as usize]) > 0.8)
+            .collect();
+        assert!(!far.is_empty());
+        for v in far {
+            assert_eq!(out.positions[v], before.positions[v]);
+        }
+        // nothing new: returned as it is
+        let ((same, none), _) = shape_refill(&before, before.clone(), 30.0, &strict);
+        assert_eq!(none, 0);
+        assert_eq!(same.positions, before.positions);
     }
 }
