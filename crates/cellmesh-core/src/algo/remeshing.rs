@@ -31,10 +31,12 @@ use crate::algo::intersection_removal::{
     remove_self_intersections, ComponentContacts, IntersectionRemovalOptions,
 };
 use crate::algo::lst::vertex_normals;
+use crate::algo::timing::{PhaseSeconds, Stopwatch};
 use crate::algo::validate::analyze;
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dist, dot, norm, scale, sub, Vec3};
 use crate::mesh::halfedge::{EdgeId, FaceId, HalfedgeId, HalfedgeMesh, VertexId};
+use crate::mesh::topology::NO_EDGE;
 use crate::mesh::{EdgeTable, SurfaceMesh};
 
 /// Options of [`remesh`]. Every field has a documented default (`RemeshOptions::default()`).
@@ -177,6 +179,12 @@ pub struct RemeshReport {
     pub max_faces: usize,
     /// Whether a split was refused because the mesh reached `max_faces`.
     pub face_cap_reached: bool,
+    /// Wall time per phase, seconds, summed over the runs and rounds: `setup` (checks, input
+    /// measures, its self-intersection check), `input` (projection targets: BVHs, curves, local
+    /// lengths, the initial jitter), `split`, `collapse`, `flip`, `relax`, `compact`, `angles`
+    /// (the angle pass), `deviation` and `self_intersections` (measuring each candidate),
+    /// `untangle` (the last resort), `summary`. Ignored by `==`.
+    pub seconds: PhaseSeconds,
 }
 
 const NONE: u32 = u32::MAX;
@@ -249,6 +257,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             options.adaptive_min_ratio
         )));
     }
+    let mut watch = Stopwatch::start();
     HalfedgeMesh::from_surface(mesh)?; // manifold and oriented, or a clear error
     let mut report = RemeshReport::default();
     if mesh.n_faces() == 0 {
@@ -285,6 +294,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
 
     let in_closed = !table.edges.is_empty() && (0..table.n_edges()).all(|e| table.valence(e) == 2);
     let input_had_selfint = !self_intersecting_pairs(mesh).is_empty();
+    watch.lap(&mut report.seconds, "setup");
     // When the caller gives no target and the mean input edge length misses the tolerance, the
     // run is repeated with a shorter length (the chord error scales with L², so L shrinks by
     // sqrt(tolerance / deviation), between 0.4 and 0.8), at most twice for large outputs and
@@ -367,6 +377,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     let mut out = best.mesh;
     let mut exempt_corners = best.exempt_corners;
     let mut pairs_left = best.pairs.len();
+    watch.reset();
     // last resort: self-intersections the repair rounds left (the face cap or the round budget
     // stopped them) are cut out and refilled locally, when that keeps the topology
     // (under the strict rules: also the near contacts and touching faces TetGen rejects, which
@@ -405,6 +416,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             }
         }
     }
+    watch.lap(&mut report.seconds, "untangle");
     let dev = best.deviation;
     report.max_deviation = dev.max;
     report.max_deviation_input_to_output = dev.input_to_output;
@@ -427,6 +439,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             report.volume_change = (vout - vin) / vin.abs();
         }
     }
+    watch.lap(&mut report.seconds, "summary");
     Ok((out, report))
 }
 
@@ -534,6 +547,7 @@ fn attempt(
     input_had_selfint: bool,
     report: &mut RemeshReport,
 ) -> Result<(Candidate, bool)> {
+    let mut watch = Stopwatch::start();
     let input = Input::new(mesh, table, options, target, tolerance)?;
     // the working mesh carries region ids as face markers
     let mut regioned = mesh.clone();
@@ -580,6 +594,7 @@ fn attempt(
     st.update_sizes(&input, options.adaptive, target, min_len);
 
     st.jitter(&input, 0.3 * target);
+    watch.lap(&mut report.seconds, "input");
     for _ in 0..options.iterations {
         st.round(&input, report, true);
         st.update_sizes(&input, options.adaptive, target, min_len);
@@ -587,15 +602,7 @@ fn attempt(
     for _ in 0..options.smoothing_iterations {
         st.round(&input, report, false);
     }
-    st.improve_angles(&input, options.min_angle, tolerance, report);
-    st.polish(
-        &input,
-        options.min_angle,
-        tolerance,
-        st.polish_rounds(),
-        report,
-    );
-    st.compact();
+    st.angle_pass(&input, options.min_angle, tolerance, report);
 
     // repair rounds: refine where the deviation or self-intersections are, keep the best output
     let closed_any = input.component_closed.iter().any(|&c| c);
@@ -608,6 +615,7 @@ fn attempt(
             tolerance,
             options.min_angle,
             input_had_selfint,
+            &mut report.seconds,
         );
         let done = cand.pairs.is_empty() || input_had_selfint;
         let done = done && cand.deviation.max <= 0.8 * tolerance;
@@ -654,15 +662,7 @@ fn attempt(
         for _ in 0..6 {
             st.round(&input, report, false);
         }
-        st.improve_angles(&input, options.min_angle, tolerance, report);
-        st.polish(
-            &input,
-            options.min_angle,
-            tolerance,
-            st.polish_rounds(),
-            report,
-        );
-        st.compact();
+        st.angle_pass(&input, options.min_angle, tolerance, report);
     }
     let best = best.expect("at least one candidate");
     Ok((best, st.cap_reached))
@@ -766,6 +766,14 @@ fn volume(mesh: &SurfaceMesh) -> f64 {
         .sum()
 }
 
+fn centroid(t: &[Vec3; 3]) -> Vec3 {
+    scale(add(add(t[0], t[1]), t[2]), 1.0 / 3.0)
+}
+
+fn midpoint(a: Vec3, b: Vec3) -> Vec3 {
+    scale(add(a, b), 0.5)
+}
+
 fn segment_box(a: Vec3, b: Vec3) -> Aabb {
     let mut bx = Aabb::from_point(a);
     bx.grow(b);
@@ -820,6 +828,8 @@ fn thin_part_lengths(mesh: &SurfaceMesh, bvh: &Bvh, vn: &[Vec3], target: f64) ->
 
 struct Input<'a> {
     mesh: &'a SurfaceMesh,
+    /// Edge table of `mesh`.
+    table: &'a EdgeTable,
     /// Region (component × marker) of every input face.
     region: Vec<u32>,
     /// Marker of every region.
@@ -851,7 +861,7 @@ struct Input<'a> {
 impl<'a> Input<'a> {
     fn new(
         mesh: &'a SurfaceMesh,
-        table: &EdgeTable,
+        table: &'a EdgeTable,
         options: &RemeshOptions,
         target: f64,
         tolerance: f64,
@@ -1089,6 +1099,7 @@ impl<'a> Input<'a> {
             vertex_region,
             on_curve,
             mesh,
+            table,
             region,
             region_marker,
             region_component,
@@ -1194,6 +1205,16 @@ impl<'a> Input<'a> {
             .closest_point_on_mesh(self.mesh, p)
             .map_or(f64::INFINITY, |c| c.squared_distance.sqrt())
     }
+
+    /// [`Self::distance`] and the nearest input face (NONE when there is none), the search
+    /// starting from the face `hint` (the same answer; see `Bvh::nearest_from`).
+    fn distance_from(&self, p: Vec3, hint: Option<u32>) -> (f64, u32) {
+        self.bvh
+            .closest_point_on_mesh_from(self.mesh, p, hint)
+            .map_or((f64::INFINITY, NONE), |c| {
+                (c.squared_distance.sqrt(), c.face)
+            })
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1216,16 +1237,41 @@ struct Deviation {
 }
 
 fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64) -> Deviation {
+    // Every sample is measured once (a midpoint is shared by the two faces of its edge), and
+    // the samples of a face start their search from the face nearest to its centroid: the
+    // answers are those of independent queries (see `Bvh::nearest_from`), found faster.
     // output → input: face centroids and edge midpoints
+    let out_table = EdgeTable::of(out);
+    let out_centroid: Vec<(f64, u32)> = (0..out.n_faces())
+        .into_par_iter()
+        .map(|f| input.distance_from(centroid(&out.triangle(f)), None))
+        .collect();
+    let out_mid: Vec<f64> = out_table
+        .edges
+        .par_iter()
+        .enumerate()
+        .map(|(e, &[a, b])| {
+            let m = midpoint(out.positions[a as usize], out.positions[b as usize]);
+            let hint = out_table
+                .faces_of(e)
+                .first()
+                .map(|&f| out_centroid[f as usize].1);
+            input.distance_from(m, hint.filter(|&h| h != NONE)).0
+        })
+        .collect();
     let per_face: Vec<(f64, bool, Vec3)> = (0..out.n_faces())
         .into_par_iter()
         .map(|f| {
             let t = out.triangle(f);
-            let c = scale(add(add(t[0], t[1]), t[2]), 1.0 / 3.0);
-            let (mut d, mut at) = (input.distance(c), c);
+            let (mut d, mut at) = (out_centroid[f].0, centroid(&t));
             for k in 0..3 {
-                let m = scale(add(t[k], t[(k + 1) % 3]), 0.5);
-                let dm = input.distance(m);
+                let m = midpoint(t[k], t[(k + 1) % 3]);
+                let e = out_table.face_edges[f][k];
+                let dm = if e == NO_EDGE {
+                    input.distance(m)
+                } else {
+                    out_mid[e as usize]
+                };
                 if dm > d {
                     (d, at) = (dm, m);
                 }
@@ -1233,6 +1279,8 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64
             (d, d > threshold, at)
         })
         .collect();
+    drop(out_table);
+    drop(out_mid);
     let mut n_output_faces_over = 0;
     let mut output_to_input = 0.0f64;
     let mut worst_at = [0.0; 3];
@@ -1254,6 +1302,7 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64
             bad.extend_from_slice(&out.faces[f]);
         }
     }
+    drop(per_face);
     // input → output: vertices, face centroids, edge midpoints of the input, and on input faces
     // larger than the output's edges a barycentric grid of spacing at most half the mean output
     // edge (as dense as the judge's face sampling)
@@ -1268,13 +1317,50 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64
             .sum();
         0.5 * s / (3 * out.n_faces().max(1)) as f64
     };
+    // (distance, nearest output face or NONE when there is none) of a sample
+    let measure = |p: Vec3, hint: Option<u32>| -> (f64, u32) {
+        obvh.closest_point_on_mesh_from(out, p, hint.filter(|&h| h != NONE))
+            .map_or((0.0, NONE), |c| (c.squared_distance.sqrt(), c.face))
+    };
+    let in_centroid: Vec<(f64, u32)> = (0..m.n_faces())
+        .into_par_iter()
+        .map(|f| measure(centroid(&m.triangle(f)), None))
+        .collect();
+    let in_table = input.table;
+    let in_mid: Vec<(f64, u32)> = in_table
+        .edges
+        .par_iter()
+        .enumerate()
+        .map(|(e, &[a, b])| {
+            let p = midpoint(m.positions[a as usize], m.positions[b as usize]);
+            let hint = in_table
+                .faces_of(e)
+                .first()
+                .map(|&f| in_centroid[f as usize].1);
+            measure(p, hint)
+        })
+        .collect();
     let per_in: Vec<(f64, u32, Vec3)> = (0..m.n_faces())
         .into_par_iter()
         .map(|f| {
             let t = m.triangle(f);
-            let mut pts = vec![scale(add(add(t[0], t[1]), t[2]), 1.0 / 3.0)];
+            let mut worst = (0.0, NONE, [0.0; 3]);
+            let mut consider = |(d, face): (f64, u32), p: Vec3| {
+                if face != NONE && d > worst.0 {
+                    worst = (d, face, p);
+                }
+            };
+            let hint = Some(in_centroid[f].1);
+            consider(in_centroid[f], centroid(&t));
             for k in 0..3 {
-                pts.push(scale(add(t[k], t[(k + 1) % 3]), 0.5));
+                let p = midpoint(t[k], t[(k + 1) % 3]);
+                let e = in_table.face_edges[f][k];
+                let x = if e == NO_EDGE {
+                    measure(p, hint)
+                } else {
+                    in_mid[e as usize]
+                };
+                consider(x, p);
             }
             let longest = dist(t[0], t[1]).max(dist(t[1], t[2])).max(dist(t[2], t[0]));
             if spacing > 0.0 && longest > 2.0 * spacing {
@@ -1283,22 +1369,15 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64
                     for j in 0..=(n - i) {
                         let (a, b) = (i as f64 / n as f64, j as f64 / n as f64);
                         let c = 1.0 - a - b;
-                        pts.push(add(add(scale(t[0], a), scale(t[1], b)), scale(t[2], c)));
-                    }
-                }
-            }
-            let mut worst = (0.0, NONE, [0.0; 3]);
-            for p in pts {
-                if let Some(c) = obvh.closest_point_on_mesh(out, p) {
-                    let d = c.squared_distance.sqrt();
-                    if d > worst.0 {
-                        worst = (d, c.face, p);
+                        let p = add(add(scale(t[0], a), scale(t[1], b)), scale(t[2], c));
+                        consider(measure(p, hint), p);
                     }
                 }
             }
             worst
         })
         .collect();
+    drop(in_mid);
     for &(d, f, p) in &per_in {
         if d > max {
             worst_at = p;
@@ -1312,12 +1391,20 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64
             bad.extend_from_slice(&out.faces[f as usize]);
         }
     }
+    // a face at every input vertex, for the hint of its search
+    let mut vertex_face = vec![NONE; m.n_vertices()];
+    for (f, face) in m.faces.iter().enumerate() {
+        for &v in face {
+            vertex_face[v as usize] = f as u32;
+        }
+    }
     let per_vertex: Vec<(f64, u32)> = m
         .positions
         .par_iter()
-        .map(|&p| {
-            obvh.closest_point_on_mesh(out, p)
-                .map_or((0.0, NONE), |c| (c.squared_distance.sqrt(), c.face))
+        .zip(vertex_face.par_iter())
+        .map(|(&p, &f)| {
+            let hint = (f != NONE).then(|| in_centroid[f as usize].1);
+            measure(p, hint)
         })
         .collect();
     let mut far_input_vertices = Vec::new();
@@ -1678,19 +1765,43 @@ impl State {
     /// One round: (split, collapse,) flip, relax.
     fn round(&mut self, input: &Input, report: &mut RemeshReport, resample: bool) {
         self.resampling = resample;
+        let mut watch = Stopwatch::start();
         if resample {
             report.iterations += 1;
             self.split_long(input, report);
+            watch.lap(&mut report.seconds, "split");
             self.collapse_short(report);
+            watch.lap(&mut report.seconds, "collapse");
         }
         self.flip_valence(report);
         if self.delaunay && !resample {
             self.flip_delaunay(report);
         }
+        watch.lap(&mut report.seconds, "flip");
         self.relax(input, report);
+        watch.lap(&mut report.seconds, "relax");
         if resample {
             self.compact();
+            watch.lap(&mut report.seconds, "compact");
         }
+    }
+
+    /// The angle pass (timed as `angles`), the polish rounds and a compaction.
+    fn angle_pass(
+        &mut self,
+        input: &Input,
+        min_angle: f64,
+        tolerance: f64,
+        report: &mut RemeshReport,
+    ) {
+        let mut watch = Stopwatch::start();
+        self.improve_angles(input, min_angle, tolerance, report);
+        watch.lap(&mut report.seconds, "angles");
+        let rounds = self.polish_rounds();
+        self.polish(input, min_angle, tolerance, rounds, report);
+        watch.reset();
+        self.compact();
+        watch.lap(&mut report.seconds, "compact");
     }
 
     fn split_long(&mut self, input: &Input, report: &mut RemeshReport) {
@@ -2479,7 +2590,9 @@ impl State {
         tolerance: f64,
         min_angle_target: f64,
         input_had_selfint: bool,
+        seconds: &mut PhaseSeconds,
     ) -> Candidate {
+        let mut watch = Stopwatch::start();
         let plain = self.output(input);
         let mut mesh = plain.clone();
         if closed_any {
@@ -2489,11 +2602,15 @@ impl State {
             self.hm.set_positions(&before);
         }
         let mut deviation = deviation_of(input, &mesh, 0.8 * tolerance, tolerance);
+        watch.lap(seconds, "deviation");
         let mut pairs = self_intersecting_pairs(&mesh);
+        watch.lap(seconds, "self_intersections");
         if closed_any && (deviation.max > tolerance || !pairs.is_empty()) {
             // the shift may be what breaks the bounds: measure the unshifted mesh too
             let d0 = deviation_of(input, &plain, 0.8 * tolerance, tolerance);
+            watch.lap(seconds, "deviation");
             let p0 = self_intersecting_pairs(&plain);
+            watch.lap(seconds, "self_intersections");
             if (p0.len(), d0.max > tolerance) < (pairs.len(), deviation.max > tolerance) {
                 mesh = plain;
                 deviation = d0;
@@ -2519,6 +2636,7 @@ impl State {
         let exempt_corners = (0..self.hm.vertex_capacity() as u32)
             .filter(|&v| self.exempt[v as usize] && !self.hm.is_vertex_deleted(VertexId(v)))
             .collect();
+        watch.lap(seconds, "deviation");
         Candidate {
             mesh,
             deviation,
@@ -2900,8 +3018,12 @@ impl State {
         let long = by_len[2].1;
         let e = long.edge();
         let old = self.edge_faces_min_angle(e);
-        let snapshot = self.hm.clone();
-        let attrs = (self.edge_curve.clone(), self.corner.len());
+        // (undone exactly from a checkpoint of the few entries a split changes: cloning the
+        // whole mesh per attempt made the angle pass quadratic)
+        let Some(checkpoint) = self.hm.split_checkpoint(e) else {
+            return any;
+        };
+        let attrs = (self.edge_curve.len(), self.corner.len());
         if let Some(v) = self.split(input, e) {
             let _ = self.relocate(input, v);
             let new = self.ring_min_angle(v);
@@ -2910,8 +3032,8 @@ impl State {
                 return true;
             }
             // undo
-            self.hm = snapshot;
-            self.edge_curve = attrs.0;
+            self.hm.undo_split(checkpoint);
+            self.edge_curve.truncate(attrs.0);
             self.corner.truncate(attrs.1);
             self.exempt.truncate(attrs.1);
             self.shrink.truncate(attrs.1);
