@@ -3018,8 +3018,12 @@ impl State {
         let long = by_len[2].1;
         let e = long.edge();
         let old = self.edge_faces_min_angle(e);
-        let snapshot = self.hm.clone();
-        let attrs = (self.edge_curve.clone(), self.corner.len());
+        // (undone exactly from a checkpoint of the few entries a split changes: cloning the
+        // whole mesh per attempt made the angle pass quadratic)
+        let Some(checkpoint) = self.hm.split_checkpoint(e) else {
+            return any;
+        };
+        let attrs = (self.edge_curve.len(), self.corner.len());
         if let Some(v) = self.split(input, e) {
             let _ = self.relocate(input, v);
             let new = self.ring_min_angle(v);
@@ -3028,8 +3032,8 @@ impl State {
                 return true;
             }
             // undo
-            self.hm = snapshot;
-            self.edge_curve = attrs.0;
+            self.hm.undo_split(checkpoint);
+            self.edge_curve.truncate(attrs.0);
             self.corner.truncate(attrs.1);
             self.exempt.truncate(attrs.1);
             self.shrink.truncate(attrs.1);
