@@ -394,18 +394,10 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
                 && rep.betti_after == rep.betti_before
             {
                 // exempt corners are output vertices: find them again by position
-                let at: std::collections::HashMap<[u64; 3], u32> = fixed
-                    .positions
-                    .iter()
-                    .enumerate()
-                    .map(|(i, p)| (p.map(f64::to_bits), i as u32))
-                    .collect();
+                let at = index_by_position(&fixed);
                 exempt_corners = exempt_corners
                     .iter()
-                    .filter_map(|&v| {
-                        at.get(&out.positions[v as usize].map(f64::to_bits))
-                            .copied()
-                    })
+                    .filter_map(|&v| at.get(&position_key(&out.positions[v as usize])).copied())
                     .collect();
                 report.untangled_faces_removed = rep.faces_removed;
                 report.untangled_faces_added = rep.faces_added;
@@ -443,6 +435,20 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     Ok((out, report))
 }
 
+/// Exact bits of a position, to find a vertex again in another mesh.
+fn position_key(p: &Vec3) -> [u64; 3] {
+    p.map(f64::to_bits)
+}
+
+/// Vertex index of every position of `mesh` (by [`position_key`]).
+fn index_by_position(mesh: &SurfaceMesh) -> std::collections::HashMap<[u64; 3], u32> {
+    mesh.positions
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (position_key(p), i as u32))
+        .collect()
+}
+
 /// The refill of the last-resort untangle comes straight from hole filling, not from the angle
 /// pass: smooth the faces it added and two rings around them (angle-weighted smoothing with
 /// flips, open and marker boundaries sliding), and keep that when it crosses nothing and leaves
@@ -455,13 +461,7 @@ fn shape_refill(
     strict: &IntersectionRemovalOptions,
 ) -> ((SurfaceMesh, usize), usize) {
     use crate::algo::smoothing::{smooth, SmoothOptions};
-    let key = |p: &Vec3| p.map(f64::to_bits);
-    let old_vertex: std::collections::HashMap<[u64; 3], u32> = before
-        .positions
-        .iter()
-        .enumerate()
-        .map(|(i, p)| (key(p), i as u32))
-        .collect();
+    let old_vertex = index_by_position(before);
     let mut old_faces: std::collections::HashSet<[u32; 3]> = std::collections::HashSet::new();
     for f in &before.faces {
         let mut k = *f;
@@ -471,7 +471,7 @@ fn shape_refill(
     let as_old: Vec<Option<u32>> = fixed
         .positions
         .iter()
-        .map(|p| old_vertex.get(&key(p)).copied())
+        .map(|p| old_vertex.get(&position_key(p)).copied())
         .collect();
     let mut mask = vec![false; fixed.n_vertices()];
     for f in &fixed.faces {
@@ -1236,29 +1236,46 @@ struct Deviation {
     n_input_samples_over: usize,
 }
 
+/// Distance of a sample and the nearest face (NONE when there is none).
+type Sample = (f64, u32);
+
+/// `measure` (distance and nearest face of a sample, given a hint face) at every face centroid of
+/// `mesh` and at every edge midpoint, the midpoint search starting from the nearest face of the
+/// centroid of one face on the edge.
+fn centroid_and_midpoint_distances(
+    mesh: &SurfaceMesh,
+    table: &EdgeTable,
+    measure: impl Fn(Vec3, Option<u32>) -> Sample + Sync,
+) -> (Vec<Sample>, Vec<Sample>) {
+    let at_centroid: Vec<Sample> = (0..mesh.n_faces())
+        .into_par_iter()
+        .map(|f| measure(centroid(&mesh.triangle(f)), None))
+        .collect();
+    let at_midpoint = table
+        .edges
+        .par_iter()
+        .enumerate()
+        .map(|(e, &[a, b])| {
+            let p = midpoint(mesh.positions[a as usize], mesh.positions[b as usize]);
+            let hint = table
+                .faces_of(e)
+                .first()
+                .map(|&f| at_centroid[f as usize].1);
+            measure(p, hint)
+        })
+        .collect();
+    (at_centroid, at_midpoint)
+}
+
 fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64) -> Deviation {
     // Every sample is measured once (a midpoint is shared by the two faces of its edge), and
     // the samples of a face start their search from the face nearest to its centroid: the
     // answers are those of independent queries (see `Bvh::nearest_from`), found faster.
     // output → input: face centroids and edge midpoints
     let out_table = EdgeTable::of(out);
-    let out_centroid: Vec<(f64, u32)> = (0..out.n_faces())
-        .into_par_iter()
-        .map(|f| input.distance_from(centroid(&out.triangle(f)), None))
-        .collect();
-    let out_mid: Vec<f64> = out_table
-        .edges
-        .par_iter()
-        .enumerate()
-        .map(|(e, &[a, b])| {
-            let m = midpoint(out.positions[a as usize], out.positions[b as usize]);
-            let hint = out_table
-                .faces_of(e)
-                .first()
-                .map(|&f| out_centroid[f as usize].1);
-            input.distance_from(m, hint.filter(|&h| h != NONE)).0
-        })
-        .collect();
+    let (out_centroid, out_mid) = centroid_and_midpoint_distances(out, &out_table, |p, hint| {
+        input.distance_from(p, hint.filter(|&h| h != NONE))
+    });
     let per_face: Vec<(f64, bool, Vec3)> = (0..out.n_faces())
         .into_par_iter()
         .map(|f| {
@@ -1270,7 +1287,7 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64
                 let dm = if e == NO_EDGE {
                     input.distance(m)
                 } else {
-                    out_mid[e as usize]
+                    out_mid[e as usize].0
                 };
                 if dm > d {
                     (d, at) = (dm, m);
@@ -1322,24 +1339,8 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64
         obvh.closest_point_on_mesh_from(out, p, hint.filter(|&h| h != NONE))
             .map_or((0.0, NONE), |c| (c.squared_distance.sqrt(), c.face))
     };
-    let in_centroid: Vec<(f64, u32)> = (0..m.n_faces())
-        .into_par_iter()
-        .map(|f| measure(centroid(&m.triangle(f)), None))
-        .collect();
     let in_table = input.table;
-    let in_mid: Vec<(f64, u32)> = in_table
-        .edges
-        .par_iter()
-        .enumerate()
-        .map(|(e, &[a, b])| {
-            let p = midpoint(m.positions[a as usize], m.positions[b as usize]);
-            let hint = in_table
-                .faces_of(e)
-                .first()
-                .map(|&f| in_centroid[f as usize].1);
-            measure(p, hint)
-        })
-        .collect();
+    let (in_centroid, in_mid) = centroid_and_midpoint_distances(m, in_table, measure);
     let per_in: Vec<(f64, u32, Vec3)> = (0..m.n_faces())
         .into_par_iter()
         .map(|f| {
@@ -2016,13 +2017,26 @@ impl State {
         }
     }
 
-    fn flip_geometry_ok(&self, e: EdgeId) -> bool {
+    /// The ends of interior edge `e`, then the vertices opposite it in its two faces.
+    fn quad(&self, e: EdgeId) -> [VertexId; 4] {
         let h = e.halfedge(0);
-        let t = h.twin();
-        let (a, b) = (self.hm.from_vertex(h), self.hm.to_vertex(h));
-        let c = self.hm.to_vertex(self.hm.next(h));
-        let d = self.hm.to_vertex(self.hm.next(t));
-        let [pa, pb, pc, pd] = [a, b, c, d].map(|v| self.hm.position(v));
+        [
+            self.hm.from_vertex(h),
+            self.hm.to_vertex(h),
+            self.hm.to_vertex(self.hm.next(h)),
+            self.hm.to_vertex(self.hm.next(h.twin())),
+        ]
+    }
+
+    /// A live interior edge off every constrained curve (one the flips may touch).
+    fn free_edge(&self, e: EdgeId) -> bool {
+        !self.hm.is_edge_deleted(e)
+            && self.edge_curve[e.idx()] == NONE
+            && !self.hm.is_boundary_edge(e)
+    }
+
+    fn flip_geometry_ok(&self, e: EdgeId) -> bool {
+        let [pa, pb, pc, pd] = self.quad(e).map(|v| self.hm.position(v));
         let n0 = cross(sub(pb, pa), sub(pc, pa));
         let n1 = cross(sub(pa, pb), sub(pd, pb));
         // after: (c, a, d) and (d, b, c)
@@ -2045,20 +2059,10 @@ impl State {
             let mut n = 0;
             for e in 0..ne as u32 {
                 let e = EdgeId(e);
-                if self.hm.is_edge_deleted(e)
-                    || self.edge_curve[e.idx()] != NONE
-                    || self.hm.is_boundary_edge(e)
-                {
+                if !self.free_edge(e) {
                     continue;
                 }
-                let h = e.halfedge(0);
-                let t = h.twin();
-                let vs = [
-                    self.hm.from_vertex(h),
-                    self.hm.to_vertex(h),
-                    self.hm.to_vertex(self.hm.next(h)),
-                    self.hm.to_vertex(self.hm.next(t)),
-                ];
+                let vs = self.quad(e);
                 let dv = [-1i64, -1, 1, 1];
                 let mut before = 0i64;
                 let mut after = 0i64;
@@ -2130,18 +2134,10 @@ impl State {
             let mut n = 0;
             for e in 0..ne as u32 {
                 let e = EdgeId(e);
-                if self.hm.is_edge_deleted(e)
-                    || self.edge_curve[e.idx()] != NONE
-                    || self.hm.is_boundary_edge(e)
-                {
+                if !self.free_edge(e) {
                     continue;
                 }
-                let h = e.halfedge(0);
-                let t = h.twin();
-                let (a, b) = (self.hm.from_vertex(h), self.hm.to_vertex(h));
-                let c = self.hm.to_vertex(self.hm.next(h));
-                let d = self.hm.to_vertex(self.hm.next(t));
-                let [pa, pb, pc, pd] = [a, b, c, d].map(|v| self.hm.position(v));
+                let [pa, pb, pc, pd] = self.quad(e).map(|v| self.hm.position(v));
                 let ac = triangle_angles(pc, pa, pb)[0];
                 let ad = triangle_angles(pd, pb, pa)[0];
                 if ac + ad <= 180.0 + 1e-6 || self.hm.flip_obstacle(e).is_some() {
@@ -2709,19 +2705,10 @@ impl State {
     /// The four vertices around interior edge `e` (its ends, then the two opposite vertices),
     /// when all four are free interior vertices; the valence operations leave others alone.
     fn free_quad(&self, e: EdgeId) -> Option<[VertexId; 4]> {
-        if self.hm.is_edge_deleted(e)
-            || self.edge_curve[e.idx()] != NONE
-            || self.hm.is_boundary_edge(e)
-        {
+        if !self.free_edge(e) {
             return None;
         }
-        let h = e.halfedge(0);
-        let vs = [
-            self.hm.from_vertex(h),
-            self.hm.to_vertex(h),
-            self.hm.to_vertex(self.hm.next(h)),
-            self.hm.to_vertex(self.hm.next(h.twin())),
-        ];
+        let vs = self.quad(e);
         if vs
             .iter()
             .any(|&v| self.kind(v) != Kind::Free || self.hm.is_boundary_vertex(v))
@@ -3069,12 +3056,7 @@ impl State {
         {
             return false;
         }
-        let h = e.halfedge(0);
-        let t = h.twin();
-        let (a, b) = (self.hm.from_vertex(h), self.hm.to_vertex(h));
-        let c = self.hm.to_vertex(self.hm.next(h));
-        let d = self.hm.to_vertex(self.hm.next(t));
-        let [pa, pb, pc, pd] = [a, b, c, d].map(|v| self.hm.position(v));
+        let [pa, pb, pc, pd] = self.quad(e).map(|v| self.hm.position(v));
         let old = min_angle(pa, pb, pc).min(min_angle(pb, pa, pd));
         let new = min_angle(pc, pa, pd).min(min_angle(pd, pb, pc));
         if new <= old + 1e-9 || !self.flip_geometry_ok(e) {
