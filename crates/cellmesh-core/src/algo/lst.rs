@@ -35,21 +35,25 @@ use rayon::prelude::*;
 use crate::geometry::{cross, norm, scale, sub, Vec3};
 use crate::mesh::{EdgeTable, SurfaceMesh, VertexFaces};
 
+/// `(b − a) × (c − a)` of face `f` (zero for a repeated vertex id), as [`face_area_normals`].
+#[inline]
+pub(crate) fn face_area_normal(positions: &[Vec3], f: &[u32; 3]) -> Vec3 {
+    if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
+        return [0.0; 3];
+    }
+    let a = positions[f[0] as usize];
+    cross(
+        sub(positions[f[1] as usize], a),
+        sub(positions[f[2] as usize], a),
+    )
+}
+
 /// Unnormalised normal `(b − a) × (c − a)` of every face (twice its area in length); zero for a
 /// face that repeats a vertex id.
 pub(crate) fn face_area_normals(positions: &[Vec3], faces: &[[u32; 3]]) -> Vec<Vec3> {
     faces
         .par_iter()
-        .map(|f| {
-            if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
-                return [0.0; 3];
-            }
-            let a = positions[f[0] as usize];
-            cross(
-                sub(positions[f[1] as usize], a),
-                sub(positions[f[2] as usize], a),
-            )
-        })
+        .map(|f| face_area_normal(positions, f))
         .collect()
 }
 

@@ -71,7 +71,9 @@
 use rayon::prelude::*;
 
 use super::flips::{flip_edges_tracked, FlipOptions};
-use super::lst::{add_outer, face_area_normals, normalize_or_zero, rings_of, RingScratch, Sym3};
+use super::lst::{
+    add_outer, face_area_normal, face_area_normals, normalize_or_zero, rings_of, RingScratch, Sym3,
+};
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dist, dot, norm, scale, sub, Vec3};
 use crate::mesh::{EdgeId, EdgeTable, FaceId, HalfedgeMesh, SurfaceMesh, VertexFaces, VertexId};
@@ -2260,19 +2262,6 @@ struct VolumeScratch {
     normals: Vec<Vec3>,
     terms: Vec<f64>,
     grad: Vec<(Vec3, f64)>,
-}
-
-/// `(b − a) × (c − a)` of face `f` (zero for a repeated vertex id), as [`face_area_normals`].
-#[inline]
-fn face_area_normal(positions: &[Vec3], f: &[u32; 3]) -> Vec3 {
-    if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
-        return [0.0; 3];
-    }
-    let a = positions[f[0] as usize];
-    cross(
-        sub(positions[f[1] as usize], a),
-        sub(positions[f[2] as usize], a),
-    )
 }
 
 /// Bring every closed component's volume back to its target: each step moves the component's
