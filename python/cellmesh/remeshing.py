@@ -79,6 +79,10 @@ class RemeshReport:
     untangled_faces_shaped: int = 0
     #: collapses that removed two opposite valence 5-7 pairs meeting across an edge
     n_valence_collapses: int = 0
+    #: input faces (and their area) given to a neighbouring marker region as slivers narrower
+    #: than ``min_marker_width`` x L
+    marker_faces_relabelled: int = 0
+    marker_area_relabelled: float = 0.0
     marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
     marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 
@@ -100,6 +104,7 @@ def remesh(
     adaptive_min_ratio: float | None = None,
     smoothing_iterations: int | None = None,
     repair_rounds: int | None = None,
+    min_marker_width: float | None = None,
 ) -> Conditioned:
     """Remesh a surface with edges near ``target_edge_length`` within ``tolerance`` of it.
 
@@ -123,6 +128,11 @@ def remesh(
     feature_angle : float, optional
         Edges whose faces' normals differ by more than this (degrees) are kept as sharp creases
         (default: none; marker boundaries and open boundaries are always kept).
+    min_marker_width : float, optional
+        Parts of marker regions narrower than this times L (slivers, specks and spurs of a voxel
+        labelling, which no mesh at length L follows with well-shaped faces) take the marker of their
+        neighbours before remeshing (default 0.5; 0 keeps every region as it is). No marker id is ever
+        lost; ``marker_faces_relabelled`` / ``marker_area_relabelled`` in the report say what moved.
 
     Needs an oriented, edge- and vertex-manifold mesh (run :func:`cellmesh.repair` first).
     """
@@ -131,6 +141,7 @@ def remesh(
         target_edge_length=target_edge_length, adaptive=adaptive, tolerance=tolerance, iterations=iterations,
         min_angle=min_angle, feature_angle=feature_angle, adaptive_min_ratio=adaptive_min_ratio,
         smoothing_iterations=smoothing_iterations, repair_rounds=repair_rounds,
+        min_marker_width=min_marker_width,
     )
     result = SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy())
     return Conditioned(result, _report(RemeshReport, d, mesh, result))

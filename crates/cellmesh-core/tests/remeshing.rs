@@ -526,3 +526,91 @@ fn valence_defects_are_removed_where_flips_cannot() {
     assert!(irregular < 0.18, "irregular vertices {irregular}");
     check_quality(&out, &report, 30.0, 6.0);
 }
+
+/// Connected patches (through shared edges) of the faces with marker `k`.
+fn patches(m: &SurfaceMesh, k: i32) -> usize {
+    let faces: Vec<usize> = (0..m.n_faces()).filter(|&f| m.markers[f] == k).collect();
+    let mut parent: Vec<usize> = (0..faces.len()).collect();
+    fn find(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
+        }
+        x
+    }
+    for i in 0..faces.len() {
+        for j in i + 1..faces.len() {
+            let (a, b) = (m.faces[faces[i]], m.faces[faces[j]]);
+            if a.iter().filter(|v| b.contains(v)).count() == 2 {
+                let (x, y) = (find(&mut parent, i), find(&mut parent, j));
+                parent[x] = y;
+            }
+        }
+    }
+    (0..faces.len())
+        .filter(|&i| find(&mut parent, i) == i)
+        .count()
+}
+
+#[test]
+fn single_face_marker_islands_keep_their_shape() {
+    // two one-face islands of marker 5 touching at one vertex, and a lone face of marker 6:
+    // each island's rim is a short closed curve (closing on the shared corner, or on nothing)
+    // whose vertices would slide along it (by up to half an edge, 0.07); anchored, every island
+    // keeps its input corners
+    let mut m = shapes::icosphere(1.0, 3);
+    let v0 = m.faces[0][0];
+    let around: Vec<usize> = (0..m.n_faces())
+        .filter(|&f| m.faces[f].contains(&v0))
+        .collect();
+    let first = around[0];
+    let second = *around
+        .iter()
+        .find(|&&g| {
+            m.faces[g]
+                .iter()
+                .filter(|v| m.faces[first].contains(v))
+                .count()
+                == 1
+        })
+        .expect("a face sharing only the vertex");
+    let lowest = (0..m.n_faces())
+        .min_by(|&a, &b| {
+            let z = |f: usize| m.positions[m.faces[f][0] as usize][2];
+            z(a).total_cmp(&z(b)).then(a.cmp(&b))
+        })
+        .unwrap();
+    assert!(m.faces[lowest].iter().all(|v| !m.faces[first].contains(v)));
+    m.markers[first] = 5;
+    m.markers[second] = 5;
+    m.markers[lowest] = 6;
+    let options = RemeshOptions {
+        min_marker_width: 0.0,
+        ..Default::default()
+    };
+    let (out, report) = remesh(&m, &options).unwrap();
+    assert_eq!(report.marker_faces_relabelled, 0);
+    assert_eq!(patches(&out, 5), 2);
+    assert_eq!(patches(&out, 6), 1);
+    for (f, &k) in out.faces.iter().zip(&out.markers) {
+        if k != 0 {
+            for &v in f {
+                let p = out.positions[v as usize];
+                let d = m
+                    .positions
+                    .iter()
+                    .map(|&q| norm(sub(p, q)))
+                    .fold(f64::INFINITY, f64::min);
+                // (only by the volume correction along the normal)
+                assert!(d < 0.005, "island vertex {v} moved by {d}");
+            }
+        }
+    }
+    check_quality(&out, &report, 30.0, 8.0);
+    // at the default width every face around v0 is narrower than L / 2 (inradius 0.036 < 0.0375):
+    // the islands would go, but a marker is never lost; the background faces squeezed between
+    // them are relabelled and reported
+    let (out, report) = remesh(&m, &RemeshOptions::default()).unwrap();
+    assert!(report.marker_faces_relabelled >= 1 && report.marker_area_relabelled > 0.0);
+    assert!(patches(&out, 5) >= 1 && patches(&out, 6) == 1);
+}

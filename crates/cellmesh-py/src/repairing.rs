@@ -106,9 +106,9 @@ surface_fn! {
 
 surface_fn! {
     /// remesh(vertices, faces, markers, *, target_edge_length, adaptive, tolerance, iterations,
-    /// min_angle, feature_angle, adaptive_min_ratio, smoothing_iterations, repair_rounds)
-    /// -> (vertices, faces, markers, report)
-    #[pyo3(signature = (vertices, faces, markers, *, target_edge_length=None, adaptive=false, tolerance=None, iterations=None, min_angle=None, feature_angle=None, adaptive_min_ratio=None, smoothing_iterations=None, repair_rounds=None))]
+    /// min_angle, feature_angle, adaptive_min_ratio, smoothing_iterations, repair_rounds,
+    /// min_marker_width) -> (vertices, faces, markers, report)
+    #[pyo3(signature = (vertices, faces, markers, *, target_edge_length=None, adaptive=false, tolerance=None, iterations=None, min_angle=None, feature_angle=None, adaptive_min_ratio=None, smoothing_iterations=None, repair_rounds=None, min_marker_width=None))]
     fn remesh<'py>(
         py,
         mesh,
@@ -121,6 +121,7 @@ surface_fn! {
         adaptive_min_ratio: Option<f64>,
         smoothing_iterations: Option<usize>,
         repair_rounds: Option<usize>,
+        min_marker_width: Option<f64>,
     ) -> PyResult<MeshOut<'py>> {
         let d = RemeshOptions::default();
         let options = RemeshOptions {
@@ -133,6 +134,7 @@ surface_fn! {
             adaptive_min_ratio: adaptive_min_ratio.unwrap_or(d.adaptive_min_ratio),
             smoothing_iterations: smoothing_iterations.unwrap_or(d.smoothing_iterations),
             repair_rounds: repair_rounds.unwrap_or(d.repair_rounds),
+            min_marker_width: min_marker_width.unwrap_or(d.min_marker_width),
             ..d
         };
         run_surface_op(py, || remeshing::remesh(&mesh, &options))

@@ -1,5 +1,6 @@
 //! Marking helpers: proximity of points to a traced patch mesh (for marking the faces of a
-//! surface near it) and the size of marked regions ([`region_measures`]).
+//! surface near it), the size of marked regions ([`region_measures`]) and the relabelling of
+//! marker slivers narrower than the mesh can resolve ([`open_marker_slivers`]).
 //!
 //! A post-synaptic density (PSD) is often traced as its own small, open patch mesh next to the
 //! plasma membrane. The membrane's faces "under" the patch are those whose centroid lies close to
@@ -16,9 +17,9 @@
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::algo::bvh::{closest_point_on_segment, Bvh};
+use crate::algo::bvh::{closest_point_on_segment, closest_point_on_triangle, Aabb, Bvh};
 use crate::error::Error;
-use crate::geometry::{dist, Vec3};
+use crate::geometry::{add, cross, dist, norm, scale, sub, Vec3};
 use crate::mesh::surface::SurfaceMesh;
 use crate::mesh::topology::{EdgeTable, NO_EDGE};
 
@@ -173,6 +174,204 @@ pub fn region_measures(mesh: &SurfaceMesh) -> Result<Vec<RegionMeasure>, Error> 
     Ok(by_id.into_values().collect())
 }
 
+/// What [`open_marker_slivers`] relabelled.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct SliverRelabelling {
+    /// Faces whose marker changed.
+    pub faces: usize,
+    /// Their total area.
+    pub area: f64,
+}
+
+/// Markers of `mesh` with the parts of marked regions narrower than `width` given to their
+/// neighbours: a morphological opening of every marker region on the surface at radius
+/// `width / 2`, measured from face centroids.
+///
+/// A face is *eroded* when its centroid lies within `width / 2` of a marker-boundary edge of its
+/// own region (an edge between a face of its marker and one of another, same component); it is
+/// *restored* when its centroid lies within `width / 2` of a non-eroded face of its marker and
+/// component. Faces neither kept nor restored (slivers, specks and thin spurs of a region, and
+/// the tips of its sharp convex corners) take the marker of the nearest face that keeps its own
+/// (nearest along the face adjacency, by centroid distance; ties to the smaller face index).
+/// A marker whose faces would all go is kept as it is, so no marker id is ever lost. Open
+/// boundaries and creases play no part. The result does not depend on the number of threads.
+///
+/// `table` is the edge table of `mesh`. `width <= 0` changes nothing.
+pub fn open_marker_slivers(
+    mesh: &SurfaceMesh,
+    table: &EdgeTable,
+    width: f64,
+) -> (Vec<i32>, SliverRelabelling) {
+    let markers = &mesh.markers;
+    let nf = mesh.n_faces();
+    let mut out = markers.clone();
+    let r = 0.5 * width;
+    let boundary: Vec<usize> = (0..table.n_edges())
+        .filter(|&e| {
+            let fs = table.faces_of(e);
+            fs.len() == 2 && markers[fs[0] as usize] != markers[fs[1] as usize]
+        })
+        .collect();
+    if !(r > 0.0) || boundary.is_empty() {
+        return (out, SliverRelabelling::default());
+    }
+    // components through shared edges
+    let mut parent: Vec<u32> = (0..nf as u32).collect();
+    fn find(p: &mut [u32], mut x: u32) -> u32 {
+        while p[x as usize] != x {
+            p[x as usize] = p[p[x as usize] as usize];
+            x = p[x as usize];
+        }
+        x
+    }
+    for e in 0..table.n_edges() {
+        let fs = table.faces_of(e);
+        if fs.len() == 2 {
+            let (a, b) = (find(&mut parent, fs[0]), find(&mut parent, fs[1]));
+            if a != b {
+                parent[a.max(b) as usize] = a.min(b);
+            }
+        }
+    }
+    let component: Vec<u32> = (0..nf as u32).map(|f| find(&mut parent, f)).collect();
+    let centroid: Vec<Vec3> = (0..nf)
+        .map(|f| {
+            let t = mesh.triangle(f);
+            scale(add(add(t[0], t[1]), t[2]), 1.0 / 3.0)
+        })
+        .collect();
+    let around = |p: Vec3| Aabb {
+        min: sub(p, [r; 3]),
+        max: add(p, [r; 3]),
+    };
+    let seg = |e: usize| {
+        let [a, b] = table.edges[e];
+        (mesh.positions[a as usize], mesh.positions[b as usize])
+    };
+    let segment_bvh = Bvh::build(
+        &boundary
+            .iter()
+            .map(|&e| {
+                let (a, b) = seg(e);
+                Aabb::from_points(&[a, b])
+            })
+            .collect::<Vec<_>>(),
+    );
+    let eroded: Vec<bool> = (0..nf)
+        .into_par_iter()
+        .map(|f| {
+            let (m, c, p) = (markers[f], component[f], centroid[f]);
+            let mut hit = false;
+            segment_bvh.for_each_in_box(&around(p), |i| {
+                if hit {
+                    return;
+                }
+                let e = boundary[i as usize];
+                let fs = table.faces_of(e);
+                if component[fs[0] as usize] != c
+                    || (markers[fs[0] as usize] != m && markers[fs[1] as usize] != m)
+                {
+                    return;
+                }
+                let (a, b) = seg(e);
+                hit = dist(p, closest_point_on_segment(p, a, b)) < r;
+            });
+            hit
+        })
+        .collect();
+    if !eroded.iter().any(|&x| x) {
+        return (out, SliverRelabelling::default());
+    }
+    let face_bvh = Bvh::of_faces(mesh);
+    let mut gone: Vec<bool> = (0..nf)
+        .into_par_iter()
+        .map(|f| {
+            if !eroded[f] {
+                return false;
+            }
+            let (m, c, p) = (markers[f], component[f], centroid[f]);
+            let mut restored = false;
+            face_bvh.for_each_in_box(&around(p), |g| {
+                let g = g as usize;
+                if restored || eroded[g] || markers[g] != m || component[g] != c {
+                    return;
+                }
+                restored = dist(p, closest_point_on_triangle(p, &mesh.triangle(g))) <= r;
+            });
+            !restored
+        })
+        .collect();
+    // never lose a marker id
+    let mut kept: std::collections::BTreeMap<i32, bool> = Default::default();
+    for f in 0..nf {
+        *kept.entry(markers[f]).or_insert(false) |= !gone[f];
+    }
+    for f in 0..nf {
+        if !kept[&markers[f]] {
+            gone[f] = false;
+        }
+    }
+    // nearest kept face along the adjacency (Dijkstra from every kept face next to a gone one)
+    #[derive(PartialEq)]
+    struct Item(f64, u32);
+    impl Eq for Item {}
+    impl PartialOrd for Item {
+        fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+            Some(self.cmp(o))
+        }
+    }
+    impl Ord for Item {
+        fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+            // min-heap on (distance, face)
+            o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
+        }
+    }
+    let neighbours = |f: usize| {
+        table.face_edges[f]
+            .into_iter()
+            .filter(|&e| e != NO_EDGE)
+            .flat_map(|e| table.faces_of(e as usize).iter().copied())
+            .filter(move |&g| g as usize != f)
+    };
+    let mut best = vec![f64::INFINITY; nf];
+    let mut heap = std::collections::BinaryHeap::new();
+    for f in 0..nf {
+        if !gone[f] && neighbours(f).any(|g| gone[g as usize]) {
+            best[f] = 0.0;
+            heap.push(Item(0.0, f as u32));
+        }
+    }
+    let mut settled = vec![false; nf];
+    while let Some(Item(d, f)) = heap.pop() {
+        let f = f as usize;
+        if settled[f] {
+            continue;
+        }
+        settled[f] = true;
+        for g in neighbours(f) {
+            let g = g as usize;
+            if !gone[g] || settled[g] {
+                continue;
+            }
+            let nd = d + dist(centroid[f], centroid[g]);
+            if nd < best[g] {
+                best[g] = nd;
+                out[g] = out[f];
+                heap.push(Item(nd, g as u32));
+            }
+        }
+    }
+    let mut change = SliverRelabelling::default();
+    for f in 0..nf {
+        if out[f] != markers[f] {
+            let t = mesh.triangle(f);
+            change.faces += 1;
+            change.area += 0.5 * norm(cross(sub(t[1], t[0]), sub(t[2], t[0])));
+        }
+    }
+    (out, change)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -253,5 +452,77 @@ mod tests {
             closest_points_on_patch(&p, &[[0.0; 3]]),
             Err(Error::InvalidArgument(_))
         ));
+    }
+
+    /// An n×n grid of unit squares (two triangles each) in the plane z = 0, with the marker
+    /// `mark(x, y)` of the square whose lower-left corner is (x, y).
+    fn grid(n: u32, mark: impl Fn(u32, u32) -> i32) -> SurfaceMesh {
+        let id = |x: u32, y: u32| y * (n + 1) + x;
+        let positions = (0..=n)
+            .flat_map(|y| (0..=n).map(move |x| [x as f64, y as f64, 0.0]))
+            .collect();
+        let (mut faces, mut markers) = (Vec::new(), Vec::new());
+        for y in 0..n {
+            for x in 0..n {
+                faces.push([id(x, y), id(x + 1, y), id(x + 1, y + 1)]);
+                faces.push([id(x, y), id(x + 1, y + 1), id(x, y + 1)]);
+                markers.extend([mark(x, y); 2]);
+            }
+        }
+        SurfaceMesh {
+            positions,
+            faces,
+            markers,
+            marker_table: MarkerTable::new(),
+        }
+    }
+
+    #[test]
+    fn slivers_go_to_their_neighbours_and_wide_regions_stay() {
+        // marker 2: a strip one square wide (y = 5) and a 10×10 block; marker 1 elsewhere
+        let mesh = grid(30, |x, y| {
+            if y == 5 || ((15..25).contains(&x) && (15..25).contains(&y)) {
+                2
+            } else {
+                1
+            }
+        });
+        let table = EdgeTable::of(&mesh);
+        let (out, change) = open_marker_slivers(&mesh, &table, 3.0);
+        let strip = |f: usize| {
+            mesh.faces[f].iter().all(|&v| {
+                let y = mesh.positions[v as usize][1];
+                (5.0..=6.0).contains(&y)
+            })
+        };
+        // every strip face joins the background
+        for f in 0..mesh.n_faces() {
+            if strip(f) {
+                assert_eq!(out[f], 1, "strip face {f}");
+            }
+        }
+        // the block keeps all but the tips of its four corners
+        let block_before = mesh.markers.iter().filter(|&&m| m == 2).count() - 60;
+        let block_after = out.iter().filter(|&&m| m == 2).count();
+        assert!(block_after <= block_before && block_after + 16 >= block_before);
+        assert_eq!(change.faces, 60 + block_before - block_after);
+        let changed_area: f64 = (0..mesh.n_faces())
+            .filter(|&f| out[f] != mesh.markers[f])
+            .count() as f64
+            * 0.5;
+        assert!((change.area - changed_area).abs() < 1e-12);
+        // nothing changes at width 0, or when every region is wide
+        assert_eq!(open_marker_slivers(&mesh, &table, 0.0).0, mesh.markers);
+        let (again, none) = open_marker_slivers(&mesh, &table, 0.5);
+        assert_eq!((again, none.faces), (mesh.markers.clone(), 0));
+    }
+
+    #[test]
+    fn a_marker_that_is_only_a_sliver_is_kept() {
+        let mesh = grid(12, |_, y| if y == 6 { 7 } else { 1 });
+        let table = EdgeTable::of(&mesh);
+        let (out, change) = open_marker_slivers(&mesh, &table, 3.0);
+        assert_eq!(out, mesh.markers);
+        assert_eq!(change.faces, 0);
     }
 }

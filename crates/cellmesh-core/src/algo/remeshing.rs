@@ -31,6 +31,7 @@ use crate::algo::intersection_removal::{
     remove_self_intersections, ComponentContacts, IntersectionRemovalOptions,
 };
 use crate::algo::lst::vertex_normals;
+use crate::algo::marking::open_marker_slivers;
 use crate::algo::timing::{PhaseSeconds, Stopwatch};
 use crate::algo::validate::analyze;
 use crate::error::{Error, Result};
@@ -70,6 +71,12 @@ pub struct RemeshOptions {
     /// Rounds of local refinement where the deviation exceeds the tolerance or faces
     /// self-intersect. Default 8.
     pub repair_rounds: usize,
+    /// Parts of marker regions narrower than this times L (slivers, specks and spurs of the
+    /// input's labelling, which no mesh at length L can follow with well-shaped faces) take the
+    /// marker of their neighbours before remeshing; see
+    /// [`crate::algo::marking::open_marker_slivers`] (no marker id is ever lost). Default 0.5;
+    /// 0 keeps every marker region as it is.
+    pub min_marker_width: f64,
 }
 
 impl Default for RemeshOptions {
@@ -84,6 +91,7 @@ impl Default for RemeshOptions {
             adaptive_min_ratio: 0.2,
             smoothing_iterations: 8,
             repair_rounds: 8,
+            min_marker_width: 0.5,
         }
     }
 }
@@ -97,6 +105,10 @@ pub struct RemeshReport {
     pub tolerance: f64,
     /// Main rounds run (including those of the repair rounds).
     pub iterations: usize,
+    /// Faces of the input whose marker was given to a neighbouring region, and their area, as
+    /// parts of marker regions narrower than `min_marker_width`·L (0 when none).
+    pub marker_faces_relabelled: usize,
+    pub marker_area_relabelled: f64,
     /// Edge splits (main rounds, repairs and the angle pass).
     pub n_splits: usize,
     /// Edge collapses.
@@ -286,8 +298,30 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             "tolerance {tolerance} must be positive and finite"
         )));
     }
+    if !(options.min_marker_width >= 0.0 && options.min_marker_width.is_finite()) {
+        return Err(Error::InvalidArgument(format!(
+            "min_marker_width {} must be a finite number >= 0",
+            options.min_marker_width
+        )));
+    }
     report.target_edge_length = target;
     report.tolerance = tolerance;
+    let relabelled;
+    let mesh = {
+        let (markers, change) =
+            open_marker_slivers(mesh, &table, options.min_marker_width * target);
+        report.marker_faces_relabelled = change.faces;
+        report.marker_area_relabelled = change.area;
+        if change.faces > 0 {
+            relabelled = SurfaceMesh {
+                markers,
+                ..mesh.clone()
+            };
+            &relabelled
+        } else {
+            mesh
+        }
+    };
     let (amin, astd) = angle_summary(mesh);
     report.min_angle_before = amin;
     report.angle_std_before = astd;
@@ -787,6 +821,132 @@ fn segment_box(a: Vec3, b: Vec3) -> Aabb {
 /// a facing sheet is a face whose normal opposes the vertex normal (cosine below -0.5): the far
 /// wall of a thin part (behind the vertex) or the other side of a narrow gap (in front of it).
 /// `target` where there is none; never below `target / 4`.
+/// Closed curves shorter than this many target lengths get at least three fixed corners.
+const SHORT_LOOP_TARGETS: f64 = 5.0;
+
+/// A closed constrained curve (a loop through vertices of curve degree 2, closing on itself or
+/// on one corner) has nothing that holds its shape while its vertices slide along it: on a
+/// short loop (the rim of a marker island a few faces large) the few output vertices left after
+/// resampling can slide onto one input edge and flatten the island into a 180° face. Every loop
+/// shorter than [`SHORT_LOOP_TARGETS`]·`target` gets three fixed corners (its existing corner
+/// counts): the sharpest turns of the loop at least a sixth of its length apart, ties by vertex
+/// index (deterministic). `is_curve[e]`: edge `e` is a curve edge; `incident[v]`: the curve
+/// edges at `v`; `edges`: the edge table's edges.
+fn anchor_short_loops(
+    corner: &mut [bool],
+    is_curve: &[bool],
+    incident: &[Vec<u32>],
+    edges: &[[u32; 2]],
+    positions: &[Vec3],
+    target: f64,
+) {
+    let mut seen = vec![false; edges.len()];
+    for start in 0..edges.len() {
+        if seen[start] || !is_curve[start] {
+            continue;
+        }
+        // the chain of `start` through non-corner vertices
+        let mut chain = vec![start as u32];
+        seen[start] = true;
+        let mut i = 0;
+        while i < chain.len() {
+            for &v in &edges[chain[i] as usize] {
+                if !corner[v as usize] {
+                    for &e in &incident[v as usize] {
+                        if !seen[e as usize] {
+                            seen[e as usize] = true;
+                            chain.push(e);
+                        }
+                    }
+                }
+            }
+            i += 1;
+        }
+        let ends: Vec<u32> = chain
+            .iter()
+            .flat_map(|&e| edges[e as usize])
+            .filter(|&v| corner[v as usize])
+            .collect();
+        let closed = ends.is_empty() || (ends.len() == 2 && ends[0] == ends[1]);
+        if !closed {
+            continue;
+        }
+        let length: f64 = chain
+            .iter()
+            .map(|&e| {
+                let [a, b] = edges[e as usize];
+                dist(positions[a as usize], positions[b as usize])
+            })
+            .sum();
+        if length >= SHORT_LOOP_TARGETS * target || length <= 0.0 {
+            continue;
+        }
+        // walk the loop from its corner (or its smallest vertex): vertices with arc positions
+        let in_chain = |e: u32| chain.contains(&e);
+        let first = ends.first().copied().unwrap_or_else(|| {
+            chain
+                .iter()
+                .flat_map(|&e| edges[e as usize])
+                .min()
+                .expect("non-empty chain")
+        });
+        let mut walk: Vec<(u32, f64)> = vec![(first, 0.0)];
+        let mut prev_edge = u32::MAX;
+        let mut v = first;
+        let mut s = 0.0;
+        loop {
+            let Some(&e) = incident[v as usize]
+                .iter()
+                .find(|&&e| e != prev_edge && in_chain(e))
+            else {
+                break;
+            };
+            let [a, b] = edges[e as usize];
+            let w = if a == v { b } else { a };
+            s += dist(positions[v as usize], positions[w as usize]);
+            if w == first {
+                break;
+            }
+            walk.push((w, s));
+            prev_edge = e;
+            v = w;
+        }
+        let n = walk.len();
+        let mut picked: Vec<f64> = if corner[first as usize] {
+            vec![0.0]
+        } else {
+            Vec::new()
+        };
+        // interior angle at every loop vertex (180° = straight)
+        let mut candidates: Vec<(f64, u32, f64)> = (0..n)
+            .filter(|&k| !corner[walk[k].0 as usize])
+            .map(|k| {
+                let p = positions[walk[k].0 as usize];
+                let a = positions[walk[(k + n - 1) % n].0 as usize];
+                let b = positions[walk[(k + 1) % n].0 as usize];
+                let (u, w) = (sub(a, p), sub(b, p));
+                (norm(cross(u, w)).atan2(dot(u, w)), walk[k].0, walk[k].1)
+            })
+            .collect();
+        candidates.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        let gap = |s: f64, t: f64| {
+            let d = (s - t).abs();
+            d.min(length - d)
+        };
+        for spacing in [length / 6.0, 0.0] {
+            for &(_, v, s) in &candidates {
+                if picked.len() >= 3 {
+                    break;
+                }
+                if !corner[v as usize] && picked.iter().all(|&t| gap(s, t) >= spacing) {
+                    corner[v as usize] = true;
+                    picked.push(s);
+                }
+            }
+        }
+    }
+}
+
 fn thin_part_lengths(mesh: &SurfaceMesh, bvh: &Bvh, vn: &[Vec3], target: f64) -> Vec<f64> {
     let radius = 2.0 * target;
     (0..mesh.n_vertices())
@@ -822,6 +982,96 @@ fn thin_part_lengths(mesh: &SurfaceMesh, bvh: &Bvh, vn: &[Vec3], target: f64) ->
                 }
             });
             (0.6 * best).clamp(0.25 * target, target)
+        })
+        .collect()
+}
+
+/// The curve network of the input, for [`narrow_strip_lengths`].
+struct StripCurves<'a> {
+    /// Curve edges (vertex pairs) and their box tree.
+    segments: &'a [[u32; 2]],
+    bvh: &'a Bvh,
+    /// Curve edges (edge-table ids) at every vertex, and the edge table's edges.
+    incident: &'a [Vec<u32>],
+    edges: &'a [[u32; 2]],
+    /// Component of every vertex (NONE when unreferenced).
+    vertex_component: &'a [u32],
+}
+
+/// Local length bound at the vertices of constrained curves from narrow marker strips: the
+/// distance `d` from a curve vertex to another part of the curve network that lies beside it
+/// on the surface (the chord is mostly tangent to the surface, same component) and is far
+/// along the curves (more than 2·d of arc, or not connected), e.g. the other rim of a marker
+/// strip narrower than L. A face spanning such a strip at length L has angles near 20°; at
+/// length `d` it is well shaped. Bounded to [L/4, L]; L elsewhere.
+fn narrow_strip_lengths(
+    positions: &[Vec3],
+    vn: &[Vec3],
+    curves: &StripCurves,
+    target: f64,
+) -> Vec<f64> {
+    (0..positions.len())
+        .into_par_iter()
+        .map(|v| {
+            if curves.incident[v].is_empty() || curves.vertex_component[v] == NONE {
+                return target;
+            }
+            let p = positions[v];
+            let n = vn[v];
+            // arc distances along the curves from v, up to 2 L
+            let cap = 2.0 * target;
+            let mut arc: Vec<(u32, f64)> = vec![(v as u32, 0.0)];
+            let mut i = 0;
+            while i < arc.len() {
+                let (u, s) = arc[i];
+                i += 1;
+                for &e in &curves.incident[u as usize] {
+                    let [a, b] = curves.edges[e as usize];
+                    let w = if a == u { b } else { a };
+                    let t = s + dist(positions[u as usize], positions[w as usize]);
+                    if t > cap {
+                        continue;
+                    }
+                    match arc.iter_mut().find(|x| x.0 == w) {
+                        Some(x) if x.1 <= t => {}
+                        Some(x) => {
+                            x.1 = t;
+                            arc.push((w, t));
+                        }
+                        None => arc.push((w, t)),
+                    }
+                }
+            }
+            let arc_of = |w: u32| {
+                arc.iter()
+                    .filter(|x| x.0 == w)
+                    .map(|x| x.1)
+                    .fold(f64::INFINITY, f64::min)
+            };
+            let r = [target; 3];
+            let query = Aabb {
+                min: sub(p, r),
+                max: add(p, r),
+            };
+            let mut best = target;
+            curves.bvh.for_each_in_box(&query, |i| {
+                let [a, b] = curves.segments[i as usize];
+                if a as usize == v
+                    || b as usize == v
+                    || curves.vertex_component[a as usize] != curves.vertex_component[v]
+                {
+                    return;
+                }
+                let q = closest_point_on_segment(p, positions[a as usize], positions[b as usize]);
+                let d = dist(p, q);
+                if d >= best || d == 0.0 || dot(sub(q, p), n).abs() > 0.5 * d {
+                    return;
+                }
+                if arc_of(a).min(arc_of(b)) > 2.0 * d {
+                    best = d;
+                }
+            });
+            best.clamp(0.25 * target, target)
         })
         .collect()
 }
@@ -951,7 +1201,15 @@ impl<'a> Input<'a> {
                 }
             }
         }
-        let corner: Vec<bool> = degree.iter().map(|&d| d != 0 && d != 2).collect();
+        let mut corner: Vec<bool> = degree.iter().map(|&d| d != 0 && d != 2).collect();
+        anchor_short_loops(
+            &mut corner,
+            &is_curve,
+            &incident,
+            &table.edges,
+            &mesh.positions,
+            target,
+        );
         // smallest angle between curve edges at corners
         let corner_angle: Vec<f64> = (0..nv)
             .map(|v| {
@@ -1050,10 +1308,31 @@ impl<'a> Input<'a> {
         // do not cross; bounded below by a quarter of L
         let bvh = Bvh::of_faces(mesh);
         let thin = thin_part_lengths(mesh, &bvh, &vn, target);
+        // narrow marker strips: along a curve, the local length stays near the distance to
+        // another part of the curve network across the surface
+        let mut vertex_component = vec![NONE; nv];
+        for (f, face) in mesh.faces.iter().enumerate() {
+            for &v in face {
+                vertex_component[v as usize] = region_component[region[f] as usize];
+            }
+        }
+        let strip = narrow_strip_lengths(
+            &mesh.positions,
+            &vn,
+            &StripCurves {
+                segments: &segments,
+                bvh: &segment_bvh,
+                incident: &incident,
+                edges: &table.edges,
+                vertex_component: &vertex_component,
+            },
+            target,
+        );
         let mut bounded = false;
         for v in 0..nv {
-            if thin[v] < curvature_length[v] {
-                curvature_length[v] = thin[v];
+            let l = thin[v].min(strip[v]);
+            if l < curvature_length[v] {
+                curvature_length[v] = l;
                 bounded = true;
             }
         }
