@@ -94,3 +94,23 @@ def test_unwritable_output_is_one_line(sphere_file, tmp_path, capsys):
     assert main(["convert", str(sphere_file), str(target)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "error" in err[0]
+
+
+def test_condition_recipe_runs_the_recipe_not_the_default_pipeline(sphere_file, tmp_path):
+    out, rep = tmp_path / "out.ply", tmp_path / "rep.json"
+    assert main(["condition", "--recipe", "gamer", "--quiet", "--report", str(rep), str(sphere_file), str(out)]) == 0
+    d = json.loads(rep.read_text())
+    assert d["recipe"] == "gamer"
+    ops = [s["operation"] for s in d["steps"]]
+    assert ops.count("smooth") == 3 and ops.count("decimate") == 2 and ops[-1] == "smooth_normals"
+    assert cellmesh.read(out).n_faces > 0
+    # default-pipeline options are refused with a recipe
+    assert main(["condition", "--recipe", "gamer", "--min-marker-width", "0", str(sphere_file), str(out)]) != 0
+
+
+def test_condition_min_marker_width_reaches_the_remesh(sphere_file, tmp_path):
+    out, rep = tmp_path / "out.ply", tmp_path / "rep.json"
+    assert main(["condition", "--min-marker-width", "0", "--quiet", "--report", str(rep), str(sphere_file), str(out)]) == 0
+    d = json.loads(rep.read_text())
+    assert d["remesh"]["marker_faces_relabelled"] == 0
+    assert set(np.unique(cellmesh.read(out).markers)) == {0, 11}

@@ -38,6 +38,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "bounding-box diagonal such as 0.5%% (default 0.5%%)")
     p.add_argument("--adaptive", action="store_true",
                    help="curvature-adaptive edge lengths (smaller where the surface bends)")
+    p.add_argument("--min-marker-width", metavar="W", type=float,
+                   help="parts of marker regions narrower than W times the target edge length (slivers and specks of "
+                        "a voxel labelling) take their neighbours' marker before remeshing; no marker id is ever lost "
+                        "(default 0.5; 0 keeps every region as it is)")
     p.add_argument("--refuse-open-sheets", action="store_true",
                    help="refuse a mesh with open components that enclose no volume instead of dropping them "
                         "(they are always reported)")
@@ -145,18 +149,20 @@ def run(args: argparse.Namespace) -> int:
     mesh = read(args.input)
     if args.recipe is not None:
         if (args.target_edge is not None or args.tolerance is not None or args.adaptive or args.refuse_open_sheets
-                or args.keep_sheets):
-            raise InvalidArgumentError("--target-edge, --tolerance, --adaptive, --refuse-open-sheets and --keep-sheets "
-                                       "belong to the default pipeline, not to --recipe")
+                or args.keep_sheets or args.min_marker_width is not None):
+            raise InvalidArgumentError("--target-edge, --tolerance, --adaptive, --min-marker-width, --refuse-open-sheets "
+                                       "and --keep-sheets belong to the default pipeline, not to --recipe")
+        return _run_recipe(args, mesh)
     if args.keep_sheets and args.refuse_open_sheets:
         raise InvalidArgumentError("--keep-sheets and --refuse-open-sheets contradict each other; give one")
-        return _run_recipe(args, mesh)
     show = not args.quiet and sys.stderr.isatty() and mesh.n_faces > PROGRESS_FACES
     with _progress(show, mesh.n_faces) as on_stage:
         out, report = condition(mesh, target_edge_length=args.target_edge, tolerance=args.tolerance,
                                 adaptive=args.adaptive, on_stage=on_stage,
                                 open_sheets="keep" if args.keep_sheets else "refuse" if args.refuse_open_sheets else "drop",
-                                sheet_gap=args.sheet_gap)
+                                sheet_gap=args.sheet_gap,
+                                remesh_options=None if args.min_marker_width is None
+                                else {"min_marker_width": args.min_marker_width})
     write(out, args.output)
     if args.report:
         with atomic_path(Path(args.report)) as tmp:
