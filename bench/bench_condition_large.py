@@ -7,7 +7,7 @@ The input is a jagged marching-cubes surface of a noisy voxelised ball (cellmesh
 at a voxel size that gives about --faces faces, like a raw segmentation mesh. Target: under 60 s on
 2 cores and under 2 GB peak resident memory.
 
-    python bench/bench_condition_large.py [--faces 1000000] [--repeat 1]
+    python bench/bench_condition_large.py [--faces 1000000] [--repeat 1] [--save DIR]
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import json, resource, sys, time
 import cellmesh
 from cellmesh import datasets
 voxel = float(sys.argv[1])
+save = sys.argv[2] if len(sys.argv) > 2 else ""
 m = datasets.noisy_sphere(1.0, voxel_size=voxel, noise=0.25, seed=1)
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 r0 = resource.getrusage(resource.RUSAGE_SELF)
@@ -31,6 +32,9 @@ out, report = cellmesh.condition(m, strict=False)
 dt = time.perf_counter() - t
 r1 = resource.getrusage(resource.RUSAGE_SELF)
 cpu = (r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime)
+if save:
+    cellmesh.write(report.repaired, save + "/repaired.ply")
+    cellmesh.write(out, save + "/out.ply")
 phases = lambda r: {k: round(v, 2) for k, v in (getattr(r, "seconds", None) or {}).items()}
 print(json.dumps({"faces_in": int(m.n_faces), "faces_out": int(out.n_faces), "seconds": dt, "cpu_seconds": cpu,
                   "peak_rss_mb": r1.ru_maxrss / 1024, "rss_before_mb": base / 1024,
@@ -45,12 +49,13 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--faces", type=int, default=1_000_000)
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--save", default="", help="directory to write repaired.ply and out.ply into (for the judge)")
     a = ap.parse_args(argv)
     # marching cubes of a ball of radius 1 gives about 6.0 · 4πr²/voxel² faces (measured)
     voxel = (6.0 * 4 * 3.14159 / a.faces) ** 0.5
     runs = []
     for _ in range(a.repeat):
-        p = subprocess.run([sys.executable, "-c", CHILD, str(voxel)], capture_output=True, text=True)
+        p = subprocess.run([sys.executable, "-c", CHILD, str(voxel), a.save], capture_output=True, text=True)
         if p.returncode:
             print(p.stderr[-2000:])
             raise SystemExit(1)

@@ -79,6 +79,9 @@ class RemeshReport:
     untangled_faces_shaped: int = 0
     #: collapses that removed two opposite valence 5-7 pairs meeting across an edge
     n_valence_collapses: int = 0
+    #: every run made, in order (target_edge_length, feature_angle, n_faces, max_deviation,
+    #: n_self_intersecting_pairs, n_faces_below_min_angle, angle_std, repair_rounds, kept)
+    attempts: list = field(default_factory=list)
     marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
     marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 

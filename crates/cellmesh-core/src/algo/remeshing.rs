@@ -185,6 +185,31 @@ pub struct RemeshReport {
     /// (the angle pass), `deviation` and `self_intersections` (measuring each candidate),
     /// `untangle` (the last resort), `summary`. Ignored by `==`.
     pub seconds: PhaseSeconds,
+    /// Every run made (the first with the default or given target, then the retries), in order;
+    /// the kept one has `kept == true`.
+    pub attempts: Vec<RemeshAttempt>,
+}
+
+/// One run of [`remesh`] (see [`RemeshReport::attempts`]).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct RemeshAttempt {
+    /// Target edge length of the run.
+    pub target_edge_length: f64,
+    /// Crease angle constrained in the run (`None`: no crease).
+    pub feature_angle: Option<f64>,
+    /// Faces of the run's best candidate.
+    pub n_faces: usize,
+    /// Its estimated two-sided deviation from the input.
+    pub max_deviation: f64,
+    /// Its self-intersecting face pairs.
+    pub n_self_intersecting_pairs: usize,
+    /// Its faces below the angle target and its angle standard deviation (degrees).
+    pub n_faces_below_min_angle: usize,
+    pub angle_std: f64,
+    /// Repair rounds the run made.
+    pub repair_rounds: usize,
+    /// Whether this run's output was kept.
+    pub kept: bool,
 }
 
 const NONE: u32 = u32::MAX;
@@ -315,7 +340,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         0
     };
     for retry in 0..=retries {
-        let (cand, cap) = attempt(
+        let (cand, cap, rounds) = attempt(
             mesh,
             &table,
             &run_options,
@@ -326,6 +351,17 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         )?;
         let dev = cand.deviation.max;
         let run_faces = cand.mesh.n_faces();
+        report.attempts.push(RemeshAttempt {
+            target_edge_length: target,
+            feature_angle: run_options.feature_angle,
+            n_faces: run_faces,
+            max_deviation: dev,
+            n_self_intersecting_pairs: cand.pairs.len(),
+            n_faces_below_min_angle: cand.n_below,
+            angle_std: cand.angle_std,
+            repair_rounds: rounds,
+            kept: false,
+        });
         let far_input = cand.deviation.input_to_output > RETRY_MARGIN * tolerance;
         // a run with retry creases that crosses itself or leaves more thin faces than the best
         // run so far (the creases of a raw mesh are noise, not features) turns them off again
@@ -337,6 +373,10 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         let better = !creases_hurt && chosen.as_ref().map_or(true, |c| cand.score() < c.0.score());
         if better {
             chosen = Some((cand, cap, target));
+            for a in &mut report.attempts {
+                a.kept = false;
+            }
+            report.attempts.last_mut().expect("pushed").kept = true;
         }
         // the first run is kept when it meets the tolerance; retries aim below the margin
         let aim = if retry == 0 { 1.0 } else { RETRY_MARGIN };
@@ -536,7 +576,8 @@ fn shape_refill(
 }
 
 /// One remeshing run at target length `target`: main rounds, smoothing, the angle pass and the
-/// repair rounds; returns the best candidate and whether the face cap was reached.
+/// repair rounds; returns the best candidate, whether the face cap was reached and the number of
+/// repair rounds made.
 #[allow(clippy::too_many_arguments)]
 fn attempt(
     mesh: &SurfaceMesh,
@@ -546,7 +587,7 @@ fn attempt(
     tolerance: f64,
     input_had_selfint: bool,
     report: &mut RemeshReport,
-) -> Result<(Candidate, bool)> {
+) -> Result<(Candidate, bool, usize)> {
     let mut watch = Stopwatch::start();
     let input = Input::new(mesh, table, options, target, tolerance)?;
     // the working mesh carries region ids as face markers
@@ -608,6 +649,7 @@ fn attempt(
     let closed_any = input.component_closed.iter().any(|&c| c);
     let mut best: Option<Candidate> = None;
     let mut stalls = 0;
+    let mut rounds_made = 0;
     for round in 0..=options.repair_rounds {
         let cand = st.candidate(
             &input,
@@ -645,6 +687,7 @@ fn attempt(
             break;
         }
         report.repair_rounds = round + 1;
+        rounds_made = round + 1;
         for (k, &(iv, of)) in far.iter().enumerate() {
             if st.pin(&input, iv, of) {
                 report.n_pinned += 1;
@@ -665,7 +708,7 @@ fn attempt(
         st.angle_pass(&input, options.min_angle, tolerance, report);
     }
     let best = best.expect("at least one candidate");
-    Ok((best, st.cap_reached))
+    Ok((best, st.cap_reached, rounds_made))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -2327,6 +2370,8 @@ impl State {
         let mut g = [0.0; 3];
         let mut len = 0.0;
         let mut k = 0;
+        // the energy at `p` (as `angle_energy` sums it, from the same angles)
+        let mut e0 = 0.0;
         // perpendicular to `along` in the plane of the triangle, pointing away from `other`
         let away = |along: Vec3, other: Vec3| -> Vec3 {
             let a = unit(along);
@@ -2341,6 +2386,10 @@ impl State {
             let q = self.hm.position(self.hm.to_vertex(h));
             let r = self.hm.position(self.hm.to_vertex(self.hm.next(h)));
             let ang = fast_angles(p, q, r);
+            for a in ang {
+                let d = a - third;
+                e0 += d * d;
+            }
             let (u, w) = (sub(q, p), sub(r, p));
             let (lu, lw) = (norm(u), norm(w));
             len += lu;
@@ -2371,7 +2420,6 @@ impl State {
             return p;
         }
         let len = len / k as f64;
-        let e0 = self.angle_energy(v, p);
         let dir = scale(g, -1.0 / gl);
         let mut step = (0.5 * e0 / gl).min(0.2 * len);
         for _ in 0..6 {
