@@ -1190,7 +1190,12 @@ impl<'a> Input<'a> {
             if self.region[f as usize] != region {
                 return;
             }
-            let q = closest_point_on_triangle(p, &m.triangle(f as usize));
+            let t = m.triangle(f as usize);
+            // a face whose box is farther than the best point so far cannot win or tie
+            if Aabb::of_triangle(&t).squared_distance_to_point(p) > best.0 {
+                return;
+            }
+            let q = closest_point_on_triangle(p, &t);
             let d = sub(q, p);
             let d2 = dot(d, d);
             if d2 < best.0 || (d2 == best.0 && f < best.1) {
@@ -2370,8 +2375,13 @@ impl State {
         let mut g = [0.0; 3];
         let mut len = 0.0;
         let mut k = 0;
-        // the energy at `p` (as `angle_energy` sums it, from the same angles)
+        // the energy at `p` (as `angle_energy` sums it, from the same angles), and the ring's
+        // face corners for the line search (the energy of `Self::angle_energy` without walking
+        // the halfedges again; a ring larger than `RING` walks them)
         let mut e0 = 0.0;
+        const RING: usize = 16;
+        let mut ring = [([0.0; 3], [0.0; 3]); RING];
+        let mut n_ring = 0usize;
         // perpendicular to `along` in the plane of the triangle, pointing away from `other`
         let away = |along: Vec3, other: Vec3| -> Vec3 {
             let a = unit(along);
@@ -2390,6 +2400,10 @@ impl State {
                 let d = a - third;
                 e0 += d * d;
             }
+            if n_ring < RING {
+                ring[n_ring] = (q, r);
+            }
+            n_ring += 1;
             let (u, w) = (sub(q, p), sub(r, p));
             let (lu, lw) = (norm(u), norm(w));
             len += lu;
@@ -2422,9 +2436,22 @@ impl State {
         let len = len / k as f64;
         let dir = scale(g, -1.0 / gl);
         let mut step = (0.5 * e0 / gl).min(0.2 * len);
+        let energy = |x: Vec3| -> f64 {
+            if n_ring > RING {
+                return self.angle_energy(v, x);
+            }
+            let mut e = 0.0;
+            for &(q, r) in &ring[..n_ring] {
+                for a in fast_angles(x, q, r) {
+                    let d = a - third;
+                    e += d * d;
+                }
+            }
+            e
+        };
         for _ in 0..6 {
             let q = add(p, scale(dir, step));
-            if self.angle_energy(v, q) < e0 {
+            if energy(q) < e0 {
                 return q;
             }
             step *= 0.5;
