@@ -83,6 +83,9 @@ class RemeshReport:
     #: than ``min_marker_width`` x L
     marker_faces_relabelled: int = 0
     marker_area_relabelled: float = 0.0
+    #: every run made, in order (target_edge_length, feature_angle, n_faces, max_deviation,
+    #: n_self_intersecting_pairs, n_faces_below_min_angle, angle_std, repair_rounds, kept)
+    attempts: list = field(default_factory=list)
     marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
     marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 

@@ -197,6 +197,31 @@ pub struct RemeshReport {
     /// (the angle pass), `deviation` and `self_intersections` (measuring each candidate),
     /// `untangle` (the last resort), `summary`. Ignored by `==`.
     pub seconds: PhaseSeconds,
+    /// Every run made (the first with the default or given target, then the retries), in order;
+    /// the kept one has `kept == true`.
+    pub attempts: Vec<RemeshAttempt>,
+}
+
+/// One run of [`remesh`] (see [`RemeshReport::attempts`]).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct RemeshAttempt {
+    /// Target edge length of the run.
+    pub target_edge_length: f64,
+    /// Crease angle constrained in the run (`None`: no crease).
+    pub feature_angle: Option<f64>,
+    /// Faces of the run's best candidate.
+    pub n_faces: usize,
+    /// Its estimated two-sided deviation from the input.
+    pub max_deviation: f64,
+    /// Its self-intersecting face pairs.
+    pub n_self_intersecting_pairs: usize,
+    /// Its faces below the angle target and its angle standard deviation (degrees).
+    pub n_faces_below_min_angle: usize,
+    pub angle_std: f64,
+    /// Repair rounds the run made.
+    pub repair_rounds: usize,
+    /// Whether this run's output was kept.
+    pub kept: bool,
 }
 
 const NONE: u32 = u32::MAX;
@@ -349,7 +374,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         0
     };
     for retry in 0..=retries {
-        let (cand, cap) = attempt(
+        let (cand, cap, rounds) = attempt(
             mesh,
             &table,
             &run_options,
@@ -360,6 +385,17 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         )?;
         let dev = cand.deviation.max;
         let run_faces = cand.mesh.n_faces();
+        report.attempts.push(RemeshAttempt {
+            target_edge_length: target,
+            feature_angle: run_options.feature_angle,
+            n_faces: run_faces,
+            max_deviation: dev,
+            n_self_intersecting_pairs: cand.pairs.len(),
+            n_faces_below_min_angle: cand.n_below,
+            angle_std: cand.angle_std,
+            repair_rounds: rounds,
+            kept: false,
+        });
         let far_input = cand.deviation.input_to_output > RETRY_MARGIN * tolerance;
         // a run with retry creases that crosses itself or leaves more thin faces than the best
         // run so far (the creases of a raw mesh are noise, not features) turns them off again
@@ -371,6 +407,10 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         let better = !creases_hurt && chosen.as_ref().map_or(true, |c| cand.score() < c.0.score());
         if better {
             chosen = Some((cand, cap, target));
+            for a in &mut report.attempts {
+                a.kept = false;
+            }
+            report.attempts.last_mut().expect("pushed").kept = true;
         }
         // the first run is kept when it meets the tolerance; retries aim below the margin
         let aim = if retry == 0 { 1.0 } else { RETRY_MARGIN };
@@ -570,7 +610,8 @@ fn shape_refill(
 }
 
 /// One remeshing run at target length `target`: main rounds, smoothing, the angle pass and the
-/// repair rounds; returns the best candidate and whether the face cap was reached.
+/// repair rounds; returns the best candidate, whether the face cap was reached and the number of
+/// repair rounds made.
 #[allow(clippy::too_many_arguments)]
 fn attempt(
     mesh: &SurfaceMesh,
@@ -580,7 +621,7 @@ fn attempt(
     tolerance: f64,
     input_had_selfint: bool,
     report: &mut RemeshReport,
-) -> Result<(Candidate, bool)> {
+) -> Result<(Candidate, bool, usize)> {
     let mut watch = Stopwatch::start();
     let input = Input::new(mesh, table, options, target, tolerance)?;
     // the working mesh carries region ids as face markers
@@ -642,6 +683,7 @@ fn attempt(
     let closed_any = input.component_closed.iter().any(|&c| c);
     let mut best: Option<Candidate> = None;
     let mut stalls = 0;
+    let mut rounds_made = 0;
     for round in 0..=options.repair_rounds {
         let cand = st.candidate(
             &input,
@@ -679,6 +721,7 @@ fn attempt(
             break;
         }
         report.repair_rounds = round + 1;
+        rounds_made = round + 1;
         for (k, &(iv, of)) in far.iter().enumerate() {
             if st.pin(&input, iv, of) {
                 report.n_pinned += 1;
@@ -699,7 +742,7 @@ fn attempt(
         st.angle_pass(&input, options.min_angle, tolerance, report);
     }
     let best = best.expect("at least one candidate");
-    Ok((best, st.cap_reached))
+    Ok((best, st.cap_reached, rounds_made))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1426,7 +1469,12 @@ impl<'a> Input<'a> {
             if self.region[f as usize] != region {
                 return;
             }
-            let q = closest_point_on_triangle(p, &m.triangle(f as usize));
+            let t = m.triangle(f as usize);
+            // a face whose box is farther than the best point so far cannot win or tie
+            if Aabb::of_triangle(&t).squared_distance_to_point(p) > best.0 {
+                return;
+            }
+            let q = closest_point_on_triangle(p, &t);
             let d = sub(q, p);
             let d2 = dot(d, d);
             if d2 < best.0 || (d2 == best.0 && f < best.1) {
@@ -2606,6 +2654,13 @@ impl State {
         let mut g = [0.0; 3];
         let mut len = 0.0;
         let mut k = 0;
+        // the energy at `p` (as `angle_energy` sums it, from the same angles), and the ring's
+        // face corners for the line search (the energy of `Self::angle_energy` without walking
+        // the halfedges again; a ring larger than `RING` walks them)
+        let mut e0 = 0.0;
+        const RING: usize = 16;
+        let mut ring = [([0.0; 3], [0.0; 3]); RING];
+        let mut n_ring = 0usize;
         // perpendicular to `along` in the plane of the triangle, pointing away from `other`
         let away = |along: Vec3, other: Vec3| -> Vec3 {
             let a = unit(along);
@@ -2620,6 +2675,14 @@ impl State {
             let q = self.hm.position(self.hm.to_vertex(h));
             let r = self.hm.position(self.hm.to_vertex(self.hm.next(h)));
             let ang = fast_angles(p, q, r);
+            for a in ang {
+                let d = a - third;
+                e0 += d * d;
+            }
+            if n_ring < RING {
+                ring[n_ring] = (q, r);
+            }
+            n_ring += 1;
             let (u, w) = (sub(q, p), sub(r, p));
             let (lu, lw) = (norm(u), norm(w));
             len += lu;
@@ -2650,12 +2713,24 @@ impl State {
             return p;
         }
         let len = len / k as f64;
-        let e0 = self.angle_energy(v, p);
         let dir = scale(g, -1.0 / gl);
         let mut step = (0.5 * e0 / gl).min(0.2 * len);
+        let energy = |x: Vec3| -> f64 {
+            if n_ring > RING {
+                return self.angle_energy(v, x);
+            }
+            let mut e = 0.0;
+            for &(q, r) in &ring[..n_ring] {
+                for a in fast_angles(x, q, r) {
+                    let d = a - third;
+                    e += d * d;
+                }
+            }
+            e
+        };
         for _ in 0..6 {
             let q = add(p, scale(dir, step));
-            if self.angle_energy(v, q) < e0 {
+            if energy(q) < e0 {
                 return q;
             }
             step *= 0.5;
