@@ -1139,7 +1139,7 @@ fn guard<I: Incidence>(
         .filter_map(|(f, ((face, n), t))| {
             *n = face_area_normal(new_ref, face);
             if let Some(c) = comps {
-                *t = c.volume_term(new_ref, face);
+                *t = c.volume_term(new_ref, f, face);
             }
             let any = face.iter().any(|&v| moved(v, new_ref));
             if !any || face[0] == face[1] || face[1] == face[2] || face[0] == face[2] {
@@ -1190,7 +1190,7 @@ fn guard<I: Incidence>(
             let face = &faces[f as usize];
             normals[f as usize] = face_area_normal(new, face);
             if let Some(c) = comps {
-                terms[f as usize] = c.volume_term(new, face);
+                terms[f as usize] = c.volume_term(new, f as usize, face);
             }
         }
     }
@@ -1422,17 +1422,22 @@ impl Flipper {
                 .collect();
             candidates.par_sort_unstable();
             candidates.dedup();
+            let faces = &mesh.faces;
+            let updates: Vec<(u32, [u32; 3])> = candidates
+                .par_iter()
+                .filter_map(|&f| {
+                    let [a, b, c] = h.face_vertices(FaceId(f));
+                    let new = [a.0, b.0, c.0];
+                    (faces[f as usize] != new).then_some((f, new))
+                })
+                .collect();
             changed = vec![false; mesh.n_vertices()];
-            face_ids.reserve(candidates.len());
-            for f in candidates {
-                let [a, b, c] = h.face_vertices(FaceId(f));
-                let new = [a.0, b.0, c.0];
+            face_ids.reserve(updates.len());
+            for (f, new) in updates {
                 let old = std::mem::replace(&mut mesh.faces[f as usize], new);
-                if old != new {
-                    face_ids.push(f);
-                    for v in old.into_iter().chain(new) {
-                        changed[v as usize] = true;
-                    }
+                face_ids.push(f);
+                for v in old.into_iter().chain(new) {
+                    changed[v as usize] = true;
                 }
             }
         }
@@ -1457,10 +1462,12 @@ fn update_vertex_faces(vf: &mut Slots, changed: &[bool], h: &HalfedgeMesh) {
 }
 
 /// The engine behind [`smooth`] and [`smooth_vertices_in_place`]: smooths `mesh` in place.
+/// `original` holds the positions of `mesh` on entry (for the report's displacements).
 /// `angle_cos` is the angle guard's threshold ([`min_angle_cosine`] of the whole mesh), `None`
 /// without the guard.
 fn smooth_mesh(
     mesh: &mut SurfaceMesh,
+    original: &[Vec3],
     options: &SmoothOptions,
     flips: bool,
     angle_cos: Option<f64>,
@@ -1472,7 +1479,6 @@ fn smooth_mesh(
             .map(|a| a.clamp(0.0, 180.0).to_radians().cos()),
         mask: options.vertex_mask.as_deref(),
     };
-    let original = mesh.positions.clone();
     let mut report = SmoothReport::default();
     let nv = mesh.n_vertices();
     let full_vf = |mesh: &SurfaceMesh| {
@@ -1623,7 +1629,7 @@ fn smooth_mesh(
         // `new` keeps the old positions as the buffer of the next proposal
         std::mem::swap(&mut mesh.positions, &mut new);
         if with_volume {
-            let volumes = comps.sum_terms(&mesh.faces, &volume_scratch.terms);
+            let volumes = comps.sum_terms(&volume_scratch.terms);
             report.volume_corrections_skipped += correct_volumes(
                 &mut mesh.positions,
                 &mut area_normals,
@@ -1639,11 +1645,21 @@ fn smooth_mesh(
         }
         report.iterations += 1;
     }
-    finish_report(&mut report, &original, &mesh.positions);
+    finish_report(&mut report, original, &mesh.positions);
     report.closed_components = comps.len();
     report.max_volume_change =
         max_relative_change(&comps.volumes(&mesh.positions, &mesh.faces), &targets);
     Ok(report)
+}
+
+/// `mesh.clone()`, its large arrays copied in parallel.
+fn par_clone(mesh: &SurfaceMesh) -> SurfaceMesh {
+    SurfaceMesh {
+        positions: mesh.positions.par_iter().copied().collect(),
+        faces: mesh.faces.par_iter().copied().collect(),
+        markers: mesh.markers.par_iter().copied().collect(),
+        marker_table: mesh.marker_table.clone(),
+    }
 }
 
 /// Angle-weighted, feature-preserving smoothing with optional LST damping and edge flips.
@@ -1687,13 +1703,13 @@ pub fn smooth(mesh: &SurfaceMesh, options: &SmoothOptions) -> Result<(SurfaceMes
             )));
         }
     }
-    let mut out = mesh.clone();
+    let mut out = par_clone(mesh);
     let angle_cos = if options.guard_min_angle {
         min_angle_cosine(&mesh.positions, &mesh.faces)
     } else {
         None
     };
-    let report = smooth_mesh(&mut out, options, options.flips, angle_cos)?;
+    let report = smooth_mesh(&mut out, &mesh.positions, options, options.flips, angle_cos)?;
     Ok((out, report))
 }
 
@@ -1810,7 +1826,8 @@ pub fn smooth_vertices_in_place(
     } else {
         None
     };
-    let report = match smooth_mesh(&mut sub_mesh, &sub_options, false, angle_cos) {
+    let before = sub_mesh.positions.clone();
+    let report = match smooth_mesh(&mut sub_mesh, &before, &sub_options, false, angle_cos) {
         Ok(r) => r,
         Err(_) => return SmoothReport::default(),
     };
@@ -2021,7 +2038,7 @@ pub fn smooth_normals(
         report.skipped_angle += skipped.angle;
         out.positions = new;
         if with_volume {
-            let volumes = comps.sum_terms(&out.faces, &volume_scratch.terms);
+            let volumes = comps.sum_terms(&volume_scratch.terms);
             report.volume_corrections_skipped += correct_volumes(
                 &mut out.positions,
                 &mut area_normals,
@@ -2067,6 +2084,9 @@ const MATCH_BY_POSITION_LIMIT: usize = 2048;
 struct ClosedComponents {
     /// Closed component of every vertex, `u32::MAX` for the others.
     of_vertex: Vec<u32>,
+    /// Closed component of every face, `u32::MAX` for the others: that of its vertices, so it
+    /// stays the same when flips change the face (they keep it in its component).
+    of_face: Vec<u32>,
     /// Per closed component: the centre the volume is summed about (mean of its vertices when
     /// built), so the tetrahedra are small and the sum accurate.
     centre: Vec<Vec3>,
@@ -2169,16 +2189,22 @@ impl ClosedComponents {
             .zip(&count)
             .map(|(&s, &k)| scale(s, 1.0 / k.max(1) as f64))
             .collect();
-        ClosedComponents { of_vertex, centre }
+        let of_face = face_comp.iter().map(|&c| closed_id[c as usize]).collect();
+        ClosedComponents {
+            of_vertex,
+            of_face,
+            centre,
+        }
     }
 
     fn len(&self) -> usize {
         self.centre.len()
     }
 
+    /// Closed component of face `f`, `u32::MAX` for the others.
     #[inline]
-    fn of_face(&self, face: &[u32; 3]) -> u32 {
-        self.of_vertex[face[0] as usize]
+    fn of_face(&self, f: usize) -> u32 {
+        self.of_face[f]
     }
 
     /// Signed enclosed volume of every closed component (positive for outward faces); the
@@ -2187,15 +2213,16 @@ impl ClosedComponents {
     fn volumes(&self, positions: &[Vec3], faces: &[[u32; 3]]) -> Vec<f64> {
         let terms: Vec<f64> = faces
             .par_iter()
-            .map(|f| self.volume_term(positions, f))
+            .enumerate()
+            .map(|(fi, f)| self.volume_term(positions, fi, f))
             .collect();
-        self.sum_terms(faces, &terms)
+        self.sum_terms(&terms)
     }
 
     /// The term of face `f` in its component's volume (0 outside closed components).
     #[inline]
-    fn volume_term(&self, positions: &[Vec3], f: &[u32; 3]) -> f64 {
-        let c = self.of_face(f);
+    fn volume_term(&self, positions: &[Vec3], fi: usize, f: &[u32; 3]) -> f64 {
+        let c = self.of_face(fi);
         if c == u32::MAX {
             return 0.0;
         }
@@ -2207,10 +2234,9 @@ impl ClosedComponents {
     }
 
     /// The volumes from the face terms, summed in face order.
-    fn sum_terms(&self, faces: &[[u32; 3]], terms: &[f64]) -> Vec<f64> {
+    fn sum_terms(&self, terms: &[f64]) -> Vec<f64> {
         let mut v = vec![0.0; self.len()];
-        for (f, t) in faces.iter().zip(terms) {
-            let c = self.of_face(f);
+        for (&c, t) in self.of_face.iter().zip(terms) {
             if c != u32::MAX {
                 v[c as usize] += t;
             }
@@ -2222,8 +2248,8 @@ impl ClosedComponents {
     fn centroids(&self, positions: &[Vec3], faces: &[[u32; 3]]) -> Vec<Vec3> {
         let mut acc = vec![[0.0; 3]; self.len()];
         let mut area = vec![0.0; self.len()];
-        for f in faces {
-            let c = self.of_face(f);
+        for (fi, f) in faces.iter().enumerate() {
+            let c = self.of_face(fi);
             if c == u32::MAX {
                 continue;
             }
@@ -2390,8 +2416,8 @@ fn correct_volumes(
                 .enumerate()
                 .filter_map(|(f, ((face, n), t))| {
                     *n = face_area_normal(new_ref, face);
-                    *t = comps.volume_term(new_ref, face);
-                    let c = comps.of_face(face);
+                    *t = comps.volume_term(new_ref, f, face);
+                    let c = comps.of_face(f);
                     let degenerate_ids =
                         face[0] == face[1] || face[1] == face[2] || face[0] == face[2];
                     let bad = c != u32::MAX
@@ -2420,7 +2446,7 @@ fn correct_volumes(
                 }
             }
         }
-        vol = comps.sum_terms(faces, &scratch.terms);
+        vol = comps.sum_terms(&scratch.terms);
         std::mem::swap(positions, &mut scratch.positions);
         std::mem::swap(area_normals, &mut scratch.normals);
     }
@@ -2444,10 +2470,10 @@ fn volume_cubics(
     let nc = comps.len();
     let partial: Vec<Vec<[f64; 3]>> = faces
         .par_chunks(CHUNK)
-        .map(|chunk| {
+        .zip(comps.of_face.par_chunks(CHUNK))
+        .map(|(chunk, comp)| {
             let mut sums = vec![[0.0; 3]; nc];
-            for f in chunk {
-                let c = comps.of_face(f);
+            for (f, &c) in chunk.iter().zip(comp) {
                 if c == u32::MAX || delta[c as usize] == 0.0 {
                     continue;
                 }

@@ -18,6 +18,8 @@
 //! # References
 //! M. Botsch et al., *Polygon Mesh Processing* (2010), ch. 2 (halfedge data structures).
 
+use rayon::prelude::*;
+
 use crate::error::{Error, Result};
 use crate::geometry::{cross, norm, sub, Vec3};
 use crate::mesh::{EdgeTable, MarkerTable, SurfaceMesh};
@@ -377,7 +379,11 @@ impl HalfedgeMesh {
             self.positions.len(),
             "one position per vertex id"
         );
-        self.positions.copy_from_slice(positions);
+        // in parallel blocks: a large mesh's positions are tens of megabytes
+        self.positions
+            .par_chunks_mut(1 << 14)
+            .zip(positions.par_chunks(1 << 14))
+            .for_each(|(to, from)| to.copy_from_slice(from));
     }
     #[inline]
     pub fn marker(&self, f: FaceId) -> i32 {
