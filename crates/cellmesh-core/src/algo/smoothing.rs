@@ -1128,8 +1128,8 @@ fn guard<I: Incidence>(
     terms: &mut Vec<f64>,
 ) -> Skipped {
     let moved = |v: u32, new: &[Vec3]| new[v as usize] != old[v as usize];
-    normals.resize(faces.len(), [0.0; 3]);
-    terms.resize(faces.len(), 0.0);
+    par_resize(normals, faces.len(), [0.0; 3]);
+    par_resize(terms, faces.len(), 0.0);
     let new_ref = &*new;
     let mut bad: Vec<(u32, Bad)> = faces
         .par_iter()
@@ -1291,7 +1291,7 @@ fn propose_angle_weighted(
     curves: &Curves,
     out: &mut Vec<Vec3>,
 ) {
-    out.resize(positions.len(), [0.0; 3]);
+    par_resize(out, positions.len(), [0.0; 3]);
     let step = |v: usize| -> Vec3 {
         let x = positions[v];
         let closed = match frame.kind[v] {
@@ -1524,7 +1524,8 @@ fn smooth_mesh(
     };
     let mut volume_scratch = VolumeScratch::default();
     let mut new = Vec::new();
-    let mut vertex_normals = vec![[0.0; 3]; nv];
+    let mut vertex_normals = Vec::new();
+    par_resize(&mut vertex_normals, nv, [0.0; 3]);
     // the volume correction's movable vertices (they change only with the frame)
     let mut free = free_vertices(&frame);
     for it in 0..options.iterations {
@@ -1549,15 +1550,21 @@ fn smooth_mesh(
                 // vertices in `changed`; the rest is kept (the same as a full build)
                 let h = &flipper.as_ref().expect("flips ran").mesh;
                 update_vertex_faces(&mut vf, &changed, h);
-                let fresh = face_area_normals(
-                    &mesh.positions,
-                    &changed_faces
-                        .iter()
-                        .map(|&f| mesh.faces[f as usize])
-                        .collect::<Vec<_>>(),
-                );
-                for (&f, n) in changed_faces.iter().zip(fresh) {
-                    area_normals[f as usize] = n;
+                if 4 * changed_faces.len() > mesh.n_faces() {
+                    // many changed: all again, in parallel (the others come out the same)
+                    let (p, faces) = (&mesh.positions, &mesh.faces);
+                    area_normals
+                        .par_iter_mut()
+                        .zip(faces.par_iter())
+                        .for_each(|(n, face)| *n = face_area_normal(p, face));
+                } else {
+                    let fresh: Vec<Vec3> = changed_faces
+                        .par_iter()
+                        .map(|&f| face_area_normal(&mesh.positions, &mesh.faces[f as usize]))
+                        .collect();
+                    for (&f, n) in changed_faces.iter().zip(fresh) {
+                        area_normals[f as usize] = n;
+                    }
                 }
                 #[cfg(debug_assertions)]
                 {
@@ -2342,7 +2349,7 @@ fn correct_volumes(
         };
         // unit normal and |∇V| of every movable vertex of an active component
         let normals = &*area_normals;
-        scratch.grad.resize(nv, ([0.0; 3], 0.0));
+        par_resize(&mut scratch.grad, nv, ([0.0; 3], 0.0));
         scratch.grad.par_iter_mut().enumerate().for_each(|(v, g)| {
             *g = if comp_of(v).is_none() {
                 ([0.0; 3], 0.0)
@@ -2389,9 +2396,9 @@ fn correct_volumes(
         }
         let old = &*positions;
         let new = &mut scratch.positions;
-        new.resize(nv, [0.0; 3]);
-        scratch.normals.resize(faces.len(), [0.0; 3]);
-        scratch.terms.resize(faces.len(), 0.0);
+        par_resize(new, nv, [0.0; 3]);
+        par_resize(&mut scratch.normals, faces.len(), [0.0; 3]);
+        par_resize(&mut scratch.terms, faces.len(), 0.0);
         let mut halvings = vec![0usize; nc];
         loop {
             new.par_iter_mut().enumerate().for_each(|(v, p)| {
@@ -2540,7 +2547,21 @@ fn solve_volume_cubic(v: f64, [k1, k2, k3]: [f64; 3], target: f64, guess: f64) -
 
 /// Movable vertices for the volume correction: the free ones (not on a curve, not fixed).
 fn free_vertices(frame: &Frame) -> Vec<bool> {
-    frame.kind.iter().map(|k| matches!(k, Kind::Free)).collect()
+    frame
+        .kind
+        .par_iter()
+        .map(|k| matches!(k, Kind::Free))
+        .collect()
+}
+
+/// `v.resize(n, x)` for a scratch buffer that is overwritten before it is read: a buffer of
+/// another length is allocated anew and filled in parallel (the pages of a large one are
+/// first touched by all threads, not one).
+fn par_resize<T: Copy + Send + Sync>(v: &mut Vec<T>, n: usize, x: T) {
+    if v.len() != n {
+        *v = Vec::new();
+        *v = (0..n).into_par_iter().map(|_| x).collect();
+    }
 }
 
 /// What [`restore_volumes`] / [`restore_volumes_to`] did.

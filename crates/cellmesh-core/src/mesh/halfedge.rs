@@ -586,7 +586,10 @@ impl HalfedgeMesh {
         if c == d || self.find_halfedge(c, d).is_some() {
             return Some(FlipObstacle::EdgeExists);
         }
-        if self.valence(a) <= 3 || self.valence(b) <= 3 {
+        // valence ≤ 3, counting no further than 4 edges
+        if self.outgoing_halfedges(a).nth(3).is_none()
+            || self.outgoing_halfedges(b).nth(3).is_none()
+        {
             return Some(FlipObstacle::LowValence);
         }
         None
