@@ -68,6 +68,8 @@
 // `!(x > 0.0)` is meant: it is true for NaN, which must take the degenerate branch.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use rayon::prelude::*;
 
 use super::flips::{flip_edges_tracked, FlipOptions};
@@ -1388,20 +1390,25 @@ impl Flipper {
             // an edge's verdict depends on its two triangles' four vertices (when every
             // vertex moved, as smoothing usually does, that is every edge)
             let all_dirty = dirty.par_iter().all(|&d| d);
-            let edges = (0..h.edge_capacity() as u32)
-                .into_par_iter()
-                .filter(|&e| {
-                    let e = EdgeId(e);
-                    if h.is_edge_deleted(e) {
-                        return false;
-                    }
-                    all_dirty
-                        || [e.halfedge(0), e.halfedge(1)].iter().any(|&x| {
-                            dirty[h.to_vertex(x).idx()]
-                                || (!h.face(x).is_none() && dirty[h.to_vertex(h.next(x)).idx()])
-                        })
-                })
-                .collect();
+            let edges = if all_dirty && h.n_edges() == h.edge_capacity() {
+                // every edge, none deleted: written in place in parallel
+                (0..h.edge_capacity() as u32).into_par_iter().collect()
+            } else {
+                (0..h.edge_capacity() as u32)
+                    .into_par_iter()
+                    .filter(|&e| {
+                        let e = EdgeId(e);
+                        if h.is_edge_deleted(e) {
+                            return false;
+                        }
+                        all_dirty
+                            || [e.halfedge(0), e.halfedge(1)].iter().any(|&x| {
+                                dirty[h.to_vertex(x).idx()]
+                                    || (!h.face(x).is_none() && dirty[h.to_vertex(h.next(x)).idx()])
+                            })
+                    })
+                    .collect()
+            };
             self.mesh.set_positions(&mesh.positions);
             edges
         };
@@ -1431,14 +1438,21 @@ impl Flipper {
                     (faces[f as usize] != new).then_some((f, new))
                 })
                 .collect();
-            changed = vec![false; mesh.n_vertices()];
+            // the vertices of the old and new faces, marked in parallel
+            let marks: Vec<AtomicBool> = (0..mesh.n_vertices())
+                .into_par_iter()
+                .map(|_| AtomicBool::new(false))
+                .collect();
+            updates.par_iter().for_each(|&(f, new)| {
+                for v in faces[f as usize].into_iter().chain(new) {
+                    marks[v as usize].store(true, Ordering::Relaxed);
+                }
+            });
+            changed = marks.into_par_iter().map(AtomicBool::into_inner).collect();
             face_ids.reserve(updates.len());
             for (f, new) in updates {
-                let old = std::mem::replace(&mut mesh.faces[f as usize], new);
+                mesh.faces[f as usize] = new;
                 face_ids.push(f);
-                for v in old.into_iter().chain(new) {
-                    changed[v as usize] = true;
-                }
             }
         }
         Ok((report.flips, changed, face_ids))
@@ -2242,13 +2256,13 @@ impl ClosedComponents {
 
     /// The volumes from the face terms, summed in face order.
     fn sum_terms(&self, terms: &[f64]) -> Vec<f64> {
-        let mut v = vec![0.0; self.len()];
-        for (&c, t) in self.of_face.iter().zip(terms) {
-            if c != u32::MAX {
-                v[c as usize] += t;
-            }
-        }
-        v
+        sum_in_order(
+            self.len(),
+            self.of_face
+                .iter()
+                .zip(terms)
+                .map(|(&c, &t)| ((c != u32::MAX).then_some(c as usize), t)),
+        )
     }
 
     /// Area-weighted centroid of every closed component's surface.
@@ -2275,6 +2289,30 @@ impl ClosedComponents {
             .map(|(&s, &a)| if a > 0.0 { scale(s, 1.0 / a) } else { s })
             .collect()
     }
+}
+
+/// `out[c] += x` for every `(Some(c), x)` of `items` in their order, into `n` zeros: the same
+/// sums, rounding included, as that loop, with the running sum of the current `c` kept in a
+/// register (a long run of one `c` does not wait for a store and a reload per item).
+fn sum_in_order(n: usize, items: impl Iterator<Item = (Option<usize>, f64)>) -> Vec<f64> {
+    let mut out = vec![0.0; n];
+    let mut cur = usize::MAX;
+    let mut acc = 0.0;
+    for (c, x) in items {
+        let Some(c) = c else { continue };
+        if c != cur {
+            if cur != usize::MAX {
+                out[cur] = acc;
+            }
+            cur = c;
+            acc = out[c];
+        }
+        acc += x;
+    }
+    if cur != usize::MAX {
+        out[cur] = acc;
+    }
+    out
 }
 
 /// Largest `|V − target| / |target|` over the components with a usable target.
@@ -2367,12 +2405,7 @@ fn correct_volumes(
             }
         });
         let grad = &scratch.grad;
-        let mut weight = vec![0.0; nc];
-        for (v, g) in grad.iter().enumerate() {
-            if let Some(c) = comp_of(v) {
-                weight[c] += g.1;
-            }
-        }
+        let weight = sum_in_order(nc, grad.iter().enumerate().map(|(v, g)| (comp_of(v), g.1)));
         let mut delta = vec![0.0; nc];
         for c in 0..nc {
             if !active[c] {
