@@ -5,7 +5,11 @@
    machine: 130 s. (PyGAMer cannot be installed from the package index here — sdist only, its
    build downloads sources — so that measured figure is the baseline; the target is ≥ 50×.)
 2. Smoothing throughput on a ~1M-face mesh: vertex updates per second per iteration
-   (target ≥ 2M/s), median of N runs of 5 iterations without flips, and with flips.
+   (target ≥ 2M/s), median of N runs of 5 iterations without flips, and with flips. Beside the
+   wall-clock rate it prints the rate per second of process CPU time and, on Linux, the rate the
+   busiest thread's CPU time allows (the wall time cannot be shorter than that thread's CPU
+   time, so this bounds the wall rate of an otherwise idle machine; on a machine shared with
+   other jobs the wall rate itself says little).
 
     python bench/bench_gamer_recipe.py [--repeats 5]
 """
@@ -13,6 +17,8 @@
 from __future__ import annotations
 
 import argparse
+import os
+import resource
 import statistics
 import time
 from pathlib import Path
@@ -32,6 +38,40 @@ def timed(fn, repeats):
         out = fn()
         ts.append(time.perf_counter() - t)
     return statistics.median(ts), ts, out
+
+
+def thread_cpu() -> dict[str, float]:
+    """CPU seconds of every thread of this process (Linux); empty elsewhere."""
+    out = {}
+    try:
+        tasks = os.listdir("/proc/self/task")
+    except OSError:
+        return out
+    for t in tasks:
+        try:
+            with open(f"/proc/self/task/{t}/schedstat") as f:
+                out[t] = int(f.read().split()[0]) / 1e9
+        except (OSError, ValueError, IndexError):
+            pass
+    return out
+
+
+def timed_cpu(fn, repeats):
+    """Medians of wall time, process CPU time and the busiest thread's CPU time over `repeats` runs."""
+    def cpu():
+        r = resource.getrusage(resource.RUSAGE_SELF)
+        return r.ru_utime + r.ru_stime
+    walls, cpus, busiest = [], [], []
+    for _ in range(repeats):
+        t0, c0, th0 = time.perf_counter(), cpu(), thread_cpu()
+        fn()
+        walls.append(time.perf_counter() - t0)
+        cpus.append(cpu() - c0)
+        th1 = thread_cpu()
+        if th1:
+            busiest.append(max(v - th0.get(k, 0.0) for k, v in th1.items()))
+    med = statistics.median
+    return med(walls), walls, med(cpus), (med(busiest) if busiest else None)
 
 
 def main() -> None:
@@ -59,11 +99,17 @@ def main() -> None:
     rng = np.random.default_rng(0)
     m = cellmesh.SurfaceMesh(m.vertices + rng.normal(scale=0.05 * 0.6 * 2 * np.pi / 500, size=m.vertices.shape), m.faces)
     iters = 5
+    updates = m.n_vertices * iters
     for flips in (False, True):
-        med, ts, _ = timed(lambda: cellmesh.smooth(m, iterations=iters, flips=flips), max(1, args.repeats // 2))
-        rate = m.n_vertices * iters / med
+        med, ts, cpu, busiest = timed_cpu(lambda: cellmesh.smooth(m, iterations=iters, flips=flips),
+                                          max(1, args.repeats // 2))
         print(f"smooth {iters} iterations on {m.n_faces} faces (flips={flips}): median {med:.2f} s → "
-              f"{rate / 1e6:.2f}M vertex updates/s (target ≥ 2M/s)")
+              f"{updates / med / 1e6:.2f}M vertex updates/s (target ≥ 2M/s)")
+        line = f"  process CPU median {cpu:.2f} s → {updates / cpu / 1e6:.2f}M updates per CPU-second"
+        if busiest is not None:
+            line += (f"; busiest thread {busiest:.2f} s CPU → at most {updates / busiest / 1e6:.2f}M/s "
+                     f"wall on an otherwise idle machine")
+        print(line)
 
 
 if __name__ == "__main__":
