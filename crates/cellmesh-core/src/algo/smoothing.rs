@@ -68,6 +68,8 @@
 // `!(x > 0.0)` is meant: it is true for NaN, which must take the degenerate branch.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use rayon::prelude::*;
 
 use super::flips::{flip_edges_tracked, FlipOptions};
@@ -1128,8 +1130,8 @@ fn guard<I: Incidence>(
     terms: &mut Vec<f64>,
 ) -> Skipped {
     let moved = |v: u32, new: &[Vec3]| new[v as usize] != old[v as usize];
-    normals.resize(faces.len(), [0.0; 3]);
-    terms.resize(faces.len(), 0.0);
+    par_resize(normals, faces.len(), [0.0; 3]);
+    par_resize(terms, faces.len(), 0.0);
     let new_ref = &*new;
     let mut bad: Vec<(u32, Bad)> = faces
         .par_iter()
@@ -1139,7 +1141,7 @@ fn guard<I: Incidence>(
         .filter_map(|(f, ((face, n), t))| {
             *n = face_area_normal(new_ref, face);
             if let Some(c) = comps {
-                *t = c.volume_term(new_ref, face);
+                *t = c.volume_term(new_ref, f, face);
             }
             let any = face.iter().any(|&v| moved(v, new_ref));
             if !any || face[0] == face[1] || face[1] == face[2] || face[0] == face[2] {
@@ -1190,7 +1192,7 @@ fn guard<I: Incidence>(
             let face = &faces[f as usize];
             normals[f as usize] = face_area_normal(new, face);
             if let Some(c) = comps {
-                terms[f as usize] = c.volume_term(new, face);
+                terms[f as usize] = c.volume_term(new, f as usize, face);
             }
         }
     }
@@ -1291,7 +1293,7 @@ fn propose_angle_weighted(
     curves: &Curves,
     out: &mut Vec<Vec3>,
 ) {
-    out.resize(positions.len(), [0.0; 3]);
+    par_resize(out, positions.len(), [0.0; 3]);
     let step = |v: usize| -> Vec3 {
         let x = positions[v];
         let closed = match frame.kind[v] {
@@ -1388,20 +1390,25 @@ impl Flipper {
             // an edge's verdict depends on its two triangles' four vertices (when every
             // vertex moved, as smoothing usually does, that is every edge)
             let all_dirty = dirty.par_iter().all(|&d| d);
-            let edges = (0..h.edge_capacity() as u32)
-                .into_par_iter()
-                .filter(|&e| {
-                    let e = EdgeId(e);
-                    if h.is_edge_deleted(e) {
-                        return false;
-                    }
-                    all_dirty
-                        || [e.halfedge(0), e.halfedge(1)].iter().any(|&x| {
-                            dirty[h.to_vertex(x).idx()]
-                                || (!h.face(x).is_none() && dirty[h.to_vertex(h.next(x)).idx()])
-                        })
-                })
-                .collect();
+            let edges = if all_dirty && h.n_edges() == h.edge_capacity() {
+                // every edge, none deleted: written in place in parallel
+                (0..h.edge_capacity() as u32).into_par_iter().collect()
+            } else {
+                (0..h.edge_capacity() as u32)
+                    .into_par_iter()
+                    .filter(|&e| {
+                        let e = EdgeId(e);
+                        if h.is_edge_deleted(e) {
+                            return false;
+                        }
+                        all_dirty
+                            || [e.halfedge(0), e.halfedge(1)].iter().any(|&x| {
+                                dirty[h.to_vertex(x).idx()]
+                                    || (!h.face(x).is_none() && dirty[h.to_vertex(h.next(x)).idx()])
+                            })
+                    })
+                    .collect()
+            };
             self.mesh.set_positions(&mesh.positions);
             edges
         };
@@ -1422,18 +1429,30 @@ impl Flipper {
                 .collect();
             candidates.par_sort_unstable();
             candidates.dedup();
-            changed = vec![false; mesh.n_vertices()];
-            face_ids.reserve(candidates.len());
-            for f in candidates {
-                let [a, b, c] = h.face_vertices(FaceId(f));
-                let new = [a.0, b.0, c.0];
-                let old = std::mem::replace(&mut mesh.faces[f as usize], new);
-                if old != new {
-                    face_ids.push(f);
-                    for v in old.into_iter().chain(new) {
-                        changed[v as usize] = true;
-                    }
+            let faces = &mesh.faces;
+            let updates: Vec<(u32, [u32; 3])> = candidates
+                .par_iter()
+                .filter_map(|&f| {
+                    let [a, b, c] = h.face_vertices(FaceId(f));
+                    let new = [a.0, b.0, c.0];
+                    (faces[f as usize] != new).then_some((f, new))
+                })
+                .collect();
+            // the vertices of the old and new faces, marked in parallel
+            let marks: Vec<AtomicBool> = (0..mesh.n_vertices())
+                .into_par_iter()
+                .map(|_| AtomicBool::new(false))
+                .collect();
+            updates.par_iter().for_each(|&(f, new)| {
+                for v in faces[f as usize].into_iter().chain(new) {
+                    marks[v as usize].store(true, Ordering::Relaxed);
                 }
+            });
+            changed = marks.into_par_iter().map(AtomicBool::into_inner).collect();
+            face_ids.reserve(updates.len());
+            for (f, new) in updates {
+                mesh.faces[f as usize] = new;
+                face_ids.push(f);
             }
         }
         Ok((report.flips, changed, face_ids))
@@ -1457,10 +1476,12 @@ fn update_vertex_faces(vf: &mut Slots, changed: &[bool], h: &HalfedgeMesh) {
 }
 
 /// The engine behind [`smooth`] and [`smooth_vertices_in_place`]: smooths `mesh` in place.
+/// `original` holds the positions of `mesh` on entry (for the report's displacements).
 /// `angle_cos` is the angle guard's threshold ([`min_angle_cosine`] of the whole mesh), `None`
 /// without the guard.
 fn smooth_mesh(
     mesh: &mut SurfaceMesh,
+    original: &[Vec3],
     options: &SmoothOptions,
     flips: bool,
     angle_cos: Option<f64>,
@@ -1472,7 +1493,6 @@ fn smooth_mesh(
             .map(|a| a.clamp(0.0, 180.0).to_radians().cos()),
         mask: options.vertex_mask.as_deref(),
     };
-    let original = mesh.positions.clone();
     let mut report = SmoothReport::default();
     let nv = mesh.n_vertices();
     let full_vf = |mesh: &SurfaceMesh| {
@@ -1518,7 +1538,8 @@ fn smooth_mesh(
     };
     let mut volume_scratch = VolumeScratch::default();
     let mut new = Vec::new();
-    let mut vertex_normals = vec![[0.0; 3]; nv];
+    let mut vertex_normals = Vec::new();
+    par_resize(&mut vertex_normals, nv, [0.0; 3]);
     // the volume correction's movable vertices (they change only with the frame)
     let mut free = free_vertices(&frame);
     for it in 0..options.iterations {
@@ -1543,15 +1564,21 @@ fn smooth_mesh(
                 // vertices in `changed`; the rest is kept (the same as a full build)
                 let h = &flipper.as_ref().expect("flips ran").mesh;
                 update_vertex_faces(&mut vf, &changed, h);
-                let fresh = face_area_normals(
-                    &mesh.positions,
-                    &changed_faces
-                        .iter()
-                        .map(|&f| mesh.faces[f as usize])
-                        .collect::<Vec<_>>(),
-                );
-                for (&f, n) in changed_faces.iter().zip(fresh) {
-                    area_normals[f as usize] = n;
+                if 4 * changed_faces.len() > mesh.n_faces() {
+                    // many changed: all again, in parallel (the others come out the same)
+                    let (p, faces) = (&mesh.positions, &mesh.faces);
+                    area_normals
+                        .par_iter_mut()
+                        .zip(faces.par_iter())
+                        .for_each(|(n, face)| *n = face_area_normal(p, face));
+                } else {
+                    let fresh: Vec<Vec3> = changed_faces
+                        .par_iter()
+                        .map(|&f| face_area_normal(&mesh.positions, &mesh.faces[f as usize]))
+                        .collect();
+                    for (&f, n) in changed_faces.iter().zip(fresh) {
+                        area_normals[f as usize] = n;
+                    }
                 }
                 #[cfg(debug_assertions)]
                 {
@@ -1623,7 +1650,7 @@ fn smooth_mesh(
         // `new` keeps the old positions as the buffer of the next proposal
         std::mem::swap(&mut mesh.positions, &mut new);
         if with_volume {
-            let volumes = comps.sum_terms(&mesh.faces, &volume_scratch.terms);
+            let volumes = comps.sum_terms(&volume_scratch.terms);
             report.volume_corrections_skipped += correct_volumes(
                 &mut mesh.positions,
                 &mut area_normals,
@@ -1639,11 +1666,21 @@ fn smooth_mesh(
         }
         report.iterations += 1;
     }
-    finish_report(&mut report, &original, &mesh.positions);
+    finish_report(&mut report, original, &mesh.positions);
     report.closed_components = comps.len();
     report.max_volume_change =
         max_relative_change(&comps.volumes(&mesh.positions, &mesh.faces), &targets);
     Ok(report)
+}
+
+/// `mesh.clone()`, its large arrays copied in parallel.
+fn par_clone(mesh: &SurfaceMesh) -> SurfaceMesh {
+    SurfaceMesh {
+        positions: mesh.positions.par_iter().copied().collect(),
+        faces: mesh.faces.par_iter().copied().collect(),
+        markers: mesh.markers.par_iter().copied().collect(),
+        marker_table: mesh.marker_table.clone(),
+    }
 }
 
 /// Angle-weighted, feature-preserving smoothing with optional LST damping and edge flips.
@@ -1687,13 +1724,13 @@ pub fn smooth(mesh: &SurfaceMesh, options: &SmoothOptions) -> Result<(SurfaceMes
             )));
         }
     }
-    let mut out = mesh.clone();
+    let mut out = par_clone(mesh);
     let angle_cos = if options.guard_min_angle {
         min_angle_cosine(&mesh.positions, &mesh.faces)
     } else {
         None
     };
-    let report = smooth_mesh(&mut out, options, options.flips, angle_cos)?;
+    let report = smooth_mesh(&mut out, &mesh.positions, options, options.flips, angle_cos)?;
     Ok((out, report))
 }
 
@@ -1810,7 +1847,8 @@ pub fn smooth_vertices_in_place(
     } else {
         None
     };
-    let report = match smooth_mesh(&mut sub_mesh, &sub_options, false, angle_cos) {
+    let before = sub_mesh.positions.clone();
+    let report = match smooth_mesh(&mut sub_mesh, &before, &sub_options, false, angle_cos) {
         Ok(r) => r,
         Err(_) => return SmoothReport::default(),
     };
@@ -2021,7 +2059,7 @@ pub fn smooth_normals(
         report.skipped_angle += skipped.angle;
         out.positions = new;
         if with_volume {
-            let volumes = comps.sum_terms(&out.faces, &volume_scratch.terms);
+            let volumes = comps.sum_terms(&volume_scratch.terms);
             report.volume_corrections_skipped += correct_volumes(
                 &mut out.positions,
                 &mut area_normals,
@@ -2067,6 +2105,9 @@ const MATCH_BY_POSITION_LIMIT: usize = 2048;
 struct ClosedComponents {
     /// Closed component of every vertex, `u32::MAX` for the others.
     of_vertex: Vec<u32>,
+    /// Closed component of every face, `u32::MAX` for the others: that of its vertices, so it
+    /// stays the same when flips change the face (they keep it in its component).
+    of_face: Vec<u32>,
     /// Per closed component: the centre the volume is summed about (mean of its vertices when
     /// built), so the tetrahedra are small and the sum accurate.
     centre: Vec<Vec3>,
@@ -2169,16 +2210,22 @@ impl ClosedComponents {
             .zip(&count)
             .map(|(&s, &k)| scale(s, 1.0 / k.max(1) as f64))
             .collect();
-        ClosedComponents { of_vertex, centre }
+        let of_face = face_comp.iter().map(|&c| closed_id[c as usize]).collect();
+        ClosedComponents {
+            of_vertex,
+            of_face,
+            centre,
+        }
     }
 
     fn len(&self) -> usize {
         self.centre.len()
     }
 
+    /// Closed component of face `f`, `u32::MAX` for the others.
     #[inline]
-    fn of_face(&self, face: &[u32; 3]) -> u32 {
-        self.of_vertex[face[0] as usize]
+    fn of_face(&self, f: usize) -> u32 {
+        self.of_face[f]
     }
 
     /// Signed enclosed volume of every closed component (positive for outward faces); the
@@ -2187,15 +2234,16 @@ impl ClosedComponents {
     fn volumes(&self, positions: &[Vec3], faces: &[[u32; 3]]) -> Vec<f64> {
         let terms: Vec<f64> = faces
             .par_iter()
-            .map(|f| self.volume_term(positions, f))
+            .enumerate()
+            .map(|(fi, f)| self.volume_term(positions, fi, f))
             .collect();
-        self.sum_terms(faces, &terms)
+        self.sum_terms(&terms)
     }
 
     /// The term of face `f` in its component's volume (0 outside closed components).
     #[inline]
-    fn volume_term(&self, positions: &[Vec3], f: &[u32; 3]) -> f64 {
-        let c = self.of_face(f);
+    fn volume_term(&self, positions: &[Vec3], fi: usize, f: &[u32; 3]) -> f64 {
+        let c = self.of_face(fi);
         if c == u32::MAX {
             return 0.0;
         }
@@ -2207,23 +2255,22 @@ impl ClosedComponents {
     }
 
     /// The volumes from the face terms, summed in face order.
-    fn sum_terms(&self, faces: &[[u32; 3]], terms: &[f64]) -> Vec<f64> {
-        let mut v = vec![0.0; self.len()];
-        for (f, t) in faces.iter().zip(terms) {
-            let c = self.of_face(f);
-            if c != u32::MAX {
-                v[c as usize] += t;
-            }
-        }
-        v
+    fn sum_terms(&self, terms: &[f64]) -> Vec<f64> {
+        sum_in_order(
+            self.len(),
+            self.of_face
+                .iter()
+                .zip(terms)
+                .map(|(&c, &t)| ((c != u32::MAX).then_some(c as usize), t)),
+        )
     }
 
     /// Area-weighted centroid of every closed component's surface.
     fn centroids(&self, positions: &[Vec3], faces: &[[u32; 3]]) -> Vec<Vec3> {
         let mut acc = vec![[0.0; 3]; self.len()];
         let mut area = vec![0.0; self.len()];
-        for f in faces {
-            let c = self.of_face(f);
+        for (fi, f) in faces.iter().enumerate() {
+            let c = self.of_face(fi);
             if c == u32::MAX {
                 continue;
             }
@@ -2242,6 +2289,30 @@ impl ClosedComponents {
             .map(|(&s, &a)| if a > 0.0 { scale(s, 1.0 / a) } else { s })
             .collect()
     }
+}
+
+/// `out[c] += x` for every `(Some(c), x)` of `items` in their order, into `n` zeros: the same
+/// sums, rounding included, as that loop, with the running sum of the current `c` kept in a
+/// register (a long run of one `c` does not wait for a store and a reload per item).
+fn sum_in_order(n: usize, items: impl Iterator<Item = (Option<usize>, f64)>) -> Vec<f64> {
+    let mut out = vec![0.0; n];
+    let mut cur = usize::MAX;
+    let mut acc = 0.0;
+    for (c, x) in items {
+        let Some(c) = c else { continue };
+        if c != cur {
+            if cur != usize::MAX {
+                out[cur] = acc;
+            }
+            cur = c;
+            acc = out[c];
+        }
+        acc += x;
+    }
+    if cur != usize::MAX {
+        out[cur] = acc;
+    }
+    out
 }
 
 /// Largest `|V − target| / |target|` over the components with a usable target.
@@ -2316,7 +2387,7 @@ fn correct_volumes(
         };
         // unit normal and |∇V| of every movable vertex of an active component
         let normals = &*area_normals;
-        scratch.grad.resize(nv, ([0.0; 3], 0.0));
+        par_resize(&mut scratch.grad, nv, ([0.0; 3], 0.0));
         scratch.grad.par_iter_mut().enumerate().for_each(|(v, g)| {
             *g = if comp_of(v).is_none() {
                 ([0.0; 3], 0.0)
@@ -2334,12 +2405,7 @@ fn correct_volumes(
             }
         });
         let grad = &scratch.grad;
-        let mut weight = vec![0.0; nc];
-        for (v, g) in grad.iter().enumerate() {
-            if let Some(c) = comp_of(v) {
-                weight[c] += g.1;
-            }
-        }
+        let weight = sum_in_order(nc, grad.iter().enumerate().map(|(v, g)| (comp_of(v), g.1)));
         let mut delta = vec![0.0; nc];
         for c in 0..nc {
             if !active[c] {
@@ -2363,9 +2429,9 @@ fn correct_volumes(
         }
         let old = &*positions;
         let new = &mut scratch.positions;
-        new.resize(nv, [0.0; 3]);
-        scratch.normals.resize(faces.len(), [0.0; 3]);
-        scratch.terms.resize(faces.len(), 0.0);
+        par_resize(new, nv, [0.0; 3]);
+        par_resize(&mut scratch.normals, faces.len(), [0.0; 3]);
+        par_resize(&mut scratch.terms, faces.len(), 0.0);
         let mut halvings = vec![0usize; nc];
         loop {
             new.par_iter_mut().enumerate().for_each(|(v, p)| {
@@ -2390,8 +2456,8 @@ fn correct_volumes(
                 .enumerate()
                 .filter_map(|(f, ((face, n), t))| {
                     *n = face_area_normal(new_ref, face);
-                    *t = comps.volume_term(new_ref, face);
-                    let c = comps.of_face(face);
+                    *t = comps.volume_term(new_ref, f, face);
+                    let c = comps.of_face(f);
                     let degenerate_ids =
                         face[0] == face[1] || face[1] == face[2] || face[0] == face[2];
                     let bad = c != u32::MAX
@@ -2420,7 +2486,7 @@ fn correct_volumes(
                 }
             }
         }
-        vol = comps.sum_terms(faces, &scratch.terms);
+        vol = comps.sum_terms(&scratch.terms);
         std::mem::swap(positions, &mut scratch.positions);
         std::mem::swap(area_normals, &mut scratch.normals);
     }
@@ -2444,10 +2510,10 @@ fn volume_cubics(
     let nc = comps.len();
     let partial: Vec<Vec<[f64; 3]>> = faces
         .par_chunks(CHUNK)
-        .map(|chunk| {
+        .zip(comps.of_face.par_chunks(CHUNK))
+        .map(|(chunk, comp)| {
             let mut sums = vec![[0.0; 3]; nc];
-            for f in chunk {
-                let c = comps.of_face(f);
+            for (f, &c) in chunk.iter().zip(comp) {
                 if c == u32::MAX || delta[c as usize] == 0.0 {
                     continue;
                 }
@@ -2514,7 +2580,21 @@ fn solve_volume_cubic(v: f64, [k1, k2, k3]: [f64; 3], target: f64, guess: f64) -
 
 /// Movable vertices for the volume correction: the free ones (not on a curve, not fixed).
 fn free_vertices(frame: &Frame) -> Vec<bool> {
-    frame.kind.iter().map(|k| matches!(k, Kind::Free)).collect()
+    frame
+        .kind
+        .par_iter()
+        .map(|k| matches!(k, Kind::Free))
+        .collect()
+}
+
+/// `v.resize(n, x)` for a scratch buffer that is overwritten before it is read: a buffer of
+/// another length is allocated anew and filled in parallel (the pages of a large one are
+/// first touched by all threads, not one).
+fn par_resize<T: Copy + Send + Sync>(v: &mut Vec<T>, n: usize, x: T) {
+    if v.len() != n {
+        *v = Vec::new();
+        *v = (0..n).into_par_iter().map(|_| x).collect();
+    }
 }
 
 /// What [`restore_volumes`] / [`restore_volumes_to`] did.

@@ -18,6 +18,8 @@
 //! # References
 //! M. Botsch et al., *Polygon Mesh Processing* (2010), ch. 2 (halfedge data structures).
 
+use rayon::prelude::*;
+
 use crate::error::{Error, Result};
 use crate::geometry::{cross, norm, sub, Vec3};
 use crate::mesh::{EdgeTable, MarkerTable, SurfaceMesh};
@@ -377,7 +379,11 @@ impl HalfedgeMesh {
             self.positions.len(),
             "one position per vertex id"
         );
-        self.positions.copy_from_slice(positions);
+        // in parallel blocks: a large mesh's positions are tens of megabytes
+        self.positions
+            .par_chunks_mut(1 << 14)
+            .zip(positions.par_chunks(1 << 14))
+            .for_each(|(to, from)| to.copy_from_slice(from));
     }
     #[inline]
     pub fn marker(&self, f: FaceId) -> i32 {
@@ -580,7 +586,10 @@ impl HalfedgeMesh {
         if c == d || self.find_halfedge(c, d).is_some() {
             return Some(FlipObstacle::EdgeExists);
         }
-        if self.valence(a) <= 3 || self.valence(b) <= 3 {
+        // valence ≤ 3, counting no further than 4 edges
+        if self.outgoing_halfedges(a).nth(3).is_none()
+            || self.outgoing_halfedges(b).nth(3).is_none()
+        {
             return Some(FlipObstacle::LowValence);
         }
         None
