@@ -79,6 +79,10 @@ class RemeshReport:
     untangled_faces_shaped: int = 0
     #: collapses that removed two opposite valence 5-7 pairs meeting across an edge
     n_valence_collapses: int = 0
+    #: output face pairs that lay in one plane within rounding (floating-point intersection tests
+    #: decide those at random) and the vertices moved off it by a millionth of an edge
+    coplanar_pairs_separated: int = 0
+    coplanar_vertices_moved: int = 0
     marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
     marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 

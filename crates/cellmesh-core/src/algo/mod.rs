@@ -1,6 +1,7 @@
 //! Geometric and topological algorithms.
 
 pub mod bvh;
+pub mod coplanar;
 pub mod curvature;
 pub mod decimation;
 pub mod distance;

@@ -26,6 +26,7 @@
 use rayon::prelude::*;
 
 use crate::algo::bvh::{closest_point_on_segment, closest_point_on_triangle, Aabb, Bvh};
+use crate::algo::coplanar::{separate_coplanar_pairs, CoplanarOptions};
 use crate::algo::intersection::self_intersecting_pairs;
 use crate::algo::intersection_removal::{
     remove_self_intersections, ComponentContacts, IntersectionRemovalOptions,
@@ -107,6 +108,11 @@ pub struct RemeshReport {
     /// Of those, collapses that removed valence defects (see the angle pass): two opposite
     /// 5–7 pairs meeting across an edge, which flips cannot remove.
     pub n_valence_collapses: usize,
+    /// Face pairs of the output that lay in one (not axis-aligned) plane within rounding, where
+    /// floating-point intersection tests decide at random, and the vertices moved off it by a
+    /// millionth of an edge to make them decidable (see [`crate::algo::coplanar`]).
+    pub coplanar_pairs_separated: usize,
+    pub coplanar_vertices_moved: usize,
     /// Edge flips.
     pub n_flips: usize,
     /// Vertex relocations of the angle pass.
@@ -409,6 +415,11 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         }
     }
     watch.lap(&mut report.seconds, "untangle");
+    let (separated, coplanar) = separate_coplanar_pairs(&out, &CoplanarOptions::default());
+    out = separated;
+    report.coplanar_pairs_separated = coplanar.pairs_before - coplanar.pairs_after;
+    report.coplanar_vertices_moved = coplanar.vertices_moved;
+    watch.lap(&mut report.seconds, "coplanar");
     let dev = best.deviation;
     report.max_deviation = dev.max;
     report.max_deviation_input_to_output = dev.input_to_output;
