@@ -86,6 +86,10 @@ class RemeshReport:
     #: every run made, in order (target_edge_length, feature_angle, n_faces, max_deviation,
     #: n_self_intersecting_pairs, n_faces_below_min_angle, angle_std, repair_rounds, kept)
     attempts: list = field(default_factory=list)
+    #: output face pairs that lay in one plane within rounding (floating-point intersection tests
+    #: decide those at random) and the vertices moved off it by a millionth of an edge
+    coplanar_pairs_separated: int = 0
+    coplanar_vertices_moved: int = 0
     marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
     marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 
