@@ -300,14 +300,18 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     // sqrt(tolerance / deviation), between 0.4 and 0.8), at most twice for large outputs and
     // up to MAX_RETRIES times for small ones; the best run is kept.
     // When input samples stay far from the output (sharp rims and cut ends that the smooth
-    // output rounds off) and no feature angle was given, the retries also keep creases sharper
-    // than `RETRY_FEATURE_ANGLE` as constrained curves (then `RETRY_FEATURE_ANGLE_FLAT`), unless
-    // such a run crosses itself or leaves more thin faces: then the creases are noise and the
-    // later retries only shorten L.
+    // output rounds off) and no feature angle was given, the retries also keep the creases
+    // sharper than `RETRY_FEATURE_ANGLE` (then `RETRY_FEATURE_ANGLE_FLAT`) around those far
+    // samples as constrained curves (see `creases_near_far_samples`; the creases elsewhere, the
+    // noise of a raw mesh, stay free), unless such a run crosses itself or leaves more thin
+    // faces: then the creases are noise and the later retries only shorten L. Creases are added
+    // only after a run whose angle spread is within `RETRY_ANGLE_STD`: a coarser run rounds off
+    // too much to tell the rims from the noise, and its crease curves, resampled at a length
+    // longer than their turns, leave thin faces.
     let mut target = target;
-    let mut run_options = options.clone();
     let mut chosen: Option<(Candidate, bool, f64)> = None;
     let (mut retry_creases, mut creases_off) = (false, false);
+    let mut creases: Vec<bool> = Vec::new();
     // small inputs (whose runs are cheap) get up to MAX_RETRIES retries, large ones two
     let retries = if options.target_edge_length.is_none() {
         MAX_RETRIES
@@ -318,15 +322,36 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         let (cand, cap) = attempt(
             mesh,
             &table,
-            &run_options,
+            options,
             target,
             tolerance,
             input_had_selfint,
+            &creases,
             &mut report,
         )?;
         let dev = cand.deviation.max;
         let run_faces = cand.mesh.n_faces();
         let far_input = cand.deviation.input_to_output > RETRY_MARGIN * tolerance;
+        // the creases around this run's far input samples, for a retry that keeps them
+        let crease_angle = if retry_creases {
+            RETRY_FEATURE_ANGLE_FLAT
+        } else {
+            RETRY_FEATURE_ANGLE
+        };
+        let near_creases = (far_input
+            && options.feature_angle.is_none()
+            && !creases_off
+            && cand.angle_std <= RETRY_ANGLE_STD)
+            .then(|| {
+                creases_near_far_samples(
+                    mesh,
+                    &table,
+                    &cand.deviation,
+                    crease_angle,
+                    options.min_angle,
+                    target,
+                )
+            });
         // a run with retry creases that crosses itself or leaves more thin faces than the best
         // run so far (the creases of a raw mesh are noise, not features) turns them off again
         let creases_hurt = retry_creases
@@ -358,15 +383,15 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             continue;
         }
         if creases_hurt {
-            run_options.feature_angle = None;
+            creases.clear();
             retry_creases = false;
             creases_off = true;
-        } else if far_input && options.feature_angle.is_none() && !creases_off {
+        } else if let Some(near) = near_creases {
             // a second far run also keeps the flatter creases of faceted (polyhedral) inputs
-            run_options.feature_angle = Some(match run_options.feature_angle {
-                None => RETRY_FEATURE_ANGLE,
-                Some(_) => RETRY_FEATURE_ANGLE_FLAT,
-            });
+            creases.resize(near.len(), false);
+            for (c, n) in creases.iter_mut().zip(near) {
+                *c |= n;
+            }
             retry_creases = true;
         }
         target *= (RETRY_MARGIN * tolerance / dev).sqrt().clamp(0.4, 0.8);
@@ -433,6 +458,111 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     }
     watch.lap(&mut report.seconds, "summary");
     Ok((out, report))
+}
+
+/// Input edges (indexed like `table`) whose faces' normals differ by more than `angle` degrees
+/// and whose ends both lie in the region of the input samples that `deviation` found far from
+/// the output: the vertices of the far input faces and the far input vertices, grown by one
+/// ring. These are the rims and tips (the cut end of a neurite, a knife-like fold) that the
+/// smooth output rounded off; kept as constrained curves, the output keeps vertices on them.
+fn creases_near_far_samples(
+    mesh: &SurfaceMesh,
+    table: &EdgeTable,
+    deviation: &Deviation,
+    angle: f64,
+    min_angle: f64,
+    target: f64,
+) -> Vec<bool> {
+    let mut near = vec![false; mesh.n_vertices()];
+    for &f in &deviation.far_input_faces {
+        for &v in &mesh.faces[f as usize] {
+            near[v as usize] = true;
+        }
+    }
+    for &(v, _) in &deviation.far_input_vertices {
+        near[v as usize] = true;
+    }
+    let seeds = near.clone();
+    for &[a, b] in &table.edges {
+        if seeds[a as usize] || seeds[b as usize] {
+            near[a as usize] = true;
+            near[b as usize] = true;
+        }
+    }
+    let cos_angle = angle.to_radians().cos();
+    let normal = |f: u32| {
+        let t = mesh.triangle(f as usize);
+        unit(cross(sub(t[1], t[0]), sub(t[2], t[0])))
+    };
+    let mut crease: Vec<bool> = (0..table.n_edges())
+        .map(|e| {
+            let [a, b] = table.edges[e];
+            let fs = table.faces_of(e);
+            near[a as usize]
+                && near[b as usize]
+                && fs.len() == 2
+                && dot(normal(fs[0]), normal(fs[1])) < cos_angle
+        })
+        .collect();
+    // two creases meeting at an angle below `min_angle` (a fan of sharp edges at one vertex, the
+    // two sides of a sliver) would force faces as thin: neither is kept
+    let mut at_vertex: Vec<Vec<u32>> = vec![Vec::new(); mesh.n_vertices()];
+    for e in (0..table.n_edges()).filter(|&e| crease[e]) {
+        for v in table.edges[e] {
+            at_vertex[v as usize].push(e as u32);
+        }
+    }
+    let mut narrow = vec![false; table.n_edges()];
+    for (v, es) in at_vertex.iter().enumerate() {
+        let p = mesh.positions[v];
+        let dir = |e: u32| {
+            let [a, b] = table.edges[e as usize];
+            let w = if a as usize == v { b } else { a };
+            sub(mesh.positions[w as usize], p)
+        };
+        for (i, &e) in es.iter().enumerate() {
+            for &g in &es[i + 1..] {
+                let (x, y) = (dir(e), dir(g));
+                if norm(cross(x, y)).atan2(dot(x, y)).to_degrees() < min_angle {
+                    narrow[e as usize] = true;
+                    narrow[g as usize] = true;
+                }
+            }
+        }
+    }
+    for (c, n) in crease.iter_mut().zip(&narrow) {
+        *c &= !n;
+    }
+    // a chain of creases shorter than half the target length would only pin two corners close
+    // together: chains are the connected sets of kept creases, through any vertex
+    let mut parent: Vec<u32> = (0..mesh.n_vertices() as u32).collect();
+    fn root(p: &mut [u32], mut x: u32) -> u32 {
+        while p[x as usize] != x {
+            p[x as usize] = p[p[x as usize] as usize];
+            x = p[x as usize];
+        }
+        x
+    }
+    for e in (0..table.n_edges()).filter(|&e| crease[e]) {
+        let [a, b] = table.edges[e];
+        let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+        if ra != rb {
+            parent[ra.max(rb) as usize] = ra.min(rb);
+        }
+    }
+    let mut chain_length = vec![0.0f64; mesh.n_vertices()];
+    for e in (0..table.n_edges()).filter(|&e| crease[e]) {
+        let [a, b] = table.edges[e];
+        let r = root(&mut parent, a);
+        chain_length[r as usize] += dist(mesh.positions[a as usize], mesh.positions[b as usize]);
+    }
+    for e in 0..table.n_edges() {
+        if crease[e] {
+            let r = root(&mut parent, table.edges[e][0]);
+            crease[e] = chain_length[r as usize] >= 0.5 * target;
+        }
+    }
+    crease
 }
 
 /// Exact bits of a position, to find a vertex again in another mesh.
@@ -545,10 +675,11 @@ fn attempt(
     target: f64,
     tolerance: f64,
     input_had_selfint: bool,
+    creases: &[bool],
     report: &mut RemeshReport,
 ) -> Result<(Candidate, bool)> {
     let mut watch = Stopwatch::start();
-    let input = Input::new(mesh, table, options, target, tolerance)?;
+    let input = Input::new(mesh, table, options, target, tolerance, creases)?;
     // the working mesh carries region ids as face markers
     let mut regioned = mesh.clone();
     regioned.markers = input.region.iter().map(|&r| r as i32).collect();
@@ -865,6 +996,7 @@ impl<'a> Input<'a> {
         options: &RemeshOptions,
         target: f64,
         tolerance: f64,
+        creases: &[bool],
     ) -> Result<Self> {
         let nv = mesh.n_vertices();
         let nf = mesh.n_faces();
@@ -932,7 +1064,8 @@ impl<'a> Input<'a> {
                 if fs.len() != 2 {
                     return true;
                 }
-                if region[fs[0] as usize] != region[fs[1] as usize] {
+                if region[fs[0] as usize] != region[fs[1] as usize] || creases.get(e) == Some(&true)
+                {
                     return true;
                 }
                 match cos_feature {
@@ -1228,6 +1361,8 @@ struct Deviation {
     bad_vertices: Vec<u32>,
     /// Input vertices farther than the threshold from the output, with the nearest output face.
     far_input_vertices: Vec<(u32, u32)>,
+    /// Input faces with a sample farther than the threshold from the output.
+    far_input_faces: Vec<u32>,
     /// The sample where `max` was measured.
     worst_at: Vec3,
     /// Output faces with a sample farther than the tolerance from the input.
@@ -1379,7 +1514,11 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64
         })
         .collect();
     drop(in_mid);
-    for &(d, f, p) in &per_in {
+    let mut far_input_faces = Vec::new();
+    for (g, &(d, f, p)) in per_in.iter().enumerate() {
+        if d > threshold {
+            far_input_faces.push(g as u32);
+        }
         if d > max {
             worst_at = p;
         }
@@ -1432,6 +1571,7 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64
         n_output_faces_over,
         n_input_samples_over,
         far_input_vertices,
+        far_input_faces,
         max,
         input_to_output,
         output_to_input,
