@@ -304,13 +304,16 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     // sharper than `RETRY_FEATURE_ANGLE` (then `RETRY_FEATURE_ANGLE_FLAT`) around those far
     // samples as constrained curves (see `creases_near_far_samples`; the creases elsewhere, the
     // noise of a raw mesh, stay free), unless such a run crosses itself or leaves more thin
-    // faces: then the creases are noise and the later retries only shorten L. Creases are added
-    // only after a run whose angle spread is within `RETRY_ANGLE_STD`: a coarser run rounds off
-    // too much to tell the rims from the noise, and its crease curves, resampled at a length
-    // longer than their turns, leave thin faces.
+    // faces: then the creases are noise, or the run too coarse to follow them (its crease
+    // curves, resampled at a length longer than their turns, leave thin faces): the next
+    // retries only shorten L until a run spreads its angles less than `RETRY_ANGLE_STD`, whose
+    // far samples give the creases once more; when these hurt too, creases stay off.
     let mut target = target;
     let mut chosen: Option<(Candidate, bool, f64)> = None;
     let (mut retry_creases, mut creases_off) = (false, false);
+    // creases that hurt are suspended once, until a run at a shorter L spreads its angles less
+    // than RETRY_ANGLE_STD, and then taken afresh around that run's far samples
+    let mut creases_suspended = false;
     let mut creases: Vec<bool> = Vec::new();
     // small inputs (whose runs are cheap) get up to MAX_RETRIES retries, large ones two
     let retries = if options.target_edge_length.is_none() {
@@ -341,7 +344,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         let near_creases = (far_input
             && options.feature_angle.is_none()
             && !creases_off
-            && cand.angle_std <= RETRY_ANGLE_STD)
+            && (!creases_suspended || cand.angle_std <= RETRY_ANGLE_STD))
             .then(|| {
                 creases_near_far_samples(
                     mesh,
@@ -385,7 +388,8 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         if creases_hurt {
             creases.clear();
             retry_creases = false;
-            creases_off = true;
+            creases_off = creases_suspended;
+            creases_suspended = true;
         } else if let Some(near) = near_creases {
             // a second far run also keeps the flatter creases of faceted (polyhedral) inputs
             creases.resize(near.len(), false);
@@ -494,44 +498,78 @@ fn creases_near_far_samples(
         let t = mesh.triangle(f as usize);
         unit(cross(sub(t[1], t[0]), sub(t[2], t[0])))
     };
-    let mut crease: Vec<bool> = (0..table.n_edges())
+    // the cosine between the face normals of every interior edge near the far samples (2,
+    // above any cosine, for the others)
+    let cosine: Vec<f64> = (0..table.n_edges())
         .map(|e| {
             let [a, b] = table.edges[e];
             let fs = table.faces_of(e);
-            near[a as usize]
-                && near[b as usize]
-                && fs.len() == 2
-                && dot(normal(fs[0]), normal(fs[1])) < cos_angle
+            if near[a as usize] && near[b as usize] && fs.len() == 2 {
+                dot(normal(fs[0]), normal(fs[1]))
+            } else {
+                2.0
+            }
         })
         .collect();
     // two creases meeting at an angle below `min_angle` (a fan of sharp edges at one vertex, the
-    // two sides of a sliver) would force faces as thin: neither is kept
-    let mut at_vertex: Vec<Vec<u32>> = vec![Vec::new(); mesh.n_vertices()];
-    for e in (0..table.n_edges()).filter(|&e| crease[e]) {
-        for v in table.edges[e] {
-            at_vertex[v as usize].push(e as u32);
-        }
-    }
-    let mut narrow = vec![false; table.n_edges()];
-    for (v, es) in at_vertex.iter().enumerate() {
-        let p = mesh.positions[v];
-        let dir = |e: u32| {
-            let [a, b] = table.edges[e as usize];
-            let w = if a as usize == v { b } else { a };
-            sub(mesh.positions[w as usize], p)
-        };
-        for (i, &e) in es.iter().enumerate() {
-            for &g in &es[i + 1..] {
-                let (x, y) = (dir(e), dir(g));
-                if norm(cross(x, y)).atan2(dot(x, y)).to_degrees() < min_angle {
-                    narrow[e as usize] = true;
-                    narrow[g as usize] = true;
-                }
+    // two sides of a sliver) would force faces as thin: the sharper one is kept (greedily, the
+    // sharpest first), the other stays free
+    let mut order: Vec<u32> = (0..table.n_edges() as u32)
+        .filter(|&e| cosine[e as usize] < cos_angle)
+        .collect();
+    order.sort_by(|&x, &y| {
+        cosine[x as usize]
+            .total_cmp(&cosine[y as usize])
+            .then(x.cmp(&y))
+    });
+    let mut crease = vec![false; table.n_edges()];
+    let mut kept_at: Vec<Vec<u32>> = vec![Vec::new(); mesh.n_vertices()];
+    let direction = |e: u32, v: u32| {
+        let [a, b] = table.edges[e as usize];
+        let w = if a == v { b } else { a };
+        sub(mesh.positions[w as usize], mesh.positions[v as usize])
+    };
+    for e in order {
+        let ends = table.edges[e as usize];
+        let apart = ends.iter().all(|&v| {
+            let x = direction(e, v);
+            kept_at[v as usize].iter().all(|&g| {
+                let y = direction(g, v);
+                norm(cross(x, y)).atan2(dot(x, y)).to_degrees() >= min_angle
+            })
+        });
+        if apart {
+            crease[e as usize] = true;
+            for v in ends {
+                kept_at[v as usize].push(e);
             }
         }
     }
-    for (c, n) in crease.iter_mut().zip(&narrow) {
-        *c &= !n;
+    // a short spur (a crease shorter than a quarter of the target length ending at a vertex
+    // with no other crease) would pin two corners that close together: spurs are cut back
+    let mut degree = vec![0u32; mesh.n_vertices()];
+    for e in (0..table.n_edges()).filter(|&e| crease[e]) {
+        for v in table.edges[e] {
+            degree[v as usize] += 1;
+        }
+    }
+    loop {
+        let mut cut = false;
+        for e in 0..table.n_edges() {
+            let [a, b] = table.edges[e];
+            let spur = degree[a as usize] == 1 || degree[b as usize] == 1;
+            let short =
+                dist(mesh.positions[a as usize], mesh.positions[b as usize]) < 0.25 * target;
+            if crease[e] && spur && short {
+                crease[e] = false;
+                degree[a as usize] -= 1;
+                degree[b as usize] -= 1;
+                cut = true;
+            }
+        }
+        if !cut {
+            break;
+        }
     }
     // a chain of creases shorter than half the target length would only pin two corners close
     // together: chains are the connected sets of kept creases, through any vertex
