@@ -555,13 +555,12 @@ fn creases_near_far_samples(
     }
     loop {
         let mut cut = false;
-        for e in 0..table.n_edges() {
-            let [a, b] = table.edges[e];
+        for (c, &[a, b]) in crease.iter_mut().zip(&table.edges) {
             let spur = degree[a as usize] == 1 || degree[b as usize] == 1;
             let short =
                 dist(mesh.positions[a as usize], mesh.positions[b as usize]) < 0.25 * target;
-            if crease[e] && spur && short {
-                crease[e] = false;
+            if *c && spur && short {
+                *c = false;
                 degree[a as usize] -= 1;
                 degree[b as usize] -= 1;
                 cut = true;
@@ -594,10 +593,10 @@ fn creases_near_far_samples(
         let r = root(&mut parent, a);
         chain_length[r as usize] += dist(mesh.positions[a as usize], mesh.positions[b as usize]);
     }
-    for e in 0..table.n_edges() {
-        if crease[e] {
-            let r = root(&mut parent, table.edges[e][0]);
-            crease[e] = chain_length[r as usize] >= 0.5 * target;
+    for (c, &[a, _]) in crease.iter_mut().zip(&table.edges) {
+        if *c {
+            let r = root(&mut parent, a);
+            *c = chain_length[r as usize] >= 0.5 * target;
         }
     }
     crease
