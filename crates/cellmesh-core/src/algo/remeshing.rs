@@ -380,6 +380,8 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     // than RETRY_ANGLE_STD, and then taken afresh around that run's far samples
     let mut creases_suspended = false;
     let mut creases: Vec<bool> = Vec::new();
+    // the crease angle of the next run's constrained creases (for the report's attempts)
+    let mut run_crease_angle = options.feature_angle;
     // small inputs (whose runs are cheap) get up to MAX_RETRIES retries, large ones two
     let retries = if options.target_edge_length.is_none() {
         MAX_RETRIES
@@ -401,7 +403,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         let run_faces = cand.mesh.n_faces();
         report.attempts.push(RemeshAttempt {
             target_edge_length: target,
-            feature_angle: run_options.feature_angle,
+            feature_angle: run_crease_angle,
             n_faces: run_faces,
             max_deviation: dev,
             n_self_intersecting_pairs: cand.pairs.len(),
@@ -467,6 +469,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         }
         if creases_hurt {
             creases.clear();
+            run_crease_angle = options.feature_angle;
             retry_creases = false;
             creases_off = creases_suspended;
             creases_suspended = true;
@@ -476,6 +479,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             for (c, n) in creases.iter_mut().zip(near) {
                 *c |= n;
             }
+            run_crease_angle = Some(crease_angle);
             retry_creases = true;
         }
         target *= (RETRY_MARGIN * tolerance / dev).sqrt().clamp(0.4, 0.8);
