@@ -149,9 +149,9 @@ fn sign_factor(v: u32, round: usize) -> f64 {
 /// ```
 /// use cellmesh_core::algo::coplanar::{coplanar_pairs, separate_coplanar_pairs, CoplanarOptions};
 /// use cellmesh_core::mesh::SurfaceMesh;
-/// // two triangles in the plane x + y = 1, an edge length apart (not axis-aligned)
+/// // two triangles in the plane x + y = 1 (not axis-aligned) whose boxes overlap, a gap apart
 /// let p = |x: f64, z: f64| [x, 1.0 - x, z];
-/// let positions = vec![p(0.0, 0.0), p(0.3, 0.0), p(0.1, 0.3), p(0.35, 0.1), p(0.6, 0.1), p(0.4, 0.4)];
+/// let positions = vec![p(0.0, 0.0), p(0.3, 0.0), p(0.0, 0.3), p(0.3, 0.3), p(0.05, 0.3), p(0.3, 0.05)];
 /// let mesh = SurfaceMesh::new(positions, vec![[0, 1, 2], [3, 4, 5]]).unwrap();
 /// assert_eq!(coplanar_pairs(&mesh, 1e-10).len(), 1);
 /// let (out, report) = separate_coplanar_pairs(&mesh, &CoplanarOptions::default());

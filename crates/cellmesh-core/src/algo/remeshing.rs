@@ -1056,8 +1056,9 @@ const SHORT_LOOP_TARGETS: f64 = 5.0;
 /// resampling can slide onto one input edge and flatten the island into a 180° face. Every loop
 /// shorter than [`SHORT_LOOP_TARGETS`]·`target` gets three fixed corners (its existing corner
 /// counts): the sharpest turns of the loop at least a sixth of its length apart, ties by vertex
-/// index (deterministic). `is_curve[e]`: edge `e` is a curve edge; `incident[v]`: the curve
-/// edges at `v`; `edges`: the edge table's edges.
+/// index (deterministic). Only loops of marker interfaces count (open rims and creases follow
+/// the input's shape, which holds them). `is_curve[e]`: edge `e` is a marker-interface edge;
+/// `incident[v]`: the curve edges at `v`; `edges`: the edge table's edges.
 fn anchor_short_loops(
     corner: &mut [bool],
     is_curve: &[bool],
@@ -1094,7 +1095,7 @@ fn anchor_short_loops(
             .filter(|&v| corner[v as usize])
             .collect();
         let closed = ends.is_empty() || (ends.len() == 2 && ends[0] == ends[1]);
-        if !closed {
+        if !closed || chain.iter().any(|&e| !is_curve[e as usize]) {
             continue;
         }
         let length: f64 = chain
@@ -1220,6 +1221,9 @@ struct StripCurves<'a> {
     /// Curve edges (edge-table ids) at every vertex, and the edge table's edges.
     incident: &'a [Vec<u32>],
     edges: &'a [[u32; 2]],
+    /// Whether each edge (edge-table id) is a marker interface: only interfaces bound the
+    /// length (a narrow strip of a marker; creases and rims follow the input's shape).
+    interface: &'a [bool],
     /// Component of every vertex (NONE when unreferenced).
     vertex_component: &'a [u32],
 }
@@ -1239,7 +1243,11 @@ fn narrow_strip_lengths(
     (0..positions.len())
         .into_par_iter()
         .map(|v| {
-            if curves.incident[v].is_empty() || curves.vertex_component[v] == NONE {
+            if !curves.incident[v]
+                .iter()
+                .any(|&e| curves.interface[e as usize])
+                || curves.vertex_component[v] == NONE
+            {
                 return target;
             }
             let p = positions[v];
@@ -1285,6 +1293,10 @@ fn narrow_strip_lengths(
                 if a as usize == v
                     || b as usize == v
                     || curves.vertex_component[a as usize] != curves.vertex_component[v]
+                    || !curves
+                        .edges
+                        .binary_search(&[a.min(b), a.max(b)])
+                        .is_ok_and(|e| curves.interface[e])
                 {
                     return;
                 }
@@ -1430,9 +1442,16 @@ impl<'a> Input<'a> {
             }
         }
         let mut corner: Vec<bool> = degree.iter().map(|&d| d != 0 && d != 2).collect();
+        // marker interfaces: curve edges between two faces of different regions
+        let is_interface: Vec<bool> = (0..table.n_edges())
+            .map(|e| {
+                let fs = table.faces_of(e);
+                is_curve[e] && fs.len() == 2 && region[fs[0] as usize] != region[fs[1] as usize]
+            })
+            .collect();
         anchor_short_loops(
             &mut corner,
-            &is_curve,
+            &is_interface,
             &incident,
             &table.edges,
             &mesh.positions,
@@ -1552,6 +1571,7 @@ impl<'a> Input<'a> {
                 bvh: &segment_bvh,
                 incident: &incident,
                 edges: &table.edges,
+                interface: &is_interface,
                 vertex_component: &vertex_component,
             },
             target,
