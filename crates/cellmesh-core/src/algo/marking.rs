@@ -174,6 +174,28 @@ pub fn region_measures(mesh: &SurfaceMesh) -> Result<Vec<RegionMeasure>, Error> 
     Ok(by_id.into_values().collect())
 }
 
+/// Component of every face through edges shared by two faces, named by its smallest face id.
+pub(crate) fn edge_components(table: &EdgeTable, nf: usize) -> Vec<u32> {
+    let mut parent: Vec<u32> = (0..nf as u32).collect();
+    fn find(p: &mut [u32], mut x: u32) -> u32 {
+        while p[x as usize] != x {
+            p[x as usize] = p[p[x as usize] as usize];
+            x = p[x as usize];
+        }
+        x
+    }
+    for e in 0..table.n_edges() {
+        let fs = table.faces_of(e);
+        if fs.len() == 2 {
+            let (a, b) = (find(&mut parent, fs[0]), find(&mut parent, fs[1]));
+            if a != b {
+                parent[a.max(b) as usize] = a.min(b);
+            }
+        }
+    }
+    (0..nf as u32).map(|f| find(&mut parent, f)).collect()
+}
+
 /// What [`open_marker_slivers`] relabelled.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct SliverRelabelling {
@@ -215,25 +237,7 @@ pub fn open_marker_slivers(
     if !(r > 0.0) || boundary.is_empty() {
         return (out, SliverRelabelling::default());
     }
-    // components through shared edges
-    let mut parent: Vec<u32> = (0..nf as u32).collect();
-    fn find(p: &mut [u32], mut x: u32) -> u32 {
-        while p[x as usize] != x {
-            p[x as usize] = p[p[x as usize] as usize];
-            x = p[x as usize];
-        }
-        x
-    }
-    for e in 0..table.n_edges() {
-        let fs = table.faces_of(e);
-        if fs.len() == 2 {
-            let (a, b) = (find(&mut parent, fs[0]), find(&mut parent, fs[1]));
-            if a != b {
-                parent[a.max(b) as usize] = a.min(b);
-            }
-        }
-    }
-    let component: Vec<u32> = (0..nf as u32).map(|f| find(&mut parent, f)).collect();
+    let component = edge_components(table, nf);
     let centroid: Vec<Vec3> = (0..nf)
         .map(|f| {
             let t = mesh.triangle(f);

@@ -32,7 +32,7 @@ use crate::algo::intersection_removal::{
     remove_self_intersections, ComponentContacts, IntersectionRemovalOptions,
 };
 use crate::algo::lst::vertex_normals;
-use crate::algo::marking::open_marker_slivers;
+use crate::algo::marking::{edge_components, open_marker_slivers};
 use crate::algo::timing::{PhaseSeconds, Stopwatch};
 use crate::algo::validate::analyze;
 use crate::error::{Error, Result};
@@ -1358,26 +1358,8 @@ impl<'a> Input<'a> {
         let nv = mesh.n_vertices();
         let nf = mesh.n_faces();
         // components through edges, then regions = (component, marker)
-        let mut parent: Vec<u32> = (0..nf as u32).collect();
-        fn find(p: &mut [u32], mut x: u32) -> u32 {
-            while p[x as usize] != x {
-                p[x as usize] = p[p[x as usize] as usize];
-                x = p[x as usize];
-            }
-            x
-        }
-        for e in 0..table.n_edges() {
-            let fs = table.faces_of(e);
-            if fs.len() == 2 {
-                let (a, b) = (find(&mut parent, fs[0]), find(&mut parent, fs[1]));
-                if a != b {
-                    parent[a.max(b) as usize] = a.min(b);
-                }
-            }
-        }
-        let mut keys: Vec<(u32, i32)> = (0..nf)
-            .map(|f| (find(&mut parent, f as u32), mesh.markers[f]))
-            .collect();
+        let component = edge_components(table, nf);
+        let mut keys: Vec<(u32, i32)> = (0..nf).map(|f| (component[f], mesh.markers[f])).collect();
         let mut sorted = keys.clone();
         sorted.sort_unstable();
         sorted.dedup();
