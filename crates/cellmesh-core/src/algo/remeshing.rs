@@ -255,6 +255,9 @@ const RETRY_FEATURE_ANGLE_FLAT: f64 = 35.0;
 /// like runs that miss the tolerance: curved and faceted parts take up a smaller share of a
 /// finer mesh.
 const RETRY_ANGLE_STD: f64 = 6.0;
+/// `max_gain` of a valence flip that must lower the irregularity: any decrease (the free-vertex
+/// terms are integers, so there it means by at least 1).
+const LOWERS: f64 = -1e-6;
 
 /// Remesh `mesh` isotropically (or adaptively) with bounded deviation; see the module docs.
 ///
@@ -2574,6 +2577,85 @@ impl State {
         cos_new >= cos_old.min(0.94) - 1e-12 && dot(m0, navg) > 0.0 && dot(m1, navg) > 0.0
     }
 
+    /// Change of the valence irregularity of the quad of free edge `e` if it were flipped: the
+    /// ends lose a triangle, the opposite vertices gain one. A vertex off every curve counts
+    /// (valence − 6)², one on an open boundary (valence − 4)². A vertex on a constrained curve
+    /// counts, for the sector between two curve edges that the flip changes, 6 (n − t)² / n
+    /// with n its triangles and t = θ/60 (θ its angle in degrees; t at least 1), the sector's
+    /// angle energy in the units of a free vertex's defect: a 75° sector of a corner wants one
+    /// triangle and a straight crease three on each side, where the free vertex rule would ask
+    /// for six around the corner and let a crease vertex split 2 + 4 (whose two 90° angles
+    /// cost 2.5 times a valence-5 vertex).
+    fn flip_valence_gain(&self, e: EdgeId) -> f64 {
+        let h = e.halfedge(0);
+        let t = h.twin();
+        // a halfedge leaving each quad vertex inside a face of the quad
+        let at = [
+            (h, -1i64),
+            (t, -1),
+            (self.hm.prev(h), 1),
+            (self.hm.prev(t), 1),
+        ];
+        at.iter()
+            .map(|&(g, delta)| {
+                let x = self.hm.from_vertex(g);
+                let val = self.hm.valence(x) as i64;
+                let plain = |tgt: i64| ((val + delta - tgt).pow(2) - (val - tgt).pow(2)) as f64;
+                if self.hm.is_boundary_vertex(x) {
+                    return plain(4);
+                }
+                match self.sector(g) {
+                    None => plain(6),
+                    Some((n, theta)) => {
+                        let want = (theta / 60.0).max(1.0);
+                        let n = n as f64;
+                        // the angle energy of a sector, n (θ/n − 60°)², is 3600 (n − t)² / n
+                        // with t = θ/60; a valence defect of a free vertex costs about 600
+                        // (5 × 12², 7 × 8.6²) against its unit weight: hence 6 (n − t)² / n
+                        let w = |k: f64| 6.0 * (k - want).powi(2) / k;
+                        w(n + delta as f64) - w(n)
+                    }
+                }
+            })
+            .sum()
+    }
+
+    /// The triangles and total angle (degrees) at the origin `v` of `g` of the faces reached
+    /// from `g`'s face around `v` without crossing a constrained curve; `None` when that is the
+    /// whole fan (no curve through `v`).
+    fn sector(&self, g: HalfedgeId) -> Option<(usize, f64)> {
+        let stops = |x: HalfedgeId| {
+            self.edge_curve[x.edge().idx()] != NONE || self.hm.is_boundary_edge(x.edge())
+        };
+        // the first curve edge counter-clockwise from g (no angle is measured at a vertex off
+        // every curve: most vertices, whose fan is walked once)
+        let mut last = g;
+        while !stops(last) {
+            last = self.hm.next(last.twin());
+            if last == g {
+                return None;
+            }
+        }
+        let mut first = g;
+        while !stops(self.hm.prev(first)) {
+            first = self.hm.prev(first).twin();
+        }
+        let pv = self.hm.position(self.hm.from_vertex(g));
+        let angle = |h: HalfedgeId| {
+            let a = sub(self.hm.position(self.hm.to_vertex(h)), pv);
+            let b = sub(self.hm.position(self.hm.from_vertex(self.hm.prev(h))), pv);
+            norm(cross(a, b)).atan2(dot(a, b)).to_degrees()
+        };
+        let (mut n, mut sum) = (1usize, angle(first));
+        let mut x = first;
+        while x != last {
+            x = self.hm.next(x.twin());
+            n += 1;
+            sum += angle(x);
+        }
+        Some((n, sum))
+    }
+
     fn flip_valence(&mut self, report: &mut RemeshReport) {
         let ne = self.hm.edge_capacity();
         for _pass in 0..2 {
@@ -2584,23 +2666,12 @@ impl State {
                     continue;
                 }
                 let vs = self.quad(e);
-                let dv = [-1i64, -1, 1, 1];
-                let mut before = 0i64;
-                let mut after = 0i64;
-                for k in 0..4 {
-                    let val = self.hm.valence(vs[k]) as i64;
-                    let tgt = if self.hm.is_boundary_vertex(vs[k]) {
-                        4
-                    } else {
-                        6
-                    };
-                    before += (val - tgt).pow(2);
-                    after += (val + dv[k] - tgt).pow(2);
-                }
-                if after > before || self.hm.flip_obstacle(e).is_some() {
+                let gain = self.flip_valence_gain(e);
+                if gain > 1e-9 || self.hm.flip_obstacle(e).is_some() {
                     continue;
                 }
-                if after == before && self.energy_flips && !self.resampling {
+                let tie = gain.abs() <= 1e-9;
+                if tie && self.energy_flips && !self.resampling {
                     let [pa, pb, pc, pd] = vs.map(|v| self.hm.position(v));
                     let en = |a: Vec3, b: Vec3, c: Vec3| {
                         triangle_angles(a, b, c)
@@ -2613,7 +2684,7 @@ impl State {
                     if new >= old - 1e-9 {
                         continue;
                     }
-                } else if after == before {
+                } else if tie {
                     if !self.tie_delaunay {
                         continue;
                     }
@@ -3343,21 +3414,39 @@ impl State {
         true
     }
 
-    /// Flip `e` when its quad's valence irregularity changes by at most `max_gain`, the flip is
-    /// geometrically safe, keeps the faces at or above `min_angle` (or above their old smallest
-    /// angle) and its new edge stays within the tolerance.
+    /// The quad of free edge `e` when no vertex of it is on an open boundary and both ends
+    /// keep at least three edges; its vertices may lie on constrained curves (the valence
+    /// flips weigh those by sector, see [`State::flip_valence_gain`]).
+    fn flip_quad(&self, e: EdgeId) -> Option<[VertexId; 4]> {
+        if !self.free_edge(e) {
+            return None;
+        }
+        let vs = self.quad(e);
+        if vs.iter().any(|&v| self.hm.is_boundary_vertex(v))
+            || self.hm.valence(vs[0]) < 4
+            || self.hm.valence(vs[1]) < 4
+        {
+            return None;
+        }
+        Some(vs)
+    }
+
+    /// Flip `e` when its quad's valence irregularity ([`State::flip_valence_gain`]) changes by
+    /// at most `max_gain`, the flip is geometrically safe, keeps the faces at or above
+    /// `min_angle` (or above their old smallest angle) and its new edge stays within the
+    /// tolerance.
     fn valence_flip(
         &mut self,
         input: &Input,
         e: EdgeId,
-        max_gain: i64,
+        max_gain: f64,
         angle_floor: f64,
         tolerance: f64,
     ) -> bool {
-        let Some(vs) = self.free_quad(e) else {
+        let Some(vs) = self.flip_quad(e) else {
             return false;
         };
-        if self.valence_gains(vs).1 > max_gain || self.hm.flip_obstacle(e).is_some() {
+        if self.flip_valence_gain(e) > max_gain + 1e-9 || self.hm.flip_obstacle(e).is_some() {
             return false;
         }
         let [pa, pb, pc, pd] = vs.map(|v| self.hm.position(v));
@@ -3394,7 +3483,7 @@ impl State {
                     n += 1;
                     report.n_collapses += 1;
                     report.n_valence_collapses += 1;
-                } else if self.valence_flip(input, e, -1, min_angle, tolerance) {
+                } else if self.valence_flip(input, e, LOWERS, min_angle, tolerance) {
                     report.n_flips += 1;
                     n += 1;
                 }
@@ -3402,13 +3491,13 @@ impl State {
             // glides
             for e in 0..ne as u32 {
                 let e = EdgeId(e);
-                let Some(vs) = self.free_quad(e) else {
+                let Some(vs) = self.flip_quad(e) else {
                     continue;
                 };
-                if self.valence_gains(vs).1 != 0 {
+                if self.flip_valence_gain(e).abs() > 1e-9 {
                     continue;
                 }
-                if !self.valence_flip(input, e, 0, min_angle, tolerance) {
+                if !self.valence_flip(input, e, 0.0, min_angle, tolerance) {
                     continue;
                 }
                 let mut near: Vec<EdgeId> = Vec::new();
@@ -3429,7 +3518,7 @@ impl State {
                         followed = true;
                         break;
                     }
-                    if self.valence_flip(input, x, -1, min_angle, tolerance) {
+                    if self.valence_flip(input, x, LOWERS, min_angle, tolerance) {
                         followed = true;
                         break;
                     }
