@@ -114,7 +114,11 @@ fn interface_splits(m: &SurfaceMesh) -> Vec<[usize; 2]> {
     }
     let off_box_edges = |p: [f64; 3]| {
         let on = |x: f64, hi: f64| x.abs() < 1e-6 || (x - hi).abs() < 1e-6;
-        [on(p[1], 1.0), on(p[2], 1.0)].iter().filter(|&&b| b).count() < 2
+        [on(p[1], 1.0), on(p[2], 1.0)]
+            .iter()
+            .filter(|&&b| b)
+            .count()
+            < 2
     };
     (0..m.n_vertices())
         .filter(|&v| degree[v] == 2 && off_box_edges(m.positions[v]))

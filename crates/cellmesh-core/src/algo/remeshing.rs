@@ -3152,8 +3152,10 @@ impl State {
 
     /// Shift the vertices of every closed component along their normals by the uniform
     /// distance that restores the component's input volume (the chords of a remeshed convex
-    /// surface cut inside it), at most `max_shift`.
-    fn restore_volume(&mut self, input: &Input, max_shift: f64) {
+    /// surface cut inside it), at most `max_shift`; vertices of faces that the shift would
+    /// take below `angle_floor` (degrees) stay.
+    fn restore_volume(&mut self, input: &Input, max_shift: f64, angle_floor: f64) {
+        let old: Vec<Vec3> = self.hm.positions().to_vec();
         let nc = input.component_volume.len();
         let mut vol = vec![0.0; nc];
         let mut area = vec![0.0; nc];
@@ -3194,6 +3196,36 @@ impl State {
                     .set_position(VertexId(v as u32), add(p, scale(unit(normal[v]), d)));
             }
         }
+        // the shift moves the vertices of a crease or a bend unevenly: a face it would take
+        // below `angle_floor` (that was not already) keeps its vertices where they were
+        for _ in 0..10 {
+            let this = &*self;
+            let below: Vec<u32> = (0..this.hm.face_capacity() as u32)
+                .into_par_iter()
+                .filter(|&f| {
+                    let f = FaceId(f);
+                    if this.hm.is_face_deleted(f) {
+                        return false;
+                    }
+                    let smallest = |t: [Vec3; 3]| {
+                        triangle_angles(t[0], t[1], t[2])
+                            .into_iter()
+                            .fold(f64::INFINITY, f64::min)
+                    };
+                    let now = smallest(this.hm.face_triangle(f));
+                    let before = smallest(this.hm.face_vertices(f).map(|v| old[v.idx()]));
+                    now < angle_floor && now < before - 1e-9
+                })
+                .collect();
+            if below.is_empty() {
+                break;
+            }
+            for f in below {
+                for v in self.hm.face_vertices(FaceId(f)) {
+                    self.hm.set_position(v, old[v.idx()]);
+                }
+            }
+        }
     }
 
     /// The current output with the volume restored (positions of `self` are left unchanged),
@@ -3212,7 +3244,7 @@ impl State {
         let mut mesh = plain.clone();
         if closed_any {
             let before = self.hm.positions().to_vec();
-            self.restore_volume(input, 0.3 * tolerance);
+            self.restore_volume(input, 0.3 * tolerance, min_angle_target);
             mesh = self.output(input);
             self.hm.set_positions(&before);
         }
