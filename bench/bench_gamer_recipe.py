@@ -5,7 +5,8 @@
    machine: 130 s. (PyGAMer cannot be installed from the package index here — sdist only, its
    build downloads sources — so that measured figure is the baseline; the target is ≥ 50×.)
 2. Smoothing throughput on a ~1M-face mesh: vertex updates per second per iteration
-   (target ≥ 2M/s), median of N runs of 5 iterations without flips, and with flips. Beside the
+   (target ≥ 2M/s), medians of N/2 runs of 5 and of 10 iterations (smooth's default), without
+   flips and with flips, and the rate of iterations 6-10 alone (the difference of the two). Beside the
    wall-clock rate it prints the rate per second of process CPU time and, on Linux, the rate the
    busiest thread's CPU time allows (the wall time cannot be shorter than that thread's CPU
    time, so this bounds the wall rate of an otherwise idle machine; on a machine shared with
@@ -98,19 +99,27 @@ def main() -> None:
     m = cellmesh.datasets.torus(2.0, 0.6, 1000, 500)
     rng = np.random.default_rng(0)
     m = cellmesh.SurfaceMesh(m.vertices + rng.normal(scale=0.05 * 0.6 * 2 * np.pi / 500, size=m.vertices.shape), m.faces)
-    iters = 5
-    updates = m.n_vertices * iters
+    # 5 iterations, and cellmesh.smooth's default of 10; the difference of the two runs is the
+    # cost of 5 iterations without the one-time set-up (incidences, frames, neighbourhoods,
+    # halfedge mesh), i.e. the rate of the smoothing iterations themselves
     for flips in (False, True):
-        med, ts, cpu, busiest = timed_cpu(lambda: cellmesh.smooth(m, iterations=iters, flips=flips),
-                                          max(1, args.repeats // 2))
-        print(f"smooth {iters} iterations on {m.n_faces} faces (flips={flips}): median {med:.2f} s → "
-              f"{updates / med / 1e6:.2f}M vertex updates/s (target ≥ 2M/s)")
-        line = f"  process CPU median {cpu:.2f} s → {updates / cpu / 1e6:.2f}M updates per CPU-second"
-        if busiest is not None:
-            line += (f"; busiest thread {busiest:.2f} s CPU → at most {updates / busiest / 1e6:.2f}M/s "
-                     f"wall on an otherwise idle machine")
-        print(line)
-
+        walls = {}
+        for iters in (5, 10):
+            updates = m.n_vertices * iters
+            med, ts, cpu, busiest = timed_cpu(lambda: cellmesh.smooth(m, iterations=iters, flips=flips),
+                                              max(1, args.repeats // 2))
+            walls[iters] = med
+            print(f"smooth {iters} iterations on {m.n_faces} faces (flips={flips}): median {med:.2f} s → "
+                  f"{updates / med / 1e6:.2f}M vertex updates/s (target ≥ 2M/s)")
+            line = f"  process CPU median {cpu:.2f} s → {updates / cpu / 1e6:.2f}M updates per CPU-second"
+            if busiest is not None:
+                line += (f"; busiest thread {busiest:.2f} s CPU → at most {updates / busiest / 1e6:.2f}M/s "
+                         f"wall on an otherwise idle machine")
+            print(line)
+        extra = walls[10] - walls[5]
+        if extra > 0:
+            print(f"  iterations 6-10 alone (10-iteration run minus 5-iteration run, flips={flips}): {extra:.2f} s → "
+                  f"{m.n_vertices * 5 / extra / 1e6:.2f}M vertex updates/s; set-up and first 5 iterations {walls[5]:.2f} s")
 
 if __name__ == "__main__":
     main()

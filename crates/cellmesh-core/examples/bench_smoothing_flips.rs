@@ -1,6 +1,7 @@
 //! Default `smooth` (with flips) on the jittered 1M-face torus of `bench_smoothing`, once, for
 //! profiling: `cargo run --release -p cellmesh-core --example bench_smoothing_flips [threads]
-//! [iterations]` (default 2 threads, the default 10 iterations).
+//! [iterations] [amplitude]` (default 2 threads, the default 10 iterations, jitter amplitude
+//! 0.002; 0.0013 gives the jitter of `bench/bench_gamer_recipe.py`'s torus).
 
 use std::time::Instant;
 
@@ -20,7 +21,11 @@ fn main() {
         .nth(2)
         .and_then(|a| a.parse().ok())
         .unwrap_or(SmoothOptions::default().iterations);
-    let mesh = shapes::jittered_torus(2.0, 0.6, 1000, 500, 0.002, 12345);
+    let amplitude: f64 = std::env::args()
+        .nth(3)
+        .and_then(|a| a.parse().ok())
+        .unwrap_or(0.002);
+    let mesh = shapes::jittered_torus(2.0, 0.6, 1000, 500, amplitude, 12345);
     let nv = mesh.n_vertices() as f64;
     pool.install(|| {
         let t = Instant::now();
