@@ -83,8 +83,9 @@ def test_every_verb_has_help(verb, capsys):
     assert "usage: cellmesh " + verb in capsys.readouterr().out
 
 
-def test_console_script_runs(sphere_file):
-    r = subprocess.run([sys.executable, "-m", "cellmesh.cli", "info", "--json", str(sphere_file)],
+@pytest.mark.parametrize("module", ["cellmesh.cli", "cellmesh"])
+def test_console_script_runs(sphere_file, module):
+    r = subprocess.run([sys.executable, "-m", module, "info", "--json", str(sphere_file)],
                        capture_output=True, text=True, check=True)
     assert json.loads(r.stdout)["n_vertices"] == 162
 
