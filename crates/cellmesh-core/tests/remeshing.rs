@@ -92,6 +92,47 @@ fn icosphere_stays_a_sphere_within_tolerance() {
     assert!((mean - 0.35).abs() < 0.07, "mean edge {mean}");
 }
 
+/// Coordinates far from the origin (microscopy data in nanometres sits 10⁴–10⁵ from it): the
+/// volumes the remesher keeps are taken about the mesh's own centre, so they do not lose their
+/// digits to cancellation. About the origin, the sphere's volume at 10⁵ came out wrong by
+/// several times itself, the volume restoration pushed the surface off its tolerance and a
+/// retry at a shorter length left the volume 1.8 % off.
+#[test]
+fn far_from_the_origin_the_volume_is_kept() {
+    let r = 2.0;
+    let offset = 1.0e5;
+    let mut m = shapes::icosphere(r, 4);
+    for p in &mut m.positions {
+        for c in p.iter_mut() {
+            *c += offset;
+        }
+    }
+    let options = RemeshOptions {
+        target_edge_length: Some(0.35),
+        ..Default::default()
+    };
+    let (out, report) = remesh(&m, &options).unwrap();
+    // one run at the requested length, the volume kept to rounding
+    assert_eq!(report.target_edge_length, 0.35);
+    assert!(report.tolerance_met);
+    assert!(
+        report.volume_change.abs() < 0.01,
+        "volume change {}",
+        report.volume_change
+    );
+    // and the report's figure is the true one: the volume of the output about its own centre
+    let a = analyze(&out).unwrap();
+    let vin = analyze(&m).unwrap().volume().unwrap();
+    let vout = a.volume().unwrap();
+    assert!(((vout - vin) / vin - report.volume_change).abs() < 1e-9);
+    check_quality(&out, &report, 30.0, 6.0);
+    let tol = 0.005 * (3.0f64).sqrt() * 2.0 * r;
+    for p in &out.positions {
+        let q = [p[0] - offset, p[1] - offset, p[2] - offset];
+        assert!((norm(q) - r).abs() <= tol, "vertex at radius {}", norm(q));
+    }
+}
+
 #[test]
 fn torus_keeps_genus_one() {
     let (big, small) = (2.0, 0.7);

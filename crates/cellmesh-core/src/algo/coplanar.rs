@@ -13,7 +13,8 @@
 //!
 //! [`separate_coplanar_pairs`] moves the corners of such pairs off their plane by a tiny
 //! deterministic offset along the vertex normal (a millionth of the mean edge length, and at
-//! least `1e-8` of the largest coordinate so that it stays far above rounding), alternating in
+//! least `1e-8` of the largest coordinate so that it stays far above rounding, but never more
+//! than `1e-4` of the mean edge length), alternating in
 //! sign from vertex to vertex, so that the two planes are no longer parallel within rounding:
 //! every plane distance is then much larger than its rounding error and any floating-point
 //! test gets the answer right. A move that would make a face cross another one (exact test,
@@ -21,9 +22,9 @@
 //!
 //! # Conventions
 //! Coplanar within rounding: every corner of each face is within `relative_tolerance` times
-//! the largest absolute coordinate of the two faces of the other face's plane. Faces sharing a
-//! vertex are not concerned (MeshLab probes those with a line–triangle test that treats a
-//! probe in the plane as a miss).
+//! the largest absolute coordinate of the two faces (at most `1e-7` of their longest edge) of
+//! the other face's plane. Faces sharing a vertex are not concerned (MeshLab probes those with
+//! a line–triangle test that treats a probe in the plane as a miss).
 //!
 //! # References
 //! - T. Möller, "A fast triangle-triangle intersection test", J. Graphics Tools 2(2) (1997):
@@ -45,7 +46,8 @@ pub struct CoplanarOptions {
     /// (default `1e-10`; rounding errors of a plane distance are about `1e-15` of it).
     pub relative_tolerance: f64,
     /// Size of the offset (default: `1e-6` times the mean edge length, at least `1e-8` times the
-    /// largest absolute coordinate). Each moved vertex moves by between half of it and all of it.
+    /// largest absolute coordinate, at most `1e-4` times the mean edge length). Each moved vertex
+    /// moves by between half of it and all of it.
     pub offset: Option<f64>,
     /// Rounds of detection and offset (default 4); each round moves only what is still coplanar.
     pub rounds: usize,
@@ -100,7 +102,9 @@ pub fn coplanar_pairs(mesh: &SurfaceMesh, relative_tolerance: f64) -> Vec<[u32; 
 /// Whether every corner of each triangle lies within `rel` × (largest absolute coordinate of
 /// the six corners) of the other's plane, and the plane is not axis-aligned (then floating-point
 /// plane distances are exact zeros, which the coplanar branch of a float test handles). A
-/// degenerate triangle has no plane: false.
+/// degenerate triangle has no plane: false. The distance bound is at most `1e-7` of the longest
+/// edge of the two triangles: far from the origin `rel` × the coordinate would count faces
+/// visibly apart as one plane.
 fn coplanar_within(a: &[Vec3; 3], b: &[Vec3; 3], rel: f64) -> bool {
     // six corners with one equal coordinate: the plane distances are exact zeros
     if (0..3).any(|k| a.iter().chain(b).all(|p| p[k] == a[0][k])) {
@@ -111,7 +115,12 @@ fn coplanar_within(a: &[Vec3; 3], b: &[Vec3; 3], rel: f64) -> bool {
         .chain(b)
         .flatten()
         .fold(0.0f64, |m, x| m.max(x.abs()));
-    let tol = rel * s;
+    let longest = a
+        .iter()
+        .zip(a.iter().cycle().skip(1))
+        .chain(b.iter().zip(b.iter().cycle().skip(1)))
+        .fold(0.0f64, |m, (&p, &q)| m.max(dist(p, q)));
+    let tol = (rel * s).min(1e-7 * longest);
     let near = |t: &[Vec3; 3], q: &[Vec3; 3]| {
         let n = cross(sub(t[1], t[0]), sub(t[2], t[0]));
         let nn = norm(n);
@@ -186,7 +195,10 @@ pub fn separate_coplanar_pairs(
             .iter()
             .flatten()
             .fold(0.0f64, |m, x| m.max(x.abs()));
-        (1e-6 * sum / count.max(1) as f64).max(1e-8 * largest)
+        // never more than 1e-4 of an edge: far from the origin (coordinates 10⁶ edge lengths
+        // and more) the share of the coordinate would move vertices by edge lengths
+        let mean = sum / count.max(1) as f64;
+        (1e-6 * mean).max(1e-8 * largest).min(1e-4 * mean)
     });
     report.offset = offset;
     let vf = VertexFaces::build(n, &out.faces);
@@ -353,6 +365,59 @@ mod tests {
         assert!(max_move <= report.offset * (1.0 + 1e-12));
         assert!(report.offset < 1e-5);
         assert!(self_intersecting_pairs(&out).is_empty());
+    }
+
+    /// Far from the origin the bounds follow the faces, not the coordinates: at 10⁷ the share
+    /// of the coordinate (1e-10 × 10⁷ = 1e-3 as the distance bound, 1e-8 × 10⁷ = 0.1 as the
+    /// offset) would take faces a fiftieth of an edge apart for one plane and move vertices by
+    /// a fifth of an edge.
+    #[test]
+    fn far_from_the_origin_only_true_coplanar_pairs_count_and_moves_stay_tiny() {
+        let far = |m: &SurfaceMesh, lift: f64| {
+            let mut m = m.clone();
+            for (i, p) in m.positions.iter_mut().enumerate() {
+                // every other row of the wall lifted off the plane by `lift` along its normal
+                let d = if (i / 13) % 2 == 1 { lift } else { 0.0 };
+                *p = [
+                    p[0] + 1e7 + d / 2f64.sqrt(),
+                    p[1] + 1e7 + d / 2f64.sqrt(),
+                    p[2] + 1e7,
+                ];
+            }
+            m
+        };
+        let wall = diagonal_wall(12);
+        // a wavy wall (rows a thousandth of an edge apart, within the 1e-3 that 1e-10 of the
+        // coordinate would allow): no pair is coplanar
+        let wavy = far(&wall, 5e-4);
+        assert!(coplanar_pairs(&wavy, 1e-10).is_empty());
+        let (out, report) = separate_coplanar_pairs(&wavy, &CoplanarOptions::default());
+        assert_eq!(report.pairs_before, 0);
+        assert_eq!(out.positions, wavy.positions);
+        // the flat wall at 10⁷: its pairs are found, and moved by at most 1e-4 of an edge
+        let flat = far(&wall, 0.0);
+        assert!(!coplanar_pairs(&flat, 1e-10).is_empty());
+        let (out, report) = separate_coplanar_pairs(&flat, &CoplanarOptions::default());
+        assert!(report.vertices_moved > 0);
+        let edges: Vec<f64> = flat
+            .faces
+            .iter()
+            .flat_map(|f| (0..3).map(|k| (f[k], f[(k + 1) % 3])))
+            .map(|(a, b)| dist(flat.positions[a as usize], flat.positions[b as usize]))
+            .collect();
+        let mean = edges.iter().sum::<f64>() / edges.len() as f64;
+        assert!(
+            report.offset <= 1e-4 * mean * (1.0 + 1e-9),
+            "offset {}",
+            report.offset
+        );
+        let max_move = flat
+            .positions
+            .iter()
+            .zip(&out.positions)
+            .map(|(a, b)| dist(*a, *b))
+            .fold(0.0, f64::max);
+        assert!(max_move <= report.offset * (1.0 + 1e-6));
     }
 
     #[test]

@@ -68,7 +68,9 @@ use crate::algo::intersection::{faces_intersect, triangles_intersect};
 use crate::algo::timing::{PhaseSeconds, Stopwatch};
 use crate::algo::validate::analyze;
 use crate::error::{Error, Result};
-use crate::geometry::{add, cross, dist, dot, norm, scale, sub, Vec3};
+use crate::geometry::{
+    add, bbox_centre, cross, dist, dot, norm, scale, signed_volume_about, sub, Vec3,
+};
 use crate::mesh::{SurfaceMesh, VertexFaces};
 
 /// Which face pairs count as intersecting.
@@ -706,6 +708,8 @@ struct State {
     ring: Vec<u32>,
     /// +1 for components oriented outward, −1 for inward ones.
     comp_sign: Vec<f64>,
+    /// Reference point of the component volumes (the centre of the input's bounding box).
+    volume_centre: Vec3,
     /// Boundary edges of the input (its own holes are not filled).
     input_boundary: HashSet<u64>,
     /// Vertices on the input's boundary: regions do not grow over them.
@@ -739,13 +743,14 @@ impl State {
             }
         }
         let mut volume = vec![0.0; n_components];
+        let volume_centre = bbox_centre(&mesh.positions);
         for (f, &[a, b, c]) in mesh.faces.iter().enumerate() {
             let (pa, pb, pc) = (
                 mesh.positions[a as usize],
                 mesh.positions[b as usize],
                 mesh.positions[c as usize],
             );
-            volume[face_component[f] as usize] += dot(pa, cross(pb, pc)) / 6.0;
+            volume[face_component[f] as usize] += signed_volume_about(volume_centre, pa, pb, pc);
         }
         let comp_sign = volume
             .iter()
@@ -778,6 +783,7 @@ impl State {
             vertex_comp,
             ring: vec![0; nv],
             comp_sign,
+            volume_centre,
             input_boundary,
             boundary_vertex,
             comp_closed,
@@ -922,7 +928,8 @@ impl State {
         let mut volume = vec![0.0; self.comp_sign.len()];
         for (f, &face) in self.faces.iter().enumerate() {
             let [pa, pb, pc] = corners(&self.positions, face);
-            volume[self.face_comp(f as u32) as usize] += dot(pa, cross(pb, pc)) / 6.0;
+            volume[self.face_comp(f as u32) as usize] +=
+                signed_volume_about(self.volume_centre, pa, pb, pc);
         }
         volume
     }

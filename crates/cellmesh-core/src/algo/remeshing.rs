@@ -36,7 +36,9 @@ use crate::algo::marking::{edge_components, open_marker_slivers};
 use crate::algo::timing::{PhaseSeconds, Stopwatch};
 use crate::algo::validate::analyze;
 use crate::error::{Error, Result};
-use crate::geometry::{add, cross, dist, dot, norm, scale, sub, Vec3};
+use crate::geometry::{
+    add, bbox_centre, cross, dist, dot, norm, scale, signed_volume_about, sub, Vec3,
+};
 use crate::mesh::halfedge::{EdgeId, FaceId, HalfedgeId, HalfedgeMesh, VertexId};
 use crate::mesh::topology::NO_EDGE;
 use crate::mesh::{EdgeTable, SurfaceMesh};
@@ -1017,11 +1019,12 @@ fn angle_summary(mesh: &SurfaceMesh) -> (f64, f64) {
 }
 
 fn volume(mesh: &SurfaceMesh) -> f64 {
+    let o = bbox_centre(&mesh.positions);
     mesh.faces
         .iter()
         .map(|f| {
             let t = [0, 1, 2].map(|k| mesh.positions[f[k] as usize]);
-            dot(t[0], cross(t[1], t[2])) / 6.0
+            signed_volume_about(o, t[0], t[1], t[2])
         })
         .sum()
 }
@@ -1326,6 +1329,8 @@ struct Input<'a> {
     region_component: Vec<u32>,
     component_closed: Vec<bool>,
     component_volume: Vec<f64>,
+    /// Reference point of the volumes (the centre of the input's bounding box).
+    volume_centre: Vec3,
     bvh: Bvh,
     /// Curve edges of the input with their curve ids.
     segments: Vec<[u32; 2]>,
@@ -1383,10 +1388,11 @@ impl<'a> Input<'a> {
             }
         }
         let mut component_volume = vec![0.0; roots.len()];
+        let volume_centre = bbox_centre(&mesh.positions);
         for f in 0..nf {
             let t = mesh.triangle(f);
             component_volume[region_component[region[f] as usize] as usize] +=
-                dot(t[0], cross(t[1], t[2])) / 6.0;
+                signed_volume_about(volume_centre, t[0], t[1], t[2]);
         }
         keys.clear();
         // constrained input edges
@@ -1614,6 +1620,7 @@ impl<'a> Input<'a> {
             region_component,
             component_closed,
             component_volume,
+            volume_centre,
             bvh,
             segments,
             segment_curve,
@@ -3097,7 +3104,7 @@ impl State {
             let c = input.region_component[self.hm.marker(f) as usize] as usize;
             let t = self.hm.face_triangle(f);
             let an = cross(sub(t[1], t[0]), sub(t[2], t[0]));
-            vol[c] += dot(t[0], cross(t[1], t[2])) / 6.0;
+            vol[c] += signed_volume_about(input.volume_centre, t[0], t[1], t[2]);
             area[c] += 0.5 * norm(an);
             for v in self.hm.face_vertices(f) {
                 normal[v.idx()] = add(normal[v.idx()], an);
