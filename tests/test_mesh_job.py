@@ -19,6 +19,7 @@ import pytest
 
 import cellmesh
 from cellmesh import SurfaceMesh, datasets
+from cellmesh.exceptions import CellmeshError
 from cellmesh.cli import main as cli
 from cellmesh.job import OPTIONS, config_toml, default_config, resolve_config
 from cellmesh.labelvolume import marker_hosts, read_label_volume, surfaces_from_labels
@@ -99,6 +100,33 @@ def test_label_volume_nested_balls_and_marker_host(tmp_path):
     tifffile.imwrite(tmp_path / "v.tif", lab.astype(np.uint8))
     np.save(tmp_path / "v.npy", lab)
     assert np.array_equal(read_label_volume(tmp_path / "v.tif"), read_label_volume(tmp_path / "v.npy"))
+    # and MRC (cryo-ET and EM segmentations), axes as stored
+    mrcfile = pytest.importorskip("mrcfile")
+    with mrcfile.new(tmp_path / "v.mrc") as f:
+        f.set_data(lab.astype(np.int16))
+    assert np.array_equal(read_label_volume(tmp_path / "v.mrc"), lab)
+
+
+def test_truncated_mrc_is_a_clear_error(tmp_path):
+    pytest.importorskip("mrcfile")
+    (tmp_path / "bad.mrc").write_bytes(b"\0" * 100)
+    with pytest.raises(CellmeshError, match="bad.mrc"):
+        read_label_volume(tmp_path / "bad.mrc")
+
+
+SHARED_MRC = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "pycurv" / "vesicle3_labels.mrc"
+
+
+@pytest.mark.skipif(not SHARED_MRC.exists(), reason="../shared/data is absent (pycurv vesicle3_labels.mrc)")
+def test_real_mrc_segmentation_gives_closed_surfaces():
+    pytest.importorskip("mrcfile")
+    labels = read_label_volume(SHARED_MRC)
+    assert labels.shape == (50, 100, 100)
+    found = list(surfaces_from_labels(labels, (1.0, 1.0, 1.0)))
+    assert {label for label, _, _ in found} == set(np.unique(labels).tolist()) - {0}
+    for _, _, mesh in found:
+        i = cellmesh.info(mesh)
+        assert i.is_closed_oriented_manifold and i.volume > 0
 
 
 def test_spine_dataset_labels():

@@ -35,7 +35,7 @@ __all__ = ["LabelVolume", "VOLUME_EXTENSIONS", "read_label_volume", "is_label_vo
            "marker_hosts", "mark_from_labels"]
 
 #: file extensions read as label volumes
-VOLUME_EXTENSIONS = (".npy", ".tif", ".tiff")
+VOLUME_EXTENSIONS = (".npy", ".tif", ".tiff", ".mrc", ".map", ".rec")
 
 
 @dataclass(frozen=True)
@@ -78,7 +78,11 @@ def is_label_volume(path: str | os.PathLike) -> bool:
 
 
 def read_label_volume(path: str | os.PathLike) -> np.ndarray:
-    """Read a 3D integer label array from ``.npy`` or TIFF (``tifffile``; pages along axis 0)."""
+    """Read a 3D integer label array from ``.npy``, TIFF (``tifffile``; pages along axis 0) or MRC
+    (``.mrc``, ``.map``, ``.rec``: ``mrcfile``; sections along axis 0, as the file stores them).
+
+    The arrays' axes are taken as stored (axis 0 is x for the voxel size and the surfaces); the
+    voxel size is not read from the file (give it as ``labels.voxel_size``)."""
     p = Path(path)
     if not p.exists():
         raise MeshFileNotFoundError(f"{p}: no such file; check the path")
@@ -94,6 +98,22 @@ def read_label_volume(path: str | os.PathLike) -> np.ndarray:
 
                 raise MissingDependencyError("reading TIFF label volumes needs tifffile: pip install tifffile") from None
             a = tifffile.imread(p)
+        elif ext in (".mrc", ".map", ".rec"):
+            try:
+                import mrcfile
+            except ImportError:
+                from .exceptions import MissingDependencyError
+
+                raise MissingDependencyError("reading MRC label volumes needs mrcfile: pip install mrcfile") from None
+            import warnings
+
+            with warnings.catch_warnings():
+                # files written by many tools lack the machine stamp; permissive mode reads them
+                warnings.simplefilter("ignore", RuntimeWarning)
+                with mrcfile.open(p, permissive=True) as f:
+                    if f.data is None:
+                        raise MeshParseError(f"{p}: the MRC file has no readable data block (truncated or not MRC)")
+                    a = np.array(f.data)
         else:
             raise UnsupportedFormatError(f"{p}: not a label volume (known: {', '.join(VOLUME_EXTENSIONS)})")
     except (ValueError, OSError) as e:

@@ -6,7 +6,7 @@ A provenance record (``provenance.json`` beside every output of ``cellmesh mesh`
 - ``parameters``: every option of the job, defaults included;
 - ``inputs``: path, size and sha256 of every input file;
 - ``dependencies``: versions of the libraries that shape the result (numpy, scipy, scikit-image,
-  tetgen, h5py, meshio, tifffile, pillow); ``platform``: Python, OS, machine;
+  tetgen, h5py, meshio, tifffile, mrcfile, pillow); ``platform``: Python, OS, machine;
 - ``timings`` (seconds per step), ``created`` (UTC time) and ``command``.
 
 Mesh files embed only the *stable* part (:func:`stable_part`: version, commit, parameters, input
@@ -30,7 +30,7 @@ __all__ = ["sha256_file", "git_commit", "dependency_versions", "platform_info", 
            "STABLE_KEYS", "DEPENDENCIES", "utc_now"]
 
 #: distributions whose versions are recorded
-DEPENDENCIES = ("numpy", "scipy", "scikit-image", "tetgen", "h5py", "meshio", "tifffile", "pillow")
+DEPENDENCIES = ("numpy", "scipy", "scikit-image", "tetgen", "h5py", "meshio", "tifffile", "mrcfile", "pillow")
 
 #: keys of a provenance record that do not change between identical runs
 STABLE_KEYS = ("format", "cellmesh", "parameters", "inputs", "dependencies")

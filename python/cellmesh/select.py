@@ -29,7 +29,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .exceptions import InvalidArgumentError, MissingDependencyError
+from .exceptions import InvalidArgumentError
 from .mesh import SurfaceMesh
 
 __all__ = [
@@ -197,23 +197,10 @@ def near(patch, distance: float | None = None) -> Selector:
 
 
 def load_label_volume(path) -> np.ndarray:
-    """A 3-D integer label volume from ``.npy`` or TIFF (``.tif``/``.tiff``, via tifffile)."""
-    p = Path(path)
-    if not p.exists():
-        raise InvalidArgumentError(f"{p}: label volume not found")
-    suffix = p.suffix.lower()
-    if suffix == ".npy":
-        try:
-            return np.load(p, allow_pickle=False)
-        except ValueError as e:
-            raise InvalidArgumentError(f"{p}: not a .npy array ({e})") from None
-    if suffix in (".tif", ".tiff"):
-        try:
-            import tifffile
-        except ImportError:
-            raise MissingDependencyError("reading TIFF label volumes needs tifffile: pip install tifffile") from None
-        return tifffile.imread(p)
-    raise InvalidArgumentError(f"{p}: label volumes must be .npy or .tif/.tiff")
+    """A 3-D integer label volume from ``.npy``, TIFF or MRC (:func:`cellmesh.labelvolume.read_label_volume`)."""
+    from .labelvolume import read_label_volume
+
+    return read_label_volume(path)
 
 
 def _voxel_size(voxel_size, unit, mesh_unit) -> np.ndarray:

@@ -60,7 +60,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--distance", type=float, metavar="D",
                    help="for --near (default: one local edge length, see the docs)")
     g.add_argument("--labels", metavar="VOLUME", action=_Term,
-                   help="faces next to voxels of --label in a label volume (.npy, .tif); voxel centres at index × size")
+                   help="faces next to voxels of --label in a label volume (.npy, .tif, .mrc); voxel centres at index × size")
     g.add_argument("--label", metavar="K", help="label(s) for --labels: K or K1,K2")
     g.add_argument("--voxel-size", metavar="X,Y,Z", default="1", help="voxel size for --labels (default: 1)")
     g.add_argument("--unit", choices=["nm", "um"], help="unit of --voxel-size (default: mesh units)")

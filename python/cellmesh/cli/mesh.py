@@ -21,7 +21,7 @@ import sys
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("inputs", metavar="INPUT", nargs="*",
-                   help="surface meshes (one per membrane, or several components in one file) or one label volume (.npy, .tif)")
+                   help="surface meshes (one per membrane, or several components in one file) or one label volume (.npy, .tif, .mrc)")
     p.add_argument("-o", "--output", metavar="OUTDIR", help="output folder (must not exist or be empty, unless --overwrite)")
     p.add_argument("--config", metavar="TOML", help="options from a TOML file (see --print-config)")
     p.add_argument("--print-config", action="store_true", help="print every option with its default, commented, as TOML, and exit")
