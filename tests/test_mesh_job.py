@@ -107,6 +107,55 @@ def test_label_volume_nested_balls_and_marker_host(tmp_path):
     assert np.array_equal(read_label_volume(tmp_path / "v.mrc"), lab)
 
 
+def test_touching_labels_side_by_side_are_found_nested_ones_not():
+    from cellmesh.labelvolume import touching_labels
+
+    a = np.zeros((12, 8, 8), int)
+    a[2:6, 2:6, 2:6] = 1
+    a[6:10, 2:6, 2:6] = 2  # side by side with 1: 16 shared voxel faces
+    a[3:5, 3:5, 3:5] = 3  # inside 1 (touching only 1's voxels)
+    assert touching_labels(a, [1, 2, 3]) == [(1, 2, 16)]
+    assert touching_labels(a, [1, 3]) == []
+    # 3 reaching the outside of 1 is not nested any more
+    a[3:5, 3:5, 1:5] = 3
+    assert [pair[:2] for pair in touching_labels(a, [1, 3])] == [(1, 3)]
+
+
+def test_job_refuses_touching_labels_before_meshing(tmp_path):
+    a = np.zeros((12, 8, 8), np.int16)
+    a[2:6, 2:6, 2:6] = 1
+    a[6:10, 2:6, 2:6] = 2
+    np.save(tmp_path / "v.npy", a)
+    assert cli(["mesh", str(tmp_path / "v.npy"), "-o", str(tmp_path / "out")]) == 1
+    assert not (tmp_path / "out").exists()
+
+
+def test_label_surface_too_fine_for_the_automatic_length_is_conditioned_at_its_own(tmp_path, monkeypatch):
+    # a label whose surface fails verification at the automatic 2.5 voxels (a voxel-thin sheet
+    # with voxel-sized handles does) is conditioned again at condition's own length
+    import cellmesh.job as job
+    from cellmesh.exceptions import VerificationError
+
+    real = cellmesh.condition
+    calls = []
+
+    def fussy(mesh, *, target_edge_length=None, **kw):
+        calls.append(target_edge_length)
+        if target_edge_length is not None:
+            raise VerificationError("verification failed: self_intersections: 3 faces intersect another face")
+        return real(mesh, target_edge_length=target_edge_length, **kw)
+
+    monkeypatch.setattr(cellmesh, "condition", fussy)
+    a = np.zeros((10, 10, 10), np.int16)
+    a[2:8, 2:8, 2:8] = 1
+    np.save(tmp_path / "v.npy", a)
+    result = job.mesh_job(tmp_path / "v.npy", tmp_path / "out", config={"labels": {"voxel_size": [1.0, 1.0, 1.0]}})
+    assert calls[0] == pytest.approx(2.5) and calls[1] is None
+    (surf,) = result.summary()["surfaces"]
+    assert "2.5 voxels" in surf["note"] and "self_intersections" in surf["note"]
+    assert surf["target_edge_length"] < 2.5
+
+
 def test_truncated_mrc_is_a_clear_error(tmp_path):
     pytest.importorskip("mrcfile")
     (tmp_path / "bad.mrc").write_bytes(b"\0" * 100)

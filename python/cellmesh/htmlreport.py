@@ -401,7 +401,7 @@ def job_report_html(surfaces, tet: TetMesh, tet_report, checks, record: dict, fi
                ("output unit", u)]
     for s in surfaces:
         details.append((f"{s.name}: conditioning", f"target edge length {s.report.target_edge_length:.4g} {u}, tolerance "
-                        f"{s.report.tolerance:.4g} {u}"))
+                        f"{s.report.tolerance:.4g} {u}" + (f" ({s.note})" if getattr(s, "note", "") else "")))
     details.append(("tetmesh", f"TetGen switches {tet_report.switches}, target minimum dihedral {p['tetmesh']['min_dihedral']}°"))
     details.append(("parameters", "see provenance.json beside this file"))
     outputs = []

@@ -33,6 +33,7 @@ import os
 import shutil
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
@@ -44,6 +45,7 @@ from .exceptions import (
     InvalidMeshError,
     MeshFileNotFoundError,
     UnsupportedFormatError,
+    VerificationError,
 )
 from .mesh import SurfaceMesh, TetMesh
 
@@ -254,6 +256,8 @@ class JobSurface:
     after: SurfaceMesh | None = None  #: conditioned (and marked)
     report: Any = None  #: the PipelineReport
     marked: dict[int, str] = field(default_factory=dict)  #: markers added from marker labels
+    #: why the surface was conditioned otherwise than the job asked ("" when it was not)
+    note: str = ""
 
 
 @dataclass
@@ -294,7 +298,7 @@ class JobResult:
             surf.append({"name": s.name, "source": s.source, "label": s.label,
                          "before": _counts(s.before), "after": _counts(s.after),
                          "target_edge_length": s.report.target_edge_length, "tolerance": s.report.tolerance,
-                         "markers_added": {str(k): v for k, v in s.marked.items()}})
+                         "markers_added": {str(k): v for k, v in s.marked.items()}, "note": s.note})
         return {
             "out_dir": str(self.out_dir),
             "unit": unit,
@@ -338,6 +342,7 @@ def _read_inputs(paths: Sequence[Path], cfg) -> tuple[list[JobSurface], np.ndarr
             vs = np.asarray(lab["voxel_size"], float)
             surfaces = {int(a): b for a, b in lab["surfaces"].items()} or None
             markers = {int(a): b for a, b in lab["markers"].items()}
+            _check_compartments(p, labels, surfaces, markers, lab["background"])
             for label, name, mesh in surfaces_from_labels(labels, vs, names=surfaces, markers=markers,
                                                           background=lab["background"]):
                 out.append(JobSurface(name, str(p), label, _scaled(mesh, f)))
@@ -352,6 +357,21 @@ def _read_inputs(paths: Sequence[Path], cfg) -> tuple[list[JobSurface], np.ndarr
             raise InvalidArgumentError(f"two surfaces are both named {s.name!r}; give input.names (or distinct file names)")
         seen.add(s.name)
     return out, labels
+
+
+def _check_compartments(path: Path, labels: np.ndarray, surfaces, markers, background: int) -> None:
+    """Refuse, before any meshing, labels that touch side by side (they would share an interface)."""
+    from .labelvolume import touching_labels
+
+    chosen = surfaces or (set(np.unique(labels).tolist()) - {background} - set(markers))
+    touching = touching_labels(labels, chosen, markers=markers, background=background)
+    if touching:
+        a, b, n = touching[0]
+        more = f" (and {len(touching) - 1} more pair(s))" if len(touching) > 1 else ""
+        raise InvalidArgumentError(
+            f"{path}: labels {a} and {b} touch side by side ({n} voxel faces){more}; compartments that share "
+            f"an interface surface are not supported yet: mesh one of them ([labels] surfaces = {{{a} = \"...\"}}) "
+            "or merge them into one label")
 
 
 def _scaled(mesh: SurfaceMesh, factor: float) -> SurfaceMesh:
@@ -515,9 +535,21 @@ def mesh_job(
             if on_progress:
                 on_progress(f"condition:{s.name} ({k + 1} of {len(surfaces)}, {s.before.n_faces} triangles)",
                             steps.index("condition"), len(steps))
+            run = partial(condition, s.before, tolerance=_tolerance(cfg), adaptive=cfg["condition"]["adaptive"],
+                          open_sheets=cfg["condition"]["open_sheets"])
+            target = _auto_target(s, cfg)
             try:
-                after, rep = condition(s.before, target_edge_length=_auto_target(s, cfg), tolerance=_tolerance(cfg),
-                                       adaptive=cfg["condition"]["adaptive"], open_sheets=cfg["condition"]["open_sheets"])
+                try:
+                    after, rep = run(target_edge_length=target)
+                except VerificationError as e:
+                    if s.label is None or cfg["condition"]["target_edge_length"] > 0:
+                        raise
+                    # the automatic 2.5 voxels are too coarse for this label (structures a
+                    # voxel thin, voxel-sized handles): condition's own choice, the surface's
+                    # mean edge length shortened until the tolerance is met
+                    after, rep = run(target_edge_length=None)
+                    s.note = (f"at the automatic 2.5 voxels ({target:.4g} {cfg['output']['unit']}) {e}; conditioned "
+                              f"at {rep.target_edge_length:.4g} {cfg['output']['unit']} instead")
             except CellmeshError as e:
                 raise type(e)(f"{s.source} ({s.name}): {e}; cellmesh mesh needs closed membranes "
                               f"(cellmesh info {Path(s.source).name} shows what is wrong)") from None

@@ -32,7 +32,7 @@ from .exceptions import InvalidArgumentError, MeshFileNotFoundError, MeshParseEr
 from .mesh import SurfaceMesh
 
 __all__ = ["LabelVolume", "VOLUME_EXTENSIONS", "read_label_volume", "is_label_volume", "surfaces_from_labels",
-           "marker_hosts", "mark_from_labels"]
+           "marker_hosts", "mark_from_labels", "touching_labels"]
 
 #: file extensions read as label volumes
 VOLUME_EXTENSIONS = (".npy", ".tif", ".tiff", ".mrc", ".map", ".rec")
@@ -169,6 +169,60 @@ def marker_hosts(labels: np.ndarray, markers, *, background: int = 0) -> dict[in
             raise InvalidArgumentError(f"marker label {m} touches no surface label: it cannot mark a membrane")
         hosts[m] = max(sorted(counts), key=lambda v: counts[v])
     return hosts
+
+
+def touching_labels(
+    labels: np.ndarray,
+    surface_labels,
+    *,
+    markers=(),
+    background: int = 0,
+) -> list[tuple[int, int, int]]:
+    """Pairs of surface labels whose surfaces would touch: ``[(a, b, n_voxel_faces), ...]``.
+
+    Two labels whose voxels share faces give surfaces with faces in common, unless one lies
+    strictly inside the other (the ER inside the cytosol: its filled region, grown by one voxel,
+    stays inside the other's filled region; :func:`surfaces_from_labels` fills cavities). Side by
+    side compartments, which would share one interface surface, are what this finds. Marker
+    labels count as voxels of their host (see :func:`marker_hosts`). Costs a few passes over the
+    volume.
+    """
+    from scipy.ndimage import binary_dilation, binary_fill_holes
+
+    a = np.asarray(labels)
+    keep = sorted({int(k) for k in surface_labels})
+    merged = a
+    if markers:
+        hosts = marker_hosts(a, markers, background=background)
+        merged = a.copy()
+        for m, h in hosts.items():
+            merged[a == m] = h
+    # face-adjacent voxel pairs of two different surface labels, counted per pair
+    is_surface = np.isin(merged, keep)
+    counts: dict[tuple[int, int], int] = {}
+    for axis in range(3):
+        lo = [slice(None)] * 3
+        hi = [slice(None)] * 3
+        lo[axis], hi[axis] = slice(None, -1), slice(1, None)
+        x, y = merged[tuple(lo)], merged[tuple(hi)]
+        sel = is_surface[tuple(lo)] & is_surface[tuple(hi)] & (x != y)
+        if sel.any():
+            pairs = np.stack([np.minimum(x[sel], y[sel]), np.maximum(x[sel], y[sel])], axis=1)
+            uniq, n = np.unique(pairs, axis=0, return_counts=True)
+            for (p, q), c in zip(uniq.tolist(), n.tolist()):
+                counts[(p, q)] = counts.get((p, q), 0) + c
+    if not counts:
+        return []
+    filled = {k: binary_fill_holes(merged == k) for k in sorted({k for pq in counts for k in pq})}
+    ball = np.zeros((3, 3, 3), bool)
+    ball[1, 1, :] = ball[1, :, 1] = ball[:, 1, 1] = True
+
+    def strictly_inside(inner: int, outer: int) -> bool:
+        grown = binary_dilation(np.pad(filled[inner], 1), structure=ball)
+        return not (grown & ~np.pad(filled[outer], 1)).any()
+
+    return [(p, q, c) for (p, q), c in sorted(counts.items())
+            if not (strictly_inside(p, q) or strictly_inside(q, p))]
 
 
 def surfaces_from_labels(

@@ -118,6 +118,8 @@ def _print_summary(result) -> None:
     for x in s["surfaces"]:
         print(f"  surface     {x['name']}: {x['before']['n_faces']} → {x['after']['n_faces']} triangles "
               f"(target edge {x['target_edge_length']:.3g} {u}); Betti {x['before']['betti']} → {x['after']['betti']}")
+        if x.get("note"):
+            print(f"              {x['note']}")
     others = [k for k in s["files"] if k not in ("report", "provenance")]
     print(f"  exports     {', '.join(others)} (folders in {s['out_dir']})")
     if s["report"]:
