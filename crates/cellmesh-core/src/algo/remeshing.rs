@@ -242,6 +242,11 @@ const RETRY_MARGIN: f64 = 0.9;
 /// while the best output has at most `SMALL_RETRY_FACES` faces.
 const MAX_RETRIES: usize = 5;
 const SMALL_RETRY_FACES: usize = 50_000;
+/// Further retries, beyond [`MAX_RETRIES`], of a small output that meets the tolerance but
+/// spreads its angles more than [`RETRY_ANGLE_STD`] (each at 0.7 of the last length): the
+/// corners of polyhedral inputs (a box's 90° corners take 45° and 90° angles whatever the
+/// mesh) weigh less as the faces around them become a smaller share of the mesh.
+const MAX_SPREAD_RETRIES: usize = 6;
 /// Guarded relaxation rounds after each angle pass (see `State::polish`): 12 up to
 /// `POLISH_LARGE_FACES` faces, 4 above (where each round costs seconds).
 const POLISH_ROUNDS: usize = 12;
@@ -389,7 +394,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     let mut run_crease_angle = options.feature_angle;
     // small inputs (whose runs are cheap) get up to MAX_RETRIES retries, large ones two
     let retries = if options.target_edge_length.is_none() {
-        MAX_RETRIES
+        MAX_RETRIES + MAX_SPREAD_RETRIES
     } else {
         0
     };
@@ -464,12 +469,18 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             && chosen
                 .as_ref()
                 .is_some_and(|c| c.0.angle_std > RETRY_ANGLE_STD);
-        if (best_dev <= aim * tolerance && !spread) || retry == retries || (retry >= 2 && large) {
+        let spread_only = best_dev <= aim * tolerance && spread;
+        if (best_dev <= aim * tolerance && !spread)
+            || retry == retries
+            || (retry >= 2 && large)
+            || (retry >= MAX_RETRIES && !spread_only)
+        {
             break;
         }
         if best_dev <= aim * tolerance {
-            // within the tolerance, but the angles spread too much: only shorten L
-            target *= 0.8;
+            // within the tolerance, but the angles spread too much: only shorten L (faster
+            // after MAX_RETRIES: what is left is a polyhedral input's corners)
+            target *= if retry < MAX_RETRIES { 0.8 } else { 0.7 };
             continue;
         }
         if creases_hurt {
