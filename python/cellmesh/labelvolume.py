@@ -171,6 +171,17 @@ def marker_hosts(labels: np.ndarray, markers, *, background: int = 0) -> dict[in
     return hosts
 
 
+def _with_markers_in_hosts(a: np.ndarray, markers, background: int) -> np.ndarray:
+    """``a`` with every marker label's voxels given to its host surface label (:func:`marker_hosts`);
+    ``a`` itself when there are no markers."""
+    if not markers:
+        return a
+    merged = a.copy()
+    for m, h in marker_hosts(a, markers, background=background).items():
+        merged[a == m] = h
+    return merged
+
+
 def touching_labels(
     labels: np.ndarray,
     surface_labels,
@@ -191,12 +202,7 @@ def touching_labels(
 
     a = np.asarray(labels)
     keep = sorted({int(k) for k in surface_labels})
-    merged = a
-    if markers:
-        hosts = marker_hosts(a, markers, background=background)
-        merged = a.copy()
-        for m, h in hosts.items():
-            merged[a == m] = h
+    merged = _with_markers_in_hosts(a, markers, background)
     # face-adjacent voxel pairs of two different surface labels, counted per pair
     is_surface = np.isin(merged, keep)
     counts: dict[tuple[int, int], int] = {}
@@ -270,12 +276,7 @@ def surfaces_from_labels(
         names = {k: f"label{k}" for k in present if k not in markers}
     if not names:
         raise InvalidArgumentError(f"the volume has no surface label (labels present: {present}, markers: {sorted(markers)})")
-    merged = a
-    if markers:
-        hosts = marker_hosts(a, markers, background=background)
-        merged = a.copy()
-        for m, h in hosts.items():
-            merged[a == m] = h
+    merged = _with_markers_in_hosts(a, markers, background)
     out = []
     pad = 1
     for lab in sorted(names):

@@ -43,29 +43,13 @@ pub fn dist(a: Vec3, b: Vec3) -> f64 {
 
 /// Signed volume `(a − o) · ((b − o) × (c − o)) / 6` of the tetrahedron that triangle `(a, b,
 /// c)` spans with the reference point `o`. Summed over a closed surface it gives the enclosed
-/// volume for any `o`; taking `o` near the surface (e.g. the centre of its bounding box) keeps
+/// volume for any `o`; taking `o` near the surface (e.g. [`crate::SurfaceMesh::bounding_box_centre`]) keeps
 /// the terms small, so the sum does not lose its digits to cancellation when the coordinates
 /// are far from the origin (microscopy coordinates in nanometres are often 10⁴–10⁵ from it).
 #[inline]
 pub fn signed_volume_about(o: Vec3, a: Vec3, b: Vec3, c: Vec3) -> f64 {
     let (a, b, c) = (sub(a, o), sub(b, o), sub(c, o));
     dot(a, cross(b, c)) / 6.0
-}
-
-/// Centre of the axis-aligned bounding box of `positions` (the origin when there are none): the
-/// reference point of [`signed_volume_about`].
-pub fn bbox_centre(positions: &[Vec3]) -> Vec3 {
-    let Some(&first) = positions.first() else {
-        return [0.0; 3];
-    };
-    let (mut lo, mut hi) = (first, first);
-    for p in positions {
-        for k in 0..3 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
-    [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]))
 }
 
 /// Area of triangle `abc`.

@@ -7,6 +7,7 @@
 use std::collections::HashMap;
 
 use cellmesh_core::algo::intersection::self_intersecting_pairs;
+use cellmesh_core::algo::quality::{angle_stats, face_angles};
 use cellmesh_core::algo::remeshing::{remesh, RemeshOptions};
 use cellmesh_core::SurfaceMesh;
 
@@ -182,24 +183,6 @@ fn vertices_of_a_flat_marker_interface_get_three_triangles_on_each_side() {
     }
 }
 
-/// Angles of every face, in degrees.
-fn all_angles(m: &SurfaceMesh) -> Vec<f64> {
-    let mut out = Vec::new();
-    for f in &m.faces {
-        let p = f.map(|v| m.positions[v as usize]);
-        for k in 0..3 {
-            let (a, b, c) = (p[k], p[(k + 1) % 3], p[(k + 2) % 3]);
-            let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-            let w = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-            let d = u[0] * w[0] + u[1] * w[1] + u[2] * w[2];
-            let nu = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
-            let nw = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
-            out.push((d / (nu * nw)).clamp(-1.0, 1.0).acos().to_degrees());
-        }
-    }
-    out
-}
-
 /// A polyhedron remeshed at the automatic length: its corners (three 90° sectors at the
 /// corner of the tetrahedron cut off a cube, 45° and 60° ones at the others, whatever the mesh
 /// around them) spread the angles of the faces next to them; the retries shorten the length
@@ -219,11 +202,9 @@ fn a_cube_corner_tetrahedron_at_the_automatic_length_meets_the_angle_spread() {
     )
     .unwrap();
     let (out, report) = remesh(&m, &RemeshOptions::default()).unwrap();
-    let a = all_angles(&out);
-    let mean = a.iter().sum::<f64>() / a.len() as f64;
-    let std = (a.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / a.len() as f64).sqrt();
-    assert!(std <= 6.0, "angle std {std}");
-    assert!(a.iter().all(|&x| x >= 30.0 - 1e-9));
+    let stats = angle_stats(&face_angles(&out), 18);
+    assert!(stats.std_deg <= 6.0, "angle std {}", stats.std_deg);
+    assert!(stats.min_deg >= 30.0 - 1e-9, "min angle {}", stats.min_deg);
     assert!(report.attempts.len() > 6, "{} runs", report.attempts.len());
     assert!(report.max_deviation < 1e-9 * report.tolerance.max(1.0));
     assert!(self_intersecting_pairs(&out).is_empty());

@@ -344,6 +344,16 @@ mod tests {
         SurfaceMesh::new(positions, faces).unwrap()
     }
 
+    /// Largest distance a vertex moved from `before` to `after`.
+    fn max_move(before: &SurfaceMesh, after: &SurfaceMesh) -> f64 {
+        before
+            .positions
+            .iter()
+            .zip(&after.positions)
+            .map(|(a, b)| dist(*a, *b))
+            .fold(0.0, f64::max)
+    }
+
     #[test]
     fn a_diagonal_flat_wall_has_coplanar_pairs_and_loses_them_with_sub_visible_moves() {
         let wall = diagonal_wall(12);
@@ -356,13 +366,7 @@ mod tests {
         assert_eq!(out.faces, wall.faces);
         assert!(report.vertices_moved > 0);
         // nothing moved by more than the offset, and the offset is a millionth of an edge
-        let max_move = wall
-            .positions
-            .iter()
-            .zip(&out.positions)
-            .map(|(a, b)| dist(*a, *b))
-            .fold(0.0, f64::max);
-        assert!(max_move <= report.offset * (1.0 + 1e-12));
+        assert!(max_move(&wall, &out) <= report.offset * (1.0 + 1e-12));
         assert!(report.offset < 1e-5);
         assert!(self_intersecting_pairs(&out).is_empty());
     }
@@ -411,13 +415,7 @@ mod tests {
             "offset {}",
             report.offset
         );
-        let max_move = flat
-            .positions
-            .iter()
-            .zip(&out.positions)
-            .map(|(a, b)| dist(*a, *b))
-            .fold(0.0, f64::max);
-        assert!(max_move <= report.offset * (1.0 + 1e-6));
+        assert!(max_move(&flat, &out) <= report.offset * (1.0 + 1e-6));
     }
 
     #[test]

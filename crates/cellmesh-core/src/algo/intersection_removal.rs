@@ -68,9 +68,7 @@ use crate::algo::intersection::{faces_intersect, triangles_intersect};
 use crate::algo::timing::{PhaseSeconds, Stopwatch};
 use crate::algo::validate::analyze;
 use crate::error::{Error, Result};
-use crate::geometry::{
-    add, bbox_centre, cross, dist, dot, norm, scale, signed_volume_about, sub, Vec3,
-};
+use crate::geometry::{add, cross, dist, dot, norm, scale, signed_volume_about, sub, Vec3};
 use crate::mesh::{SurfaceMesh, VertexFaces};
 
 /// Which face pairs count as intersecting.
@@ -743,7 +741,7 @@ impl State {
             }
         }
         let mut volume = vec![0.0; n_components];
-        let volume_centre = bbox_centre(&mesh.positions);
+        let volume_centre = mesh.bounding_box_centre();
         for (f, &[a, b, c]) in mesh.faces.iter().enumerate() {
             let (pa, pb, pc) = (
                 mesh.positions[a as usize],

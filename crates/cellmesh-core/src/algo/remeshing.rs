@@ -36,9 +36,7 @@ use crate::algo::marking::{edge_components, open_marker_slivers};
 use crate::algo::timing::{PhaseSeconds, Stopwatch};
 use crate::algo::validate::analyze;
 use crate::error::{Error, Result};
-use crate::geometry::{
-    add, bbox_centre, cross, dist, dot, norm, scale, signed_volume_about, sub, Vec3,
-};
+use crate::geometry::{add, cross, dist, dot, norm, scale, signed_volume_about, sub, Vec3};
 use crate::mesh::halfedge::{EdgeId, FaceId, HalfedgeId, HalfedgeMesh, VertexId};
 use crate::mesh::topology::NO_EDGE;
 use crate::mesh::{EdgeTable, SurfaceMesh};
@@ -1033,7 +1031,7 @@ fn angle_summary(mesh: &SurfaceMesh) -> (f64, f64) {
 }
 
 fn volume(mesh: &SurfaceMesh) -> f64 {
-    let o = bbox_centre(&mesh.positions);
+    let o = mesh.bounding_box_centre();
     mesh.faces
         .iter()
         .map(|f| {
@@ -1402,7 +1400,7 @@ impl<'a> Input<'a> {
             }
         }
         let mut component_volume = vec![0.0; roots.len()];
-        let volume_centre = bbox_centre(&mesh.positions);
+        let volume_centre = mesh.bounding_box_centre();
         for f in 0..nf {
             let t = mesh.triangle(f);
             component_volume[region_component[region[f] as usize] as usize] +=

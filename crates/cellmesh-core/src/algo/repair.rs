@@ -69,7 +69,7 @@ use super::intersection_removal::{
 use super::timing::{PhaseSeconds, Stopwatch};
 use super::validate::{analyze, orient_pieces};
 use crate::error::{Error, Result};
-use crate::geometry::{cross, dist, dot, sub, triangle_area};
+use crate::geometry::{cross, dist, dot, signed_volume_about, sub, triangle_area};
 use crate::mesh::{EdgeTable, SurfaceMesh};
 
 mod manifold;
@@ -1000,10 +1000,7 @@ fn fill_and_find_sheets(
     };
     let open_before = boundary_per_component(&filled.faces[..n_before]);
     let open_after = boundary_per_component(&filled.faces);
-    let centre = filled
-        .bounding_box()
-        .map(|(lo, hi)| [0, 1, 2].map(|k| (lo[k] + hi[k]) / 2.0))
-        .unwrap_or([0.0; 3]);
+    let centre = filled.bounding_box_centre();
     let mut volume = vec![0.0f64; n];
     let mut area = vec![0.0f64; n];
     let mut edge_sum = vec![0.0f64; n];
@@ -1012,8 +1009,7 @@ fn fill_and_find_sheets(
     for (f, &c) in comp.iter().enumerate() {
         let c = c as usize;
         let t = filled.triangle(f);
-        let [a, b, d] = t.map(|p| sub(p, centre));
-        volume[c] += dot(a, cross(b, d)) / 6.0;
+        volume[c] += signed_volume_about(centre, t[0], t[1], t[2]);
         filled_area[c] += triangle_area(t[0], t[1], t[2]);
         if f < n_before {
             area[c] += triangle_area(t[0], t[1], t[2]);
@@ -1142,23 +1138,14 @@ pub fn orient(mesh: &SurfaceMesh, options: &OrientOptions) -> Result<(SurfaceMes
             }
         }
     }
-    let centre = mesh
-        .bounding_box()
-        .map(|(lo, hi)| {
-            [
-                (lo[0] + hi[0]) / 2.0,
-                (lo[1] + hi[1]) / 2.0,
-                (lo[2] + hi[2]) / 2.0,
-            ]
-        })
-        .unwrap_or([0.0; 3]);
+    let centre = mesh.bounding_box_centre();
     let mut volume = vec![0.0f64; n_pieces];
     let mut flipped_count = vec![0usize; n_pieces];
     let mut size = vec![0usize; n_pieces];
     for (fi, f) in mesh.faces.iter().enumerate() {
         let p = piece[fi] as usize;
-        let [a, b, c] = [0, 1, 2].map(|k| sub(mesh.positions[f[k] as usize], centre));
-        let v = dot(a, cross(b, c)) / 6.0;
+        let [a, b, c] = [0, 1, 2].map(|k| mesh.positions[f[k] as usize]);
+        let v = signed_volume_about(centre, a, b, c);
         volume[p] += if flip[fi] { -v } else { v };
         flipped_count[p] += flip[fi] as usize;
         size[p] += 1;

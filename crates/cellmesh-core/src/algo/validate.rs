@@ -16,7 +16,7 @@
 
 use rayon::prelude::*;
 
-use crate::geometry::{cross, dot, sub};
+use crate::geometry::signed_volume_about;
 use crate::mesh::topology::NO_EDGE;
 use crate::mesh::{EdgeTable, SurfaceMesh, VertexFaces};
 
@@ -272,22 +272,11 @@ pub fn analyze_with_edges(mesh: &SurfaceMesh, edges: &EdgeTable) -> crate::Resul
         }
     }
     // signed volume per piece, about the bounding-box centre for accuracy
-    let centre = mesh
-        .bounding_box()
-        .map(|(lo, hi)| {
-            [
-                (lo[0] + hi[0]) / 2.0,
-                (lo[1] + hi[1]) / 2.0,
-                (lo[2] + hi[2]) / 2.0,
-            ]
-        })
-        .unwrap_or([0.0; 3]);
+    let centre = mesh.bounding_box_centre();
     let mut piece_volume = vec![0.0f64; n_pieces];
     for (fi, f) in faces.iter().enumerate() {
-        let a = sub(mesh.positions[f[0] as usize], centre);
-        let b = sub(mesh.positions[f[1] as usize], centre);
-        let c = sub(mesh.positions[f[2] as usize], centre);
-        let v = dot(a, cross(b, c)) / 6.0;
+        let [a, b, c] = f.map(|k| mesh.positions[k as usize]);
+        let v = signed_volume_about(centre, a, b, c);
         piece_volume[piece[fi] as usize] += if orient[fi] { -v } else { v };
     }
     let mut comp_volume = vec![0.0f64; nc];

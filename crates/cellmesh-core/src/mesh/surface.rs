@@ -125,4 +125,13 @@ impl SurfaceMesh {
         }
         Some((lo, hi))
     }
+
+    /// Centre of [`Self::bounding_box`] (the origin for an empty mesh): a reference point near
+    /// the surface for sums such as enclosed volumes, whose terms it keeps small when the
+    /// coordinates are far from the origin.
+    pub fn bounding_box_centre(&self) -> [f64; 3] {
+        self.bounding_box()
+            .map(|(lo, hi)| [0, 1, 2].map(|k| (lo[k] + hi[k]) / 2.0))
+            .unwrap_or([0.0; 3])
+    }
 }
