@@ -371,7 +371,8 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     // When the caller gives no target and the mean input edge length misses the tolerance, the
     // run is repeated with a shorter length (the chord error scales with L², so L shrinks by
     // sqrt(tolerance / deviation), between 0.4 and 0.8), at most twice for large outputs and
-    // up to MAX_RETRIES times for small ones; the best run is kept.
+    // up to MAX_RETRIES times for small ones; a small output within the tolerance whose angles
+    // spread more than RETRY_ANGLE_STD gets up to MAX_SPREAD_RETRIES more; the best run is kept.
     // When input samples stay far from the output (sharp rims and cut ends that the smooth
     // output rounds off) and no feature angle was given, the retries also keep the creases
     // sharper than `RETRY_FEATURE_ANGLE` (then `RETRY_FEATURE_ANGLE_FLAT`) around those far
@@ -390,7 +391,8 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     let mut creases: Vec<bool> = Vec::new();
     // the crease angle of the next run's constrained creases (for the report's attempts)
     let mut run_crease_angle = options.feature_angle;
-    // small inputs (whose runs are cheap) get up to MAX_RETRIES retries, large ones two
+    // small inputs (whose runs are cheap) get up to MAX_RETRIES retries (plus the spread-only
+    // ones), large ones two
     let retries = if options.target_edge_length.is_none() {
         MAX_RETRIES + MAX_SPREAD_RETRIES
     } else {
