@@ -232,6 +232,10 @@ pub struct RemeshAttempt {
 
 const NONE: u32 = u32::MAX;
 
+/// The repair rounds run after the face cap refused a split in the main rounds only when the
+/// mesh settled below this fraction of the cap (see `attempt`).
+const CAP_ROOM: f64 = 0.9;
+
 /// A run with the default target that misses the tolerance is repeated with a shorter target
 /// until its estimated deviation is below this fraction of the tolerance (the estimate samples
 /// less densely than an independent check).
@@ -251,6 +255,10 @@ const POLISH_ROUNDS: usize = 12;
 const POLISH_ROUNDS_LARGE: usize = 4;
 const POLISH_LARGE_FACES: usize = 500_000;
 
+/// Retry creases that hurt (see [`remesh`]) are suspended the first and second time and turned
+/// off for good the third: a run too coarse for its creases leaves thin faces that a shorter
+/// length, two shortenings on, no longer does (the cut ends of a neurite).
+const MAX_CREASE_HURTS: usize = 3;
 /// Feature angle (degrees) of the retries when the first run rounded off sharp input edges.
 const RETRY_FEATURE_ANGLE: f64 = 60.0;
 /// Crease angle of the later far retries (an icosahedron's edges turn by 41.8°).
@@ -388,6 +396,8 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     // creases that hurt are suspended once, until a run at a shorter L spreads its angles less
     // than RETRY_ANGLE_STD, and then taken afresh around that run's far samples
     let mut creases_suspended = false;
+    // how many times retry creases hurt; the third time turns them off for good
+    let mut crease_hurts = 0usize;
     let mut creases: Vec<bool> = Vec::new();
     // the crease angle of the next run's constrained creases (for the report's attempts)
     let mut run_crease_angle = options.feature_angle;
@@ -487,7 +497,8 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             creases.clear();
             run_crease_angle = options.feature_angle;
             retry_creases = false;
-            creases_off = creases_suspended;
+            crease_hurts += 1;
+            creases_off = crease_hurts >= MAX_CREASE_HURTS;
             creases_suspended = true;
         } else if let Some(near) = near_creases {
             // a second far run also keeps the flatter creases of faceted (polyhedral) inputs
@@ -883,6 +894,14 @@ fn attempt(
     let mut best: Option<Candidate> = None;
     let mut stalls = 0;
     let mut rounds_made = 0;
+    // a split refused at the face cap in the main rounds (their split passes run before the
+    // collapses, so the face count peaks above where it settles) does not stop the repair
+    // rounds when the mesh settled below `CAP_ROOM` of the cap: they refine only where the
+    // deviation or the crossings are, under the same cap, and stop when they reach it
+    let cap_in_main = st.cap_reached;
+    if (st.hm.n_faces() as f64) < CAP_ROOM * st.max_faces as f64 {
+        st.cap_reached = false;
+    }
     for round in 0..=options.repair_rounds {
         let cand = st.candidate(
             &input,
@@ -941,7 +960,7 @@ fn attempt(
         st.angle_pass(&input, options.min_angle, tolerance, report);
     }
     let best = best.expect("at least one candidate");
-    Ok((best, st.cap_reached, rounds_made))
+    Ok((best, cap_in_main || st.cap_reached, rounds_made))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1363,6 +1382,8 @@ struct Input<'a> {
     curvature_length: Vec<f64>,
     /// Slack added to the radius of [`Self::project_surface_near`] (covers the volume shift).
     margin: f64,
+    /// Unit normal of every input face.
+    normals: Vec<Vec3>,
 }
 
 impl<'a> Input<'a> {
@@ -1624,6 +1645,7 @@ impl<'a> Input<'a> {
         }
         let on_curve = degree.iter().map(|&d| d > 0).collect();
         Ok(Input {
+            normals,
             margin: 0.35 * tolerance,
             vertex_region,
             on_curve,
@@ -1666,6 +1688,21 @@ impl<'a> Input<'a> {
     /// [`Self::project_surface`] for a point known to lie within `radius` of the input region
     /// (a box query instead of a full descent; falls back to the full search otherwise).
     fn project_surface_near(&self, p: Vec3, region: u32, radius: f64) -> Option<(Vec3, u32)> {
+        self.project_surface_facing(p, region, radius, None)
+    }
+
+    /// [`Self::project_surface_near`] onto the faces of the input that face the same way as
+    /// `normal` (a positive dot product of the normals), when `normal` is given and some such
+    /// face lies within the radius: in a sheet thinner than the step (a thin wall, a flat
+    /// process) the nearest input point can lie on the far wall, and a vertex projected there
+    /// turns its faces inside out across the sheet. Falls back to every face.
+    fn project_surface_facing(
+        &self,
+        p: Vec3,
+        region: u32,
+        radius: f64,
+        normal: Option<Vec3>,
+    ) -> Option<(Vec3, u32)> {
         let r = radius + self.margin;
         let bx = Aabb {
             min: [p[0] - r, p[1] - r, p[2] - r],
@@ -1676,6 +1713,11 @@ impl<'a> Input<'a> {
         self.bvh.for_each_in_box(&bx, |f| {
             if self.region[f as usize] != region {
                 return;
+            }
+            if let Some(n) = normal {
+                if dot(self.normals[f as usize], n) <= 0.0 {
+                    return;
+                }
             }
             let t = m.triangle(f as usize);
             // a face whose box is farther than the best point so far cannot win or tie
@@ -1690,6 +1732,9 @@ impl<'a> Input<'a> {
             }
         });
         if best.1 == NONE || best.0 > r * r {
+            if normal.is_some() {
+                return self.project_surface_facing(p, region, radius, None);
+            }
             return self.project_surface(p, region);
         }
         Some((best.2, best.1))
@@ -2416,7 +2461,16 @@ impl State {
             } else {
                 self.hm.face(h)
             };
-            match input.project_surface_near(mid, self.hm.marker(f) as u32, 0.5 * len) {
+            // the edge's normal: the sum of its faces' area normals
+            let mut n = [0.0; 3];
+            for g in [h, h.twin()] {
+                let fg = self.hm.face(g);
+                if !fg.is_none() {
+                    n = add(n, self.hm.face_area_normal(fg));
+                }
+            }
+            let n = unit(n);
+            match input.project_surface_facing(mid, self.hm.marker(f) as u32, 0.5 * len, Some(n)) {
                 Some((q, face)) if dist(q, mid) < 0.5 * len && self.split_point_ok(e, q) => {
                     (q, input.mesh.faces[face as usize][0])
                 }
@@ -2904,7 +2958,7 @@ impl State {
                 let d = sub(c, p);
                 let q = add(p, sub(d, scale(n, dot(n, d))));
                 let region = self.region_of_vertex(v);
-                let (r, face) = input.project_surface_near(q, region, dist(q, p))?;
+                let (r, face) = input.project_surface_facing(q, region, dist(q, p), Some(n))?;
                 Some((r, input.mesh.faces[face as usize][0]))
             }
         }
@@ -3094,7 +3148,7 @@ impl State {
                 let r = amount.min(shortest / 3.0) * next();
                 let q = add(p, scale(d, r));
                 input
-                    .project_surface_near(q, this.region_of_vertex(v), r)
+                    .project_surface_facing(q, this.region_of_vertex(v), r, Some(n))
                     .map(|x| x.0)
             })
             .collect();
