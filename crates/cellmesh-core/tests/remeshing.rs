@@ -1,6 +1,7 @@
 //! Remeshing: topology, angle bounds, deviation from the analytic surface, markers, open
 //! boundaries and determinism, on meshes built in code; plus edge collapse in the halfedge mesh.
 
+use cellmesh_core::algo::bvh::Bvh;
 use cellmesh_core::algo::intersection::self_intersecting_pairs;
 use cellmesh_core::algo::remeshing::{remesh, RemeshOptions, RemeshReport};
 use cellmesh_core::algo::validate::analyze;
@@ -654,4 +655,111 @@ fn single_face_marker_islands_keep_their_shape() {
     let (out, report) = remesh(&m, &RemeshOptions::default()).unwrap();
     assert!(report.marker_faces_relabelled >= 1 && report.marker_area_relabelled > 0.0);
     assert!(patches(&out, 5) >= 1 && patches(&out, 6) == 1);
+}
+
+/// Output vertices whose normal (the sum of their faces' area normals) points against the
+/// normal of the nearest input face: faces turned inside out onto the far wall of a sheet.
+fn vertices_facing_the_wrong_wall(input: &SurfaceMesh, out: &SurfaceMesh) -> usize {
+    let mut normal = vec![[0.0; 3]; out.n_vertices()];
+    for f in &out.faces {
+        let p = [0, 1, 2].map(|k| out.positions[f[k] as usize]);
+        let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
+        for &v in f {
+            let a = &mut normal[v as usize];
+            *a = [a[0] + n[0], a[1] + n[1], a[2] + n[2]];
+        }
+    }
+    let bvh = Bvh::of_faces(input);
+    (0..out.n_vertices())
+        .filter(|&v| {
+            let p = out.positions[v];
+            let nearest = bvh
+                .closest_point_on_mesh(input, p)
+                .expect("a non-empty input")
+                .face as usize;
+            let t = [0, 1, 2].map(|k| input.positions[input.faces[nearest][k] as usize]);
+            dot(normal[v], cross(sub(t[1], t[0]), sub(t[2], t[0]))) < 0.0
+        })
+        .count()
+}
+
+/// A closed spherical shell cap, thinner than the edges the remesher may use on it: the outer
+/// wall on the sphere of radius `r_out`, the inner on `r_in`, both over the polar angles up to
+/// `phi_max`, joined by a band at the rim; `n_phi` rings of `n_theta` vertices per wall, fans
+/// at the poles, counter-clockwise seen from outside.
+fn thin_cap(r_out: f64, r_in: f64, phi_max: f64, n_phi: u32, n_theta: u32) -> SurfaceMesh {
+    let mut positions = Vec::new();
+    for r in [r_out, r_in] {
+        positions.push([0.0, 0.0, r]);
+        for k in 1..=n_phi {
+            let phi = phi_max * k as f64 / n_phi as f64;
+            for j in 0..n_theta {
+                let t = 2.0 * std::f64::consts::PI * j as f64 / n_theta as f64;
+                positions.push([
+                    r * phi.sin() * t.cos(),
+                    r * phi.sin() * t.sin(),
+                    r * phi.cos(),
+                ]);
+            }
+        }
+    }
+    let per_wall = 1 + n_phi * n_theta;
+    let ring = |w: u32, k: u32, j: u32| w * per_wall + 1 + (k - 1) * n_theta + j % n_theta;
+    let mut faces = Vec::new();
+    for w in 0..2 {
+        let mut wall = Vec::new();
+        for j in 0..n_theta {
+            wall.push([w * per_wall, ring(w, 1, j), ring(w, 1, j + 1)]);
+        }
+        for k in 1..n_phi {
+            for j in 0..n_theta {
+                let (a, b) = (ring(w, k, j), ring(w, k, j + 1));
+                let (c, d) = (ring(w, k + 1, j), ring(w, k + 1, j + 1));
+                wall.push([a, c, d]);
+                wall.push([a, d, b]);
+            }
+        }
+        if w == 1 {
+            for f in &mut wall {
+                f.swap(1, 2);
+            }
+        }
+        faces.extend(wall);
+    }
+    for j in 0..n_theta {
+        let (a, b) = (ring(0, n_phi, j), ring(0, n_phi, j + 1));
+        let (c, d) = (ring(1, n_phi, j), ring(1, n_phi, j + 1));
+        faces.push([a, c, d]);
+        faces.push([a, d, b]);
+    }
+    SurfaceMesh::new(positions, faces).unwrap()
+}
+
+/// A crude curved shell thinner than the edges the remesher may use on it (the thin-part bound
+/// stops at L/4, the shell is L/5 thick): a vertex moved along the outer wall sinks below it
+/// (the wall bends away from its tangent plane) and lies nearer the inner wall; it is projected
+/// back onto the wall its faces face, not onto the nearer far wall, so no face turns over
+/// across the shell and the remesher leaves no crossing for the last-resort untangle (without
+/// the facing test: 9 crossing pairs, cut out and refilled).
+#[test]
+fn a_shell_thinner_than_the_edges_keeps_its_walls_apart() {
+    let plate = thin_cap(1.0, 0.97, 1.2, 8, 40);
+    let options = RemeshOptions {
+        target_edge_length: Some(0.15),
+        ..Default::default()
+    };
+    let (out, report) = remesh(&plate, &options).unwrap();
+    let a = analyze(&out).unwrap();
+    assert!(a.is_closed_oriented_manifold());
+    assert_eq!(a.betti, Ok([1, 0, 1]));
+    assert!(self_intersecting_pairs(&out).is_empty());
+    assert_eq!(report.attempts.len(), 1);
+    assert_eq!(report.attempts[0].n_self_intersecting_pairs, 0);
+    assert_eq!(report.untangled_faces_removed, 0);
+    assert_eq!(vertices_facing_the_wrong_wall(&plate, &out), 0);
+    assert!(
+        report.volume_change.abs() < 0.05,
+        "{}",
+        report.volume_change
+    );
 }
