@@ -1,13 +1,19 @@
-"""Benchmark: the default `condition` pipeline on a large (≈1M-face) raw-like input: wall time and peak
-memory, in a fresh process so the peak is the pipeline's own, with the time of every stage and of
-the phases of repair and remesh (their reports' ``seconds``) and the CPU time (the machine may be
-shared: CPU time / 2 bounds the wall time on 2 idle cores from below).
+"""Benchmark: the default `condition` pipeline on a large (≈1M-face) raw segmentation mesh: wall time
+and peak memory, in a fresh process so the peak is the pipeline's own, with the time of every stage and
+of the phases of repair and remesh (their reports' ``seconds``) and the CPU time (the machine may be
+shared: CPU time / 2 bounds the wall time on 2 idle cores from below). Target: under 60 s on 2 cores
+and under 2 GB peak resident memory.
 
-The input is a jagged marching-cubes surface of a noisy voxelised ball (cellmesh.datasets.noisy_sphere)
-at a voxel size that gives about --faces faces, like a raw segmentation mesh. Target: under 60 s on
-2 cores and under 2 GB peak resident memory.
+Inputs (``--input``):
+- ``golgi`` (default): the marching-cubes surface (scikit-image, level 0.5, unsmoothed) of label 2 of
+  ../shared/data/pycurv/golgi_filled.mrc.tar.gz, a FIB-SEM Golgi segmentation: 1,051,054 faces, 43
+  pieces, non-manifold edges and duplicate faces as marching cubes leaves them. Skipped with a message
+  when ../shared is absent.
+- ``noisy``: a synthetic worst case, the marching-cubes surface of a voxelised ball whose boundary
+  voxels flip with probability 0.25 (cellmesh.datasets.noisy_sphere) at a voxel size that gives about
+  --faces faces: every flipped voxel makes a dent or a voxel-sized handle (genus ≈ faces / 85).
 
-    python bench/bench_condition_large.py [--faces 1000000] [--repeat 1] [--save DIR]
+    python bench/bench_condition_large.py [--input golgi|noisy] [--faces 1000000] [--repeat 1] [--save DIR]
 """
 
 from __future__ import annotations
@@ -17,14 +23,22 @@ import json
 import statistics
 import subprocess
 import sys
+import tarfile
+import tempfile
+from pathlib import Path
+
+GOLGI = Path(__file__).resolve().parents[2] / "shared" / "data" / "pycurv" / "golgi_filled.mrc.tar.gz"
 
 CHILD = r"""
 import json, resource, sys, time
 import cellmesh
 from cellmesh import datasets
-voxel = float(sys.argv[1])
-save = sys.argv[2] if len(sys.argv) > 2 else ""
-m = datasets.noisy_sphere(1.0, voxel_size=voxel, noise=0.25, seed=1)
+source, arg = sys.argv[1], sys.argv[2]
+save = sys.argv[3] if len(sys.argv) > 3 else ""
+if source == "noisy":
+    m = datasets.noisy_sphere(1.0, voxel_size=float(arg), noise=0.25, seed=1)
+else:
+    m = cellmesh.read(arg)
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 r0 = resource.getrusage(resource.RUSAGE_SELF)
 t = time.perf_counter()
@@ -45,17 +59,47 @@ print(json.dumps({"faces_in": int(m.n_faces), "faces_out": int(out.n_faces), "se
 """
 
 
+def golgi_surface(tmp: str) -> str:
+    """Write the marching-cubes surface of the Golgi label (2) to a PLY file in `tmp` (in this
+    process, so the volume's memory is not the benchmarked process's); returns its path."""
+    import mrcfile
+    import numpy as np
+    from skimage.measure import marching_cubes
+
+    import cellmesh
+
+    with tarfile.open(GOLGI) as tar:
+        member = next(x for x in tar.getmembers() if x.name.endswith(".mrc"))
+        tar.extract(member, tmp, filter="data")
+    with mrcfile.open(f"{tmp}/{member.name}", permissive=True) as mrc:
+        volume = np.pad(np.asarray(mrc.data) == 2, 1).astype(np.float32)
+    verts, faces, _n, _v = marching_cubes(volume, level=0.5)
+    del volume
+    path = f"{tmp}/golgi_label2_mc.ply"
+    # marching_cubes orients normals toward increasing values (inward here): flip to outward
+    cellmesh.write(cellmesh.SurfaceMesh(verts, faces[:, ::-1]), path)
+    return path
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--faces", type=int, default=1_000_000)
+    ap.add_argument("--input", choices=["golgi", "noisy"], default="golgi")
+    ap.add_argument("--faces", type=int, default=1_000_000, help="faces of the noisy input")
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--save", default="", help="directory to write repaired.ply and out.ply into (for the judge)")
     a = ap.parse_args(argv)
-    # marching cubes of a ball of radius 1 gives about 6.0 · 4πr²/voxel² faces (measured)
-    voxel = (6.0 * 4 * 3.14159 / a.faces) ** 0.5
+    tmp = tempfile.TemporaryDirectory()
+    if a.input == "golgi":
+        if not GOLGI.exists():
+            print(f"skipped: {GOLGI} is absent (the bench needs ../shared/data)")
+            return
+        arg = golgi_surface(tmp.name)
+    else:
+        # marching cubes of a ball of radius 1 gives about 6.0 · 4πr²/voxel² faces (measured)
+        arg = str((6.0 * 4 * 3.14159 / a.faces) ** 0.5)
     runs = []
     for _ in range(a.repeat):
-        p = subprocess.run([sys.executable, "-c", CHILD, str(voxel), a.save], capture_output=True, text=True)
+        p = subprocess.run([sys.executable, "-c", CHILD, a.input, arg, a.save], capture_output=True, text=True)
         if p.returncode:
             print(p.stderr[-2000:])
             raise SystemExit(1)
@@ -66,7 +110,7 @@ def main(argv=None) -> None:
     peak = max(r["peak_rss_mb"] for r in runs)
     print(f"condition on {runs[0]['faces_in']} faces → {runs[0]['faces_out']}: median {med:.1f} s "
           f"(target < 60 s; CPU {cpu:.1f} s, i.e. ≥ {cpu / 2:.1f} s on 2 idle cores), "
-          f"peak RSS {peak:.0f} MB including the input's construction (target < 2048 MB), "
+          f"peak RSS {peak:.0f} MB including the input (target < 2048 MB), "
           f"verification {'passed' if all(r['ok'] for r in runs) else 'FAILED: ' + '; '.join(runs[0]['failed'])}")
     for stage, secs in runs[0]["steps"].items():
         inner = runs[0]["repair_steps"] if stage == "repair" else runs[0]["remesh_phases"] if stage == "remesh" else {}

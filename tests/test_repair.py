@@ -110,3 +110,34 @@ def test_raw_meshes_become_closed_manifolds_by_pymeshlab(rel):
     ms.compute_selection_by_self_intersections_per_face()
     assert ms.current_mesh().selected_face_number() == 0
     assert report.after["is_closed_oriented_manifold"]
+
+
+def test_remove_self_intersections_keeps_a_handle_through_the_cut_out_region():
+    """A torus whose cross-section ring 0 is turned past ring 1: the fold is cut out with a band
+    around the tube. By default two patches close the band (the handle is lost, as the report
+    says); with keep_handles a strip joins the band's rims and the Betti numbers stay (1, 2, 1)."""
+    n_major, n_minor = 24, 12
+    u = 2 * np.pi * np.arange(n_major) / n_major
+    v = 2 * np.pi * np.arange(n_minor) / n_minor
+    r = 2.0 + 0.5 * np.cos(v)[None, :]
+    pts = np.stack([r * np.cos(u)[:, None], r * np.sin(u)[:, None], 0.5 * np.sin(v)[None, :] + 0 * u[:, None]], -1)
+    pts = pts.reshape(-1, 3)
+    turn = 1.5 * 2 * np.pi / n_major
+    c, s = np.cos(turn), np.sin(turn)
+    pts[:n_minor] = pts[:n_minor] @ np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]])
+    idx = lambda i, j: (i % n_major) * n_minor + (j % n_minor)
+    faces = []
+    for i in range(n_major):
+        for j in range(n_minor):
+            a, b, cc, d = idx(i, j), idx(i + 1, j), idx(i + 1, j + 1), idx(i, j + 1)
+            faces += [[a, b, cc], [a, cc, d]]
+    mesh = cellmesh.SurfaceMesh(pts, np.array(faces))
+    assert len(cellmesh.self_intersecting_pairs(mesh)) > 0
+    kept, report = cellmesh.remove_self_intersections(mesh, keep_handles=True)
+    assert report.pairs_after == 0 and len(cellmesh.self_intersecting_pairs(kept)) == 0
+    assert tuple(report.betti_before) == (1, 2, 1)
+    assert tuple(report.betti_after) == (1, 2, 1)
+    assert tuple(cellmesh.info(kept).betti) == (1, 2, 1)
+    _cut, default = cellmesh.remove_self_intersections(mesh)
+    assert default.pairs_after == 0
+    assert tuple(default.betti_after) != (1, 2, 1)

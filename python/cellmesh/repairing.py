@@ -174,17 +174,22 @@ def remove_self_intersections(
     gap: float | None = None,
     max_rounds: int | None = None,
     patch_marker: int | None = None,
+    keep_handles: bool = False,
 ) -> Conditioned:
     """Remove self-intersections by small local changes; pull touching components apart.
 
     Intersecting regions within one component are cut out (with a growing ring of neighbours) and
     filled with faired patches; components that touch or cross are separated by ``gap`` local edge
-    lengths (default 0.1) by moving the smaller one's vertices. Needs an edge-manifold, consistently
-    oriented mesh (run :func:`repair` otherwise). A mesh without intersections comes back unchanged.
+    lengths (default 0.1) by moving the smaller one's vertices. With ``keep_handles``, a cut-out
+    region that a handle runs through (an annulus: two rims, Euler characteristic 0) is refilled as
+    a strip between its rims instead of two patches that would cut the handle. Needs an
+    edge-manifold, consistently oriented mesh (run :func:`repair` otherwise). A mesh without
+    intersections comes back unchanged.
     """
     out = _core.remove_self_intersections(
         mesh.vertices, mesh.faces, mesh.markers,
         separate_components=separate_components, gap=gap, max_rounds=max_rounds, patch_marker=patch_marker,
+        keep_handles=keep_handles,
     )
     v, f, m, d = out
     result = SurfaceMesh._trusted(v, f, m, mesh.marker_table.copy())

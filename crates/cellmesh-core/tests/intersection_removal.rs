@@ -395,3 +395,40 @@ fn mcell_axon_healed_is_fixed() {
     assert!(((v1 - v0) / v0).abs() < 0.01, "volume {v0} -> {v1}");
     assert!(report.faces_removed < 100);
 }
+
+/// A torus (24 × 12) whose cross-section ring 0 is turned past ring 1 about the torus axis:
+/// the faces between rings 23, 0 and 1 fold over those of rings 1 and 2. Removing the fold
+/// removes a band around the tube; two patches would cut the handle, a strip keeps it.
+fn folded_torus() -> SurfaceMesh {
+    let mut m = torus(2.0, 0.5, 24, 12);
+    let turn = 1.5 * 2.0 * std::f64::consts::PI / 24.0;
+    for j in 0..12 {
+        let p = m.positions[j];
+        let (c, s) = (turn.cos(), turn.sin());
+        m.positions[j] = [c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]];
+    }
+    m
+}
+
+#[test]
+fn a_fold_across_a_handle_is_refilled_as_a_strip_when_handles_are_kept() {
+    let m = folded_torus();
+    assert!(!self_intersecting_pairs(&m).is_empty());
+    let before = analyze(&m).unwrap().betti;
+    assert_eq!(before, Ok([1, 2, 1]));
+    let keep = IntersectionRemovalOptions {
+        bridge_handles: true,
+        ..IntersectionRemovalOptions::default()
+    };
+    let (out, report) = remove_self_intersections(&m, &keep).unwrap();
+    assert_eq!(report.pairs_after, 0);
+    assert!(self_intersecting_pairs(&out).is_empty());
+    let a = analyze(&out).unwrap();
+    assert!(a.is_closed_oriented_manifold());
+    assert_eq!(a.betti, before, "the handle is kept");
+    assert_eq!(report.betti_after, report.betti_before);
+    // the default refills the band with two patches, which cut the handle
+    let (_, default) = remove(&m);
+    assert_eq!(default.pairs_after, 0);
+    assert_ne!(default.betti_after, default.betti_before);
+}

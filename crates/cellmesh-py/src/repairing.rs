@@ -80,8 +80,8 @@ surface_fn! {
 
 surface_fn! {
     /// remove_self_intersections(vertices, faces, markers, *, separate_components, gap, max_rounds,
-    /// patch_marker) -> (vertices, faces, markers, report)
-    #[pyo3(signature = (vertices, faces, markers, *, separate_components=true, gap=None, max_rounds=None, patch_marker=None))]
+    /// patch_marker, keep_handles) -> (vertices, faces, markers, report)
+    #[pyo3(signature = (vertices, faces, markers, *, separate_components=true, gap=None, max_rounds=None, patch_marker=None, keep_handles=false))]
     fn remove_self_intersections<'py>(
         py,
         mesh,
@@ -89,6 +89,7 @@ surface_fn! {
         gap: Option<f64>,
         max_rounds: Option<usize>,
         patch_marker: Option<i32>,
+        keep_handles: bool,
     ) -> PyResult<MeshOut<'py>> {
         let d = IntersectionRemovalOptions::default();
         let mut fill = d.fill.clone();
@@ -98,6 +99,7 @@ surface_fn! {
             gap: gap.unwrap_or(d.gap),
             max_rounds: max_rounds.unwrap_or(d.max_rounds),
             fill,
+            bridge_handles: keep_handles,
             ..d
         };
         run_surface_op(py, || ir::remove_self_intersections(&mesh, &options))

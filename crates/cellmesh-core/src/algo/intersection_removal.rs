@@ -128,6 +128,10 @@ pub struct IntersectionRemovalOptions {
     /// ([`PatchShape::Faired`]) taking the marker of the neighbouring faces
     /// ([`FillMarker::FromNeighbours`]).
     pub fill: FillHolesOptions,
+    /// A removed region that is an annulus (two rim loops, Euler characteristic 0: a handle runs
+    /// through it) is re-triangulated as a strip between its two loops, not as two discs that
+    /// would cut the handle. Default false.
+    pub bridge_handles: bool,
 }
 
 impl Default for IntersectionRemovalOptions {
@@ -147,6 +151,7 @@ impl Default for IntersectionRemovalOptions {
                 patch: PatchShape::Faired,
                 ..Default::default()
             },
+            bridge_handles: false,
         }
     }
 }
@@ -1428,6 +1433,25 @@ impl State {
                 origin.push(self.origin[f]);
             }
         }
+        if options.bridge_handles {
+            let regions = vertex_pieces(&self.faces, &removed, kept.positions.len());
+            let strips = annulus_strips(
+                &self.faces,
+                &self.markers,
+                &removed,
+                &regions,
+                &self.input_boundary,
+                &kept.positions,
+            );
+            report.regions_retriangulated += strips.len();
+            for strip in strips {
+                for (f, m) in strip {
+                    kept.faces.push(f);
+                    kept.markers.push(m);
+                    origin.push(NONE);
+                }
+            }
+        }
         let n_kept = kept.faces.len();
         let (filled, fill_report) = fill_holes(&kept, &options.fill)?;
         // Patches are the edge-connected groups of new faces; those closing a hole of the input
@@ -1778,6 +1802,148 @@ impl CompQuery {
 
 /// Vertex-connected pieces of the faces marked in `keep`: the smallest face id of its piece
 /// for every kept face, [`NONE`] for the others.
+/// The strips that replace the removed regions (`removed`, grouped by `regions`) that are
+/// annuli: a region whose rim (its edges whose other face is kept) forms two vertex-disjoint
+/// loops and whose Euler characteristic is 0. Each strip zips the two loops together, the
+/// shorter new edge first, oriented like the removed faces, with the marker of the region's
+/// first face. Regions on the input's own boundary, pinched rims and strips with a degenerate
+/// face are left to the hole filling.
+fn annulus_strips(
+    faces: &[[u32; 3]],
+    markers: &[i32],
+    removed: &[bool],
+    regions: &[u32],
+    input_boundary: &HashSet<u64>,
+    positions: &[Vec3],
+) -> Vec<Vec<([u32; 3], i32)>> {
+    let mut by_region: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
+    for f in 0..faces.len() {
+        if removed[f] {
+            by_region.entry(regions[f]).or_default().push(f as u32);
+        }
+    }
+    let mut strips = Vec::new();
+    if by_region.is_empty() {
+        return strips;
+    }
+    let mut kept_edges: HashSet<u64> = HashSet::new();
+    for f in (0..faces.len()).filter(|&f| !removed[f]) {
+        let t = faces[f];
+        for k in 0..3 {
+            kept_edges.insert(edge_key(t[k], t[(k + 1) % 3]));
+        }
+    }
+    'region: for (_, fs) in by_region {
+        let mut half: HashSet<(u32, u32)> = HashSet::new();
+        let mut verts: BTreeSet<u32> = BTreeSet::new();
+        for &f in &fs {
+            let t = faces[f as usize];
+            for k in 0..3 {
+                half.insert((t[k], t[(k + 1) % 3]));
+                verts.insert(t[k]);
+            }
+        }
+        let edges: HashSet<u64> = half.iter().map(|&(a, b)| edge_key(a, b)).collect();
+        let euler = verts.len() as i64 - edges.len() as i64 + fs.len() as i64;
+        if euler != 0 {
+            continue;
+        }
+        let mut next: HashMap<u32, u32> = HashMap::new();
+        for &(a, b) in &half {
+            if half.contains(&(b, a)) {
+                continue;
+            }
+            if input_boundary.contains(&edge_key(a, b)) || next.insert(a, b).is_some() {
+                continue 'region;
+            }
+        }
+        let mut starts: Vec<u32> = next.keys().copied().collect();
+        starts.sort_unstable();
+        let mut seen: HashSet<u32> = HashSet::new();
+        let mut loops: Vec<Vec<u32>> = Vec::new();
+        for s in starts {
+            if seen.contains(&s) {
+                continue;
+            }
+            let mut lp = vec![s];
+            seen.insert(s);
+            let mut v = s;
+            loop {
+                let Some(&w) = next.get(&v) else {
+                    continue 'region;
+                };
+                if w == s {
+                    break;
+                }
+                if !seen.insert(w) {
+                    continue 'region;
+                }
+                lp.push(w);
+                v = w;
+            }
+            loops.push(lp);
+        }
+        if loops.len() != 2 {
+            continue;
+        }
+        let (p, q) = (&loops[0], &loops[1]);
+        let (n, m) = (p.len(), q.len());
+        let at = |v: u32| positions[v as usize];
+        let j0 = (0..m)
+            .min_by(|&a, &b| {
+                dist(at(p[0]), at(q[a]))
+                    .total_cmp(&dist(at(p[0]), at(q[b])))
+                    .then(a.cmp(&b))
+            })
+            .expect("a loop has vertices");
+        // P forward, Q backward: the two rims of an oriented annulus run opposite ways
+        let (mut i, mut j) = (0usize, j0);
+        let (mut a, mut b) = (0usize, 0usize);
+        let marker = markers[fs[0] as usize];
+        let mut strip = Vec::with_capacity(n + m);
+        while a < n || b < m {
+            let (pi, pn) = (p[i % n], p[(i + 1) % n]);
+            let (qj, qp) = (q[j % m], q[(j + m - 1) % m]);
+            // (the zip starts with a step on P and makes a step on Q before its last step on P,
+            // so that it never uses the first diagonal p0-q again before closing on it)
+            let shorter = dist(at(pn), at(qj)) <= dist(at(pi), at(qp));
+            let advance_p = a == 0 || b == m || (a < n && !(a + 1 == n && b == 0) && shorter);
+            let t = if advance_p {
+                i += 1;
+                a += 1;
+                [pi, pn, qj]
+            } else {
+                j = (j + m - 1) % m;
+                b += 1;
+                [qp, qj, pi]
+            };
+            let [x, y, z] = t.map(at);
+            if norm(cross(sub(y, x), sub(z, x))) <= 0.0 {
+                continue 'region;
+            }
+            strip.push((t, marker));
+        }
+        // the strip must be a manifold annulus glued to the kept faces along the rims only: each
+        // new edge twice (both ways) and not an edge of a kept face already
+        let mut strip_half: HashSet<(u32, u32)> = HashSet::new();
+        for (t, _) in &strip {
+            for k in 0..3 {
+                if !strip_half.insert((t[k], t[(k + 1) % 3])) {
+                    continue 'region;
+                }
+            }
+        }
+        for &(x, y) in &strip_half {
+            let rim = next.get(&x) == Some(&y);
+            if !rim && (!strip_half.contains(&(y, x)) || kept_edges.contains(&edge_key(x, y))) {
+                continue 'region;
+            }
+        }
+        strips.push(strip);
+    }
+    strips
+}
+
 fn vertex_pieces(faces: &[[u32; 3]], keep: &[bool], n_vertices: usize) -> Vec<u32> {
     let mut first = vec![NONE; n_vertices];
     let mut parent: Vec<u32> = (0..faces.len() as u32).collect();

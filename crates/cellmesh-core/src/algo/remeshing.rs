@@ -38,8 +38,7 @@ use crate::algo::validate::analyze;
 use crate::error::{Error, Result};
 use crate::geometry::{add, cross, dist, dot, norm, scale, signed_volume_about, sub, Vec3};
 use crate::mesh::halfedge::{EdgeId, FaceId, HalfedgeId, HalfedgeMesh, VertexId};
-use crate::mesh::topology::NO_EDGE;
-use crate::mesh::{EdgeTable, SurfaceMesh};
+use crate::mesh::{EdgeTable, SurfaceMesh, VertexFaces};
 
 /// Options of [`remesh`]. Every field has a documented default (`RemeshOptions::default()`).
 #[derive(Debug, Clone, PartialEq)]
@@ -249,7 +248,12 @@ const MAX_SPREAD_RETRIES: usize = 6;
 /// `POLISH_LARGE_FACES` faces, 4 above (where each round costs seconds).
 const POLISH_ROUNDS: usize = 12;
 const POLISH_ROUNDS_LARGE: usize = 4;
-const POLISH_LARGE_FACES: usize = 500_000;
+const POLISH_LARGE_FACES: usize = 2_000_000;
+/// Above this many output faces a repair round relaxes and flips only within
+/// `LOCAL_REPAIR_RINGS` rings of the vertices it repairs (where it refines), not the whole mesh
+/// (whose every round costs seconds there and changes little away from the repairs).
+const LOCAL_REPAIR_FACES: usize = 500_000;
+const LOCAL_REPAIR_RINGS: usize = 8;
 
 /// Feature angle (degrees) of the retries when the first run rounded off sharp input edges.
 const RETRY_FEATURE_ANGLE: f64 = 60.0;
@@ -514,6 +518,9 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     if !input_had_selfint {
         let opts = IntersectionRemovalOptions {
             contacts: ComponentContacts::Separate,
+            // (a crossing at a handle thinner than the output's edges is refilled as a strip
+            // that keeps the handle)
+            bridge_handles: true,
             ..IntersectionRemovalOptions::default()
         };
         if let Ok((fixed, rep)) = remove_self_intersections(&out, &opts) {
@@ -931,6 +938,9 @@ fn attempt(
         bad_vertices.sort_unstable();
         bad_vertices.dedup();
         st.shrink_around(&bad_vertices, 0.8);
+        if st.hm.n_faces() > LOCAL_REPAIR_FACES {
+            st.activate_around(&bad_vertices, LOCAL_REPAIR_RINGS);
+        }
         for _ in 0..4 {
             st.round(&input, report, true);
             st.update_sizes(&input, options.adaptive, target, min_len);
@@ -939,6 +949,7 @@ fn attempt(
             st.round(&input, report, false);
         }
         st.angle_pass(&input, options.min_angle, tolerance, report);
+        st.active = None;
     }
     let best = best.expect("at least one candidate");
     Ok((best, st.cap_reached, rounds_made))
@@ -1333,8 +1344,6 @@ fn narrow_strip_lengths(
 
 struct Input<'a> {
     mesh: &'a SurfaceMesh,
-    /// Edge table of `mesh`.
-    table: &'a EdgeTable,
     /// Region (component × marker) of every input face.
     region: Vec<u32>,
     /// Marker of every region.
@@ -1361,7 +1370,10 @@ struct Input<'a> {
     on_curve: Vec<bool>,
     /// Local length bound from curvature per input vertex (adaptive mode).
     curvature_length: Vec<f64>,
-    /// Slack added to the radius of [`Self::project_surface_near`] (covers the volume shift).
+    /// Slack added to the radius of [`Self::project_surface_near`]: the points projected lie
+    /// within the given radius of the input (a moved vertex from its old, projected place, a
+    /// midpoint from its edge's projected ends), so this only covers rounding; the answer is
+    /// the same for any slack (a miss falls back to the full search), a smaller box is faster.
     margin: f64,
 }
 
@@ -1624,11 +1636,10 @@ impl<'a> Input<'a> {
         }
         let on_curve = degree.iter().map(|&d| d > 0).collect();
         Ok(Input {
-            margin: 0.35 * tolerance,
+            margin: (0.35 * tolerance).min(0.05 * target),
             vertex_region,
             on_curve,
             mesh,
-            table,
             region,
             region_marker,
             region_component,
@@ -1776,92 +1787,230 @@ struct Deviation {
 /// Distance of a sample and the nearest face (NONE when there is none).
 type Sample = (f64, u32);
 
-/// `measure` (distance and nearest face of a sample, given a hint face) at every face centroid of
-/// `mesh` and at every edge midpoint, the midpoint search starting from the nearest face of the
-/// centroid of one face on the edge.
-fn centroid_and_midpoint_distances(
-    mesh: &SurfaceMesh,
-    table: &EdgeTable,
-    measure: impl Fn(Vec3, Option<u32>) -> Sample + Sync,
-) -> (Vec<Sample>, Vec<Sample>) {
-    let at_centroid: Vec<Sample> = (0..mesh.n_faces())
-        .into_par_iter()
-        .map(|f| measure(centroid(&mesh.triangle(f)), None))
-        .collect();
-    let at_midpoint = table
-        .edges
-        .par_iter()
-        .enumerate()
-        .map(|(e, &[a, b])| {
-            let p = midpoint(mesh.positions[a as usize], mesh.positions[b as usize]);
-            let hint = table
-                .faces_of(e)
-                .first()
-                .map(|&f| at_centroid[f as usize].1);
-            measure(p, hint)
-        })
-        .collect();
-    (at_centroid, at_midpoint)
+/// The worst sample of a face (or a vertex) of one mesh against the other mesh. A sample's
+/// distance is either searched (exact) or the distance to a hint face, an upper bound on the
+/// exact one that is kept only where it cannot matter (see [`face_worst`]).
+#[derive(Clone, Copy)]
+struct Worst {
+    /// Distance and nearest (or hint) face of the worst sample, and where it lies.
+    d: f64,
+    face: u32,
+    at: Vec3,
+    /// The largest upper bound among the samples not searched (-1 when all were).
+    upper: f64,
+    /// The largest searched distance (-1 when none was).
+    exact: f64,
 }
 
-fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64) -> Deviation {
-    // Every sample is measured once (a midpoint is shared by the two faces of its edge), and
-    // the samples of a face start their search from the face nearest to its centroid: the
-    // answers are those of independent queries (see `Bvh::nearest_from`), found faster.
-    // output → input: face centroids and edge midpoints
-    let out_table = EdgeTable::of(out);
-    let (out_centroid, out_mid) = centroid_and_midpoint_distances(out, &out_table, |p, hint| {
-        input.distance_from(p, hint.filter(|&h| h != NONE))
-    });
-    let per_face: Vec<(f64, bool, Vec3)> = (0..out.n_faces())
-        .into_par_iter()
-        .map(|f| {
-            let t = out.triangle(f);
-            let (mut d, mut at) = (out_centroid[f].0, centroid(&t));
-            for k in 0..3 {
-                let m = midpoint(t[k], t[(k + 1) % 3]);
-                let e = out_table.face_edges[f][k];
-                let dm = if e == NO_EDGE {
-                    input.distance(m)
-                } else {
-                    out_mid[e as usize].0
-                };
-                if dm > d {
-                    (d, at) = (dm, m);
+/// Measure the samples `points` of one face against a surface: the first sample starts from the
+/// face `hint` (NONE: none), the others from the first one's face. A sample is searched with
+/// `search` only when its distance to the hint face (`near`: the distance and the face; for the
+/// first sample, also the faces around the hint's vertices) exceeds `skip`, or always when
+/// `force`: a sample kept at that upper bound is at most `skip` from the surface. The worst
+/// sample is the first farthest one (only among samples with a face when `needs_face`, and then
+/// only farther than 0).
+fn face_worst(
+    points: impl Iterator<Item = Vec3>,
+    hint: u32,
+    skip: f64,
+    force: bool,
+    near: &impl Fn(Vec3, u32, bool) -> Sample,
+    search: &impl Fn(Vec3, Option<u32>) -> Sample,
+    needs_face: bool,
+) -> Worst {
+    let mut w = Worst {
+        d: if needs_face { 0.0 } else { -1.0 },
+        face: NONE,
+        at: [0.0; 3],
+        upper: -1.0,
+        exact: -1.0,
+    };
+    let mut hint = hint;
+    for (k, p) in points.enumerate() {
+        let (u, uface) = if hint != NONE && !force {
+            near(p, hint, k == 0)
+        } else {
+            (f64::INFINITY, NONE)
+        };
+        let (d, face) = if u <= skip {
+            w.upper = w.upper.max(u);
+            (u, uface)
+        } else {
+            let x = search(p, (hint != NONE).then_some(hint));
+            w.exact = w.exact.max(x.0);
+            x
+        };
+        if k == 0 && face != NONE {
+            hint = face;
+        }
+        if (!needs_face || face != NONE) && d > w.d {
+            (w.d, w.face, w.at) = (d, face, p);
+        }
+    }
+    w
+}
+
+/// Measure every item (`measure(i, force)`), then measure again, searching every sample, the
+/// items whose unsearched samples could exceed the largest searched distance among the items
+/// `counted`, until none can: the largest distance of the result is then exact. The items with
+/// the largest bounds are searched first (in doubling batches), since they give the largest
+/// distances.
+fn measure_all(
+    n: usize,
+    counted: impl Fn(usize) -> bool + Sync,
+    measure: impl Fn(usize, bool) -> Worst + Sync,
+) -> Vec<Worst> {
+    let mut all: Vec<Worst> = (0..n).into_par_iter().map(|i| measure(i, false)).collect();
+    let mut largest = (0..n)
+        .filter(|&i| counted(i))
+        .map(|i| all[i].exact)
+        .fold(-1.0f64, f64::max);
+    let mut batch = 256;
+    loop {
+        let mut redo: Vec<usize> = (0..n)
+            .filter(|&i| counted(i) && all[i].upper > largest)
+            .collect();
+        if redo.is_empty() {
+            return all;
+        }
+        batch *= 2;
+        if redo.len() > batch {
+            redo.select_nth_unstable_by(batch, |&a, &b| {
+                all[b].upper.total_cmp(&all[a].upper).then(a.cmp(&b))
+            });
+            redo.truncate(batch);
+        }
+        let again: Vec<Worst> = redo.par_iter().map(|&i| measure(i, true)).collect();
+        for (i, w) in redo.into_iter().zip(again) {
+            largest = largest.max(w.exact);
+            all[i] = w;
+        }
+    }
+}
+
+/// The nearest to `p` of face `f` of `mesh` (and of the faces around its vertices when `ring`),
+/// with the distance (an upper bound on the distance from `p` to the surface).
+fn near_faces(mesh: &SurfaceMesh, vf: &VertexFaces, p: Vec3, f: u32, ring: bool) -> Sample {
+    let d = |g: u32| dist(closest_point_on_triangle(p, &mesh.triangle(g as usize)), p);
+    let mut best = (d(f), f);
+    if !ring {
+        return best;
+    }
+    for &v in &mesh.faces[f as usize] {
+        let (a, b) = (
+            vf.offsets[v as usize] as usize,
+            vf.offsets[v as usize + 1] as usize,
+        );
+        for &g in &vf.faces[a..b] {
+            if g != f {
+                let x = d(g);
+                if x < best.0 || (x == best.0 && g < best.1) {
+                    best = (x, g);
                 }
             }
-            (d, d > threshold, at)
-        })
-        .collect();
-    drop(out_table);
-    drop(out_mid);
+        }
+    }
+    best
+}
+
+/// The three edge midpoints of triangle `t`.
+fn midpoints(t: &[Vec3; 3]) -> [Vec3; 3] {
+    [0, 1, 2].map(|k| midpoint(t[k], t[(k + 1) % 3]))
+}
+
+/// The deviation between the input and `out`, both ways, sampled at face centroids, edge
+/// midpoints and vertices (and a barycentric grid on input faces larger than the output's
+/// edges). `anchor` gives an input vertex near each output vertex (NONE when unknown), for the
+/// searches' first guesses; the figures do not depend on it.
+///
+/// Every sample starts from a face near it (the input face at its anchor, the output face
+/// nearest to an input face or vertex, the face of its face's centroid): the distance to that
+/// face bounds its distance from above, and a sample whose bound is at most `threshold` is only
+/// searched when the bound could exceed the largest distance (see [`measure_all`]); so the
+/// maxima, the samples beyond `threshold` and beyond `tolerance`, and the faces near them are
+/// those of searching every sample, found faster.
+fn deviation_of(
+    input: &Input,
+    out: &SurfaceMesh,
+    anchor: &[u32],
+    threshold: f64,
+    tolerance: f64,
+) -> Deviation {
+    let m = input.mesh;
+    let skip = threshold.min(tolerance);
+    // a face at every input vertex
+    let mut vertex_face = vec![NONE; m.n_vertices()];
+    for (f, face) in m.faces.iter().enumerate() {
+        for &v in face {
+            vertex_face[v as usize] = f as u32;
+        }
+    }
+    // output → input: face centroids and edge midpoints
+    let in_faces = VertexFaces::build(m.n_vertices(), &m.faces);
+    let to_input_face = |p: Vec3, f: u32, ring: bool| near_faces(m, &in_faces, p, f, ring);
+    let search_input = |p: Vec3, hint: Option<u32>| input.distance_from(p, hint);
+    let out_hint = |f: usize| {
+        out.faces[f]
+            .iter()
+            .filter_map(|&v| anchor.get(v as usize).copied())
+            .filter(|&iv| iv != NONE && (iv as usize) < vertex_face.len())
+            .map(|iv| vertex_face[iv as usize])
+            .find(|&g| g != NONE)
+            .unwrap_or(NONE)
+    };
+    let per_face = measure_all(
+        out.n_faces(),
+        |_| true,
+        |f, force| {
+            let t = out.triangle(f);
+            let [m0, m1, m2] = midpoints(&t);
+            let points = [centroid(&t), m0, m1, m2].into_iter();
+            face_worst(
+                points,
+                out_hint(f),
+                skip,
+                force,
+                &to_input_face,
+                &search_input,
+                false,
+            )
+        },
+    );
     let mut n_output_faces_over = 0;
     let mut output_to_input = 0.0f64;
     let mut worst_at = [0.0; 3];
-    for x in &per_face {
-        if x.0 > tolerance {
+    let mut bad: Vec<u32> = Vec::new();
+    for (f, w) in per_face.iter().enumerate() {
+        if w.d > tolerance {
             n_output_faces_over += 1;
         }
-        if x.0 > output_to_input {
-            output_to_input = x.0;
-            worst_at = x.2;
+        if w.d > output_to_input {
+            output_to_input = w.d;
+            worst_at = w.at;
         }
-    }
-    let mut max = output_to_input;
-    let mut n_input_samples_over = 0;
-    let mut input_to_output = 0.0f64;
-    let mut bad: Vec<u32> = Vec::new();
-    for (f, &(_, b, _)) in per_face.iter().enumerate() {
-        if b {
+        if w.d > threshold {
             bad.extend_from_slice(&out.faces[f]);
         }
     }
+    // an output face near every input face and vertex, for the first guesses of input → output
+    let mut near_face = vec![NONE; m.n_faces()];
+    let mut near_vertex = vec![NONE; m.n_vertices()];
+    for (f, w) in per_face.iter().enumerate() {
+        if w.face != NONE {
+            near_face[w.face as usize] = f as u32;
+            for &v in &m.faces[w.face as usize] {
+                near_vertex[v as usize] = f as u32;
+            }
+        }
+    }
     drop(per_face);
+    let mut max = output_to_input;
+    let mut n_input_samples_over = 0;
+    let mut input_to_output = 0.0f64;
     // input → output: vertices, face centroids, edge midpoints of the input, and on input faces
     // larger than the output's edges a barycentric grid of spacing at most half the mean output
     // edge (as dense as the judge's face sampling)
     let obvh = Bvh::of_faces(out);
-    let m = input.mesh;
     let spacing = {
         let s: f64 = (0..out.n_faces())
             .map(|f| {
@@ -1871,53 +2020,80 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64
             .sum();
         0.5 * s / (3 * out.n_faces().max(1)) as f64
     };
+    let out_faces = VertexFaces::build(out.n_vertices(), &out.faces);
+    let to_output_face = |p: Vec3, f: u32, ring: bool| near_faces(out, &out_faces, p, f, ring);
     // (distance, nearest output face or NONE when there is none) of a sample
-    let measure = |p: Vec3, hint: Option<u32>| -> (f64, u32) {
-        obvh.closest_point_on_mesh_from(out, p, hint.filter(|&h| h != NONE))
+    let search_output = |p: Vec3, hint: Option<u32>| -> Sample {
+        obvh.closest_point_on_mesh_from(out, p, hint)
             .map_or((0.0, NONE), |c| (c.squared_distance.sqrt(), c.face))
     };
-    let in_table = input.table;
-    let (in_centroid, in_mid) = centroid_and_midpoint_distances(m, in_table, measure);
-    let per_in: Vec<(f64, u32, Vec3)> = (0..m.n_faces())
-        .into_par_iter()
-        .map(|f| {
-            let t = m.triangle(f);
-            let mut worst = (0.0, NONE, [0.0; 3]);
-            let mut consider = |(d, face): (f64, u32), p: Vec3| {
-                if face != NONE && d > worst.0 {
-                    worst = (d, face, p);
-                }
-            };
-            let hint = Some(in_centroid[f].1);
-            consider(in_centroid[f], centroid(&t));
-            for k in 0..3 {
-                let p = midpoint(t[k], t[(k + 1) % 3]);
-                let e = in_table.face_edges[f][k];
-                let x = if e == NO_EDGE {
-                    measure(p, hint)
+    let in_hint = |g: usize| {
+        if near_face[g] != NONE {
+            return near_face[g];
+        }
+        m.faces[g]
+            .iter()
+            .map(|&v| near_vertex[v as usize])
+            .find(|&f| f != NONE)
+            .unwrap_or(NONE)
+    };
+    let nf = m.n_faces();
+    let referenced = |v: usize| input.vertex_region[v] != NONE;
+    // items 0..nf are the input faces, then the input vertices
+    let per_in = measure_all(
+        nf + m.n_vertices(),
+        |i| i < nf || referenced(i - nf),
+        |i, force| {
+            if i >= nf {
+                let v = i - nf;
+                let hint = if near_vertex[v] != NONE {
+                    near_vertex[v]
+                } else if vertex_face[v] != NONE {
+                    in_hint(vertex_face[v] as usize)
                 } else {
-                    in_mid[e as usize]
+                    NONE
                 };
-                consider(x, p);
+                let p = m.positions[v];
+                return face_worst(
+                    std::iter::once(p),
+                    hint,
+                    skip,
+                    force,
+                    &to_output_face,
+                    &search_output,
+                    false,
+                );
             }
+            let t = m.triangle(i);
             let longest = dist(t[0], t[1]).max(dist(t[1], t[2])).max(dist(t[2], t[0]));
-            if spacing > 0.0 && longest > 2.0 * spacing {
-                let n = ((longest / spacing).ceil() as usize).min(16);
-                for i in 0..=n {
-                    for j in 0..=(n - i) {
-                        let (a, b) = (i as f64 / n as f64, j as f64 / n as f64);
-                        let c = 1.0 - a - b;
-                        let p = add(add(scale(t[0], a), scale(t[1], b)), scale(t[2], c));
-                        consider(measure(p, hint), p);
-                    }
-                }
-            }
-            worst
-        })
-        .collect();
-    drop(in_mid);
+            let n = if spacing > 0.0 && longest > 2.0 * spacing {
+                ((longest / spacing).ceil() as usize).min(16)
+            } else {
+                0
+            };
+            let grid = (0..=n).filter(|_| n > 0).flat_map(move |i| {
+                (0..=(n - i)).map(move |j| {
+                    let (a, b) = (i as f64 / n as f64, j as f64 / n as f64);
+                    let c = 1.0 - a - b;
+                    add(add(scale(t[0], a), scale(t[1], b)), scale(t[2], c))
+                })
+            });
+            let [m0, m1, m2] = midpoints(&t);
+            let points = [centroid(&t), m0, m1, m2].into_iter().chain(grid);
+            face_worst(
+                points,
+                in_hint(i),
+                skip,
+                force,
+                &to_output_face,
+                &search_output,
+                true,
+            )
+        },
+    );
     let mut far_input_faces = Vec::new();
-    for (g, &(d, f, p)) in per_in.iter().enumerate() {
+    for (g, w) in per_in[..nf].iter().enumerate() {
+        let (d, f, p) = (w.d, w.face, w.at);
         if d > threshold {
             far_input_faces.push(g as u32);
         }
@@ -1933,27 +2109,12 @@ fn deviation_of(input: &Input, out: &SurfaceMesh, threshold: f64, tolerance: f64
             bad.extend_from_slice(&out.faces[f as usize]);
         }
     }
-    // a face at every input vertex, for the hint of its search
-    let mut vertex_face = vec![NONE; m.n_vertices()];
-    for (f, face) in m.faces.iter().enumerate() {
-        for &v in face {
-            vertex_face[v as usize] = f as u32;
-        }
-    }
-    let per_vertex: Vec<(f64, u32)> = m
-        .positions
-        .par_iter()
-        .zip(vertex_face.par_iter())
-        .map(|(&p, &f)| {
-            let hint = (f != NONE).then(|| in_centroid[f as usize].1);
-            measure(p, hint)
-        })
-        .collect();
     let mut far_input_vertices = Vec::new();
-    for (v, &(d, f)) in per_vertex.iter().enumerate() {
-        if input.vertex_region[v] == NONE {
-            continue; // unreferenced
+    for (v, w) in per_in[nf..].iter().enumerate() {
+        if !referenced(v) {
+            continue;
         }
+        let (d, f) = (w.d, w.face);
         if d > max {
             worst_at = m.positions[v];
         }
@@ -2055,6 +2216,9 @@ struct State {
     max_faces: usize,
     /// Whether a split was refused by `max_faces`.
     cap_reached: bool,
+    /// The vertices the relaxation and the flips may change (all when `None`): the repair
+    /// rounds of a large output work only around what they repair (see `LOCAL_REPAIR_FACES`).
+    active: Option<Vec<bool>>,
 }
 
 impl State {
@@ -2082,6 +2246,7 @@ impl State {
             floor: Vec::new(),
             max_faces: usize::MAX,
             cap_reached: false,
+            active: None,
             hm,
         }
     }
@@ -2094,6 +2259,38 @@ impl State {
         self.size.resize(nv, 0.0);
         self.anchor.resize(nv, NONE);
         self.edge_curve.resize(self.hm.edge_capacity(), NONE);
+        // (a split's new vertex lies on an edge the round may change)
+        if let Some(a) = &mut self.active {
+            a.resize(nv, true);
+        }
+    }
+
+    /// Whether the relaxation and the flips may change vertex `v`.
+    fn is_active(&self, v: VertexId) -> bool {
+        self.active.as_ref().map_or(true, |a| a[v.idx()])
+    }
+
+    /// Restrict the relaxation and the flips to `vertices` and `rings` rings around them.
+    fn activate_around(&mut self, vertices: &[u32], rings: usize) {
+        let mut mask = vec![false; self.hm.vertex_capacity()];
+        let mut front: Vec<VertexId> = Vec::new();
+        for &v in vertices {
+            if !std::mem::replace(&mut mask[v as usize], true) {
+                front.push(VertexId(v));
+            }
+        }
+        for _ in 0..rings {
+            let mut next = Vec::new();
+            for &v in &front {
+                for w in self.hm.vertices_around(v) {
+                    if !std::mem::replace(&mut mask[w.idx()], true) {
+                        next.push(w);
+                    }
+                }
+            }
+            front = next;
+        }
+        self.active = Some(mask);
     }
 
     fn update_sizes(&mut self, input: &Input, adaptive: bool, target: f64, min_len: f64) {
@@ -2571,6 +2768,11 @@ impl State {
     }
 
     /// A live interior edge off every constrained curve (one the flips may touch).
+    /// Whether the flips may change edge `e` (an end is active).
+    fn edge_active(&self, e: EdgeId) -> bool {
+        self.active.is_none() || self.hm.edge_vertices(e).iter().any(|&v| self.is_active(v))
+    }
+
     fn free_edge(&self, e: EdgeId) -> bool {
         !self.hm.is_edge_deleted(e)
             && self.edge_curve[e.idx()] == NONE
@@ -2680,7 +2882,7 @@ impl State {
             let mut n = 0;
             for e in 0..ne as u32 {
                 let e = EdgeId(e);
-                if !self.free_edge(e) {
+                if !self.free_edge(e) || !self.edge_active(e) {
                     continue;
                 }
                 let vs = self.quad(e);
@@ -2744,7 +2946,7 @@ impl State {
             let mut n = 0;
             for e in 0..ne as u32 {
                 let e = EdgeId(e);
-                if !self.free_edge(e) {
+                if !self.free_edge(e) || !self.edge_active(e) {
                     continue;
                 }
                 let [pa, pb, pc, pd] = self.quad(e).map(|v| self.hm.position(v));
@@ -2775,7 +2977,14 @@ impl State {
         let this = &*self;
         let moved: Vec<Option<(Vec3, u32)>> = (0..nv as u32)
             .into_par_iter()
-            .map(|v| this.relaxed_position(input, VertexId(v)))
+            .map(|v| {
+                let v = VertexId(v);
+                if this.is_active(v) {
+                    this.relaxed_position(input, v)
+                } else {
+                    None
+                }
+            })
             .collect();
         let mut changed = vec![false; nv];
         for (v, m) in moved.iter().enumerate() {
@@ -3158,6 +3367,9 @@ impl State {
             .filter(|&v| map[v] != NONE)
             .map(|v| self.anchor[v])
             .collect();
+        if let Some(a) = &self.active {
+            self.active = Some((0..nv).filter(|&v| map[v] != NONE).map(|v| a[v]).collect());
+        }
         let surface = self.hm.to_surface();
         self.hm = HalfedgeMesh::from_surface(&surface).expect("a valid halfedge mesh compacts");
         self.edge_curve = vec![NONE; self.hm.edge_capacity()];
@@ -3266,13 +3478,14 @@ impl State {
             mesh = self.output(input);
             self.hm.set_positions(&before);
         }
-        let mut deviation = deviation_of(input, &mesh, 0.8 * tolerance, tolerance);
+        watch.lap(seconds, "volume");
+        let mut deviation = deviation_of(input, &mesh, &self.anchor, 0.8 * tolerance, tolerance);
         watch.lap(seconds, "deviation");
         let mut pairs = self_intersecting_pairs(&mesh);
         watch.lap(seconds, "self_intersections");
         if closed_any && (deviation.max > tolerance || !pairs.is_empty()) {
             // the shift may be what breaks the bounds: measure the unshifted mesh too
-            let d0 = deviation_of(input, &plain, 0.8 * tolerance, tolerance);
+            let d0 = deviation_of(input, &plain, &self.anchor, 0.8 * tolerance, tolerance);
             watch.lap(seconds, "deviation");
             let p0 = self_intersecting_pairs(&plain);
             watch.lap(seconds, "self_intersections");
@@ -3301,7 +3514,7 @@ impl State {
         let exempt_corners = (0..self.hm.vertex_capacity() as u32)
             .filter(|&v| self.exempt[v as usize] && !self.hm.is_vertex_deleted(VertexId(v)))
             .collect();
-        watch.lap(seconds, "deviation");
+        watch.lap(seconds, "candidate");
         Candidate {
             mesh,
             deviation,
@@ -3867,6 +4080,50 @@ impl State {
 mod tests {
     use super::*;
     use crate::shapes;
+
+    #[test]
+    fn deviation_from_hints_is_the_deviation_of_searching_every_sample() {
+        // input: a jittered sphere; output: a coarser sphere, 3 % larger, with a dent
+        let input = shapes::icosphere(1.0, 4);
+        let mut out = shapes::icosphere(1.03, 2);
+        out.positions[0] = scale(out.positions[0], 0.9);
+        let table = EdgeTable::of(&input);
+        let inp = Input::new(&input, &table, &RemeshOptions::default(), 0.1, 0.05, &[]).unwrap();
+        // the reference: every sample searched (no sample's bound is at most a negative skip)
+        let all = deviation_of(&inp, &out, &[], -1.0, 0.05);
+        // good first guesses (the nearest input vertex), poor ones, none
+        let near: Vec<u32> = out
+            .positions
+            .iter()
+            .map(|&p| {
+                (0..input.n_vertices() as u32)
+                    .min_by(|&a, &b| {
+                        dist(p, input.positions[a as usize])
+                            .total_cmp(&dist(p, input.positions[b as usize]))
+                    })
+                    .unwrap()
+            })
+            .collect();
+        let poor: Vec<u32> = (0..out.n_vertices() as u32)
+            .map(|v| (v * 7919) % 642)
+            .collect();
+        for anchor in [&near[..], &poor[..], &[][..]] {
+            let d = deviation_of(&inp, &out, anchor, 0.04, 0.05);
+            assert_eq!(d.max, all.max);
+            assert_eq!(d.input_to_output, all.input_to_output);
+            assert_eq!(d.output_to_input, all.output_to_input);
+            assert_eq!(d.worst_at, all.worst_at);
+            assert_eq!(d.n_output_faces_over, all.n_output_faces_over);
+            assert_eq!(d.n_input_samples_over, all.n_input_samples_over);
+            assert!(d.max > 0.04 && !d.far_input_faces.is_empty());
+        }
+        // the output vertices near samples beyond 0.04: the same with and without hints
+        let a = deviation_of(&inp, &out, &near, 0.04, 0.05);
+        let b = deviation_of(&inp, &out, &[], 0.04, 0.05);
+        assert_eq!(a.bad_vertices, b.bad_vertices);
+        assert_eq!(a.far_input_faces, b.far_input_faces);
+        assert_eq!(a.far_input_vertices, b.far_input_vertices);
+    }
 
     #[test]
     fn shape_refill_smooths_only_new_faces_and_keeps_the_surface_clean() {
