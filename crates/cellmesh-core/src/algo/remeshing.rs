@@ -537,7 +537,35 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
                     .collect();
                 report.untangled_faces_removed = rep.faces_removed;
                 report.untangled_faces_added = rep.faces_added;
-                let (shaped, untangled_pairs) = shape_refill(&out, fixed, options.min_angle, &opts);
+                // the refill of a thin handle (a strip between two rims close together) may
+                // leave needles that smoothing alone cannot open: the same with the longest
+                // edges of the thin new faces split first, when that leaves fewer thin faces
+                // (up to three times, each time on the best result so far)
+                let (mut shaped, mut untangled_pairs) =
+                    shape_refill(&out, fixed, options.min_angle, &opts);
+                for _ in 0..3 {
+                    let Some(split) = split_thin_new_faces(&out, &shaped.0, options.min_angle)
+                    else {
+                        break;
+                    };
+                    let (b, b_pairs) = shape_refill(&out, split, options.min_angle, &opts);
+                    let thin = |m: &SurfaceMesh| count_thin(m, options.min_angle);
+                    let strict_clean = remove_self_intersections(&b.0, &opts)
+                        .map(|(_, r)| r.pairs_before == 0)
+                        .unwrap_or(false);
+                    let same_topology = analyze(&b.0).ok().map(|a| a.betti)
+                        == analyze(&shaped.0).ok().map(|a| a.betti);
+                    if thin(&b.0) < thin(&shaped.0)
+                        && b_pairs <= untangled_pairs
+                        && strict_clean
+                        && same_topology
+                    {
+                        let n = shaped.1;
+                        (shaped, untangled_pairs) = ((b.0, n + b.1), b_pairs);
+                    } else {
+                        break;
+                    }
+                }
                 report.untangled_faces_shaped = shaped.1;
                 out = shaped.0;
                 pairs_left = untangled_pairs;
@@ -726,6 +754,73 @@ fn index_by_position(mesh: &SurfaceMesh) -> std::collections::HashMap<[u64; 3], 
         .enumerate()
         .map(|(i, p)| (position_key(p), i as u32))
         .collect()
+}
+
+/// Faces of `m` with an angle below `min_angle` degrees.
+fn count_thin(m: &SurfaceMesh, min_angle: f64) -> usize {
+    (0..m.n_faces())
+        .filter(|&f| {
+            let t = m.triangle(f);
+            self::min_angle(t[0], t[1], t[2]) < min_angle
+        })
+        .count()
+}
+
+/// `fixed` (the untangled `before`) with the longest edge of every face that is new (not a face
+/// of `before`, by positions) and has an angle below `min_angle` split at its midpoint; `None`
+/// when there is no such face.
+fn split_thin_new_faces(
+    before: &SurfaceMesh,
+    fixed: &SurfaceMesh,
+    min_angle: f64,
+) -> Option<SurfaceMesh> {
+    let old_vertex = index_by_position(before);
+    let mut old_faces: std::collections::HashSet<[u32; 3]> = std::collections::HashSet::new();
+    for f in &before.faces {
+        let mut k = *f;
+        k.sort_unstable();
+        old_faces.insert(k);
+    }
+    let mut edges: Vec<[u32; 2]> = Vec::new();
+    for (f, face) in fixed.faces.iter().enumerate() {
+        let old = face.map(|v| old_vertex.get(&position_key(&fixed.positions[v as usize])));
+        let is_new = match old {
+            [Some(&a), Some(&b), Some(&c)] => {
+                let mut k = [a, b, c];
+                k.sort_unstable();
+                !old_faces.contains(&k)
+            }
+            _ => true,
+        };
+        let t = fixed.triangle(f);
+        if !is_new || self::min_angle(t[0], t[1], t[2]) >= min_angle {
+            continue;
+        }
+        let k = (0..3)
+            .max_by(|&i, &j| {
+                dist(t[i], t[(i + 1) % 3])
+                    .total_cmp(&dist(t[j], t[(j + 1) % 3]))
+                    .then(j.cmp(&i))
+            })
+            .expect("three edges");
+        let (a, b) = (face[k], face[(k + 1) % 3]);
+        edges.push([a.min(b), a.max(b)]);
+    }
+    if edges.is_empty() {
+        return None;
+    }
+    edges.sort_unstable();
+    edges.dedup();
+    let mut hm = HalfedgeMesh::from_surface(fixed).ok()?;
+    for [a, b] in edges {
+        if let Some(e) = hm.find_edge(VertexId(a), VertexId(b)) {
+            let p = midpoint(fixed.positions[a as usize], fixed.positions[b as usize]);
+            hm.split_edge(e, p).ok()?;
+        }
+    }
+    let mut out = hm.to_surface();
+    out.marker_table = fixed.marker_table.clone();
+    Some(out)
 }
 
 /// The refill of the last-resort untangle comes straight from hole filling, not from the angle
@@ -4080,6 +4175,37 @@ impl State {
 mod tests {
     use super::*;
     use crate::shapes;
+
+    #[test]
+    fn thin_new_faces_have_their_longest_edge_split_at_the_midpoint() {
+        let before = shapes::icosphere(1.0, 3);
+        let mut fixed = before.clone();
+        let [a, b, _] = fixed.faces[0];
+        let (pa, pb) = (fixed.positions[a as usize], fixed.positions[b as usize]);
+        fixed.positions[a as usize] = add(scale(pa, 0.1), scale(pb, 0.9));
+        let thin_new = count_thin(&fixed, 30.0);
+        assert!(thin_new > 0);
+        let split = split_thin_new_faces(&before, &fixed, 30.0).expect("thin new faces");
+        let added = split.n_vertices() - fixed.n_vertices();
+        assert!(added >= 1 && added <= thin_new);
+        assert_eq!(split.n_faces(), fixed.n_faces() + 2 * added);
+        assert_eq!(&split.positions[..fixed.n_vertices()], &fixed.positions[..]);
+        // each new vertex is the midpoint of an edge of a face at the moved vertex (a new face)
+        for p in &split.positions[fixed.n_vertices()..] {
+            assert!(fixed.faces.iter().filter(|f| f.contains(&a)).any(|f| {
+                (0..3).any(|k| {
+                    let (x, y) = (f[k] as usize, f[(k + 1) % 3] as usize);
+                    *p == midpoint(fixed.positions[x], fixed.positions[y])
+                })
+            }));
+        }
+        assert_eq!(
+            analyze(&split).unwrap().betti,
+            analyze(&fixed).unwrap().betti
+        );
+        // nothing to split when no new face is thin
+        assert!(split_thin_new_faces(&before, &before, 30.0).is_none());
+    }
 
     #[test]
     fn deviation_from_hints_is_the_deviation_of_searching_every_sample() {
