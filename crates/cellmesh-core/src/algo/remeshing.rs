@@ -254,6 +254,8 @@ const POLISH_LARGE_FACES: usize = 2_000_000;
 /// (whose every round costs seconds there and changes little away from the repairs).
 const LOCAL_REPAIR_FACES: usize = 500_000;
 const LOCAL_REPAIR_RINGS: usize = 8;
+/// Smoothing rounds of the last-resort untangle's refill (see `shape_refill`).
+const REFILL_ROUNDS: usize = 6;
 
 /// Feature angle (degrees) of the retries when the first run rounded off sharp input edges.
 const RETRY_FEATURE_ANGLE: f64 = 60.0;
@@ -537,35 +539,8 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
                     .collect();
                 report.untangled_faces_removed = rep.faces_removed;
                 report.untangled_faces_added = rep.faces_added;
-                // the refill of a thin handle (a strip between two rims close together) may
-                // leave needles that smoothing alone cannot open: the same with the longest
-                // edges of the thin new faces split first, when that leaves fewer thin faces
-                // (up to three times, each time on the best result so far)
-                let (mut shaped, mut untangled_pairs) =
-                    shape_refill(&out, fixed, options.min_angle, &opts);
-                for _ in 0..3 {
-                    let Some(split) = split_thin_new_faces(&out, &shaped.0, options.min_angle)
-                    else {
-                        break;
-                    };
-                    let (b, b_pairs) = shape_refill(&out, split, options.min_angle, &opts);
-                    let thin = |m: &SurfaceMesh| count_thin(m, options.min_angle);
-                    let strict_clean = remove_self_intersections(&b.0, &opts)
-                        .map(|(_, r)| r.pairs_before == 0)
-                        .unwrap_or(false);
-                    let same_topology = analyze(&b.0).ok().map(|a| a.betti)
-                        == analyze(&shaped.0).ok().map(|a| a.betti);
-                    if thin(&b.0) < thin(&shaped.0)
-                        && b_pairs <= untangled_pairs
-                        && strict_clean
-                        && same_topology
-                    {
-                        let n = shaped.1;
-                        (shaped, untangled_pairs) = ((b.0, n + b.1), b_pairs);
-                    } else {
-                        break;
-                    }
-                }
+                let (shaped, untangled_pairs) =
+                    shape_refill(&out, fixed, options.min_angle, &opts, REFILL_ROUNDS);
                 report.untangled_faces_shaped = shaped.1;
                 out = shaped.0;
                 pairs_left = untangled_pairs;
@@ -823,18 +798,9 @@ fn split_thin_new_faces(
     Some(out)
 }
 
-/// The refill of the last-resort untangle comes straight from hole filling, not from the angle
-/// pass: smooth the faces it added and two rings around them (angle-weighted smoothing with
-/// flips, open and marker boundaries sliding), and keep that when it crosses nothing and leaves
-/// fewer faces below `min_angle`. Returns the mesh, how many thin faces that removed, and the
-/// number of self-intersecting pairs of the returned mesh.
-fn shape_refill(
-    before: &SurfaceMesh,
-    fixed: SurfaceMesh,
-    min_angle: f64,
-    strict: &IntersectionRemovalOptions,
-) -> ((SurfaceMesh, usize), usize) {
-    use crate::algo::smoothing::{smooth, SmoothOptions};
+/// The vertices of the faces of `mesh` that are not faces of `before` (by positions), grown by
+/// two rings: what [`shape_refill`] smooths.
+fn refill_mask(before: &SurfaceMesh, mesh: &SurfaceMesh) -> Vec<bool> {
     let old_vertex = index_by_position(before);
     let mut old_faces: std::collections::HashSet<[u32; 3]> = std::collections::HashSet::new();
     for f in &before.faces {
@@ -842,13 +808,13 @@ fn shape_refill(
         k.sort_unstable();
         old_faces.insert(k);
     }
-    let as_old: Vec<Option<u32>> = fixed
+    let as_old: Vec<Option<u32>> = mesh
         .positions
         .iter()
         .map(|p| old_vertex.get(&position_key(p)).copied())
         .collect();
-    let mut mask = vec![false; fixed.n_vertices()];
-    for f in &fixed.faces {
+    let mut mask = vec![false; mesh.n_vertices()];
+    for f in &mesh.faces {
         let old = f.map(|v| as_old[v as usize]);
         let is_new = match old {
             [Some(a), Some(b), Some(c)] => {
@@ -866,7 +832,7 @@ fn shape_refill(
     }
     for _ring in 0..2 {
         let grown: Vec<bool> = mask.clone();
-        for f in &fixed.faces {
+        for f in &mesh.faces {
             if f.iter().any(|&v| grown[v as usize]) {
                 for &v in f {
                     mask[v as usize] = true;
@@ -874,36 +840,81 @@ fn shape_refill(
             }
         }
     }
-    let thin = |m: &SurfaceMesh| {
-        (0..m.n_faces())
-            .filter(|&f| {
-                let t = m.triangle(f);
-                self::min_angle(t[0], t[1], t[2]) < min_angle
-            })
-            .count()
-    };
+    mask
+}
+
+/// The refill of the last-resort untangle comes straight from hole filling, not from the angle
+/// pass: smooth the faces it added and two rings around them (angle-weighted smoothing with
+/// flips, open and marker boundaries sliding). A refill between two rims close together (a
+/// strip through a thin handle) may leave needles that smoothing alone cannot open: then, up to
+/// `rounds - 1` more times while the thin faces become fewer, the longest edge of each thin new
+/// face is split at its midpoint ([`split_thin_new_faces`]) and the new faces smoothed again.
+/// The result is kept when it leaves fewer faces below `min_angle`, crosses nothing more (also
+/// under the `strict` rules) and keeps the topology; else the first smoothing under the same
+/// rules, else `fixed`. Returns the mesh, how many thin faces that removed, and the number of
+/// self-intersecting pairs of the returned mesh.
+fn shape_refill(
+    before: &SurfaceMesh,
+    fixed: SurfaceMesh,
+    min_angle: f64,
+    strict: &IntersectionRemovalOptions,
+    rounds: usize,
+) -> ((SurfaceMesh, usize), usize) {
+    use crate::algo::smoothing::{smooth, SmoothOptions};
     let pairs_fixed = self_intersecting_pairs(&fixed).len();
-    let n_before = thin(&fixed);
+    let n_before = count_thin(&fixed, min_angle);
+    let mask = refill_mask(before, &fixed);
     if n_before == 0 || !mask.iter().any(|&m| m) {
         return ((fixed, 0), pairs_fixed);
     }
-    let options = SmoothOptions {
-        iterations: 10,
-        vertex_mask: Some(mask),
-        preserve_volume: false,
-        ..SmoothOptions::default()
+    let smoothed = |m: &SurfaceMesh, mask: Vec<bool>| {
+        let options = SmoothOptions {
+            iterations: 10,
+            vertex_mask: Some(mask),
+            preserve_volume: false,
+            ..SmoothOptions::default()
+        };
+        smooth(m, &options).ok().map(|x| x.0)
     };
-    if let Ok((smoothed, _)) = smooth(&fixed, &options) {
-        let n_after = thin(&smoothed);
-        let pairs = self_intersecting_pairs(&smoothed).len();
+    let Some(first) = smoothed(&fixed, mask) else {
+        return ((fixed, 0), pairs_fixed);
+    };
+    let mut last = None;
+    let mut cur_thin = count_thin(&first, min_angle);
+    for _ in 1..rounds.max(1) {
+        let base = last.as_ref().unwrap_or(&first);
+        let Some(split) = split_thin_new_faces(before, base, min_angle) else {
+            break;
+        };
+        let mask = refill_mask(before, &split);
+        let Some(next) = smoothed(&split, mask) else {
+            break;
+        };
+        let n = count_thin(&next, min_angle);
+        if n >= cur_thin {
+            break;
+        }
+        cur_thin = n;
+        last = Some(next);
+    }
+    let betti_fixed = analyze(&fixed).ok().map(|a| a.betti);
+    let accept = |m: &SurfaceMesh| -> Option<usize> {
+        let pairs = self_intersecting_pairs(m).len();
         // the strict rules too (near contacts TetGen rejects), as the untangle used them
-        let strict_clean = remove_self_intersections(&smoothed, strict)
+        let strict_clean = remove_self_intersections(m, strict)
             .map(|(_, r)| r.pairs_before == 0)
             .unwrap_or(false);
-        let same_topology =
-            analyze(&smoothed).ok().map(|a| a.betti) == analyze(&fixed).ok().map(|a| a.betti);
-        if n_after < n_before && pairs <= pairs_fixed && strict_clean && same_topology {
-            return ((smoothed, n_before - n_after), pairs);
+        let same_topology = analyze(m).ok().map(|a| a.betti) == betti_fixed;
+        (count_thin(m, min_angle) < n_before
+            && pairs <= pairs_fixed
+            && strict_clean
+            && same_topology)
+            .then_some(pairs)
+    };
+    for m in [last, Some(first)].into_iter().flatten() {
+        if let Some(pairs) = accept(&m) {
+            let n = count_thin(&m, min_angle);
+            return ((m, n_before - n), pairs);
         }
     }
     ((fixed, 0), pairs_fixed)
@@ -4274,7 +4285,7 @@ mod tests {
             contacts: ComponentContacts::Separate,
             ..IntersectionRemovalOptions::default()
         };
-        let ((out, shaped), pairs) = shape_refill(&before, fixed.clone(), 30.0, &strict);
+        let ((out, shaped), pairs) = shape_refill(&before, fixed.clone(), 30.0, &strict, 1);
         assert!(shaped > 0 && shaped <= n0);
         assert_eq!(thin(&out), n0 - shaped);
         assert_eq!(pairs, 0);
@@ -4288,7 +4299,7 @@ mod tests {
             assert_eq!(out.positions[v], before.positions[v]);
         }
         // nothing new: returned as it is
-        let ((same, none), _) = shape_refill(&before, before.clone(), 30.0, &strict);
+        let ((same, none), _) = shape_refill(&before, before.clone(), 30.0, &strict, 1);
         assert_eq!(none, 0);
         assert_eq!(same.positions, before.positions);
     }
