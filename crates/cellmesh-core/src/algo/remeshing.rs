@@ -760,26 +760,11 @@ fn split_thin_new_faces(
     fixed: &SurfaceMesh,
     min_angle: f64,
 ) -> Option<SurfaceMesh> {
-    let old_vertex = index_by_position(before);
-    let mut old_faces: std::collections::HashSet<[u32; 3]> = std::collections::HashSet::new();
-    for f in &before.faces {
-        let mut k = *f;
-        k.sort_unstable();
-        old_faces.insert(k);
-    }
+    let is_new = new_faces(before, fixed);
     let mut edges: Vec<[u32; 2]> = Vec::new();
     for (f, face) in fixed.faces.iter().enumerate() {
-        let old = face.map(|v| old_vertex.get(&position_key(&fixed.positions[v as usize])));
-        let is_new = match old {
-            [Some(&a), Some(&b), Some(&c)] => {
-                let mut k = [a, b, c];
-                k.sort_unstable();
-                !old_faces.contains(&k)
-            }
-            _ => true,
-        };
         let t = fixed.triangle(f);
-        if !is_new || self::min_angle(t[0], t[1], t[2]) >= min_angle {
+        if !is_new[f] || self::min_angle(t[0], t[1], t[2]) >= min_angle {
             continue;
         }
         let k = (0..3)
@@ -809,9 +794,8 @@ fn split_thin_new_faces(
     Some(out)
 }
 
-/// The vertices of the faces of `mesh` that are not faces of `before` (by positions), grown by
-/// two rings: what [`shape_refill`] smooths.
-fn refill_mask(before: &SurfaceMesh, mesh: &SurfaceMesh) -> Vec<bool> {
+/// Whether each face of `mesh` is new: not a face of `before` (compared by vertex positions).
+fn new_faces(before: &SurfaceMesh, mesh: &SurfaceMesh) -> Vec<bool> {
     let old_vertex = index_by_position(before);
     let mut old_faces: std::collections::HashSet<[u32; 3]> = std::collections::HashSet::new();
     for f in &before.faces {
@@ -819,24 +803,29 @@ fn refill_mask(before: &SurfaceMesh, mesh: &SurfaceMesh) -> Vec<bool> {
         k.sort_unstable();
         old_faces.insert(k);
     }
-    let as_old: Vec<Option<u32>> = mesh
-        .positions
+    mesh.faces
         .iter()
-        .map(|p| old_vertex.get(&position_key(p)).copied())
-        .collect();
-    let mut mask = vec![false; mesh.n_vertices()];
-    for f in &mesh.faces {
-        let old = f.map(|v| as_old[v as usize]);
-        let is_new = match old {
-            [Some(a), Some(b), Some(c)] => {
-                let mut k = [a, b, c];
-                k.sort_unstable();
-                !old_faces.contains(&k)
+        .map(|face| {
+            let old = face.map(|v| old_vertex.get(&position_key(&mesh.positions[v as usize])));
+            match old {
+                [Some(&a), Some(&b), Some(&c)] => {
+                    let mut k = [a, b, c];
+                    k.sort_unstable();
+                    !old_faces.contains(&k)
+                }
+                _ => true,
             }
-            _ => true,
-        };
-        if is_new {
-            for &v in f {
+        })
+        .collect()
+}
+
+/// The vertices of the faces of `mesh` that are not faces of `before` (by positions), grown by
+/// two rings: what [`shape_refill`] smooths.
+fn refill_mask(before: &SurfaceMesh, mesh: &SurfaceMesh) -> Vec<bool> {
+    let mut mask = vec![false; mesh.n_vertices()];
+    for (face, new) in mesh.faces.iter().zip(new_faces(before, mesh)) {
+        if new {
+            for &v in face {
                 mask[v as usize] = true;
             }
         }
@@ -909,22 +898,19 @@ fn shape_refill(
         last = Some(next);
     }
     let betti_fixed = analyze(&fixed).ok().map(|a| a.betti);
-    let accept = |m: &SurfaceMesh| -> Option<usize> {
+    let accept = |m: &SurfaceMesh| -> Option<(usize, usize)> {
         let pairs = self_intersecting_pairs(m).len();
         // the strict rules too (near contacts TetGen rejects), as the untangle used them
         let strict_clean = remove_self_intersections(m, strict)
             .map(|(_, r)| r.pairs_before == 0)
             .unwrap_or(false);
         let same_topology = analyze(m).ok().map(|a| a.betti) == betti_fixed;
-        (count_thin(m, min_angle) < n_before
-            && pairs <= pairs_fixed
-            && strict_clean
-            && same_topology)
-            .then_some(pairs)
+        let n = count_thin(m, min_angle);
+        (n < n_before && pairs <= pairs_fixed && strict_clean && same_topology)
+            .then_some((pairs, n))
     };
     for m in [last, Some(first)].into_iter().flatten() {
-        if let Some(pairs) = accept(&m) {
-            let n = count_thin(&m, min_angle);
+        if let Some((pairs, n)) = accept(&m) {
             return ((m, n_before - n), pairs);
         }
     }
@@ -1493,6 +1479,8 @@ struct Input<'a> {
     /// vertex lies on a constrained curve.
     vertex_region: Vec<u32>,
     on_curve: Vec<bool>,
+    /// The faces around every input vertex (for the deviation's first guesses).
+    vertex_faces: VertexFaces,
     /// Local length bound from curvature per input vertex (adaptive mode).
     curvature_length: Vec<f64>,
     /// Slack added to the radius of [`Self::project_surface_near`]: the points projected lie
@@ -1767,6 +1755,7 @@ impl<'a> Input<'a> {
             margin: (0.35 * tolerance).min(0.05 * target),
             vertex_region,
             on_curve,
+            vertex_faces: VertexFaces::build(mesh.n_vertices(), &mesh.faces),
             mesh,
             region,
             region_marker,
@@ -2089,23 +2078,25 @@ fn deviation_of(
 ) -> Deviation {
     let m = input.mesh;
     let skip = threshold.min(tolerance);
-    // a face at every input vertex
-    let mut vertex_face = vec![NONE; m.n_vertices()];
-    for (f, face) in m.faces.iter().enumerate() {
-        for &v in face {
-            vertex_face[v as usize] = f as u32;
+    let in_faces = &input.vertex_faces;
+    // a face at every input vertex (its last one; NONE when unreferenced)
+    let vertex_face = |v: usize| {
+        let end = in_faces.offsets[v + 1] as usize;
+        if end > in_faces.offsets[v] as usize {
+            in_faces.faces[end - 1]
+        } else {
+            NONE
         }
-    }
+    };
     // output → input: face centroids and edge midpoints
-    let in_faces = VertexFaces::build(m.n_vertices(), &m.faces);
-    let to_input_face = |p: Vec3, f: u32, ring: bool| near_faces(m, &in_faces, p, f, ring);
+    let to_input_face = |p: Vec3, f: u32, ring: bool| near_faces(m, in_faces, p, f, ring);
     let search_input = |p: Vec3, hint: Option<u32>| input.distance_from(p, hint);
     let out_hint = |f: usize| {
         out.faces[f]
             .iter()
             .filter_map(|&v| anchor.get(v as usize).copied())
-            .filter(|&iv| iv != NONE && (iv as usize) < vertex_face.len())
-            .map(|iv| vertex_face[iv as usize])
+            .filter(|&iv| iv != NONE && (iv as usize) < m.n_vertices())
+            .map(|iv| vertex_face(iv as usize))
             .find(|&g| g != NONE)
             .unwrap_or(NONE)
     };
@@ -2199,8 +2190,8 @@ fn deviation_of(
                 let v = i - nf;
                 let hint = if near_vertex[v] != NONE {
                     near_vertex[v]
-                } else if vertex_face[v] != NONE {
-                    in_hint(vertex_face[v] as usize)
+                } else if vertex_face(v) != NONE {
+                    in_hint(vertex_face(v) as usize)
                 } else {
                     NONE
                 };
@@ -4325,14 +4316,7 @@ mod tests {
         let (pa, pb) = (fixed.positions[a as usize], fixed.positions[b as usize]);
         let moved = add(scale(pa, 0.1), scale(pb, 0.9));
         fixed.positions[a as usize] = scale(moved, 1.0 / norm(moved));
-        let thin = |m: &SurfaceMesh| {
-            (0..m.n_faces())
-                .filter(|&f| {
-                    let t = m.triangle(f);
-                    min_angle(t[0], t[1], t[2]) < 30.0
-                })
-                .count()
-        };
+        let thin = |m: &SurfaceMesh| count_thin(m, 30.0);
         let n0 = thin(&fixed);
         assert!(n0 > 0);
         let strict = IntersectionRemovalOptions {
