@@ -1434,7 +1434,7 @@ impl State {
             }
         }
         if options.bridge_handles {
-            let regions = vertex_pieces(&self.faces, &removed, kept.positions.len());
+            // (`regions` still holds: the budget only took whole regions out)
             let strips = annulus_strips(
                 &self.faces,
                 &self.markers,
@@ -1800,8 +1800,6 @@ impl CompQuery {
     }
 }
 
-/// Vertex-connected pieces of the faces marked in `keep`: the smallest face id of its piece
-/// for every kept face, [`NONE`] for the others.
 /// The strips that replace the removed regions (`removed`, grouped by `regions`) that are
 /// annuli: a region whose rim (its edges whose other face is kept) forms two vertex-disjoint
 /// loops and whose Euler characteristic is 0. Each strip zips the two loops together, the
@@ -1944,6 +1942,8 @@ fn annulus_strips(
     strips
 }
 
+/// Vertex-connected pieces of the faces marked in `keep`: the smallest face id of its piece
+/// for every kept face, [`NONE`] for the others.
 fn vertex_pieces(faces: &[[u32; 3]], keep: &[bool], n_vertices: usize) -> Vec<u32> {
     let mut first = vec![NONE; n_vertices];
     let mut parent: Vec<u32> = (0..faces.len() as u32).collect();
