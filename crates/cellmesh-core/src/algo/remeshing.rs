@@ -2358,7 +2358,7 @@ struct State {
     max_faces: usize,
     /// Whether a split was refused by `max_faces`.
     cap_reached: bool,
-    /// The vertices the relaxation and the flips may change (all when `None`): the repair
+    /// The vertices the relaxation, flips, splits and collapses may change (all when `None`): the repair
     /// rounds of a large output work only around what they repair (see `LOCAL_REPAIR_FACES`).
     active: Option<Vec<bool>>,
 }
@@ -2412,7 +2412,8 @@ impl State {
         self.active.as_ref().map_or(true, |a| a[v.idx()])
     }
 
-    /// Restrict the relaxation and the flips to `vertices` and `rings` rings around them.
+    /// Restrict the relaxation, the flips, the splits and the collapses to `vertices` and
+    /// `rings` rings around them.
     fn activate_around(&mut self, vertices: &[u32], rings: usize) {
         let mut mask = vec![false; self.hm.vertex_capacity()];
         let mut front: Vec<VertexId> = Vec::new();
@@ -2697,7 +2698,7 @@ impl State {
                 }
                 let [a, b] = self.hm.edge_vertices(e);
                 let len = self.edge_len(e);
-                if len <= 4.0 / 3.0 * self.target(a, b) {
+                if len <= 4.0 / 3.0 * self.target(a, b) || !self.edge_inside_active(e) {
                     continue;
                 }
                 if self.hm.n_faces() + 2 > self.max_faces {
@@ -2879,7 +2880,7 @@ impl State {
                 continue;
             }
             let [a, b] = self.hm.edge_vertices(e);
-            if self.edge_len(e) >= 0.8 * self.target(a, b) {
+            if self.edge_len(e) >= 0.8 * self.target(a, b) || !self.edge_inside_active(e) {
                 continue;
             }
             let h0 = e.halfedge(0);
@@ -2918,12 +2919,19 @@ impl State {
         ]
     }
 
-    /// A live interior edge off every constrained curve (one the flips may touch).
     /// Whether the flips may change edge `e` (an end is active).
     fn edge_active(&self, e: EdgeId) -> bool {
         self.active.is_none() || self.hm.edge_vertices(e).iter().any(|&v| self.is_active(v))
     }
 
+    /// Whether the splits and collapses may change edge `e` (both ends are active): outside
+    /// the active part nothing relaxes, so a split or collapse there would be left as it
+    /// falls (a collapse leaves an obtuse corner until the ring relaxes).
+    fn edge_inside_active(&self, e: EdgeId) -> bool {
+        self.active.is_none() || self.hm.edge_vertices(e).iter().all(|&v| self.is_active(v))
+    }
+
+    /// A live interior edge off every constrained curve (one the flips may touch).
     fn free_edge(&self, e: EdgeId) -> bool {
         !self.hm.is_edge_deleted(e)
             && self.edge_curve[e.idx()] == NONE
@@ -3893,6 +3901,9 @@ impl State {
             let ne = self.hm.edge_capacity();
             for e in 0..ne as u32 {
                 let e = EdgeId(e);
+                if !self.edge_inside_active(e) {
+                    continue;
+                }
                 if self.valence_collapse(input, e, min_angle, tolerance) {
                     n += 1;
                     report.n_collapses += 1;
@@ -3905,6 +3916,9 @@ impl State {
             // glides
             for e in 0..ne as u32 {
                 let e = EdgeId(e);
+                if !self.edge_inside_active(e) {
+                    continue;
+                }
                 let Some(vs) = self.flip_quad(e) else {
                     continue;
                 };
@@ -4261,6 +4275,55 @@ mod tests {
         );
         // nothing to split when no new face is thin
         assert!(split_thin_new_faces(&before, &before, 30.0).is_none());
+    }
+
+    #[test]
+    fn local_rounds_split_and_collapse_only_inside_the_active_part() {
+        let mesh = shapes::icosphere(1.0, 3);
+        let table = EdgeTable::of(&mesh);
+        let input = Input::new(&mesh, &table, &RemeshOptions::default(), 0.1, 0.05, &[]).unwrap();
+        let mut regioned = mesh.clone();
+        regioned.markers = input.region.iter().map(|&r| r as i32).collect();
+        let hm = HalfedgeMesh::from_surface(&regioned).unwrap();
+        let mut st = State::new(hm, &input, 0.1, 30.0);
+        st.floor = vec![0.0; mesh.n_vertices()];
+        st.activate_around(&[0], 2);
+        let inactive: Vec<VertexId> = (0..mesh.n_vertices() as u32)
+            .map(VertexId)
+            .filter(|&v| !st.is_active(v))
+            .collect();
+        assert!(inactive.len() > mesh.n_vertices() / 2);
+        // the edges between two inactive vertices, and where those vertices are
+        let kept = |st: &State| -> Vec<(u32, u32)> {
+            let mut e: Vec<(u32, u32)> = inactive
+                .iter()
+                .flat_map(|&v| {
+                    st.hm
+                        .vertices_around(v)
+                        .into_iter()
+                        .filter(move |&w| w.0 > v.0 && !st.is_active(w))
+                        .map(move |w| (v.0, w.0))
+                })
+                .collect();
+            e.sort_unstable();
+            e
+        };
+        let edges0 = kept(&st);
+        let places0: Vec<Vec3> = inactive.iter().map(|&v| st.hm.position(v)).collect();
+        assert!(!edges0.is_empty());
+        let mut report = RemeshReport::default();
+        // every edge (about 0.19) is longer than 4/3 of 0.1: only the active ones split
+        st.split_long(&input, &mut report);
+        assert!(report.n_splits > 0);
+        assert_eq!(kept(&st), edges0);
+        // every edge is shorter than 0.8 of 1.0: only the active ones collapse
+        st.size.iter_mut().for_each(|s| *s = 1.0);
+        st.collapse_short(&mut report);
+        assert!(report.n_collapses > 0);
+        assert_eq!(kept(&st), edges0);
+        let places: Vec<Vec3> = inactive.iter().map(|&v| st.hm.position(v)).collect();
+        assert_eq!(places, places0);
+        assert!(inactive.iter().all(|&v| !st.hm.is_vertex_deleted(v)));
     }
 
     #[test]
