@@ -2966,6 +2966,35 @@ impl State {
     /// for six around the corner and let a crease vertex split 2 + 4 (whose two 90° angles
     /// cost 2.5 times a valence-5 vertex).
     fn flip_valence_gain(&self, e: EdgeId) -> f64 {
+        self.flip_valence_gain_with(e, None)
+    }
+
+    /// Per vertex: its valence, and whether it is an interior vertex with no constrained curve
+    /// through it (whose gain is the plain one towards valence 6). A flip of a free edge keeps
+    /// the second and changes the valences of its quad only, which `flip_valence` updates.
+    fn valence_cache(&self) -> (Vec<u32>, Vec<bool>) {
+        (0..self.hm.vertex_capacity() as u32)
+            .into_par_iter()
+            .map(|v| {
+                let v = VertexId(v);
+                if self.hm.is_vertex_deleted(v) || self.hm.is_isolated(v) {
+                    return (0, false);
+                }
+                let mut n = 0u32;
+                let mut stop = self.hm.is_boundary_vertex(v);
+                for g in self.hm.outgoing_halfedges(v) {
+                    n += 1;
+                    stop |= self.edge_curve[g.edge().idx()] != NONE
+                        || self.hm.is_boundary_edge(g.edge());
+                }
+                (n, !stop)
+            })
+            .unzip()
+    }
+
+    /// [`Self::flip_valence_gain`], with the valences and plain vertices of
+    /// [`Self::valence_cache`] when given (the same value, without walking the fans).
+    fn flip_valence_gain_with(&self, e: EdgeId, cache: Option<(&[u32], &[bool])>) -> f64 {
         let h = e.halfedge(0);
         let t = h.twin();
         // a halfedge leaving each quad vertex inside a face of the quad
@@ -2978,6 +3007,12 @@ impl State {
         at.iter()
             .map(|&(g, delta)| {
                 let x = self.hm.from_vertex(g);
+                if let Some((valence, plain)) = cache {
+                    if plain[x.idx()] {
+                        let val = valence[x.idx()] as i64;
+                        return ((val + delta - 6).pow(2) - (val - 6).pow(2)) as f64;
+                    }
+                }
                 let val = self.hm.valence(x) as i64;
                 let plain = |tgt: i64| ((val + delta - tgt).pow(2) - (val - tgt).pow(2)) as f64;
                 if self.hm.is_boundary_vertex(x) {
@@ -3037,6 +3072,7 @@ impl State {
 
     fn flip_valence(&mut self, report: &mut RemeshReport) {
         let ne = self.hm.edge_capacity();
+        let (mut valence, plain) = self.valence_cache();
         for _pass in 0..2 {
             let mut n = 0;
             for e in 0..ne as u32 {
@@ -3045,7 +3081,7 @@ impl State {
                     continue;
                 }
                 let vs = self.quad(e);
-                let gain = self.flip_valence_gain(e);
+                let gain = self.flip_valence_gain_with(e, Some((&valence, &plain)));
                 if gain > 1e-9 || self.hm.flip_obstacle(e).is_some() {
                     continue;
                 }
@@ -3088,6 +3124,10 @@ impl State {
                 }
                 if self.hm.flip(e).is_ok() {
                     n += 1;
+                    valence[vs[0].idx()] -= 1;
+                    valence[vs[1].idx()] -= 1;
+                    valence[vs[2].idx()] += 1;
+                    valence[vs[3].idx()] += 1;
                 }
             }
             report.n_flips += n;
@@ -4324,6 +4364,39 @@ mod tests {
         let places: Vec<Vec3> = inactive.iter().map(|&v| st.hm.position(v)).collect();
         assert_eq!(places, places0);
         assert!(inactive.iter().all(|&v| !st.hm.is_vertex_deleted(v)));
+    }
+
+    #[test]
+    fn cached_valence_gains_are_the_gains() {
+        // two marker halves: vertices on the interface curve are not plain
+        let mut mesh = shapes::icosphere(1.0, 2);
+        mesh.markers = (0..mesh.n_faces())
+            .map(|f| if mesh.triangle(f)[0][2] > 0.0 { 1 } else { 2 })
+            .collect();
+        let table = EdgeTable::of(&mesh);
+        let input = Input::new(&mesh, &table, &RemeshOptions::default(), 0.3, 0.05, &[]).unwrap();
+        let mut regioned = mesh.clone();
+        regioned.markers = input.region.iter().map(|&r| r as i32).collect();
+        let hm = HalfedgeMesh::from_surface(&regioned).unwrap();
+        let st = State::new(hm, &input, 0.3, 30.0);
+        let (valence, plain) = st.valence_cache();
+        assert!(plain.iter().any(|&p| p) && plain.iter().any(|&p| !p));
+        let mut free = 0;
+        for e in 0..st.hm.edge_capacity() as u32 {
+            let e = EdgeId(e);
+            if !st.free_edge(e) {
+                continue;
+            }
+            free += 1;
+            assert_eq!(
+                st.flip_valence_gain_with(e, Some((&valence, &plain))),
+                st.flip_valence_gain(e)
+            );
+        }
+        assert!(free > 0);
+        for v in 0..st.hm.vertex_capacity() as u32 {
+            assert_eq!(valence[v as usize] as usize, st.hm.valence(VertexId(v)));
+        }
     }
 
     #[test]
