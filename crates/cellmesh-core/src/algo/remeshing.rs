@@ -1101,13 +1101,30 @@ fn fast_atan2(y: f64, x: f64) -> f64 {
 /// The three angles of triangle `abc` in radians, approximately (see [`fast_atan2`]).
 #[inline]
 fn fast_angles(a: Vec3, b: Vec3, c: Vec3) -> [f64; 3] {
-    let ang = |p: Vec3, q: Vec3, r: Vec3| {
-        let (u, v) = (sub(q, p), sub(r, p));
-        fast_atan2(norm(cross(u, v)), dot(u, v))
-    };
-    let x = ang(a, b, c);
-    let y = ang(b, c, a);
+    // every corner's sine term is twice the area
+    let (u, v) = (sub(b, a), sub(c, a));
+    let twice_area = norm(cross(u, v));
+    let x = fast_atan2(twice_area, dot(u, v));
+    let y = fast_atan2(twice_area, dot(sub(c, b), sub(a, b)));
     [x, y, std::f64::consts::PI - x - y]
+}
+
+/// Cosine of the smallest angle of triangle `t` (the angle opposite its shortest edge): 1 when
+/// an edge has length zero, NaN when the three corners coincide.
+fn smallest_angle_cos(t: &[Vec3; 3]) -> f64 {
+    let l = [0, 1, 2].map(|k| {
+        let d = sub(t[(k + 2) % 3], t[(k + 1) % 3]);
+        dot(d, d)
+    });
+    let k = if l[0] <= l[1] && l[0] <= l[2] {
+        0
+    } else if l[1] <= l[2] {
+        1
+    } else {
+        2
+    };
+    let (a, b, c) = (l[k], l[(k + 1) % 3], l[(k + 2) % 3]);
+    (b + c - a) / (2.0 * (b * c).sqrt())
 }
 
 fn min_angle(a: Vec3, b: Vec3, c: Vec3) -> f64 {
@@ -3195,49 +3212,72 @@ impl State {
                 changed[v] = true;
             }
         }
-        // undo moves that fold faces
+        // undo moves that fold faces; after the first check of every face with a moved vertex,
+        // only faces at a vertex just put back can change their answer
         let nf = self.hm.face_capacity();
+        let cos_guard = self.guard_angle.map(|g| g.to_radians().cos());
+        let mut candidates: Option<Vec<u32>> = None;
         for _ in 0..10 {
             let this = &*self;
-            let folded: Vec<u32> = (0..nf as u32)
-                .into_par_iter()
-                .filter(|&f| {
-                    let f = FaceId(f);
-                    if this.hm.is_face_deleted(f) {
-                        return false;
-                    }
-                    let vs = this.hm.face_vertices(f);
-                    if !vs.iter().any(|v| changed[v.idx()]) {
-                        return false;
-                    }
-                    let n_new = this.hm.face_area_normal(f);
-                    let t = vs.map(|v| old[v.idx()]);
-                    let n_old = cross(sub(t[1], t[0]), sub(t[2], t[0]));
-                    let (a, b) = (norm(n_new), norm(n_old));
-                    if a <= 1e-12 * b || dot(n_new, n_old) < 0.2 * a * b {
-                        return true;
-                    }
-                    match this.guard_angle {
-                        Some(g) => {
-                            let now = this.face_min_angle(f);
-                            now < g && now < min_angle(t[0], t[1], t[2])
+            let is_folded = |f: u32| -> bool {
+                let f = FaceId(f);
+                if this.hm.is_face_deleted(f) {
+                    return false;
+                }
+                let vs = this.hm.face_vertices(f);
+                if !vs.iter().any(|v| changed[v.idx()]) {
+                    return false;
+                }
+                let n_new = this.hm.face_area_normal(f);
+                let t = vs.map(|v| old[v.idx()]);
+                let n_old = cross(sub(t[1], t[0]), sub(t[2], t[0]));
+                let (a, b) = (norm(n_new), norm(n_old));
+                if a <= 1e-12 * b || dot(n_new, n_old) < 0.2 * a * b {
+                    return true;
+                }
+                match (this.guard_angle, cos_guard) {
+                    (Some(g), Some(cg)) => {
+                        // every angle clearly above the guard (its cosine below the guard's
+                        // by far more than rounding): no need for the exact angles
+                        if smallest_angle_cos(&this.hm.face_triangle(f)) < cg - 1e-9 {
+                            return false;
                         }
-                        None => false,
+                        let now = this.face_min_angle(f);
+                        now < g && now < min_angle(t[0], t[1], t[2])
                     }
-                })
-                .collect();
+                    _ => false,
+                }
+            };
+            let folded: Vec<u32> = match &candidates {
+                None => (0..nf as u32)
+                    .into_par_iter()
+                    .filter(|&f| is_folded(f))
+                    .collect(),
+                Some(c) => c.par_iter().copied().filter(|&f| is_folded(f)).collect(),
+            };
             if folded.is_empty() {
                 break;
             }
+            let mut undone = Vec::new();
             for f in folded {
                 for v in self.hm.face_vertices(FaceId(f)) {
                     if changed[v.idx()] {
                         self.hm.set_position(v, old[v.idx()]);
                         changed[v.idx()] = false;
                         report.skipped_relaxations += 1;
+                        undone.push(v);
                     }
                 }
             }
+            let mut next: Vec<u32> = undone
+                .iter()
+                .flat_map(|&v| self.hm.outgoing_halfedges(v).map(|h| self.hm.face(h)))
+                .filter(|f| !f.is_none())
+                .map(|f| f.0)
+                .collect();
+            next.sort_unstable();
+            next.dedup();
+            candidates = Some(next);
         }
     }
 
@@ -3352,12 +3392,6 @@ impl State {
         const RING: usize = 16;
         let mut ring = [([0.0; 3], [0.0; 3]); RING];
         let mut n_ring = 0usize;
-        // perpendicular to `along` in the plane of the triangle, pointing away from `other`
-        let away = |along: Vec3, other: Vec3| -> Vec3 {
-            let a = unit(along);
-            let perp = sub(other, scale(a, dot(other, a)));
-            scale(unit(perp), -1.0)
-        };
         for h in self.hm.outgoing_halfedges(v) {
             let f = self.hm.face(h);
             if f.is_none() {
@@ -3365,8 +3399,14 @@ impl State {
             }
             let q = self.hm.position(self.hm.to_vertex(h));
             let r = self.hm.position(self.hm.to_vertex(self.hm.next(h)));
-            let ang = fast_angles(p, q, r);
-            for a in ang {
+            let (u, w) = (sub(q, p), sub(r, p));
+            // N = u × w, |N| twice the area: every corner's angle has sine term |N|
+            let nn = cross(u, w);
+            let twice_area = norm(nn);
+            let ap = fast_atan2(twice_area, dot(u, w));
+            let aq = fast_atan2(twice_area, dot(sub(p, q), sub(r, q)));
+            let ar = std::f64::consts::PI - ap - aq;
+            for a in [ap, aq, ar] {
                 let d = a - third;
                 e0 += d * d;
             }
@@ -3374,26 +3414,20 @@ impl State {
                 ring[n_ring] = (q, r);
             }
             n_ring += 1;
-            let (u, w) = (sub(q, p), sub(r, p));
-            let (lu, lw) = (norm(u), norm(w));
-            len += lu;
+            let (uu, ww) = (dot(u, u), dot(w, w));
+            len += uu.sqrt();
             k += 1;
-            if lu <= 0.0 || lw <= 0.0 {
+            if uu <= 0.0 || ww <= 0.0 || twice_area <= 0.0 {
                 continue;
             }
-            // angle at p: dθ/dp = -(dθ/dq + dθ/dr)
-            let dq = scale(away(u, w), 1.0 / lu);
-            let dr = scale(away(w, u), 1.0 / lw);
-            let dp = scale(add(dq, dr), -1.0);
-            g = add(g, scale(dp, 2.0 * (ang[0] - third)));
-            // angle at q, between q→r and q→p: dθ_q/dp
-            let (qp, qr) = (sub(p, q), sub(r, q));
-            let dpq = scale(away(qp, qr), 1.0 / lu);
-            g = add(g, scale(dpq, 2.0 * (ang[1] - third)));
-            // angle at r, between r→p and r→q
-            let (rp, rq) = (sub(p, r), sub(q, r));
-            let dpr = scale(away(rp, rq), 1.0 / lw);
-            g = add(g, scale(dpr, 2.0 * (ang[2] - third)));
+            // in the plane, N × u is perpendicular to u towards w, N × w perpendicular to w
+            // away from u; the gradients with respect to p:
+            //   dθ_p = (N × u) / (|N| |u|²) − (N × w) / (|N| |w|²)
+            //   dθ_q = −(N × u) / (|N| |u|²),  dθ_r = (N × w) / (|N| |w|²)
+            let nu = scale(cross(nn, u), 1.0 / (twice_area * uu));
+            let nw = scale(cross(nn, w), 1.0 / (twice_area * ww));
+            let (dp, dq, dr) = (2.0 * (ap - third), 2.0 * (aq - third), 2.0 * (ar - third));
+            g = add(g, add(scale(nu, dp - dq), scale(nw, dr - dp)));
         }
         let g = match line {
             Some(t) => scale(t, dot(t, g)),
@@ -4397,6 +4431,50 @@ mod tests {
         for v in 0..st.hm.vertex_capacity() as u32 {
             assert_eq!(valence[v as usize] as usize, st.hm.valence(VertexId(v)));
         }
+    }
+
+    #[test]
+    fn an_angle_descent_step_moves_a_fan_centre_towards_the_regular_place() {
+        // a regular hexagon fan around the origin with its centre moved off it
+        let mut positions = vec![[0.2, 0.1, 0.0]];
+        for k in 0..6 {
+            let t = k as f64 * std::f64::consts::FRAC_PI_3;
+            positions.push([t.cos(), t.sin(), 0.0]);
+        }
+        let faces = (0..6u32).map(|k| [0, 1 + k, 1 + (k + 1) % 6]).collect();
+        let mesh = SurfaceMesh::new(positions, faces).unwrap();
+        let table = EdgeTable::of(&mesh);
+        let input = Input::new(&mesh, &table, &RemeshOptions::default(), 1.0, 0.05, &[]).unwrap();
+        let hm = HalfedgeMesh::from_surface(&mesh).unwrap();
+        let st = State::new(hm, &input, 1.0, 30.0);
+        let p = mesh.positions[0];
+        let q = st.angle_energy_step(VertexId(0), [0.0, 0.0, 1.0], p, None);
+        assert!(st.angle_energy(VertexId(0), q) < st.angle_energy(VertexId(0), p));
+        let step = sub(q, p);
+        assert!(step[2].abs() < 1e-12);
+        // the step points at the centre (the energy's minimum) within about 25°
+        assert!(dot(step, scale(p, -1.0)) > 0.9 * norm(step) * norm(p));
+    }
+
+    #[test]
+    fn the_smallest_angle_cosine_is_that_of_the_smallest_angle() {
+        for t in [
+            [
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.5, 3f64.sqrt() / 2.0, 0.0],
+            ],
+            [[0.0, 0.0, 0.0], [4.0, 0.0, 0.0], [0.3, 0.2, 0.1]],
+            [[1.0, 2.0, 0.0], [0.0, 0.0, 1.0], [2.0, -1.0, 0.5]],
+        ] {
+            let want = min_angle(t[0], t[1], t[2]).to_radians().cos();
+            assert!((smallest_angle_cos(&t) - want).abs() < 1e-12);
+        }
+        assert_eq!(
+            smallest_angle_cos(&[[0.0; 3], [0.0; 3], [1.0, 0.0, 0.0]]),
+            1.0
+        );
+        assert!(smallest_angle_cos(&[[0.0; 3]; 3]).is_nan());
     }
 
     #[test]
