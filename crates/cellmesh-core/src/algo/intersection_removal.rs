@@ -643,6 +643,13 @@ fn segment_distance_squared(p0: Vec3, p1: Vec3, q0: Vec3, q1: Vec3) -> f64 {
     dot(d, d)
 }
 
+/// The pairs of faces of `mesh` that [`remove_self_intersections`] with `options` would find
+/// (under [`Detection::Strict`], the crossings of the exact check and the contacts): every
+/// pair `[i, j]`, `i < j`, sorted. Only the detection: nothing is checked or removed.
+pub fn detected_pairs(mesh: &SurfaceMesh, options: &IntersectionRemovalOptions) -> Vec<[u32; 2]> {
+    detect_all(&mesh.positions, &mesh.faces, Detector::of(options))
+}
+
 /// Every intersecting pair `[i, j]`, `i < j`, sorted.
 fn detect_all(positions: &[Vec3], faces: &[[u32; 3]], detector: Detector) -> Vec<[u32; 2]> {
     let (boxes, search) = detector.boxes(positions, faces);

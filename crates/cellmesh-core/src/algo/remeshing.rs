@@ -29,7 +29,7 @@ use crate::algo::bvh::{closest_point_on_segment, closest_point_on_triangle, Aabb
 use crate::algo::coplanar::{separate_coplanar_pairs, CoplanarOptions};
 use crate::algo::intersection::self_intersecting_pairs;
 use crate::algo::intersection_removal::{
-    remove_self_intersections, ComponentContacts, IntersectionRemovalOptions,
+    detected_pairs, remove_self_intersections, ComponentContacts, IntersectionRemovalOptions,
 };
 use crate::algo::lst::vertex_normals;
 use crate::algo::marking::{edge_components, open_marker_slivers};
@@ -756,7 +756,7 @@ fn count_thin(m: &SurfaceMesh, min_angle: f64) -> usize {
 /// of `before`, by positions) and has an angle below `min_angle` split at its midpoint; `None`
 /// when there is no such face.
 fn split_thin_new_faces(
-    before: &SurfaceMesh,
+    before: &OldFaces,
     fixed: &SurfaceMesh,
     min_angle: f64,
 ) -> Option<SurfaceMesh> {
@@ -794,24 +794,45 @@ fn split_thin_new_faces(
     Some(out)
 }
 
-/// Whether each face of `mesh` is new: not a face of `before` (compared by vertex positions).
-fn new_faces(before: &SurfaceMesh, mesh: &SurfaceMesh) -> Vec<bool> {
-    let old_vertex = index_by_position(before);
-    let mut old_faces: std::collections::HashSet<[u32; 3]> = std::collections::HashSet::new();
-    for f in &before.faces {
-        let mut k = *f;
-        k.sort_unstable();
-        old_faces.insert(k);
+/// The faces of a mesh by vertex positions (what [`new_faces`] compares with), built once.
+struct OldFaces {
+    vertex: std::collections::HashMap<[u64; 3], u32>,
+    faces: std::collections::HashSet<[u32; 3]>,
+}
+
+impl OldFaces {
+    fn of(before: &SurfaceMesh) -> OldFaces {
+        let faces = before
+            .faces
+            .iter()
+            .map(|f| {
+                let mut k = *f;
+                k.sort_unstable();
+                k
+            })
+            .collect();
+        OldFaces {
+            vertex: index_by_position(before),
+            faces,
+        }
     }
+}
+
+/// Whether each face of `mesh` is new: not a face of `before` (compared by vertex positions).
+fn new_faces(before: &OldFaces, mesh: &SurfaceMesh) -> Vec<bool> {
     mesh.faces
         .iter()
         .map(|face| {
-            let old = face.map(|v| old_vertex.get(&position_key(&mesh.positions[v as usize])));
+            let old = face.map(|v| {
+                before
+                    .vertex
+                    .get(&position_key(&mesh.positions[v as usize]))
+            });
             match old {
                 [Some(&a), Some(&b), Some(&c)] => {
                     let mut k = [a, b, c];
                     k.sort_unstable();
-                    !old_faces.contains(&k)
+                    !before.faces.contains(&k)
                 }
                 _ => true,
             }
@@ -821,7 +842,7 @@ fn new_faces(before: &SurfaceMesh, mesh: &SurfaceMesh) -> Vec<bool> {
 
 /// The vertices of the faces of `mesh` that are not faces of `before` (by positions), grown by
 /// two rings: what [`shape_refill`] smooths.
-fn refill_mask(before: &SurfaceMesh, mesh: &SurfaceMesh) -> Vec<bool> {
+fn refill_mask(before: &OldFaces, mesh: &SurfaceMesh) -> Vec<bool> {
     let mut mask = vec![false; mesh.n_vertices()];
     for (face, new) in mesh.faces.iter().zip(new_faces(before, mesh)) {
         if new {
@@ -861,11 +882,17 @@ fn shape_refill(
     rounds: usize,
 ) -> ((SurfaceMesh, usize), usize) {
     use crate::algo::smoothing::{smooth, SmoothOptions};
-    let pairs_fixed = self_intersecting_pairs(&fixed).len();
     let n_before = count_thin(&fixed, min_angle);
+    if n_before == 0 {
+        let pairs = self_intersecting_pairs(&fixed).len();
+        return ((fixed, 0), pairs);
+    }
+    let old = OldFaces::of(before);
+    let before = &old;
     let mask = refill_mask(before, &fixed);
-    if n_before == 0 || !mask.iter().any(|&m| m) {
-        return ((fixed, 0), pairs_fixed);
+    if !mask.iter().any(|&m| m) {
+        let pairs = self_intersecting_pairs(&fixed).len();
+        return ((fixed, 0), pairs);
     }
     let smoothed = |m: &SurfaceMesh, mask: Vec<bool>| {
         let options = SmoothOptions {
@@ -877,7 +904,8 @@ fn shape_refill(
         smooth(m, &options).ok().map(|x| x.0)
     };
     let Some(first) = smoothed(&fixed, mask) else {
-        return ((fixed, 0), pairs_fixed);
+        let pairs = self_intersecting_pairs(&fixed).len();
+        return ((fixed, 0), pairs);
     };
     let mut last = None;
     let mut cur_thin = count_thin(&first, min_angle);
@@ -898,23 +926,23 @@ fn shape_refill(
         last = Some(next);
     }
     let betti_fixed = analyze(&fixed).ok().map(|a| a.betti);
-    let accept = |m: &SurfaceMesh| -> Option<(usize, usize)> {
-        let pairs = self_intersecting_pairs(m).len();
-        // the strict rules too (near contacts TetGen rejects), as the untangle used them
-        let strict_clean = remove_self_intersections(m, strict)
-            .map(|(_, r)| r.pairs_before == 0)
-            .unwrap_or(false);
-        let same_topology = analyze(m).ok().map(|a| a.betti) == betti_fixed;
+    // nothing may cross, also under the strict rules (near contacts TetGen rejects), as the
+    // untangle used them; those rules find every crossing of the exact check (they start with
+    // it), so a mesh clean under them has no crossing pair, as few as `fixed` has
+    let accept = |m: &SurfaceMesh| -> Option<usize> {
         let n = count_thin(m, min_angle);
-        (n < n_before && pairs <= pairs_fixed && strict_clean && same_topology)
-            .then_some((pairs, n))
+        if n >= n_before || !detected_pairs(m, strict).is_empty() {
+            return None;
+        }
+        (analyze(m).ok().map(|a| a.betti) == betti_fixed).then_some(n)
     };
     for m in [last, Some(first)].into_iter().flatten() {
-        if let Some((pairs, n)) = accept(&m) {
-            return ((m, n_before - n), pairs);
+        if let Some(n) = accept(&m) {
+            return ((m, n_before - n), 0);
         }
     }
-    ((fixed, 0), pairs_fixed)
+    let pairs = self_intersecting_pairs(&fixed).len();
+    ((fixed, 0), pairs)
 }
 
 /// One remeshing run at target length `target`: main rounds, smoothing, the angle pass and the
@@ -4329,7 +4357,8 @@ mod tests {
         fixed.positions[a as usize] = add(scale(pa, 0.1), scale(pb, 0.9));
         let thin_new = count_thin(&fixed, 30.0);
         assert!(thin_new > 0);
-        let split = split_thin_new_faces(&before, &fixed, 30.0).expect("thin new faces");
+        let split =
+            split_thin_new_faces(&OldFaces::of(&before), &fixed, 30.0).expect("thin new faces");
         let added = split.n_vertices() - fixed.n_vertices();
         assert!(added >= 1 && added <= thin_new);
         assert_eq!(split.n_faces(), fixed.n_faces() + 2 * added);
@@ -4348,7 +4377,7 @@ mod tests {
             analyze(&fixed).unwrap().betti
         );
         // nothing to split when no new face is thin
-        assert!(split_thin_new_faces(&before, &before, 30.0).is_none());
+        assert!(split_thin_new_faces(&OldFaces::of(&before), &before, 30.0).is_none());
     }
 
     #[test]
