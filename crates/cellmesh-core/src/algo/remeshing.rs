@@ -1129,11 +1129,12 @@ fn fast_atan2(y: f64, x: f64) -> f64 {
 /// The three angles of triangle `abc` in radians, approximately (see [`fast_atan2`]).
 #[inline]
 fn fast_angles(a: Vec3, b: Vec3, c: Vec3) -> [f64; 3] {
-    // every corner's sine term is twice the area
-    let (u, v) = (sub(b, a), sub(c, a));
-    let twice_area = norm(cross(u, v));
-    let x = fast_atan2(twice_area, dot(u, v));
-    let y = fast_atan2(twice_area, dot(sub(c, b), sub(a, b)));
+    let ang = |p: Vec3, q: Vec3, r: Vec3| {
+        let (u, v) = (sub(q, p), sub(r, p));
+        fast_atan2(norm(cross(u, v)), dot(u, v))
+    };
+    let x = ang(a, b, c);
+    let y = ang(b, c, a);
     [x, y, std::f64::consts::PI - x - y]
 }
 
@@ -3420,6 +3421,12 @@ impl State {
         const RING: usize = 16;
         let mut ring = [([0.0; 3], [0.0; 3]); RING];
         let mut n_ring = 0usize;
+        // perpendicular to `along` in the plane of the triangle, pointing away from `other`
+        let away = |along: Vec3, other: Vec3| -> Vec3 {
+            let a = unit(along);
+            let perp = sub(other, scale(a, dot(other, a)));
+            scale(unit(perp), -1.0)
+        };
         for h in self.hm.outgoing_halfedges(v) {
             let f = self.hm.face(h);
             if f.is_none() {
@@ -3427,14 +3434,8 @@ impl State {
             }
             let q = self.hm.position(self.hm.to_vertex(h));
             let r = self.hm.position(self.hm.to_vertex(self.hm.next(h)));
-            let (u, w) = (sub(q, p), sub(r, p));
-            // N = u × w, |N| twice the area: every corner's angle has sine term |N|
-            let nn = cross(u, w);
-            let twice_area = norm(nn);
-            let ap = fast_atan2(twice_area, dot(u, w));
-            let aq = fast_atan2(twice_area, dot(sub(p, q), sub(r, q)));
-            let ar = std::f64::consts::PI - ap - aq;
-            for a in [ap, aq, ar] {
+            let ang = fast_angles(p, q, r);
+            for a in ang {
                 let d = a - third;
                 e0 += d * d;
             }
@@ -3442,20 +3443,26 @@ impl State {
                 ring[n_ring] = (q, r);
             }
             n_ring += 1;
-            let (uu, ww) = (dot(u, u), dot(w, w));
-            len += uu.sqrt();
+            let (u, w) = (sub(q, p), sub(r, p));
+            let (lu, lw) = (norm(u), norm(w));
+            len += lu;
             k += 1;
-            if uu <= 0.0 || ww <= 0.0 || twice_area <= 0.0 {
+            if lu <= 0.0 || lw <= 0.0 {
                 continue;
             }
-            // in the plane, N × u is perpendicular to u towards w, N × w perpendicular to w
-            // away from u; the gradients with respect to p:
-            //   dθ_p = (N × u) / (|N| |u|²) − (N × w) / (|N| |w|²)
-            //   dθ_q = −(N × u) / (|N| |u|²),  dθ_r = (N × w) / (|N| |w|²)
-            let nu = scale(cross(nn, u), 1.0 / (twice_area * uu));
-            let nw = scale(cross(nn, w), 1.0 / (twice_area * ww));
-            let (dp, dq, dr) = (2.0 * (ap - third), 2.0 * (aq - third), 2.0 * (ar - third));
-            g = add(g, add(scale(nu, dp - dq), scale(nw, dr - dp)));
+            // angle at p: dθ/dp = -(dθ/dq + dθ/dr)
+            let dq = scale(away(u, w), 1.0 / lu);
+            let dr = scale(away(w, u), 1.0 / lw);
+            let dp = scale(add(dq, dr), -1.0);
+            g = add(g, scale(dp, 2.0 * (ang[0] - third)));
+            // angle at q, between q→r and q→p: dθ_q/dp
+            let (qp, qr) = (sub(p, q), sub(r, q));
+            let dpq = scale(away(qp, qr), 1.0 / lu);
+            g = add(g, scale(dpq, 2.0 * (ang[1] - third)));
+            // angle at r, between r→p and r→q
+            let (rp, rq) = (sub(p, r), sub(q, r));
+            let dpr = scale(away(rp, rq), 1.0 / lw);
+            g = add(g, scale(dpr, 2.0 * (ang[2] - third)));
         }
         let g = match line {
             Some(t) => scale(t, dot(t, g)),
