@@ -182,7 +182,8 @@ def remove_self_intersections(
     filled with faired patches; components that touch or cross are separated by ``gap`` local edge
     lengths (default 0.1) by moving the smaller one's vertices. With ``keep_handles``, a cut-out
     region that a handle runs through (an annulus: two rims, Euler characteristic 0) is refilled as
-    a strip between its rims instead of two patches that would cut the handle. Needs an
+    a strip between its rims instead of two patches that would cut the handle; the tip of a thin
+    tube beyond such a region is kept too, where it would be cut out with the region. Needs an
     edge-manifold, consistently oriented mesh (run :func:`repair` otherwise). A mesh without
     intersections comes back unchanged.
     """

@@ -432,3 +432,69 @@ fn a_fold_across_a_handle_is_refilled_as_a_strip_when_handles_are_kept() {
     assert_eq!(default.pairs_after, 0);
     assert_ne!(default.betti_after, default.betti_before);
 }
+
+/// A closed tube along x (radius 0.5, 6 vertices around, 21 rings 0.5 apart, a cone cap at each
+/// end) whose ring 17 is pushed past ring 18 and turned by half a sector: the bands on both sides
+/// of ring 17 fold over those of rings 18 and 19, three rings from the tip at x = 10.25.
+fn folded_tube() -> SurfaceMesh {
+    let (rings, around) = (21usize, 6usize);
+    let step = std::f64::consts::TAU / around as f64;
+    let mut positions = Vec::new();
+    for i in 0..rings {
+        let (x, turn) = if i == 17 {
+            (9.3, 0.5 * step)
+        } else {
+            (0.5 * i as f64, 0.0)
+        };
+        for j in 0..around {
+            let a = j as f64 * step + turn;
+            positions.push([x, 0.5 * a.cos(), 0.5 * a.sin()]);
+        }
+    }
+    let at = |i: usize, j: usize| (i * around + j % around) as u32;
+    let (start, end) = (positions.len() as u32, positions.len() as u32 + 1);
+    positions.push([-0.25, 0.0, 0.0]);
+    positions.push([0.5 * (rings - 1) as f64 + 0.25, 0.0, 0.0]);
+    let mut faces = Vec::new();
+    for i in 0..rings - 1 {
+        for j in 0..around {
+            faces.push([at(i, j), at(i, j + 1), at(i + 1, j)]);
+            faces.push([at(i, j + 1), at(i + 1, j + 1), at(i + 1, j)]);
+        }
+    }
+    for j in 0..around {
+        faces.push([start, at(0, j + 1), at(0, j)]);
+        faces.push([end, at(rings - 1, j), at(rings - 1, j + 1)]);
+    }
+    SurfaceMesh::new(positions, faces).unwrap()
+}
+
+#[test]
+fn a_fold_near_the_tip_of_a_tube_keeps_the_tip_when_handles_are_kept() {
+    let m = folded_tube();
+    let a = analyze(&m).unwrap();
+    let v0 = a.volume().unwrap();
+    assert!(a.is_closed_oriented_manifold() && v0 > 0.0);
+    assert!(!self_intersecting_pairs(&m).is_empty());
+    let tip = |m: &SurfaceMesh| m.positions.iter().map(|p| p[0]).fold(f64::MIN, f64::max);
+    let keep = IntersectionRemovalOptions {
+        bridge_handles: true,
+        ..IntersectionRemovalOptions::default()
+    };
+    let (out, report) = remove_self_intersections(&m, &keep).unwrap();
+    assert_eq!(report.pairs_after, 0);
+    assert!(self_intersecting_pairs(&out).is_empty());
+    let b = analyze(&out).unwrap();
+    assert!(b.is_closed_oriented_manifold());
+    assert_eq!(b.betti, Ok([1, 0, 1]));
+    // the tip beyond the fold is kept (the strip refilling the band around the tube keeps it
+    // attached), so is the volume
+    assert_eq!(tip(&out), tip(&m), "the tip was cut off");
+    let v1 = b.volume().unwrap();
+    assert!(((v1 - v0) / v0).abs() < 0.05, "volume {v0} -> {v1}");
+    // the default removes the tip with the band (two patches would cut it off) and closes the
+    // tube at the fold
+    let (cut, default) = remove(&m);
+    assert_eq!(default.pairs_after, 0);
+    assert!(tip(&cut) < 9.5, "{}", tip(&cut));
+}

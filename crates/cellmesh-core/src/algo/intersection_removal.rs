@@ -130,7 +130,9 @@ pub struct IntersectionRemovalOptions {
     pub fill: FillHolesOptions,
     /// A removed region that is an annulus (two rim loops, Euler characteristic 0: a handle runs
     /// through it) is re-triangulated as a strip between its two loops, not as two discs that
-    /// would cut the handle. Default false.
+    /// would cut the handle. An island that such a region alone cuts off (the tip of a thin tube
+    /// beyond a crossing) is then kept too, attached through the strip, instead of being
+    /// removed with the region. Default false.
     pub bridge_handles: bool,
 }
 
@@ -1179,8 +1181,9 @@ impl State {
     /// Grow a region of faces to remove until removing it creates no pinched vertex (a vertex
     /// whose remaining faces form more fans than before) and cuts off no island (an
     /// edge-connected piece of remaining faces smaller than the largest one left of the same
-    /// piece, and at most a quarter of it).
-    fn clean_region(&self, removed: &mut [bool], vf: &VertexFaces) {
+    /// piece, and at most a quarter of it). With `bridge_handles`, an island that an annulus
+    /// region will keep attached through its strip is not one ([`State::bridged_islands`]).
+    fn clean_region(&self, removed: &mut [bool], vf: &VertexFaces, bridge_handles: bool) {
         let nf = self.faces.len();
         let fans = |v: u32, keep: &dyn Fn(u32) -> bool| -> usize {
             let around: Vec<u32> = vf
@@ -1254,20 +1257,88 @@ impl State {
                     }
                 }
             }
+            let island = |f: usize| {
+                let (big, id) = largest[&pieces_before[f]];
+                keep[f] && pieces[f] != id && 4 * size[&pieces[f]] <= big
+            };
+            // (an island that a bridged annulus will keep attached stays)
+            let attached = if bridge_handles && (0..nf).any(island) {
+                self.bridged_islands(removed, &pieces)
+            } else {
+                BTreeSet::new()
+            };
             for f in 0..nf {
-                if keep[f] {
-                    let (big, id) = largest[&pieces_before[f]];
-                    let mine = size[&pieces[f]];
-                    if pieces[f] != id && 4 * mine <= big {
-                        removed[f] = true;
-                        grew = true;
-                    }
+                if island(f) && !attached.contains(&pieces[f]) {
+                    removed[f] = true;
+                    grew = true;
                 }
             }
             if !grew {
                 break;
             }
         }
+    }
+
+    /// The kept pieces (ids of `pieces`, the edge-connected pieces of the faces not `removed`)
+    /// that touch exactly one removed region, an annulus ([`annulus_rims`]) with one rim loop
+    /// in the piece and the other outside it: the strip that refills the annulus keeps the
+    /// piece attached, as it was (the tip of a thin tube beyond a crossing), where the hole
+    /// filling would cut it off.
+    fn bridged_islands(&self, removed: &[bool], pieces: &[u32]) -> BTreeSet<u32> {
+        let regions = vertex_pieces(&self.faces, removed, self.positions.len());
+        let mut by_region: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
+        for (f, &r) in regions.iter().enumerate() {
+            if r != NONE {
+                by_region.entry(r).or_default().push(f as u32);
+            }
+        }
+        // the region of every vertex of a removed face, and the kept pieces at every vertex
+        let mut region_at: HashMap<u32, u32> = HashMap::new();
+        for (f, &r) in regions.iter().enumerate() {
+            if r != NONE {
+                for &v in &self.faces[f] {
+                    region_at.insert(v, r);
+                }
+            }
+        }
+        let mut touches: BTreeMap<u32, BTreeSet<u32>> = BTreeMap::new();
+        let mut piece_at: HashMap<u32, BTreeSet<u32>> = HashMap::new();
+        for (f, &p) in pieces.iter().enumerate() {
+            if p == NONE {
+                continue;
+            }
+            for &v in &self.faces[f] {
+                if let Some(&r) = region_at.get(&v) {
+                    touches.entry(p).or_default().insert(r);
+                    piece_at.entry(v).or_default().insert(p);
+                }
+            }
+        }
+        let mut out = BTreeSet::new();
+        for (p, rs) in touches {
+            let &[r] = rs.iter().copied().collect::<Vec<u32>>().as_slice() else {
+                continue;
+            };
+            let Some([a, b]) = annulus_rims(&self.faces, &by_region[&r], &self.input_boundary)
+            else {
+                continue;
+            };
+            let inside = |lp: &[u32]| {
+                lp.iter().all(|v| {
+                    piece_at
+                        .get(v)
+                        .is_some_and(|s| s.len() == 1 && s.contains(&p))
+                })
+            };
+            let outside = |lp: &[u32]| {
+                lp.iter()
+                    .all(|v| piece_at.get(v).is_some_and(|s| !s.contains(&p)))
+            };
+            if (inside(&a) && outside(&b)) || (inside(&b) && outside(&a)) {
+                out.insert(p);
+            }
+        }
+        out
     }
 
     /// Remove the intersecting faces of `intra` (and the pending faces) with their rings and
@@ -1339,7 +1410,7 @@ impl State {
         // region too large for its component falls back to its intersecting faces alone; when
         // that is still too large it is left and its intersecting faces are given up.
         let mut removed: Vec<bool> = (0..nf).map(|f| budget[f] >= 0).collect();
-        self.clean_region(&mut removed, vf);
+        self.clean_region(&mut removed, vf, options.bridge_handles);
         let mut comp_faces = vec![0usize; self.comp_sign.len()];
         for f in 0..nf as u32 {
             comp_faces[self.face_comp(f) as usize] += 1;
@@ -1375,7 +1446,7 @@ impl State {
                 }
             }
             if attempt == 0 {
-                self.clean_region(&mut removed, vf);
+                self.clean_region(&mut removed, vf, options.bridge_handles);
             }
         }
         // The budget over all rounds, region by region in order.
@@ -1832,59 +1903,16 @@ fn annulus_strips(
         }
     }
     'region: for (_, fs) in by_region {
-        let mut half: HashSet<(u32, u32)> = HashSet::new();
-        let mut verts: BTreeSet<u32> = BTreeSet::new();
-        for &f in &fs {
-            let t = faces[f as usize];
-            for k in 0..3 {
-                half.insert((t[k], t[(k + 1) % 3]));
-                verts.insert(t[k]);
-            }
-        }
-        let edges: HashSet<u64> = half.iter().map(|&(a, b)| edge_key(a, b)).collect();
-        let euler = verts.len() as i64 - edges.len() as i64 + fs.len() as i64;
-        if euler != 0 {
+        let Some([p, q]) = annulus_rims(faces, &fs, input_boundary) else {
             continue;
-        }
-        let mut next: HashMap<u32, u32> = HashMap::new();
-        for &(a, b) in &half {
-            if half.contains(&(b, a)) {
-                continue;
-            }
-            if input_boundary.contains(&edge_key(a, b)) || next.insert(a, b).is_some() {
-                continue 'region;
-            }
-        }
-        let mut starts: Vec<u32> = next.keys().copied().collect();
-        starts.sort_unstable();
-        let mut seen: HashSet<u32> = HashSet::new();
-        let mut loops: Vec<Vec<u32>> = Vec::new();
-        for s in starts {
-            if seen.contains(&s) {
-                continue;
-            }
-            let mut lp = vec![s];
-            seen.insert(s);
-            let mut v = s;
-            loop {
-                let Some(&w) = next.get(&v) else {
-                    continue 'region;
-                };
-                if w == s {
-                    break;
-                }
-                if !seen.insert(w) {
-                    continue 'region;
-                }
-                lp.push(w);
-                v = w;
-            }
-            loops.push(lp);
-        }
-        if loops.len() != 2 {
-            continue;
-        }
-        let (p, q) = (&loops[0], &loops[1]);
+        };
+        let next: HashMap<u32, u32> = p
+            .iter()
+            .zip(p.iter().cycle().skip(1))
+            .chain(q.iter().zip(q.iter().cycle().skip(1)))
+            .map(|(&a, &b)| (a, b))
+            .collect();
+        let (p, q) = (&p, &q);
         let (n, m) = (p.len(), q.len());
         let at = |v: u32| positions[v as usize];
         let j0 = (0..m)
@@ -1940,6 +1968,67 @@ fn annulus_strips(
         strips.push(strip);
     }
     strips
+}
+
+/// The two rim loops of the region `fs` (faces of `faces`) when it is an annulus: its rim (the
+/// halfedges of its faces whose twins are not in it) forms two vertex-disjoint loops, each in
+/// the order of its halfedges, none on the input's own boundary, and its Euler characteristic
+/// is 0. `None` for any other region (a disc, a pinched rim, more holes).
+fn annulus_rims(
+    faces: &[[u32; 3]],
+    fs: &[u32],
+    input_boundary: &HashSet<u64>,
+) -> Option<[Vec<u32>; 2]> {
+    let mut half: HashSet<(u32, u32)> = HashSet::new();
+    let mut verts: BTreeSet<u32> = BTreeSet::new();
+    for &f in fs {
+        let t = faces[f as usize];
+        for k in 0..3 {
+            half.insert((t[k], t[(k + 1) % 3]));
+            verts.insert(t[k]);
+        }
+    }
+    let edges: HashSet<u64> = half.iter().map(|&(a, b)| edge_key(a, b)).collect();
+    let euler = verts.len() as i64 - edges.len() as i64 + fs.len() as i64;
+    if euler != 0 {
+        return None;
+    }
+    let mut next: HashMap<u32, u32> = HashMap::new();
+    for &(a, b) in &half {
+        if half.contains(&(b, a)) {
+            continue;
+        }
+        if input_boundary.contains(&edge_key(a, b)) || next.insert(a, b).is_some() {
+            return None;
+        }
+    }
+    let mut starts: Vec<u32> = next.keys().copied().collect();
+    starts.sort_unstable();
+    let mut seen: HashSet<u32> = HashSet::new();
+    let mut loops: Vec<Vec<u32>> = Vec::new();
+    for s in starts {
+        if seen.contains(&s) {
+            continue;
+        }
+        let mut lp = vec![s];
+        seen.insert(s);
+        let mut v = s;
+        loop {
+            let &w = next.get(&v)?;
+            if w == s {
+                break;
+            }
+            if !seen.insert(w) {
+                return None;
+            }
+            lp.push(w);
+            v = w;
+        }
+        loops.push(lp);
+    }
+    let q = loops.pop()?;
+    let p = loops.pop()?;
+    loops.is_empty().then_some([p, q])
 }
 
 /// Vertex-connected pieces of the faces marked in `keep`: the smallest face id of its piece
