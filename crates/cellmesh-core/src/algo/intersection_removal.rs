@@ -1912,43 +1912,11 @@ fn annulus_strips(
             .chain(q.iter().zip(q.iter().cycle().skip(1)))
             .map(|(&a, &b)| (a, b))
             .collect();
-        let (p, q) = (&p, &q);
-        let (n, m) = (p.len(), q.len());
-        let at = |v: u32| positions[v as usize];
-        let j0 = (0..m)
-            .min_by(|&a, &b| {
-                dist(at(p[0]), at(q[a]))
-                    .total_cmp(&dist(at(p[0]), at(q[b])))
-                    .then(a.cmp(&b))
-            })
-            .expect("a loop has vertices");
-        // P forward, Q backward: the two rims of an oriented annulus run opposite ways
-        let (mut i, mut j) = (0usize, j0);
-        let (mut a, mut b) = (0usize, 0usize);
         let marker = markers[fs[0] as usize];
-        let mut strip = Vec::with_capacity(n + m);
-        while a < n || b < m {
-            let (pi, pn) = (p[i % n], p[(i + 1) % n]);
-            let (qj, qp) = (q[j % m], q[(j + m - 1) % m]);
-            // (the zip starts with a step on P and makes a step on Q before its last step on P,
-            // so that it never uses the first diagonal p0-q again before closing on it)
-            let shorter = dist(at(pn), at(qj)) <= dist(at(pi), at(qp));
-            let advance_p = a == 0 || b == m || (a < n && !(a + 1 == n && b == 0) && shorter);
-            let t = if advance_p {
-                i += 1;
-                a += 1;
-                [pi, pn, qj]
-            } else {
-                j = (j + m - 1) % m;
-                b += 1;
-                [qp, qj, pi]
-            };
-            let [x, y, z] = t.map(at);
-            if norm(cross(sub(y, x), sub(z, x))) <= 0.0 {
-                continue 'region;
-            }
-            strip.push((t, marker));
-        }
+        let Some(strip) = zip_rims(&p, &q, positions) else {
+            continue;
+        };
+        let strip: Vec<([u32; 3], i32)> = strip.into_iter().map(|t| (t, marker)).collect();
         // the strip must be a manifold annulus glued to the kept faces along the rims only: each
         // new edge twice (both ways) and not an edge of a kept face already
         let mut strip_half: HashSet<(u32, u32)> = HashSet::new();
@@ -1968,6 +1936,52 @@ fn annulus_strips(
         strips.push(strip);
     }
     strips
+}
+
+/// The strip of `p.len() + q.len()` triangles that zips rim loop `p` (forward) to rim loop `q`
+/// (backward: the two rims of an oriented annulus run opposite ways), from `p[0]` and the
+/// vertex of `q` nearest to it, each step along the rim whose new diagonal is the shorter;
+/// `None` when a triangle is degenerate. Every diagonal is used once: the zip starts with a
+/// step on P, makes a step on Q before its last step on P, and a step on P between its first
+/// and its last step on Q (all steps of one rim at one vertex of the other would come back to
+/// the first diagonal and wrap that rim in a fan, used twice).
+fn zip_rims(p: &[u32], q: &[u32], positions: &[Vec3]) -> Option<Vec<[u32; 3]>> {
+    let (n, m) = (p.len(), q.len());
+    let at = |v: u32| positions[v as usize];
+    let j0 = (0..m).min_by(|&a, &b| {
+        dist(at(p[0]), at(q[a]))
+            .total_cmp(&dist(at(p[0]), at(q[b])))
+            .then(a.cmp(&b))
+    })?;
+    let (mut i, mut j) = (0usize, j0);
+    let (mut a, mut b) = (0usize, 0usize);
+    // the step on P at which the first step on Q was made
+    let mut first_q: Option<usize> = None;
+    let mut strip = Vec::with_capacity(n + m);
+    while a < n || b < m {
+        let (pi, pn) = (p[i % n], p[(i + 1) % n]);
+        let (qj, qp) = (q[j % m], q[(j + m - 1) % m]);
+        let shorter = dist(at(pn), at(qj)) <= dist(at(pi), at(qp));
+        let wraps_q = b + 1 == m && first_q == Some(a);
+        let advance_p =
+            a == 0 || b == m || (a < n && !(a + 1 == n && b == 0) && (shorter || wraps_q));
+        let t = if advance_p {
+            i += 1;
+            a += 1;
+            [pi, pn, qj]
+        } else {
+            first_q.get_or_insert(a);
+            j = (j + m - 1) % m;
+            b += 1;
+            [qp, qj, pi]
+        };
+        let [x, y, z] = t.map(at);
+        if norm(cross(sub(y, x), sub(z, x))) <= 0.0 {
+            return None;
+        }
+        strip.push(t);
+    }
+    Some(strip)
 }
 
 /// The two rim loops of the region `fs` (faces of `faces`) when it is an annulus: its rim (the
@@ -2180,4 +2194,43 @@ fn trace(
         x = add(x, scale(dir, step));
     }
     None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A square rim P (0..4) and a tiny triangle rim Q (4..7) above P's vertex 2: every diagonal
+    /// from vertex 2 to Q is the shorter one, so zipping by length alone makes all three steps
+    /// on Q at vertex 2 and uses the diagonal 2-q twice.
+    #[test]
+    fn a_zip_never_wraps_one_rim_around_a_vertex_of_the_other() {
+        let mut positions: Vec<Vec3> = vec![
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [-1.0, 0.0, 0.0],
+            [0.0, -1.0, 0.0],
+        ];
+        for k in 0..3 {
+            let a = std::f64::consts::TAU * k as f64 / 3.0;
+            positions.push([-1.0 + 0.05 * a.cos(), 0.05 * a.sin(), 0.3]);
+        }
+        let (p, q) = ([0u32, 1, 2, 3], [4u32, 5, 6]);
+        let strip = zip_rims(&p, &q, &positions).expect("no degenerate triangle");
+        assert_eq!(strip.len(), p.len() + q.len());
+        let mut half: HashSet<(u32, u32)> = HashSet::new();
+        for t in &strip {
+            for k in 0..3 {
+                assert!(half.insert((t[k], t[(k + 1) % 3])), "{strip:?}");
+            }
+        }
+        let rim: HashSet<(u32, u32)> = [&p[..], &q[..]]
+            .iter()
+            .flat_map(|lp| (0..lp.len()).map(|k| (lp[k], lp[(k + 1) % lp.len()])))
+            .collect();
+        for &(x, y) in &half {
+            assert!(rim.contains(&(x, y)) || half.contains(&(y, x)), "{strip:?}");
+        }
+        assert!(rim.iter().all(|e| half.contains(e)));
+    }
 }
