@@ -130,7 +130,9 @@ pub struct IntersectionRemovalOptions {
     pub fill: FillHolesOptions,
     /// A removed region that is an annulus (two rim loops, Euler characteristic 0: a handle runs
     /// through it) is re-triangulated as a strip between its two loops, not as two discs that
-    /// would cut the handle. Default false.
+    /// would cut the handle. An island that such a region alone cuts off (the tip of a thin tube
+    /// beyond a crossing) is then kept too, attached through the strip, instead of being
+    /// removed with the region. Default false.
     pub bridge_handles: bool,
 }
 
@@ -1186,8 +1188,9 @@ impl State {
     /// Grow a region of faces to remove until removing it creates no pinched vertex (a vertex
     /// whose remaining faces form more fans than before) and cuts off no island (an
     /// edge-connected piece of remaining faces smaller than the largest one left of the same
-    /// piece, and at most a quarter of it).
-    fn clean_region(&self, removed: &mut [bool], vf: &VertexFaces) {
+    /// piece, and at most a quarter of it). With `bridge_handles`, an island that an annulus
+    /// region will keep attached through its strip is not one ([`State::bridged_islands`]).
+    fn clean_region(&self, removed: &mut [bool], vf: &VertexFaces, bridge_handles: bool) {
         let nf = self.faces.len();
         let fans = |v: u32, keep: &dyn Fn(u32) -> bool| -> usize {
             let around: Vec<u32> = vf
@@ -1261,20 +1264,88 @@ impl State {
                     }
                 }
             }
+            let island = |f: usize| {
+                let (big, id) = largest[&pieces_before[f]];
+                keep[f] && pieces[f] != id && 4 * size[&pieces[f]] <= big
+            };
+            // (an island that a bridged annulus will keep attached stays)
+            let attached = if bridge_handles && (0..nf).any(island) {
+                self.bridged_islands(removed, &pieces)
+            } else {
+                BTreeSet::new()
+            };
             for f in 0..nf {
-                if keep[f] {
-                    let (big, id) = largest[&pieces_before[f]];
-                    let mine = size[&pieces[f]];
-                    if pieces[f] != id && 4 * mine <= big {
-                        removed[f] = true;
-                        grew = true;
-                    }
+                if island(f) && !attached.contains(&pieces[f]) {
+                    removed[f] = true;
+                    grew = true;
                 }
             }
             if !grew {
                 break;
             }
         }
+    }
+
+    /// The kept pieces (ids of `pieces`, the edge-connected pieces of the faces not `removed`)
+    /// that touch exactly one removed region, an annulus ([`annulus_rims`]) with one rim loop
+    /// in the piece and the other outside it: the strip that refills the annulus keeps the
+    /// piece attached, as it was (the tip of a thin tube beyond a crossing), where the hole
+    /// filling would cut it off.
+    fn bridged_islands(&self, removed: &[bool], pieces: &[u32]) -> BTreeSet<u32> {
+        let regions = vertex_pieces(&self.faces, removed, self.positions.len());
+        let mut by_region: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
+        for (f, &r) in regions.iter().enumerate() {
+            if r != NONE {
+                by_region.entry(r).or_default().push(f as u32);
+            }
+        }
+        // the region of every vertex of a removed face, and the kept pieces at every vertex
+        let mut region_at: HashMap<u32, u32> = HashMap::new();
+        for (f, &r) in regions.iter().enumerate() {
+            if r != NONE {
+                for &v in &self.faces[f] {
+                    region_at.insert(v, r);
+                }
+            }
+        }
+        let mut touches: BTreeMap<u32, BTreeSet<u32>> = BTreeMap::new();
+        let mut piece_at: HashMap<u32, BTreeSet<u32>> = HashMap::new();
+        for (f, &p) in pieces.iter().enumerate() {
+            if p == NONE {
+                continue;
+            }
+            for &v in &self.faces[f] {
+                if let Some(&r) = region_at.get(&v) {
+                    touches.entry(p).or_default().insert(r);
+                    piece_at.entry(v).or_default().insert(p);
+                }
+            }
+        }
+        let mut out = BTreeSet::new();
+        for (p, rs) in touches {
+            let &[r] = rs.iter().copied().collect::<Vec<u32>>().as_slice() else {
+                continue;
+            };
+            let Some([a, b]) = annulus_rims(&self.faces, &by_region[&r], &self.input_boundary)
+            else {
+                continue;
+            };
+            let inside = |lp: &[u32]| {
+                lp.iter().all(|v| {
+                    piece_at
+                        .get(v)
+                        .is_some_and(|s| s.len() == 1 && s.contains(&p))
+                })
+            };
+            let outside = |lp: &[u32]| {
+                lp.iter()
+                    .all(|v| piece_at.get(v).is_some_and(|s| !s.contains(&p)))
+            };
+            if (inside(&a) && outside(&b)) || (inside(&b) && outside(&a)) {
+                out.insert(p);
+            }
+        }
+        out
     }
 
     /// Remove the intersecting faces of `intra` (and the pending faces) with their rings and
@@ -1346,7 +1417,7 @@ impl State {
         // region too large for its component falls back to its intersecting faces alone; when
         // that is still too large it is left and its intersecting faces are given up.
         let mut removed: Vec<bool> = (0..nf).map(|f| budget[f] >= 0).collect();
-        self.clean_region(&mut removed, vf);
+        self.clean_region(&mut removed, vf, options.bridge_handles);
         let mut comp_faces = vec![0usize; self.comp_sign.len()];
         for f in 0..nf as u32 {
             comp_faces[self.face_comp(f) as usize] += 1;
@@ -1382,7 +1453,7 @@ impl State {
                 }
             }
             if attempt == 0 {
-                self.clean_region(&mut removed, vf);
+                self.clean_region(&mut removed, vf, options.bridge_handles);
             }
         }
         // The budget over all rounds, region by region in order.
@@ -1839,95 +1910,20 @@ fn annulus_strips(
         }
     }
     'region: for (_, fs) in by_region {
-        let mut half: HashSet<(u32, u32)> = HashSet::new();
-        let mut verts: BTreeSet<u32> = BTreeSet::new();
-        for &f in &fs {
-            let t = faces[f as usize];
-            for k in 0..3 {
-                half.insert((t[k], t[(k + 1) % 3]));
-                verts.insert(t[k]);
-            }
-        }
-        let edges: HashSet<u64> = half.iter().map(|&(a, b)| edge_key(a, b)).collect();
-        let euler = verts.len() as i64 - edges.len() as i64 + fs.len() as i64;
-        if euler != 0 {
+        let Some([p, q]) = annulus_rims(faces, &fs, input_boundary) else {
             continue;
-        }
-        let mut next: HashMap<u32, u32> = HashMap::new();
-        for &(a, b) in &half {
-            if half.contains(&(b, a)) {
-                continue;
-            }
-            if input_boundary.contains(&edge_key(a, b)) || next.insert(a, b).is_some() {
-                continue 'region;
-            }
-        }
-        let mut starts: Vec<u32> = next.keys().copied().collect();
-        starts.sort_unstable();
-        let mut seen: HashSet<u32> = HashSet::new();
-        let mut loops: Vec<Vec<u32>> = Vec::new();
-        for s in starts {
-            if seen.contains(&s) {
-                continue;
-            }
-            let mut lp = vec![s];
-            seen.insert(s);
-            let mut v = s;
-            loop {
-                let Some(&w) = next.get(&v) else {
-                    continue 'region;
-                };
-                if w == s {
-                    break;
-                }
-                if !seen.insert(w) {
-                    continue 'region;
-                }
-                lp.push(w);
-                v = w;
-            }
-            loops.push(lp);
-        }
-        if loops.len() != 2 {
-            continue;
-        }
-        let (p, q) = (&loops[0], &loops[1]);
-        let (n, m) = (p.len(), q.len());
-        let at = |v: u32| positions[v as usize];
-        let j0 = (0..m)
-            .min_by(|&a, &b| {
-                dist(at(p[0]), at(q[a]))
-                    .total_cmp(&dist(at(p[0]), at(q[b])))
-                    .then(a.cmp(&b))
-            })
-            .expect("a loop has vertices");
-        // P forward, Q backward: the two rims of an oriented annulus run opposite ways
-        let (mut i, mut j) = (0usize, j0);
-        let (mut a, mut b) = (0usize, 0usize);
+        };
+        let next: HashMap<u32, u32> = p
+            .iter()
+            .zip(p.iter().cycle().skip(1))
+            .chain(q.iter().zip(q.iter().cycle().skip(1)))
+            .map(|(&a, &b)| (a, b))
+            .collect();
         let marker = markers[fs[0] as usize];
-        let mut strip = Vec::with_capacity(n + m);
-        while a < n || b < m {
-            let (pi, pn) = (p[i % n], p[(i + 1) % n]);
-            let (qj, qp) = (q[j % m], q[(j + m - 1) % m]);
-            // (the zip starts with a step on P and makes a step on Q before its last step on P,
-            // so that it never uses the first diagonal p0-q again before closing on it)
-            let shorter = dist(at(pn), at(qj)) <= dist(at(pi), at(qp));
-            let advance_p = a == 0 || b == m || (a < n && !(a + 1 == n && b == 0) && shorter);
-            let t = if advance_p {
-                i += 1;
-                a += 1;
-                [pi, pn, qj]
-            } else {
-                j = (j + m - 1) % m;
-                b += 1;
-                [qp, qj, pi]
-            };
-            let [x, y, z] = t.map(at);
-            if norm(cross(sub(y, x), sub(z, x))) <= 0.0 {
-                continue 'region;
-            }
-            strip.push((t, marker));
-        }
+        let Some(strip) = zip_rims(&p, &q, positions) else {
+            continue;
+        };
+        let strip: Vec<([u32; 3], i32)> = strip.into_iter().map(|t| (t, marker)).collect();
         // the strip must be a manifold annulus glued to the kept faces along the rims only: each
         // new edge twice (both ways) and not an edge of a kept face already
         let mut strip_half: HashSet<(u32, u32)> = HashSet::new();
@@ -1947,6 +1943,113 @@ fn annulus_strips(
         strips.push(strip);
     }
     strips
+}
+
+/// The strip of `p.len() + q.len()` triangles that zips rim loop `p` (forward) to rim loop `q`
+/// (backward: the two rims of an oriented annulus run opposite ways), from `p[0]` and the
+/// vertex of `q` nearest to it, each step along the rim whose new diagonal is the shorter;
+/// `None` when a triangle is degenerate. Every diagonal is used once: the zip starts with a
+/// step on P, makes a step on Q before its last step on P, and a step on P between its first
+/// and its last step on Q (all steps of one rim at one vertex of the other would come back to
+/// the first diagonal and wrap that rim in a fan, used twice).
+fn zip_rims(p: &[u32], q: &[u32], positions: &[Vec3]) -> Option<Vec<[u32; 3]>> {
+    let (n, m) = (p.len(), q.len());
+    let at = |v: u32| positions[v as usize];
+    let j0 = (0..m).min_by(|&a, &b| {
+        dist(at(p[0]), at(q[a]))
+            .total_cmp(&dist(at(p[0]), at(q[b])))
+            .then(a.cmp(&b))
+    })?;
+    let (mut i, mut j) = (0usize, j0);
+    let (mut a, mut b) = (0usize, 0usize);
+    // the step on P at which the first step on Q was made
+    let mut first_q: Option<usize> = None;
+    let mut strip = Vec::with_capacity(n + m);
+    while a < n || b < m {
+        let (pi, pn) = (p[i % n], p[(i + 1) % n]);
+        let (qj, qp) = (q[j % m], q[(j + m - 1) % m]);
+        let shorter = dist(at(pn), at(qj)) <= dist(at(pi), at(qp));
+        let wraps_q = b + 1 == m && first_q == Some(a);
+        let advance_p =
+            a == 0 || b == m || (a < n && !(a + 1 == n && b == 0) && (shorter || wraps_q));
+        let t = if advance_p {
+            i += 1;
+            a += 1;
+            [pi, pn, qj]
+        } else {
+            first_q.get_or_insert(a);
+            j = (j + m - 1) % m;
+            b += 1;
+            [qp, qj, pi]
+        };
+        let [x, y, z] = t.map(at);
+        if norm(cross(sub(y, x), sub(z, x))) <= 0.0 {
+            return None;
+        }
+        strip.push(t);
+    }
+    Some(strip)
+}
+
+/// The two rim loops of the region `fs` (faces of `faces`) when it is an annulus: its rim (the
+/// halfedges of its faces whose twins are not in it) forms two vertex-disjoint loops, each in
+/// the order of its halfedges, none on the input's own boundary, and its Euler characteristic
+/// is 0. `None` for any other region (a disc, a pinched rim, more holes).
+fn annulus_rims(
+    faces: &[[u32; 3]],
+    fs: &[u32],
+    input_boundary: &HashSet<u64>,
+) -> Option<[Vec<u32>; 2]> {
+    let mut half: HashSet<(u32, u32)> = HashSet::new();
+    let mut verts: BTreeSet<u32> = BTreeSet::new();
+    for &f in fs {
+        let t = faces[f as usize];
+        for k in 0..3 {
+            half.insert((t[k], t[(k + 1) % 3]));
+            verts.insert(t[k]);
+        }
+    }
+    let edges: HashSet<u64> = half.iter().map(|&(a, b)| edge_key(a, b)).collect();
+    let euler = verts.len() as i64 - edges.len() as i64 + fs.len() as i64;
+    if euler != 0 {
+        return None;
+    }
+    let mut next: HashMap<u32, u32> = HashMap::new();
+    for &(a, b) in &half {
+        if half.contains(&(b, a)) {
+            continue;
+        }
+        if input_boundary.contains(&edge_key(a, b)) || next.insert(a, b).is_some() {
+            return None;
+        }
+    }
+    let mut starts: Vec<u32> = next.keys().copied().collect();
+    starts.sort_unstable();
+    let mut seen: HashSet<u32> = HashSet::new();
+    let mut loops: Vec<Vec<u32>> = Vec::new();
+    for s in starts {
+        if seen.contains(&s) {
+            continue;
+        }
+        let mut lp = vec![s];
+        seen.insert(s);
+        let mut v = s;
+        loop {
+            let &w = next.get(&v)?;
+            if w == s {
+                break;
+            }
+            if !seen.insert(w) {
+                return None;
+            }
+            lp.push(w);
+            v = w;
+        }
+        loops.push(lp);
+    }
+    let q = loops.pop()?;
+    let p = loops.pop()?;
+    loops.is_empty().then_some([p, q])
 }
 
 /// Vertex-connected pieces of the faces marked in `keep`: the smallest face id of its piece
@@ -2098,4 +2201,43 @@ fn trace(
         x = add(x, scale(dir, step));
     }
     None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A square rim P (0..4) and a tiny triangle rim Q (4..7) above P's vertex 2: every diagonal
+    /// from vertex 2 to Q is the shorter one, so zipping by length alone makes all three steps
+    /// on Q at vertex 2 and uses the diagonal 2-q twice.
+    #[test]
+    fn a_zip_never_wraps_one_rim_around_a_vertex_of_the_other() {
+        let mut positions: Vec<Vec3> = vec![
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [-1.0, 0.0, 0.0],
+            [0.0, -1.0, 0.0],
+        ];
+        for k in 0..3 {
+            let a = std::f64::consts::TAU * k as f64 / 3.0;
+            positions.push([-1.0 + 0.05 * a.cos(), 0.05 * a.sin(), 0.3]);
+        }
+        let (p, q) = ([0u32, 1, 2, 3], [4u32, 5, 6]);
+        let strip = zip_rims(&p, &q, &positions).expect("no degenerate triangle");
+        assert_eq!(strip.len(), p.len() + q.len());
+        let mut half: HashSet<(u32, u32)> = HashSet::new();
+        for t in &strip {
+            for k in 0..3 {
+                assert!(half.insert((t[k], t[(k + 1) % 3])), "{strip:?}");
+            }
+        }
+        let rim: HashSet<(u32, u32)> = [&p[..], &q[..]]
+            .iter()
+            .flat_map(|lp| (0..lp.len()).map(|k| (lp[k], lp[(k + 1) % lp.len()])))
+            .collect();
+        for &(x, y) in &half {
+            assert!(rim.contains(&(x, y)) || half.contains(&(y, x)), "{strip:?}");
+        }
+        assert!(rim.iter().all(|e| half.contains(e)));
+    }
 }
