@@ -1264,9 +1264,12 @@ impl State {
                     }
                 }
             }
+            // (only kept faces have an entry in `largest`)
             let island = |f: usize| {
-                let (big, id) = largest[&pieces_before[f]];
-                keep[f] && pieces[f] != id && 4 * size[&pieces[f]] <= big
+                keep[f] && {
+                    let (big, id) = largest[&pieces_before[f]];
+                    pieces[f] != id && 4 * size[&pieces[f]] <= big
+                }
             };
             // (an island that a bridged annulus will keep attached stays)
             let attached = if bridge_handles && (0..nf).any(island) {
