@@ -410,21 +410,28 @@ fn folded_torus() -> SurfaceMesh {
     m
 }
 
+/// `remove_self_intersections` with `bridge_handles`, checked to leave a closed oriented
+/// manifold that crosses nowhere; the output, its analysis and the report.
+fn remove_keeping_handles(m: &SurfaceMesh) -> (SurfaceMesh, Analysis, IntersectionRemovalReport) {
+    let keep = IntersectionRemovalOptions {
+        bridge_handles: true,
+        ..IntersectionRemovalOptions::default()
+    };
+    let (out, report) = remove_self_intersections(m, &keep).unwrap();
+    assert_eq!(report.pairs_after, 0);
+    assert!(self_intersecting_pairs(&out).is_empty());
+    let a = analyze(&out).unwrap();
+    assert!(a.is_closed_oriented_manifold());
+    (out, a, report)
+}
+
 #[test]
 fn a_fold_across_a_handle_is_refilled_as_a_strip_when_handles_are_kept() {
     let m = folded_torus();
     assert!(!self_intersecting_pairs(&m).is_empty());
     let before = analyze(&m).unwrap().betti;
     assert_eq!(before, Ok([1, 2, 1]));
-    let keep = IntersectionRemovalOptions {
-        bridge_handles: true,
-        ..IntersectionRemovalOptions::default()
-    };
-    let (out, report) = remove_self_intersections(&m, &keep).unwrap();
-    assert_eq!(report.pairs_after, 0);
-    assert!(self_intersecting_pairs(&out).is_empty());
-    let a = analyze(&out).unwrap();
-    assert!(a.is_closed_oriented_manifold());
+    let (_, a, report) = remove_keeping_handles(&m);
     assert_eq!(a.betti, before, "the handle is kept");
     assert_eq!(report.betti_after, report.betti_before);
     // the default refills the band with two patches, which cut the handle
@@ -477,15 +484,7 @@ fn a_fold_near_the_tip_of_a_tube_keeps_the_tip_when_handles_are_kept() {
     assert!(a.is_closed_oriented_manifold() && v0 > 0.0);
     assert!(!self_intersecting_pairs(&m).is_empty());
     let tip = |m: &SurfaceMesh| m.positions.iter().map(|p| p[0]).fold(f64::MIN, f64::max);
-    let keep = IntersectionRemovalOptions {
-        bridge_handles: true,
-        ..IntersectionRemovalOptions::default()
-    };
-    let (out, report) = remove_self_intersections(&m, &keep).unwrap();
-    assert_eq!(report.pairs_after, 0);
-    assert!(self_intersecting_pairs(&out).is_empty());
-    let b = analyze(&out).unwrap();
-    assert!(b.is_closed_oriented_manifold());
+    let (out, b, _) = remove_keeping_handles(&m);
     assert_eq!(b.betti, Ok([1, 0, 1]));
     // the tip beyond the fold is kept (the strip refilling the band around the tube keeps it
     // attached), so is the volume

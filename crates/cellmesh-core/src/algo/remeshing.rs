@@ -882,17 +882,20 @@ fn shape_refill(
     rounds: usize,
 ) -> ((SurfaceMesh, usize), usize) {
     use crate::algo::smoothing::{smooth, SmoothOptions};
+    // `fixed` as it is, with its crossing pairs
+    let unshaped = |fixed: SurfaceMesh| {
+        let pairs = self_intersecting_pairs(&fixed).len();
+        ((fixed, 0), pairs)
+    };
     let n_before = count_thin(&fixed, min_angle);
     if n_before == 0 {
-        let pairs = self_intersecting_pairs(&fixed).len();
-        return ((fixed, 0), pairs);
+        return unshaped(fixed);
     }
     let old = OldFaces::of(before);
     let before = &old;
     let mask = refill_mask(before, &fixed);
     if !mask.iter().any(|&m| m) {
-        let pairs = self_intersecting_pairs(&fixed).len();
-        return ((fixed, 0), pairs);
+        return unshaped(fixed);
     }
     let smoothed = |m: &SurfaceMesh, mask: Vec<bool>| {
         let options = SmoothOptions {
@@ -904,8 +907,7 @@ fn shape_refill(
         smooth(m, &options).ok().map(|x| x.0)
     };
     let Some(first) = smoothed(&fixed, mask) else {
-        let pairs = self_intersecting_pairs(&fixed).len();
-        return ((fixed, 0), pairs);
+        return unshaped(fixed);
     };
     let mut last = None;
     let mut cur_thin = count_thin(&first, min_angle);
@@ -941,8 +943,7 @@ fn shape_refill(
             return ((m, n_before - n), 0);
         }
     }
-    let pairs = self_intersecting_pairs(&fixed).len();
-    ((fixed, 0), pairs)
+    unshaped(fixed)
 }
 
 /// One remeshing run at target length `target`: main rounds, smoothing, the angle pass and the
@@ -961,12 +962,7 @@ fn attempt(
 ) -> Result<(Candidate, bool, usize)> {
     let mut watch = Stopwatch::start();
     let input = Input::new(mesh, table, options, target, tolerance, creases)?;
-    // the working mesh carries region ids as face markers
-    let mut regioned = mesh.clone();
-    regioned.markers = input.region.iter().map(|&r| r as i32).collect();
-    let hm = HalfedgeMesh::from_surface(&regioned)?;
-    drop(regioned);
-    let mut st = State::new(hm, &input, target, options.min_angle);
+    let mut st = State::for_input(&input, target, options.min_angle)?;
     // hard bounds: a floor on the local length (L / 8, and a fifth of the mean input edge length
     // around each input vertex, never above L) and a cap on the number of faces
     let global_floor = target / 8.0;
@@ -2439,6 +2435,14 @@ impl State {
         }
     }
 
+    /// The working state on the input mesh, which carries region ids as face markers.
+    fn for_input(input: &Input, target: f64, min_angle_exempt: f64) -> Result<Self> {
+        let mut regioned = input.mesh.clone();
+        regioned.markers = input.region.iter().map(|&r| r as i32).collect();
+        let hm = HalfedgeMesh::from_surface(&regioned)?;
+        Ok(State::new(hm, input, target, min_angle_exempt))
+    }
+
     fn grow(&mut self) {
         let nv = self.hm.vertex_capacity();
         self.corner.resize(nv, false);
@@ -3030,12 +3034,17 @@ impl State {
                 let mut stop = self.hm.is_boundary_vertex(v);
                 for g in self.hm.outgoing_halfedges(v) {
                     n += 1;
-                    stop |= self.edge_curve[g.edge().idx()] != NONE
-                        || self.hm.is_boundary_edge(g.edge());
+                    stop |= self.sector_stop(g);
                 }
                 (n, !stop)
             })
             .unzip()
+    }
+
+    /// Whether halfedge `h`'s edge bounds a sector of the fan around its origin (a constrained
+    /// curve or an open rim; see [`Self::sector`]).
+    fn sector_stop(&self, h: HalfedgeId) -> bool {
+        self.edge_curve[h.edge().idx()] != NONE || self.hm.is_boundary_edge(h.edge())
     }
 
     /// [`Self::flip_valence_gain`], with the valences and plain vertices of
@@ -3053,14 +3062,15 @@ impl State {
         at.iter()
             .map(|&(g, delta)| {
                 let x = self.hm.from_vertex(g);
-                if let Some((valence, plain)) = cache {
-                    if plain[x.idx()] {
-                        let val = valence[x.idx()] as i64;
-                        return ((val + delta - 6).pow(2) - (val - 6).pow(2)) as f64;
-                    }
-                }
-                let val = self.hm.valence(x) as i64;
+                let cached = cache.filter(|(_, plain)| plain[x.idx()]);
+                let val = match cached {
+                    Some((valence, _)) => valence[x.idx()] as i64,
+                    None => self.hm.valence(x) as i64,
+                };
                 let plain = |tgt: i64| ((val + delta - tgt).pow(2) - (val - tgt).pow(2)) as f64;
+                if cached.is_some() {
+                    return plain(6);
+                }
                 if self.hm.is_boundary_vertex(x) {
                     return plain(4);
                 }
@@ -3084,9 +3094,7 @@ impl State {
     /// from `g`'s face around `v` without crossing a constrained curve; `None` when that is the
     /// whole fan (no curve through `v`).
     fn sector(&self, g: HalfedgeId) -> Option<(usize, f64)> {
-        let stops = |x: HalfedgeId| {
-            self.edge_curve[x.edge().idx()] != NONE || self.hm.is_boundary_edge(x.edge())
-        };
+        let stops = |x: HalfedgeId| self.sector_stop(x);
         // the first curve edge counter-clockwise from g (no angle is measured at a vertex off
         // every curve: most vertices, whose fan is walked once)
         let mut last = g;
@@ -3244,7 +3252,7 @@ impl State {
         // undo moves that fold faces; after the first check of every face with a moved vertex,
         // only faces at a vertex just put back can change their answer
         let nf = self.hm.face_capacity();
-        let cos_guard = self.guard_angle.map(|g| g.to_radians().cos());
+        let guard = self.guard_angle.map(|g| (g, g.to_radians().cos()));
         let mut candidates: Option<Vec<u32>> = None;
         for _ in 0..10 {
             let this = &*self;
@@ -3264,8 +3272,8 @@ impl State {
                 if a <= 1e-12 * b || dot(n_new, n_old) < 0.2 * a * b {
                     return true;
                 }
-                match (this.guard_angle, cos_guard) {
-                    (Some(g), Some(cg)) => {
+                match guard {
+                    Some((g, cg)) => {
                         // every angle clearly above the guard (its cosine below the guard's
                         // by far more than rounding): no need for the exact angles
                         if smallest_angle_cos(&this.hm.face_triangle(f)) < cg - 1e-9 {
@@ -3274,7 +3282,7 @@ impl State {
                         let now = this.face_min_angle(f);
                         now < g && now < min_angle(t[0], t[1], t[2])
                     }
-                    _ => false,
+                    None => false,
                 }
             };
             let folded: Vec<u32> = match &candidates {
@@ -4392,10 +4400,7 @@ mod tests {
         let mesh = shapes::icosphere(1.0, 3);
         let table = EdgeTable::of(&mesh);
         let input = Input::new(&mesh, &table, &RemeshOptions::default(), 0.1, 0.05, &[]).unwrap();
-        let mut regioned = mesh.clone();
-        regioned.markers = input.region.iter().map(|&r| r as i32).collect();
-        let hm = HalfedgeMesh::from_surface(&regioned).unwrap();
-        let mut st = State::new(hm, &input, 0.1, 30.0);
+        let mut st = State::for_input(&input, 0.1, 30.0).unwrap();
         st.floor = vec![0.0; mesh.n_vertices()];
         st.activate_around(&[0], 2);
         let inactive: Vec<VertexId> = (0..mesh.n_vertices() as u32)
@@ -4445,10 +4450,7 @@ mod tests {
             .collect();
         let table = EdgeTable::of(&mesh);
         let input = Input::new(&mesh, &table, &RemeshOptions::default(), 0.3, 0.05, &[]).unwrap();
-        let mut regioned = mesh.clone();
-        regioned.markers = input.region.iter().map(|&r| r as i32).collect();
-        let hm = HalfedgeMesh::from_surface(&regioned).unwrap();
-        let st = State::new(hm, &input, 0.3, 30.0);
+        let st = State::for_input(&input, 0.3, 30.0).unwrap();
         let (valence, plain) = st.valence_cache();
         assert!(plain.iter().any(|&p| p) && plain.iter().any(|&p| !p));
         let mut free = 0;
@@ -4481,8 +4483,7 @@ mod tests {
         let mesh = SurfaceMesh::new(positions, faces).unwrap();
         let table = EdgeTable::of(&mesh);
         let input = Input::new(&mesh, &table, &RemeshOptions::default(), 1.0, 0.05, &[]).unwrap();
-        let hm = HalfedgeMesh::from_surface(&mesh).unwrap();
-        let st = State::new(hm, &input, 1.0, 30.0);
+        let st = State::for_input(&input, 1.0, 30.0).unwrap();
         let p = mesh.positions[0];
         let q = st.angle_energy_step(VertexId(0), [0.0, 0.0, 1.0], p, None);
         assert!(st.angle_energy(VertexId(0), q) < st.angle_energy(VertexId(0), p));
