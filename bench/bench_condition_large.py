@@ -88,6 +88,9 @@ def main(argv=None) -> None:
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--save", default="", help="directory to write repaired.ply and out.ply into (for the judge)")
     a = ap.parse_args(argv)
+    if a.save:
+        a.save = str(Path(a.save).resolve())
+        Path(a.save).mkdir(parents=True, exist_ok=True)
     tmp = tempfile.TemporaryDirectory()
     if a.input == "golgi":
         if not GOLGI.exists():

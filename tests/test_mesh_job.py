@@ -156,6 +156,40 @@ def test_label_surface_too_fine_for_the_automatic_length_is_conditioned_at_its_o
     assert surf["target_edge_length"] < 2.5
 
 
+def test_label_surface_below_the_bar_at_the_automatic_length_is_conditioned_finer(tmp_path, monkeypatch):
+    # a surface that meets every required check at the automatic 2.5 voxels but misses a quality
+    # figure (here the angle spread, as a thin ER can) is conditioned again at 0.9 of it; the
+    # first result that meets the bar is kept, and the note says so
+    import dataclasses
+
+    import cellmesh.job as job
+    from cellmesh.verification import Check, Verification
+
+    real = cellmesh.condition
+    calls = []
+
+    def fussy(mesh, *, target_edge_length=None, **kw):
+        calls.append(target_edge_length)
+        out, rep = real(mesh, target_edge_length=target_edge_length, **kw)
+        # the figures of this small voxel ball are not the point: the job's choice is. The
+        # automatic length's result misses the angle spread, the finer one meets every figure
+        v = rep.verification
+        kept = [c for c in v.checks if c.required or c.passed]
+        if len(calls) == 1:
+            kept.append(Check("angle_std", False, "angle standard deviation 6.2° (bar 6°)", False))
+        return out, dataclasses.replace(rep, verification=Verification(kept, v.figures))
+
+    monkeypatch.setattr(cellmesh, "condition", fussy)
+    g = np.indices((18, 18, 18)) - 8.5
+    a = ((g**2).sum(axis=0) < 7.0**2).astype(np.int16)  # a ball 14 voxels across
+    np.save(tmp_path / "v.npy", a)
+    result = job.mesh_job(tmp_path / "v.npy", tmp_path / "out", config={"labels": {"voxel_size": [1.0, 1.0, 1.0]}})
+    assert calls == [pytest.approx(2.5), pytest.approx(2.25)]
+    (surf,) = result.summary()["surfaces"]
+    assert "below the bar (angle_std)" in surf["note"] and "2.25" in surf["note"]
+    assert surf["target_edge_length"] == pytest.approx(2.25)
+
+
 def test_truncated_mrc_is_a_clear_error(tmp_path):
     pytest.importorskip("mrcfile")
     (tmp_path / "bad.mrc").write_bytes(b"\0" * 100)

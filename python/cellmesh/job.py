@@ -450,6 +450,25 @@ def _auto_target(s: JobSurface, cfg) -> float | None:
     return None
 
 
+def _finer_if_below_bar(run, target: float, after, rep, unit: str):
+    """The automatic target edge length (2.5 voxels) is cellmesh's own choice: when the surface
+    conditioned at it misses a quality figure of the bar (a thin structure whose deviation or
+    angle spread needs shorter edges), try 0.9 and 0.8 of it and keep the first that meets every
+    figure; otherwise keep the first result. Returns (mesh, report, note)."""
+    if rep.verification.quality_ok:
+        return after, rep, ""
+    missed = ", ".join(c.name for c in rep.verification.failed)
+    for k in (0.9, 0.8):
+        try:
+            a2, r2 = run(target_edge_length=k * target)
+        except VerificationError:
+            continue
+        if r2.verification.quality_ok:
+            return a2, r2, (f"at the automatic 2.5 voxels ({target:.4g} {unit}) below the bar ({missed}); "
+                            f"conditioned at {k * target:.4g} {unit} instead")
+    return after, rep, ""
+
+
 def _tolerance(cfg) -> str:
     return cfg["condition"]["tolerance"].strip()  # "0.5%" or a length; cellmesh.condition reads both
 
@@ -550,6 +569,9 @@ def mesh_job(
                     after, rep = run(target_edge_length=None)
                     s.note = (f"at the automatic 2.5 voxels ({target:.4g} {cfg['output']['unit']}) {e}; conditioned "
                               f"at {rep.target_edge_length:.4g} {cfg['output']['unit']} instead")
+                else:
+                    if s.label is not None and cfg["condition"]["target_edge_length"] <= 0:
+                        after, rep, s.note = _finer_if_below_bar(run, target, after, rep, cfg["output"]["unit"])
             except CellmeshError as e:
                 raise type(e)(f"{s.source} ({s.name}): {e}; cellmesh mesh needs closed membranes "
                               f"(cellmesh info {Path(s.source).name} shows what is wrong)") from None

@@ -1058,7 +1058,11 @@ fn attempt(
         if best.as_ref().map_or(true, |b| cand.score() < b.score()) {
             best = Some(cand);
         }
-        if done || round == options.repair_rounds || stalls >= 2 || st.cap_reached {
+        // while the best output is still outside the tolerance, two more stalls are allowed:
+        // the refinement around the far vertices may need more than two rounds of shrinking
+        let best_outside = best.as_ref().is_some_and(|b| b.deviation.max > tolerance);
+        let max_stalls = if best_outside { 4 } else { 2 };
+        if done || round == options.repair_rounds || stalls >= max_stalls || st.cap_reached {
             break;
         }
         report.repair_rounds = round + 1;
