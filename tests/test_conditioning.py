@@ -254,3 +254,19 @@ def test_decimate_vertex_mask_keeps_unselected_vertices():
     far = m.vertices[m.vertices[:, 2] < -0.5]
     kept = {tuple(p) for p in out.vertices.tolist()}
     assert all(tuple(p) in kept for p in far.tolist())
+
+
+def test_thin_er_of_the_spine_is_remeshed_within_the_tolerance():
+    # the ER of the bundled spine at the mesh job's automatic 2.5 voxels: a thin tube whose
+    # deviation needs several rounds of local refinement (two stalled rounds used to end them
+    # at 1.11 x the tolerance); the remesh keeps refining while it is outside the tolerance
+    from cellmesh.labelvolume import surfaces_from_labels
+
+    vol = datasets.spine()
+    (er,) = [m for _label, name, m in surfaces_from_labels(vol.labels, (0.008,) * 3, names={1: "cytosol", 2: "ER"})
+             if name == "ER"]
+    out, rep = cellmesh.condition(er, target_edge_length=0.02, tolerance="0.5%", strict=False)
+    r = rep.remesh
+    assert r.max_deviation <= r.tolerance, (r.max_deviation, r.tolerance, r.repair_rounds)
+    assert r.repair_rounds > 2
+    assert rep.verification.ok and rep.verification.figures["hausdorff_pct"] <= 0.5
