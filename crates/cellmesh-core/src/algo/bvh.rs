@@ -476,10 +476,45 @@ impl Bvh {
         if self.nodes.is_empty() {
             return None;
         }
-        let mut best: Option<(u32, f64)> = hint
+        let best: Option<(u32, f64)> = hint
             .filter(|&h| (h as usize) < self.items.len())
             .map(|h| (h, item_squared_distance(h)))
             .filter(|x| !x.1.is_nan());
+        self.nearest_seeded(point, best, item_squared_distance)
+    }
+
+    /// [`Bvh::nearest`] among the items within `max_squared_distance` of `point` (an item at
+    /// exactly that distance counts): the same answer as `nearest` when that one is so near,
+    /// `None` otherwise; subtrees beyond the bound are never visited.
+    pub fn nearest_within<F>(
+        &self,
+        point: Vec3,
+        max_squared_distance: f64,
+        item_squared_distance: F,
+    ) -> Option<(u32, f64)>
+    where
+        F: FnMut(u32) -> f64,
+    {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        // a sentinel at the bound, with an id above every item's: an item at the bound wins
+        // the tie, one beyond it never replaces the sentinel
+        let seed = Some((u32::MAX, max_squared_distance));
+        self.nearest_seeded(point, seed, item_squared_distance)
+            .filter(|&(id, _)| id != u32::MAX)
+    }
+
+    /// The best-first descent of [`Bvh::nearest_from`] from the best item `best` known so far.
+    fn nearest_seeded<F>(
+        &self,
+        point: Vec3,
+        mut best: Option<(u32, f64)>,
+        mut item_squared_distance: F,
+    ) -> Option<(u32, f64)>
+    where
+        F: FnMut(u32) -> f64,
+    {
         let mut stack = Stack::new((
             0usize,
             self.nodes[0].bounds.squared_distance_to_point(point),
@@ -950,6 +985,48 @@ mod tests {
                 assert_eq!(hinted, plain, "point {i}, hint {hint}");
             }
         }
+    }
+
+    #[test]
+    fn a_bounded_search_is_the_nearest_within_the_bound() {
+        // the answer of `nearest_within` is that of `nearest` when that one lies within the
+        // bound (also at vertices, where faces tie, and at exactly the bound), `None` otherwise;
+        // and the same for a filter that leaves some faces out (distance infinity)
+        let m = crate::shapes::icosphere(1.0, 3);
+        let bvh = Bvh::of_faces(&m);
+        let d2 = |p: Vec3, f: u32| {
+            let d = sub(closest_point_on_triangle(p, &m.triangle(f as usize)), p);
+            dot(d, d)
+        };
+        let mut points: Vec<Vec3> = m.positions.clone();
+        for (i, p) in m.positions.iter().enumerate() {
+            let s = 0.8 + 0.4 * ((i * 37 % 17) as f64 / 17.0);
+            points.push(p.map(|x| x * s));
+        }
+        let (mut inside, mut outside) = (0, 0);
+        for (i, &p) in points.iter().enumerate() {
+            for odd_only in [false, true] {
+                let cost = |f: u32| {
+                    if odd_only && f % 2 == 0 {
+                        f64::INFINITY
+                    } else {
+                        d2(p, f)
+                    }
+                };
+                let (f, best) = bvh.nearest(p, cost).unwrap();
+                for bound in [0.0, 0.5 * best, best, 2.0 * best + 1e-3, 0.01] {
+                    let got = bvh.nearest_within(p, bound, cost);
+                    if best <= bound {
+                        assert_eq!(got, Some((f, best)), "point {i}, bound {bound}");
+                        inside += 1;
+                    } else {
+                        assert_eq!(got, None, "point {i}, bound {bound}");
+                        outside += 1;
+                    }
+                }
+            }
+        }
+        assert!(inside > 1000 && outside > 1000, "{inside} {outside}");
     }
 
     #[test]

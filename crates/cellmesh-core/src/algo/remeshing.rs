@@ -1856,40 +1856,31 @@ impl<'a> Input<'a> {
         normal: Option<Vec3>,
     ) -> Option<(Vec3, u32)> {
         let r = radius + self.margin;
-        let bx = Aabb {
-            min: [p[0] - r, p[1] - r, p[2] - r],
-            max: [p[0] + r, p[1] + r, p[2] + r],
-        };
         let m = self.mesh;
-        let mut best = (f64::INFINITY, NONE, p);
-        self.bvh.for_each_in_box(&bx, |f| {
-            if self.region[f as usize] != region {
-                return;
-            }
-            if let Some(n) = normal {
-                if dot(self.normals[f as usize], n) <= 0.0 {
-                    return;
+        // the nearest face (of the region, facing the same way when `normal` is given) within
+        // `r`: a bounded best-first search, the same answer as enumerating a box of half-width
+        // `r` (which holds every face within `r`) and keeping the nearest within `r`
+        let within = |normal: Option<Vec3>| {
+            self.bvh.nearest_within(p, r * r, |f| {
+                if self.region[f as usize] != region {
+                    return f64::INFINITY;
                 }
-            }
-            let t = m.triangle(f as usize);
-            // a face whose box is farther than the best point so far cannot win or tie
-            if Aabb::of_triangle(&t).squared_distance_to_point(p) > best.0 {
-                return;
-            }
-            let q = closest_point_on_triangle(p, &t);
-            let d = sub(q, p);
-            let d2 = dot(d, d);
-            if d2 < best.0 || (d2 == best.0 && f < best.1) {
-                best = (d2, f, q);
-            }
-        });
-        if best.1 == NONE || best.0 > r * r {
-            if normal.is_some() {
-                return self.project_surface_facing(p, region, radius, None);
-            }
-            return self.project_surface(p, region);
+                if let Some(n) = normal {
+                    if dot(self.normals[f as usize], n) <= 0.0 {
+                        return f64::INFINITY;
+                    }
+                }
+                let d = sub(closest_point_on_triangle(p, &m.triangle(f as usize)), p);
+                dot(d, d)
+            })
+        };
+        let hit = normal
+            .and_then(|n| within(Some(n)))
+            .or_else(|| within(None));
+        match hit {
+            Some((f, _)) => Some((closest_point_on_triangle(p, &m.triangle(f as usize)), f)),
+            None => self.project_surface(p, region),
         }
-        Some((best.2, best.1))
     }
 
     /// Closest point of the input curve `curve` to `p`; returns the point and an input vertex of
@@ -3433,9 +3424,9 @@ impl State {
         const RING: usize = 16;
         let mut ring = [([0.0; 3], [0.0; 3]); RING];
         let mut n_ring = 0usize;
-        // perpendicular to `along` in the plane of the triangle, pointing away from `other`
-        let away = |along: Vec3, other: Vec3| -> Vec3 {
-            let a = unit(along);
+        // perpendicular to the unit vector `a` in the plane of the triangle, pointing away from
+        // `other`; the same for `-a` (the products and sums only change sign, exactly)
+        let away = |a: Vec3, other: Vec3| -> Vec3 {
             let perp = sub(other, scale(a, dot(other, a)));
             scale(unit(perp), -1.0)
         };
@@ -3462,18 +3453,20 @@ impl State {
             if lu <= 0.0 || lw <= 0.0 {
                 continue;
             }
+            // unit(p - q) = -unit(u) and unit(p - r) = -unit(w) exactly, and `away` gives
+            // the same for a unit vector and its negation: two units serve the four directions
+            let (iu, iw) = (1.0 / lu, 1.0 / lw);
+            let (au, aw) = (scale(u, iu), scale(w, iw));
             // angle at p: dθ/dp = -(dθ/dq + dθ/dr)
-            let dq = scale(away(u, w), 1.0 / lu);
-            let dr = scale(away(w, u), 1.0 / lw);
+            let dq = scale(away(au, w), iu);
+            let dr = scale(away(aw, u), iw);
             let dp = scale(add(dq, dr), -1.0);
             g = add(g, scale(dp, 2.0 * (ang[0] - third)));
             // angle at q, between q→r and q→p: dθ_q/dp
-            let (qp, qr) = (sub(p, q), sub(r, q));
-            let dpq = scale(away(qp, qr), 1.0 / lu);
+            let dpq = scale(away(au, sub(r, q)), iu);
             g = add(g, scale(dpq, 2.0 * (ang[1] - third)));
             // angle at r, between r→p and r→q
-            let (rp, rq) = (sub(p, r), sub(q, r));
-            let dpr = scale(away(rp, rq), 1.0 / lw);
+            let dpr = scale(away(aw, sub(q, r)), iw);
             g = add(g, scale(dpr, 2.0 * (ang[2] - third)));
         }
         let g = match line {
