@@ -274,6 +274,9 @@ const RETRY_FEATURE_ANGLE_FLAT: f64 = 35.0;
 /// like runs that miss the tolerance: curved and faceted parts take up a smaller share of a
 /// finer mesh.
 const RETRY_ANGLE_STD: f64 = 6.0;
+/// The lengths (relative to the kept run's) of the runs that replace one whose
+/// self-intersections the last resort could not remove.
+const SELFINT_RETRY_LENGTHS: [f64; 2] = [0.95, 0.9];
 /// `max_gain` of a valence flip that must lower the irregularity: any decrease (the free-vertex
 /// terms are integers, so there it means by at least 1).
 const LOWERS: f64 = -1e-6;
@@ -397,7 +400,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     // retries only shorten L until a run spreads its angles less than `RETRY_ANGLE_STD`, whose
     // far samples give the creases once more; when these hurt too, creases stay off.
     let mut target = target;
-    let mut chosen: Option<(Candidate, bool, f64)> = None;
+    let mut chosen: Option<(Candidate, bool, f64, Vec<bool>)> = None;
     let (mut retry_creases, mut creases_off) = (false, false);
     // creases that hurt are suspended once, until a run at a shorter L spreads its angles less
     // than RETRY_ANGLE_STD, and then taken afresh around that run's far samples
@@ -468,7 +471,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         // (such a run is not kept either: it trades the tolerance for thin faces)
         let better = !creases_hurt && chosen.as_ref().map_or(true, |c| cand.score() < c.0.score());
         if better {
-            chosen = Some((cand, cap, target));
+            chosen = Some((cand, cap, target, creases.clone()));
             for a in &mut report.attempts {
                 a.kept = false;
             }
@@ -517,48 +520,72 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         }
         target *= (RETRY_MARGIN * tolerance / dev).sqrt().clamp(0.4, 0.8);
     }
-    let (best, cap_reached, used_target) = chosen.expect("at least one run");
-    report.target_edge_length = used_target;
-    report.min_edge_length_floor = used_target / 8.0;
-    let mut out = best.mesh;
-    let mut exempt_corners = best.exempt_corners;
-    let mut pairs_left = best.pairs.len();
+    let (mut best, mut cap_reached, mut used_target, run_creases) =
+        chosen.expect("at least one run");
     watch.reset();
-    // last resort: self-intersections the repair rounds left (the face cap or the round budget
-    // stopped them) are cut out and refilled locally, when that keeps the topology
-    // (under the strict rules: also the near contacts and touching faces TetGen rejects, which
-    // the MeshLab rules of the repair rounds let through)
-    if !input_had_selfint {
-        let opts = IntersectionRemovalOptions {
-            contacts: ComponentContacts::Separate,
-            // (a crossing at a handle thinner than the output's edges is refilled as a strip
-            // that keeps the handle)
-            bridge_handles: true,
-            ..IntersectionRemovalOptions::default()
+    let mut fixed = untangle_last_resort(&best, options.min_angle, input_had_selfint);
+    watch.lap(&mut report.seconds, "untangle");
+    // self-intersections that neither the repair rounds nor the last resort removed (a crumpled
+    // knot of a few short edges at a thin part, whose refill region grows too large) are a
+    // chance of the run: the same input at a slightly shorter length (0.95, then 0.9 of it; also
+    // for a caller's target, and the report's target says which length was used) comes out
+    // without them; the first such run within the tolerance of the kept one is kept instead
+    for k in SELFINT_RETRY_LENGTHS {
+        if fixed.pairs_left == 0 || !best.count_pairs {
+            break;
+        }
+        let t = k * used_target;
+        // (a run that fails leaves the kept one as it is)
+        let Ok((cand, cap, rounds)) = attempt(
+            mesh,
+            &table,
+            options,
+            t,
+            tolerance,
+            input_had_selfint,
+            &run_creases,
+            &mut report,
+        ) else {
+            break;
         };
-        if let Ok((fixed, rep)) = remove_self_intersections(&out, &opts) {
-            if rep.pairs_before > 0
-                && rep.pairs_after == 0
-                && rep.holes_left_open == 0
-                && rep.betti_after == rep.betti_before
-            {
-                // exempt corners are output vertices: find them again by position
-                let at = index_by_position(&fixed);
-                exempt_corners = exempt_corners
-                    .iter()
-                    .filter_map(|&v| at.get(&position_key(&out.positions[v as usize])).copied())
-                    .collect();
-                report.untangled_faces_removed = rep.faces_removed;
-                report.untangled_faces_added = rep.faces_added;
-                let (shaped, untangled_pairs) =
-                    shape_refill(&out, fixed, options.min_angle, &opts, REFILL_ROUNDS);
-                report.untangled_faces_shaped = shaped.1;
-                out = shaped.0;
-                pairs_left = untangled_pairs;
+        report.attempts.push(RemeshAttempt {
+            target_edge_length: t,
+            feature_angle: report
+                .attempts
+                .iter()
+                .find(|a| a.kept)
+                .and_then(|a| a.feature_angle),
+            n_faces: cand.mesh.n_faces(),
+            max_deviation: cand.deviation.max,
+            n_self_intersecting_pairs: cand.pairs.len(),
+            n_faces_below_min_angle: cand.n_below,
+            angle_std: cand.angle_std,
+            repair_rounds: rounds,
+            kept: false,
+        });
+        if cand.deviation.max > tolerance.max(best.deviation.max) {
+            continue;
+        }
+        watch.reset();
+        let f = untangle_last_resort(&cand, options.min_angle, input_had_selfint);
+        watch.lap(&mut report.seconds, "untangle");
+        if f.pairs_left == 0 {
+            for a in &mut report.attempts {
+                a.kept = false;
             }
+            report.attempts.last_mut().expect("pushed").kept = true;
+            (best, cap_reached, used_target, fixed) = (cand, cap, t, f);
         }
     }
-    watch.lap(&mut report.seconds, "untangle");
+    report.target_edge_length = used_target;
+    report.min_edge_length_floor = used_target / 8.0;
+    report.untangled_faces_removed = fixed.faces_removed;
+    report.untangled_faces_added = fixed.faces_added;
+    report.untangled_faces_shaped = fixed.faces_shaped;
+    let mut out = fixed.mesh;
+    let exempt_corners = fixed.exempt_corners;
+    let pairs_left = fixed.pairs_left;
+    watch.reset();
     let (separated, coplanar) = separate_coplanar_pairs(&out, &CoplanarOptions::default());
     out = separated;
     report.coplanar_pairs_separated = coplanar.pairs_before - coplanar.pairs_after;
@@ -588,6 +615,70 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     }
     watch.lap(&mut report.seconds, "summary");
     Ok((out, report))
+}
+
+/// The kept run after the last resort ([`untangle_last_resort`]).
+struct Untangled {
+    mesh: SurfaceMesh,
+    /// The run's exempt corners, as vertices of `mesh`.
+    exempt_corners: Vec<u32>,
+    /// Self-intersecting pairs left.
+    pairs_left: usize,
+    faces_removed: usize,
+    faces_added: usize,
+    faces_shaped: usize,
+}
+
+/// The last resort: self-intersections the repair rounds left (the face cap or the round budget
+/// stopped them) are cut out and refilled locally, when that keeps the topology (under the
+/// strict rules: also the near contacts and touching faces TetGen rejects, which the MeshLab
+/// rules of the repair rounds let through). Not for an input that crosses itself.
+fn untangle_last_resort(run: &Candidate, min_angle: f64, input_had_selfint: bool) -> Untangled {
+    let untouched = || Untangled {
+        mesh: run.mesh.clone(),
+        exempt_corners: run.exempt_corners.clone(),
+        pairs_left: run.pairs.len(),
+        faces_removed: 0,
+        faces_added: 0,
+        faces_shaped: 0,
+    };
+    if input_had_selfint {
+        return untouched();
+    }
+    let opts = IntersectionRemovalOptions {
+        contacts: ComponentContacts::Separate,
+        // (a crossing at a handle thinner than the output's edges is refilled as a strip
+        // that keeps the handle)
+        bridge_handles: true,
+        ..IntersectionRemovalOptions::default()
+    };
+    let out = &run.mesh;
+    match remove_self_intersections(out, &opts) {
+        Ok((fixed, rep))
+            if rep.pairs_before > 0
+                && rep.pairs_after == 0
+                && rep.holes_left_open == 0
+                && rep.betti_after == rep.betti_before =>
+        {
+            // exempt corners are output vertices: find them again by position
+            let at = index_by_position(&fixed);
+            let exempt_corners = run
+                .exempt_corners
+                .iter()
+                .filter_map(|&v| at.get(&position_key(&out.positions[v as usize])).copied())
+                .collect();
+            let (shaped, pairs_left) = shape_refill(out, fixed, min_angle, &opts, REFILL_ROUNDS);
+            Untangled {
+                mesh: shaped.0,
+                exempt_corners,
+                pairs_left,
+                faces_removed: rep.faces_removed,
+                faces_added: rep.faces_added,
+                faces_shaped: shaped.1,
+            }
+        }
+        _ => untouched(),
+    }
 }
 
 /// Input edges (indexed like `table`) whose faces' normals differ by more than `angle` degrees
