@@ -291,4 +291,5 @@ def test_hemibrain_at_its_mean_edge_length_comes_out_without_self_intersections(
     kept = [a for a in rep.remesh.attempts if a["kept"]]
     assert len(kept) == 1 and kept[0]["target_edge_length"] < length
     assert rep.remesh.target_edge_length == kept[0]["target_edge_length"]
+    assert rep.remesh.repair_rounds == kept[0]["repair_rounds"]
     assert rep.verification.figures["hausdorff_pct"] <= 0.5

@@ -513,6 +513,10 @@ fn impossible_tolerance_hits_the_bounds_not_the_memory() {
         report.max_faces
     );
     assert!(report.repair_rounds <= RemeshOptions::default().repair_rounds);
+    // the report's repair rounds are the kept run's
+    let kept: Vec<_> = report.attempts.iter().filter(|a| a.kept).collect();
+    assert_eq!(kept.len(), 1);
+    assert_eq!(report.repair_rounds, kept[0].repair_rounds);
     let table = cellmesh_core::mesh::EdgeTable::of(&out);
     let shortest = table
         .edges

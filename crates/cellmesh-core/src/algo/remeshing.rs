@@ -142,7 +142,8 @@ pub struct RemeshReport {
     /// Output vertices pinned onto input vertices that stuck out of the output by more than the
     /// tolerance (they stay fixed afterwards).
     pub n_pinned: usize,
-    /// Repair rounds run for deviation or self-intersections.
+    /// Repair rounds the kept run made for deviation or self-intersections (every run's are
+    /// in `attempts`).
     pub repair_rounds: usize,
     /// Smallest angle and angle standard deviation (degrees) of the input.
     pub min_angle_before: f64,
@@ -579,6 +580,12 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     }
     report.target_edge_length = used_target;
     report.min_edge_length_floor = used_target / 8.0;
+    // (each run sets the count as it goes: the kept run's is the one that describes the output)
+    report.repair_rounds = report
+        .attempts
+        .iter()
+        .find(|a| a.kept)
+        .map_or(0, |a| a.repair_rounds);
     report.untangled_faces_removed = fixed.faces_removed;
     report.untangled_faces_added = fixed.faces_added;
     report.untangled_faces_shaped = fixed.faces_shaped;
