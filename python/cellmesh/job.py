@@ -557,11 +557,13 @@ def mesh_job(
             run = partial(condition, s.before, tolerance=_tolerance(cfg), adaptive=cfg["condition"]["adaptive"],
                           open_sheets=cfg["condition"]["open_sheets"])
             target = _auto_target(s, cfg)
+            # the target is cellmesh's own choice (2.5 voxels of a label), not the caller's
+            automatic = s.label is not None and cfg["condition"]["target_edge_length"] <= 0
             try:
                 try:
                     after, rep = run(target_edge_length=target)
                 except VerificationError as e:
-                    if s.label is None or cfg["condition"]["target_edge_length"] > 0:
+                    if not automatic:
                         raise
                     # the automatic 2.5 voxels are too coarse for this label (structures a
                     # voxel thin, voxel-sized handles): condition's own choice, the surface's
@@ -570,7 +572,7 @@ def mesh_job(
                     s.note = (f"at the automatic 2.5 voxels ({target:.4g} {cfg['output']['unit']}) {e}; conditioned "
                               f"at {rep.target_edge_length:.4g} {cfg['output']['unit']} instead")
                 else:
-                    if s.label is not None and cfg["condition"]["target_edge_length"] <= 0:
+                    if automatic:
                         after, rep, s.note = _finer_if_below_bar(run, target, after, rep, cfg["output"]["unit"])
             except CellmeshError as e:
                 raise type(e)(f"{s.source} ({s.name}): {e}; cellmesh mesh needs closed membranes "

@@ -431,17 +431,9 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         )?;
         let dev = cand.deviation.max;
         let run_faces = cand.mesh.n_faces();
-        report.attempts.push(RemeshAttempt {
-            target_edge_length: target,
-            feature_angle: run_crease_angle,
-            n_faces: run_faces,
-            max_deviation: dev,
-            n_self_intersecting_pairs: cand.pairs.len(),
-            n_faces_below_min_angle: cand.n_below,
-            angle_std: cand.angle_std,
-            repair_rounds: rounds,
-            kept: false,
-        });
+        report
+            .attempts
+            .push(cand.record(target, run_crease_angle, rounds));
         let far_input = cand.deviation.input_to_output > RETRY_MARGIN * tolerance;
         // the creases around this run's far input samples, for a retry that keeps them
         let crease_angle = if retry_creases {
@@ -473,10 +465,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         let better = !creases_hurt && chosen.as_ref().map_or(true, |c| cand.score() < c.0.score());
         if better {
             chosen = Some((cand, cap, target, creases.clone()));
-            for a in &mut report.attempts {
-                a.kept = false;
-            }
-            report.attempts.last_mut().expect("pushed").kept = true;
+            keep_last(&mut report.attempts);
         }
         // the first run is kept when it meets the tolerance; retries aim below the margin
         let aim = if retry == 0 { 1.0 } else { RETRY_MARGIN };
@@ -549,21 +538,12 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         ) else {
             break;
         };
-        report.attempts.push(RemeshAttempt {
-            target_edge_length: t,
-            feature_angle: report
-                .attempts
-                .iter()
-                .find(|a| a.kept)
-                .and_then(|a| a.feature_angle),
-            n_faces: cand.mesh.n_faces(),
-            max_deviation: cand.deviation.max,
-            n_self_intersecting_pairs: cand.pairs.len(),
-            n_faces_below_min_angle: cand.n_below,
-            angle_std: cand.angle_std,
-            repair_rounds: rounds,
-            kept: false,
-        });
+        let crease_angle = report
+            .attempts
+            .iter()
+            .find(|a| a.kept)
+            .and_then(|a| a.feature_angle);
+        report.attempts.push(cand.record(t, crease_angle, rounds));
         if cand.deviation.max > tolerance.max(best.deviation.max) {
             continue;
         }
@@ -571,10 +551,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         let f = untangle_last_resort(&cand, options.min_angle, input_had_selfint);
         watch.lap(&mut report.seconds, "untangle");
         if f.pairs_left == 0 {
-            for a in &mut report.attempts {
-                a.kept = false;
-            }
-            report.attempts.last_mut().expect("pushed").kept = true;
+            keep_last(&mut report.attempts);
             (best, cap_reached, used_target, fixed) = (cand, cap, t, f);
         }
     }
@@ -589,8 +566,9 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     report.untangled_faces_removed = fixed.faces_removed;
     report.untangled_faces_added = fixed.faces_added;
     report.untangled_faces_shaped = fixed.faces_shaped;
-    let mut out = fixed.mesh;
-    let exempt_corners = fixed.exempt_corners;
+    let (mut out, exempt_corners) = fixed
+        .refilled
+        .unwrap_or_else(|| (best.mesh, best.exempt_corners));
     let pairs_left = fixed.pairs_left;
     watch.reset();
     let (separated, coplanar) = separate_coplanar_pairs(&out, &CoplanarOptions::default());
@@ -624,11 +602,19 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     Ok((out, report))
 }
 
-/// The kept run after the last resort ([`untangle_last_resort`]).
+/// Marks the last of `attempts` (just pushed) as the kept one.
+fn keep_last(attempts: &mut [RemeshAttempt]) {
+    for a in attempts.iter_mut() {
+        a.kept = false;
+    }
+    attempts.last_mut().expect("pushed").kept = true;
+}
+
+/// What the last resort ([`untangle_last_resort`]) made of a run.
 struct Untangled {
-    mesh: SurfaceMesh,
-    /// The run's exempt corners, as vertices of `mesh`.
-    exempt_corners: Vec<u32>,
+    /// The refilled mesh and the run's exempt corners as its vertices (`None`: the run's own
+    /// mesh and corners stand).
+    refilled: Option<(SurfaceMesh, Vec<u32>)>,
     /// Self-intersecting pairs left.
     pairs_left: usize,
     faces_removed: usize,
@@ -642,8 +628,7 @@ struct Untangled {
 /// rules of the repair rounds let through). Not for an input that crosses itself.
 fn untangle_last_resort(run: &Candidate, min_angle: f64, input_had_selfint: bool) -> Untangled {
     let untouched = || Untangled {
-        mesh: run.mesh.clone(),
-        exempt_corners: run.exempt_corners.clone(),
+        refilled: None,
         pairs_left: run.pairs.len(),
         faces_removed: 0,
         faces_added: 0,
@@ -676,8 +661,7 @@ fn untangle_last_resort(run: &Candidate, min_angle: f64, input_had_selfint: bool
                 .collect();
             let (shaped, pairs_left) = shape_refill(out, fixed, min_angle, &opts, REFILL_ROUNDS);
             Untangled {
-                mesh: shaped.0,
-                exempt_corners,
+                refilled: Some((shaped.0, exempt_corners)),
                 pairs_left,
                 faces_removed: rep.faces_removed,
                 faces_added: rep.faces_added,
@@ -1163,7 +1147,6 @@ fn attempt(
         if done || round == options.repair_rounds || stalls >= max_stalls || st.cap_reached {
             break;
         }
-        report.repair_rounds = round + 1;
         rounds_made = round + 1;
         for (k, &(iv, of)) in far.iter().enumerate() {
             if st.pin(&input, iv, of) {
@@ -2435,6 +2418,21 @@ struct Candidate {
 }
 
 impl Candidate {
+    /// The report's line for the run that gave this candidate.
+    fn record(&self, target: f64, feature_angle: Option<f64>, rounds: usize) -> RemeshAttempt {
+        RemeshAttempt {
+            target_edge_length: target,
+            feature_angle,
+            n_faces: self.mesh.n_faces(),
+            max_deviation: self.deviation.max,
+            n_self_intersecting_pairs: self.pairs.len(),
+            n_faces_below_min_angle: self.n_below,
+            angle_std: self.angle_std,
+            repair_rounds: rounds,
+            kept: false,
+        }
+    }
+
     /// Lexicographic badness: self-intersections, deviation beyond the tolerance, faces below
     /// the angle target, angle spread.
     fn score(&self) -> (usize, u8, usize, f64) {
