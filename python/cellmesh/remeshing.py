@@ -121,7 +121,9 @@ def remesh(
         Target edge length L (default: the input's mean edge length; with the default, a run that
         misses the tolerance, or an isotropic output of at most 50k faces whose angle standard
         deviation exceeds 6°, is repeated with a shorter L and the best run is kept); in adaptive mode
-        the length on flat parts.
+        the length on flat parts. With any L, a kept run whose self-intersections the last resort
+        cannot remove is repeated at 0.95, then 0.9 of its length. The report's
+        ``target_edge_length`` is the length of the kept run, its ``repair_rounds`` that run's.
     adaptive : bool
         Shrink edges where the surface bends so the chord error stays below a quarter of the tolerance
         (down to ``adaptive_min_ratio`` × L, default 0.2).
