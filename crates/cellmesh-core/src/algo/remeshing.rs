@@ -557,7 +557,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     }
     report.target_edge_length = used_target;
     report.min_edge_length_floor = used_target / 8.0;
-    // (each run sets the count as it goes: the kept run's is the one that describes the output)
+    // (the kept run's count, from its line in the attempts: it describes the output)
     report.repair_rounds = report
         .attempts
         .iter()
