@@ -261,6 +261,11 @@ const LOCAL_REPAIR_FACES: usize = 500_000;
 const LOCAL_REPAIR_RINGS: usize = 8;
 /// Smoothing rounds of the last-resort untangle's refill (see `shape_refill`).
 const REFILL_ROUNDS: usize = 6;
+/// Outputs above `LOCAL_UNTANGLE_FACES` faces are untangled in a window of
+/// `UNTANGLE_WINDOW_RINGS` vertex rings around their crossing faces (see `untangle_in_window`):
+/// twice the removal's largest region (`max_ring` rings) and room for the refill's smoothing.
+const LOCAL_UNTANGLE_FACES: usize = 500_000;
+const UNTANGLE_WINDOW_RINGS: usize = 20;
 
 /// Retry creases that hurt (see [`remesh`]) are suspended the first and second time and turned
 /// off for good the third: a run too coarse for its creases leaves thin faces that a shorter
@@ -645,6 +650,13 @@ fn untangle_last_resort(run: &Candidate, min_angle: f64, input_had_selfint: bool
         ..IntersectionRemovalOptions::default()
     };
     let out = &run.mesh;
+    if out.n_faces() > LOCAL_UNTANGLE_FACES {
+        let window =
+            untangle_in_window(out, run.pairs.len(), &run.exempt_corners, &opts, min_angle);
+        if let Some(u) = window {
+            return u;
+        }
+    }
     match remove_self_intersections(out, &opts) {
         Ok((fixed, rep))
             if rep.pairs_before > 0
@@ -670,6 +682,264 @@ fn untangle_last_resort(run: &Candidate, min_angle: f64, input_had_selfint: bool
         }
         _ => untouched(),
     }
+}
+
+/// [`untangle_last_resort`] of a large output `out` (with `n_pairs` crossing pairs by the exact
+/// check and the exempt corners `exempt`), done on a window: the faces within
+/// [`UNTANGLE_WINDOW_RINGS`] vertex rings of its crossing faces (under the strict rules of the
+/// removal; with none, the output is left as it is, as the removal leaves it), cut out as an open mesh,
+/// untangled and refilled there, and put back in place of the window's faces. The removal and
+/// the refill are local (their regions grow at most `max_ring` rings from the crossings, their
+/// smoothing moves only the refill's vertices), so the result is theirs on the whole output,
+/// without the whole-output passes they make each round. `None` when the window cannot stand
+/// for the whole output, and the caller untangles the whole output: a crossing in a component
+/// smaller than four windows (where the removal's size limits, fractions of the component,
+/// would bind), a component that meets the window in more than one piece (a crossing between
+/// two parts of one component would look like one between components), a removal or refill
+/// that fails or reaches the window's rim, or a result that
+/// still has a crossing (under the strict rules, also with faces outside the window), more
+/// open boundary or other Betti numbers than the output.
+fn untangle_in_window(
+    out: &SurfaceMesh,
+    n_pairs: usize,
+    exempt: &[u32],
+    opts: &IntersectionRemovalOptions,
+    min_angle: f64,
+) -> Option<Untangled> {
+    // the crossings under the strict rules (which also find the near contacts TetGen rejects):
+    // what the removal starts from
+    let pairs = detected_pairs(out, opts);
+    if pairs.is_empty() {
+        return Some(Untangled {
+            refilled: None,
+            pairs_left: n_pairs,
+            faces_removed: 0,
+            faces_added: 0,
+            faces_shaped: 0,
+        });
+    }
+    let nv = out.n_vertices();
+    let vf = VertexFaces::build(nv, &out.faces);
+    // the window: vertex rings around the crossing faces' vertices
+    let mut ring = vec![u32::MAX; nv];
+    let mut frontier: Vec<u32> = Vec::new();
+    for p in &pairs {
+        for &f in p {
+            for &v in &out.faces[f as usize] {
+                if ring[v as usize] == u32::MAX {
+                    ring[v as usize] = 0;
+                    frontier.push(v);
+                }
+            }
+        }
+    }
+    for k in 1..=UNTANGLE_WINDOW_RINGS as u32 {
+        let mut next = Vec::new();
+        for &v in &frontier {
+            for &f in vf.of(v as usize) {
+                for &w in &out.faces[f as usize] {
+                    if ring[w as usize] == u32::MAX {
+                        ring[w as usize] = k;
+                        next.push(w);
+                    }
+                }
+            }
+        }
+        frontier = next;
+    }
+    let in_window = |f: &[u32; 3]| f.iter().all(|&v| ring[v as usize] != u32::MAX);
+    let window_faces: Vec<u32> = (0..out.n_faces() as u32)
+        .filter(|&f| in_window(&out.faces[f as usize]))
+        .collect();
+    let before = analyze(out).ok()?;
+    let mut comp_faces = vec![0usize; before.n_components];
+    for &c in &before.face_component {
+        comp_faces[c as usize] += 1;
+    }
+    let small = pairs
+        .iter()
+        .flatten()
+        .any(|&f| comp_faces[before.face_component[f as usize] as usize] < 4 * window_faces.len());
+    if small {
+        return None;
+    }
+    // the window as a mesh of its own
+    let mut local = vec![NONE; nv];
+    let mut global: Vec<u32> = Vec::new();
+    let mut sub = SurfaceMesh {
+        positions: Vec::new(),
+        faces: Vec::with_capacity(window_faces.len()),
+        markers: Vec::with_capacity(window_faces.len()),
+        marker_table: out.marker_table.clone(),
+    };
+    for &f in &window_faces {
+        let face = out.faces[f as usize].map(|v| {
+            if local[v as usize] == NONE {
+                local[v as usize] = global.len() as u32;
+                global.push(v);
+                sub.positions.push(out.positions[v as usize]);
+            }
+            local[v as usize]
+        });
+        sub.faces.push(face);
+        sub.markers.push(out.markers[f as usize]);
+    }
+    // each component of the output must meet the window in one piece: the removal tells a
+    // crossing inside a component from one between components by the window's connectivity
+    let mut parent: Vec<u32> = (0..sub.n_vertices() as u32).collect();
+    fn root(p: &mut [u32], mut x: u32) -> u32 {
+        while p[x as usize] != x {
+            p[x as usize] = p[p[x as usize] as usize];
+            x = p[x as usize];
+        }
+        x
+    }
+    for f in &sub.faces {
+        for k in 1..3 {
+            let (a, b) = (root(&mut parent, f[0]), root(&mut parent, f[k]));
+            parent[a.max(b) as usize] = a.min(b);
+        }
+    }
+    let pieces = (0..sub.n_vertices() as u32)
+        .filter(|&v| root(&mut parent, v) == v)
+        .count();
+    let mut touched: Vec<u32> = window_faces
+        .iter()
+        .map(|&f| before.face_component[f as usize])
+        .collect();
+    touched.sort_unstable();
+    touched.dedup();
+    if pieces != touched.len() {
+        return None;
+    }
+    // its rim (as positions, which the untangle keeps for every vertex it keeps) must come
+    // back unchanged
+    let rim = |m: &SurfaceMesh| -> Vec<[[u64; 3]; 2]> {
+        let table = EdgeTable::of(m);
+        let mut r: Vec<[[u64; 3]; 2]> = (0..table.n_edges())
+            .filter(|&e| table.faces_of(e).len() == 1)
+            .map(|e| {
+                let [a, b] = table.edges[e];
+                let (ka, kb) = (
+                    position_key(&m.positions[a as usize]),
+                    position_key(&m.positions[b as usize]),
+                );
+                if ka <= kb {
+                    [ka, kb]
+                } else {
+                    [kb, ka]
+                }
+            })
+            .collect();
+        r.sort_unstable();
+        r
+    };
+    let rim_before = rim(&sub);
+    let window_opts = IntersectionRemovalOptions {
+        // the size limits are fractions of a component: in the window, the component's own
+        // limits (at least a window, checked above) do not bind, the rim check does
+        max_region_fraction: 1.0,
+        max_removed_fraction: 1.0,
+        ..opts.clone()
+    };
+    let (fixed, rep) = remove_self_intersections(&sub, &window_opts).ok()?;
+    if rep.pairs_before == 0
+        || rep.pairs_after != 0
+        || rep.holes_left_open != 0
+        || rep.betti_after != rep.betti_before
+    {
+        return None;
+    }
+    let ((shaped, n_shaped), _) = shape_refill(&sub, fixed, min_angle, opts, REFILL_ROUNDS);
+    if rim(&shaped) != rim_before {
+        return None;
+    }
+    // put the window back: the faces outside it, then the window's faces, its rim vertices
+    // welded to the output's (their positions are unique on the rim, or no weld is made)
+    let mut rim_vertex: std::collections::HashMap<[u64; 3], u32> = Default::default();
+    for &v in &global {
+        let outside_too = vf
+            .of(v as usize)
+            .iter()
+            .any(|&f| !in_window(&out.faces[f as usize]));
+        if outside_too
+            && rim_vertex
+                .insert(position_key(&out.positions[v as usize]), v)
+                .is_some()
+        {
+            return None;
+        }
+    }
+    let mut positions = out.positions.clone();
+    let shaped_id: Vec<u32> = shaped
+        .positions
+        .iter()
+        .map(|p| {
+            rim_vertex
+                .get(&position_key(p))
+                .copied()
+                .unwrap_or_else(|| {
+                    positions.push(*p);
+                    (positions.len() - 1) as u32
+                })
+        })
+        .collect();
+    let mut faces = Vec::with_capacity(out.n_faces() + shaped.n_faces());
+    let mut markers = Vec::with_capacity(faces.capacity());
+    for (f, face) in out.faces.iter().enumerate() {
+        if !in_window(face) {
+            faces.push(*face);
+            markers.push(out.markers[f]);
+        }
+    }
+    for (f, face) in shaped.faces.iter().enumerate() {
+        faces.push(face.map(|v| shaped_id[v as usize]));
+        markers.push(shaped.markers[f]);
+    }
+    // drop the window's old vertices that no face uses now, keeping the order of the rest
+    let mut used = vec![false; positions.len()];
+    for face in &faces {
+        for &v in face {
+            used[v as usize] = true;
+        }
+    }
+    let mut new_id = vec![NONE; positions.len()];
+    let mut kept = Vec::with_capacity(positions.len());
+    for (v, p) in positions.into_iter().enumerate() {
+        if used[v] {
+            new_id[v] = kept.len() as u32;
+            kept.push(p);
+        }
+    }
+    for face in &mut faces {
+        *face = face.map(|v| new_id[v as usize]);
+    }
+    let spliced = SurfaceMesh {
+        positions: kept,
+        faces,
+        markers,
+        marker_table: out.marker_table.clone(),
+    };
+    let after = analyze(&spliced).ok()?;
+    if after.betti != before.betti
+        || after.n_boundary_loops != before.n_boundary_loops
+        || after.n_nonmanifold_edges != 0
+        || !detected_pairs(&spliced, opts).is_empty()
+    {
+        return None;
+    }
+    let at = index_by_position(&spliced);
+    let exempt_corners = exempt
+        .iter()
+        .filter_map(|&v| at.get(&position_key(&out.positions[v as usize])).copied())
+        .collect();
+    Some(Untangled {
+        refilled: Some((spliced, exempt_corners)),
+        pairs_left: 0,
+        faces_removed: rep.faces_removed,
+        faces_added: rep.faces_added,
+        faces_shaped: n_shaped,
+    })
 }
 
 /// Input edges (indexed like `table`) whose faces' normals differ by more than `angle` degrees
@@ -1186,7 +1456,7 @@ fn triangle_angles(a: Vec3, b: Vec3, c: Vec3) -> [f64; 3] {
     [ang(a, b, c), ang(b, c, a), ang(c, a, b)]
 }
 
-/// `atan2(y, x)` for `y ≥ 0` to about 1e-5 rad (a minimax polynomial on [0, 1]); used in the
+/// `atan2(y, x)` for `y ≥ 0` to about 2e-4 rad (0.012°; a polynomial on [0, 1]); used in the
 /// relaxation energy only, never for reported angles.
 #[inline]
 fn fast_atan2(y: f64, x: f64) -> f64 {
@@ -1210,13 +1480,52 @@ fn fast_atan2(y: f64, x: f64) -> f64 {
 /// The three angles of triangle `abc` in radians, approximately (see [`fast_atan2`]).
 #[inline]
 fn fast_angles(a: Vec3, b: Vec3, c: Vec3) -> [f64; 3] {
-    let ang = |p: Vec3, q: Vec3, r: Vec3| {
-        let (u, v) = (sub(q, p), sub(r, p));
-        fast_atan2(norm(cross(u, v)), dot(u, v))
-    };
-    let x = ang(a, b, c);
-    let y = ang(b, c, a);
+    let (u, w) = (sub(b, a), sub(c, a));
+    fast_angles_of(u, w, norm(cross(u, w)))
+}
+
+/// [`fast_angles`] of the triangle with edge vectors `u = b - a`, `w = c - a` and doubled area
+/// `a2 = |u × w|`: the cross product of the two sides at any corner has that length, so the
+/// angle at `a` is atan2(a2, u·w) and the angle at `b` (between `a - b = -u` and
+/// `c - b = w - u`) is atan2(a2, u·u - u·w).
+#[inline]
+fn fast_angles_of(u: Vec3, w: Vec3, a2: f64) -> [f64; 3] {
+    let uw = dot(u, w);
+    let x = fast_atan2(a2, uw);
+    let y = fast_atan2(a2, dot(u, u) - uw);
     [x, y, std::f64::consts::PI - x - y]
+}
+
+/// The angles (as [`fast_angles`]) of the triangle `p, q, r` with `u = q - p`, `w = r - p`, and
+/// the gradient with respect to `p` of the sum of their squared deviations from 60° (zero for
+/// a degenerate triangle).
+///
+/// The gradient of the angle at a corner with sides `s` (to the end that moves) and `t`, with
+/// respect to that end, is -(t - s (s·t)/|s|²) / |s × t|: minus the unit normal of `s` towards
+/// `t` in the triangle's plane, over |s|, since |t - s (s·t)/|s|²| = |s × t| / |s|. Every
+/// corner's |s × t| is the doubled area, so one square root serves the three angles.
+#[inline]
+fn angle_terms(u: Vec3, w: Vec3) -> ([f64; 3], Vec3) {
+    let third = std::f64::consts::FRAC_PI_3;
+    let a2 = norm(cross(u, w));
+    let ang = fast_angles_of(u, w, a2);
+    let (uu, ww) = (dot(u, u), dot(w, w));
+    if uu <= 0.0 || ww <= 0.0 || a2 <= 0.0 {
+        return (ang, [0.0; 3]);
+    }
+    let ia = 1.0 / a2;
+    let perp = |s: Vec3, t: Vec3, ss: f64| scale(sub(t, scale(s, dot(s, t) / ss)), -ia);
+    // angle at p: it moves with q (side u, other side w) and r (side w), and
+    // dθ/dp = -(dθ/dq + dθ/dr)
+    let dp = scale(add(perp(u, w, uu), perp(w, u, ww)), -1.0);
+    // angle at q, between q→p = -u (p moves; the formula is the same for u and -u) and
+    // q→r = w - u; angle at r, between r→p = -w and r→q = u - w
+    let dpq = perp(u, sub(w, u), uu);
+    let dpr = perp(w, sub(u, w), ww);
+    let mut g = scale(dp, 2.0 * (ang[0] - third));
+    g = add(g, scale(dpq, 2.0 * (ang[1] - third)));
+    g = add(g, scale(dpr, 2.0 * (ang[2] - third)));
+    (ang, g)
 }
 
 /// Cosine of the smallest angle of triangle `t` (the angle opposite its shortest edge): 1 when
@@ -1921,20 +2230,22 @@ impl<'a> Input<'a> {
     /// [`Self::project_surface`] for a point known to lie within `radius` of the input region
     /// (a box query instead of a full descent; falls back to the full search otherwise).
     fn project_surface_near(&self, p: Vec3, region: u32, radius: f64) -> Option<(Vec3, u32)> {
-        self.project_surface_facing(p, region, radius, None)
+        self.project_surface_facing(p, region, radius, None, None)
     }
 
     /// [`Self::project_surface_near`] onto the faces of the input that face the same way as
     /// `normal` (a positive dot product of the normals), when `normal` is given and some such
     /// face lies within the radius: in a sheet thinner than the step (a thin wall, a flat
     /// process) the nearest input point can lie on the far wall, and a vertex projected there
-    /// turns its faces inside out across the sheet. Falls back to every face.
+    /// turns its faces inside out across the sheet. Falls back to every face. `hint`: an input
+    /// vertex believed near `p`, whose faces seed the search (the same answer, found faster).
     fn project_surface_facing(
         &self,
         p: Vec3,
         region: u32,
         radius: f64,
         normal: Option<Vec3>,
+        hint: Option<u32>,
     ) -> Option<(Vec3, u32)> {
         let r = radius + self.margin;
         let m = self.mesh;
@@ -1942,7 +2253,7 @@ impl<'a> Input<'a> {
         // `r`: a bounded best-first search, the same answer as enumerating a box of half-width
         // `r` (which holds every face within `r`) and keeping the nearest within `r`
         let within = |normal: Option<Vec3>| {
-            self.bvh.nearest_within(p, r * r, |f| {
+            let score = |f: u32| {
                 if self.region[f as usize] != region {
                     return f64::INFINITY;
                 }
@@ -1953,7 +2264,18 @@ impl<'a> Input<'a> {
                 }
                 let d = sub(closest_point_on_triangle(p, &m.triangle(f as usize)), p);
                 dot(d, d)
-            })
+            };
+            // the nearest of the faces at the hint vertex seeds the search (the same answer)
+            let seed = hint
+                .filter(|&iv| (iv as usize) < m.n_vertices())
+                .and_then(|iv| {
+                    self.vertex_faces
+                        .of(iv as usize)
+                        .iter()
+                        .map(|&f| (f, score(f)))
+                        .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
+                });
+            self.bvh.nearest_within_seeded(p, r * r, seed, score)
         };
         let hit = normal
             .and_then(|n| within(Some(n)))
@@ -2459,6 +2781,15 @@ enum Kind {
     Corner,
 }
 
+/// What a flip pass does with an edge.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum FlipDecision {
+    Keep,
+    /// The flip would lower the irregularity but folds or flattens the quad's faces.
+    GeometryRefused,
+    Flip,
+}
+
 struct State {
     hm: HalfedgeMesh,
     /// Curve id per edge (NONE: free edge).
@@ -2906,7 +3237,7 @@ impl State {
                 }
             }
             let n = unit(n);
-            match input.project_surface_facing(mid, self.hm.marker(f) as u32, 0.5 * len, Some(n)) {
+            match input.project_surface_facing(mid, self.hm.marker(f) as u32, 0.5 * len, Some(n), None) {
                 Some((q, face)) if dist(q, mid) < 0.5 * len && self.split_point_ok(e, q) => {
                     (q, input.mesh.faces[face as usize][0])
                 }
@@ -3215,57 +3546,96 @@ impl State {
         Some((n, sum))
     }
 
+    /// What [`Self::flip_valence`] does with free, active edge `e` given the valences and plain
+    /// vertices of [`Self::valence_cache`] (the state it reads: the quad of `e`, the fans around
+    /// its four vertices, their valences, and positions).
+    fn valence_flip_decision(&self, e: EdgeId, valence: &[u32], plain: &[bool]) -> FlipDecision {
+        let vs = self.quad(e);
+        let gain = self.flip_valence_gain_with(e, Some((valence, plain)));
+        if gain > 1e-9 || self.hm.flip_obstacle(e).is_some() {
+            return FlipDecision::Keep;
+        }
+        let tie = gain.abs() <= 1e-9;
+        if tie && self.energy_flips && !self.resampling {
+            let [pa, pb, pc, pd] = vs.map(|v| self.hm.position(v));
+            let en = |a: Vec3, b: Vec3, c: Vec3| {
+                triangle_angles(a, b, c)
+                    .iter()
+                    .map(|x| (x - 60.0) * (x - 60.0))
+                    .sum::<f64>()
+            };
+            let old = en(pa, pb, pc) + en(pb, pa, pd);
+            let new = en(pc, pa, pd) + en(pd, pb, pc);
+            if new >= old - 1e-9 {
+                return FlipDecision::Keep;
+            }
+        } else if tie {
+            if !self.tie_delaunay {
+                return FlipDecision::Keep;
+            }
+            let [pa, pb, pc, pd] = vs.map(|v| self.hm.position(v));
+            let ac = triangle_angles(pc, pa, pb)[0];
+            let ad = triangle_angles(pd, pb, pa)[0];
+            if ac + ad <= 180.0 + 1e-6 {
+                return FlipDecision::Keep;
+            }
+        }
+        if let Some(g) = self.guard_angle {
+            let [pa, pb, pc, pd] = vs.map(|v| self.hm.position(v));
+            let after = min_angle(pc, pa, pd).min(min_angle(pd, pb, pc));
+            let before = min_angle(pa, pb, pc).min(min_angle(pb, pa, pd));
+            if after < g && after < before {
+                return FlipDecision::Keep;
+            }
+        }
+        if !self.flip_geometry_ok(e) {
+            return FlipDecision::GeometryRefused;
+        }
+        FlipDecision::Flip
+    }
+
+    /// Flip free edges whose flip lowers the valence irregularity (ties: by the angle energy or
+    /// Delaunay), in edge order, two passes. Each pass first decides every edge in parallel on
+    /// the pass's starting state; the sequential sweep then takes that decision for an edge
+    /// none of whose quad vertices an earlier flip of the sweep touched (its state is the
+    /// starting one, see [`Self::valence_flip_decision`]) and decides the others again: the
+    /// result is that of deciding every edge in the sweep.
     fn flip_valence(&mut self, report: &mut RemeshReport) {
         let ne = self.hm.edge_capacity();
         let (mut valence, plain) = self.valence_cache();
+        let mut touched = vec![false; self.hm.vertex_capacity()];
         for _pass in 0..2 {
+            let this = &*self;
+            let first: Vec<FlipDecision> = (0..ne as u32)
+                .into_par_iter()
+                .map(|e| {
+                    let e = EdgeId(e);
+                    if !this.free_edge(e) || !this.edge_active(e) {
+                        return FlipDecision::Keep;
+                    }
+                    this.valence_flip_decision(e, &valence, &plain)
+                })
+                .collect();
             let mut n = 0;
+            let mut flipped: Vec<VertexId> = Vec::new();
             for e in 0..ne as u32 {
                 let e = EdgeId(e);
                 if !self.free_edge(e) || !self.edge_active(e) {
                     continue;
                 }
                 let vs = self.quad(e);
-                let gain = self.flip_valence_gain_with(e, Some((&valence, &plain)));
-                if gain > 1e-9 || self.hm.flip_obstacle(e).is_some() {
-                    continue;
-                }
-                let tie = gain.abs() <= 1e-9;
-                if tie && self.energy_flips && !self.resampling {
-                    let [pa, pb, pc, pd] = vs.map(|v| self.hm.position(v));
-                    let en = |a: Vec3, b: Vec3, c: Vec3| {
-                        triangle_angles(a, b, c)
-                            .iter()
-                            .map(|x| (x - 60.0) * (x - 60.0))
-                            .sum::<f64>()
-                    };
-                    let old = en(pa, pb, pc) + en(pb, pa, pd);
-                    let new = en(pc, pa, pd) + en(pd, pb, pc);
-                    if new >= old - 1e-9 {
+                let decision = if vs.iter().any(|v| touched[v.idx()]) {
+                    self.valence_flip_decision(e, &valence, &plain)
+                } else {
+                    first[e.idx()]
+                };
+                match decision {
+                    FlipDecision::Keep => continue,
+                    FlipDecision::GeometryRefused => {
+                        report.skipped_flips_geometry += 1;
                         continue;
                     }
-                } else if tie {
-                    if !self.tie_delaunay {
-                        continue;
-                    }
-                    let [pa, pb, pc, pd] = vs.map(|v| self.hm.position(v));
-                    let ac = triangle_angles(pc, pa, pb)[0];
-                    let ad = triangle_angles(pd, pb, pa)[0];
-                    if ac + ad <= 180.0 + 1e-6 {
-                        continue;
-                    }
-                }
-                if let Some(g) = self.guard_angle {
-                    let [pa, pb, pc, pd] = vs.map(|v| self.hm.position(v));
-                    let after = min_angle(pc, pa, pd).min(min_angle(pd, pb, pc));
-                    let before = min_angle(pa, pb, pc).min(min_angle(pb, pa, pd));
-                    if after < g && after < before {
-                        continue;
-                    }
-                }
-                if !self.flip_geometry_ok(e) {
-                    report.skipped_flips_geometry += 1;
-                    continue;
+                    FlipDecision::Flip => {}
                 }
                 if self.hm.flip(e).is_ok() {
                     n += 1;
@@ -3273,7 +3643,14 @@ impl State {
                     valence[vs[1].idx()] -= 1;
                     valence[vs[2].idx()] += 1;
                     valence[vs[3].idx()] += 1;
+                    for v in vs {
+                        touched[v.idx()] = true;
+                        flipped.push(v);
+                    }
                 }
+            }
+            for v in flipped {
+                touched[v.idx()] = false;
             }
             report.n_flips += n;
             if n == 0 {
@@ -3480,7 +3857,9 @@ impl State {
                 let d = sub(c, p);
                 let q = add(p, sub(d, scale(n, dot(n, d))));
                 let region = self.region_of_vertex(v);
-                let (r, face) = input.project_surface_facing(q, region, dist(q, p), Some(n))?;
+                let hint = Some(self.anchor[v.idx()]).filter(|&a| a != NONE);
+                let (r, face) =
+                    input.project_surface_facing(q, region, dist(q, p), Some(n), hint)?;
                 Some((r, input.mesh.faces[face as usize][0]))
             }
         }
@@ -3520,12 +3899,6 @@ impl State {
         const RING: usize = 16;
         let mut ring = [([0.0; 3], [0.0; 3]); RING];
         let mut n_ring = 0usize;
-        // perpendicular to the unit vector `a` in the plane of the triangle, pointing away from
-        // `other`; the same for `-a` (the products and sums only change sign, exactly)
-        let away = |a: Vec3, other: Vec3| -> Vec3 {
-            let perp = sub(other, scale(a, dot(other, a)));
-            scale(unit(perp), -1.0)
-        };
         for h in self.hm.outgoing_halfedges(v) {
             let f = self.hm.face(h);
             if f.is_none() {
@@ -3533,7 +3906,8 @@ impl State {
             }
             let q = self.hm.position(self.hm.to_vertex(h));
             let r = self.hm.position(self.hm.to_vertex(self.hm.next(h)));
-            let ang = fast_angles(p, q, r);
+            let (u, w) = (sub(q, p), sub(r, p));
+            let (ang, grad) = angle_terms(u, w);
             for a in ang {
                 let d = a - third;
                 e0 += d * d;
@@ -3542,28 +3916,9 @@ impl State {
                 ring[n_ring] = (q, r);
             }
             n_ring += 1;
-            let (u, w) = (sub(q, p), sub(r, p));
-            let (lu, lw) = (norm(u), norm(w));
-            len += lu;
+            len += norm(u);
             k += 1;
-            if lu <= 0.0 || lw <= 0.0 {
-                continue;
-            }
-            // unit(p - q) = -unit(u) and unit(p - r) = -unit(w) exactly, and `away` gives
-            // the same for a unit vector and its negation: two units serve the four directions
-            let (iu, iw) = (1.0 / lu, 1.0 / lw);
-            let (au, aw) = (scale(u, iu), scale(w, iw));
-            // angle at p: dθ/dp = -(dθ/dq + dθ/dr)
-            let dq = scale(away(au, w), iu);
-            let dr = scale(away(aw, u), iw);
-            let dp = scale(add(dq, dr), -1.0);
-            g = add(g, scale(dp, 2.0 * (ang[0] - third)));
-            // angle at q, between q→r and q→p: dθ_q/dp
-            let dpq = scale(away(au, sub(r, q)), iu);
-            g = add(g, scale(dpq, 2.0 * (ang[1] - third)));
-            // angle at r, between r→p and r→q
-            let dpr = scale(away(aw, sub(q, r)), iw);
-            g = add(g, scale(dpr, 2.0 * (ang[2] - third)));
+            g = add(g, grad);
         }
         let g = match line {
             Some(t) => scale(t, dot(t, g)),
@@ -3672,7 +4027,7 @@ impl State {
                 let r = amount.min(shortest / 3.0) * next();
                 let q = add(p, scale(d, r));
                 input
-                    .project_surface_facing(q, this.region_of_vertex(v), r, Some(n))
+                    .project_surface_facing(q, this.region_of_vertex(v), r, Some(n), None)
                     .map(|x| x.0)
             })
             .collect();
@@ -3853,15 +4208,20 @@ impl State {
         let mut pairs = self_intersecting_pairs(&mesh);
         watch.lap(seconds, "self_intersections");
         if closed_any && (deviation.max > tolerance || !pairs.is_empty()) {
-            // the shift may be what breaks the bounds: measure the unshifted mesh too
-            let d0 = deviation_of(input, &plain, &self.anchor, 0.8 * tolerance, tolerance);
-            watch.lap(seconds, "deviation");
+            // the shift may be what breaks the bounds: the unshifted mesh is taken when it has
+            // fewer crossing pairs, or as many and is within the tolerance where the shifted
+            // one is not; its deviation is measured only when that can be so
             let p0 = self_intersecting_pairs(&plain);
             watch.lap(seconds, "self_intersections");
-            if (p0.len(), d0.max > tolerance) < (pairs.len(), deviation.max > tolerance) {
-                mesh = plain;
-                deviation = d0;
-                pairs = p0;
+            let over = deviation.max > tolerance;
+            if p0.len() < pairs.len() || (p0.len() == pairs.len() && over) {
+                let d0 = deviation_of(input, &plain, &self.anchor, 0.8 * tolerance, tolerance);
+                watch.lap(seconds, "deviation");
+                if (p0.len(), d0.max > tolerance) < (pairs.len(), over) {
+                    mesh = plain;
+                    deviation = d0;
+                    pairs = p0;
+                }
             }
         }
         let n_below = mesh
@@ -4584,6 +4944,127 @@ mod tests {
         assert!(step[2].abs() < 1e-12);
         // the step points at the centre (the energy's minimum) within about 25°
         assert!(dot(step, scale(p, -1.0)) > 0.9 * norm(step) * norm(p));
+    }
+
+    #[test]
+    fn angle_terms_are_the_angles_and_the_gradient_of_their_energy() {
+        let cases: [[Vec3; 3]; 4] = [
+            [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.2, 0.9, 0.0]],
+            [[0.3, -0.2, 0.5], [2.0, 0.1, -0.4], [0.7, 0.4, 1.3]],
+            // obtuse at p, and a sliver
+            [[0.0, 0.0, 0.0], [1.0, 0.1, 0.0], [-1.0, 0.15, 0.2]],
+            [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5, 0.02, 0.01]],
+        ];
+        for [p, q, r] in cases {
+            let (ang, g) = angle_terms(sub(q, p), sub(r, p));
+            let exact = triangle_angles(p, q, r).map(f64::to_radians);
+            for k in 0..3 {
+                assert!((ang[k] - exact[k]).abs() < 2.5e-4, "{ang:?} vs {exact:?}");
+            }
+            // the gradient is Σ 2 (θ_k - 60°) ∇θ_k with the (approximate) angles returned and
+            // the exact gradients of the angles, here by central differences
+            let h = 1e-6;
+            for axis in 0..3 {
+                let (mut a, mut b) = (p, p);
+                a[axis] += h;
+                b[axis] -= h;
+                let (ta, tb) = (triangle_angles(a, q, r), triangle_angles(b, q, r));
+                let fd: f64 = (0..3)
+                    .map(|k| {
+                        let slope = (ta[k] - tb[k]).to_radians() / (2.0 * h);
+                        2.0 * (ang[k] - std::f64::consts::FRAC_PI_3) * slope
+                    })
+                    .sum();
+                assert!(
+                    (g[axis] - fd).abs() <= 1e-6 * (1.0 + fd.abs()),
+                    "axis {axis}: {} vs {fd}",
+                    g[axis]
+                );
+            }
+        }
+        // a degenerate triangle has no gradient
+        let (_, g) = angle_terms([1.0, 0.0, 0.0], [2.0, 0.0, 0.0]);
+        assert_eq!(g, [0.0; 3]);
+    }
+
+    /// A torus (400 × 60 around, 48k faces) whose cross-section ring 0 is turned past ring 1
+    /// about the torus axis: the bands between rings 399, 0 and 1 fold over those of rings 1
+    /// and 2, a crossing all around the tube in one place; and the options of the last resort.
+    fn folded_big_torus() -> (SurfaceMesh, IntersectionRemovalOptions) {
+        let mut m = shapes::torus(2.0, 0.5, 400, 60);
+        let turn = 1.5 * std::f64::consts::TAU / 400.0;
+        let (c, s) = (turn.cos(), turn.sin());
+        for j in 0..60 {
+            let p = m.positions[j];
+            m.positions[j] = [c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]];
+        }
+        let opts = IntersectionRemovalOptions {
+            contacts: ComponentContacts::Separate,
+            bridge_handles: true,
+            ..IntersectionRemovalOptions::default()
+        };
+        (m, opts)
+    }
+
+    #[test]
+    fn the_windowed_untangle_removes_a_fold_and_leaves_the_rest_of_the_mesh_as_it_was() {
+        let (m, opts) = folded_big_torus();
+        let pairs = self_intersecting_pairs(&m);
+        assert!(!pairs.is_empty());
+        let u = untangle_in_window(&m, pairs.len(), &[], &opts, 30.0).expect("window untangle");
+        let (fixed, _) = u.refilled.expect("refilled");
+        assert_eq!(u.pairs_left, 0);
+        assert!(u.faces_removed > 0 && u.faces_added > 0);
+        assert!(self_intersecting_pairs(&fixed).is_empty());
+        assert!(detected_pairs(&fixed, &opts).is_empty());
+        let a = analyze(&fixed).unwrap();
+        assert!(a.is_closed_oriented_manifold());
+        assert_eq!(a.betti.unwrap(), [1, 2, 1]);
+        // every face away from the fold (more than 0.5 from ring 0, at x = 2.5, y = 0) is
+        // there, unchanged (by its corners' positions), and no other face is
+        let key =
+            |mesh: &SurfaceMesh, f: &[u32; 3]| f.map(|v| position_key(&mesh.positions[v as usize]));
+        let kept: std::collections::HashSet<[[u64; 3]; 3]> =
+            fixed.faces.iter().map(|f| key(&fixed, f)).collect();
+        let away = |q: Vec3| q[0] < 1.0 || q[1].abs() > 0.5;
+        let mut far = 0;
+        for f in &m.faces {
+            if f.iter().all(|&v| away(m.positions[v as usize])) {
+                far += 1;
+                assert!(kept.contains(&key(&m, f)));
+            }
+        }
+        assert!(far > m.n_faces() * 9 / 10, "{far} of {}", m.n_faces());
+        let near = fixed
+            .faces
+            .iter()
+            .filter(|f| !f.iter().all(|&v| away(fixed.positions[v as usize])))
+            .count();
+        assert_eq!(near + far, fixed.n_faces());
+        // the volume is the torus's (2π² R r², less the facets' chords), kept to 1 %
+        assert!((volume(&fixed) - volume(&m)).abs() < 0.01 * volume(&m));
+    }
+
+    #[test]
+    fn the_windowed_untangle_declines_what_the_window_cannot_stand_for() {
+        let opts = IntersectionRemovalOptions::default();
+        // a crossing in a component smaller than four windows
+        let mut small = shapes::icosphere(1.0, 3);
+        small.positions[0] = scale(small.positions[0], -1.1);
+        let pairs = self_intersecting_pairs(&small);
+        assert!(!pairs.is_empty());
+        assert!(untangle_in_window(&small, pairs.len(), &[], &opts, 30.0).is_none());
+        // a vertex pushed through a large sphere: the window is the spike's fan and the far
+        // side it pierces, two pieces of one component
+        let mut spiked = shapes::icosphere(1.0, 6);
+        spiked.positions[0] = scale(spiked.positions[0], -1.1);
+        let pairs = self_intersecting_pairs(&spiked);
+        assert!(!pairs.is_empty());
+        assert!(untangle_in_window(&spiked, pairs.len(), &[], &opts, 30.0).is_none());
+        // and without crossings under the strict rules it leaves the mesh as it is
+        let clean = shapes::icosphere(1.0, 3);
+        let u = untangle_in_window(&clean, 0, &[], &opts, 30.0).expect("nothing to do");
+        assert!(u.refilled.is_none() && u.pairs_left == 0);
     }
 
     #[test]
