@@ -505,31 +505,6 @@ impl Bvh {
             .filter(|&(id, _)| id != u32::MAX)
     }
 
-    /// [`Bvh::nearest_within`] starting from `seed`, an item and its squared distance as
-    /// `item_squared_distance` gives it (e.g. the nearest of a few items near `point`): the
-    /// same answer (ties go to the smallest id either way), found faster when the seed is
-    /// within the bound and nearer than it, since subtrees beyond the seed are never visited.
-    pub fn nearest_within_seeded<F>(
-        &self,
-        point: Vec3,
-        max_squared_distance: f64,
-        seed: Option<(u32, f64)>,
-        item_squared_distance: F,
-    ) -> Option<(u32, f64)>
-    where
-        F: FnMut(u32) -> f64,
-    {
-        match seed {
-            Some((id, d)) if d <= max_squared_distance && (id as usize) < self.items.len() => {
-                if self.nodes.is_empty() {
-                    return None;
-                }
-                self.nearest_seeded(point, Some((id, d)), item_squared_distance)
-            }
-            _ => self.nearest_within(point, max_squared_distance, item_squared_distance),
-        }
-    }
-
     /// The best-first descent of [`Bvh::nearest_from`] from the best item `best` known so far.
     fn nearest_seeded<F>(
         &self,
@@ -1047,14 +1022,6 @@ mod tests {
                     } else {
                         assert_eq!(got, None, "point {i}, bound {bound}");
                         outside += 1;
-                    }
-                    // seeded with any face (the answer itself, one nearer than the bound or
-                    // beyond it, a face left out by the filter) or none: the same answer
-                    let n = m.n_faces() as u32;
-                    for seed in [Some(f), Some((f + 1) % n), Some((i as u32 * 7) % n), None] {
-                        let seed = seed.map(|g| (g, cost(g)));
-                        let seeded = bvh.nearest_within_seeded(p, bound, seed, cost);
-                        assert_eq!(seeded, got, "point {i}, bound {bound}, seed {seed:?}");
                     }
                 }
             }

@@ -2230,22 +2230,20 @@ impl<'a> Input<'a> {
     /// [`Self::project_surface`] for a point known to lie within `radius` of the input region
     /// (a box query instead of a full descent; falls back to the full search otherwise).
     fn project_surface_near(&self, p: Vec3, region: u32, radius: f64) -> Option<(Vec3, u32)> {
-        self.project_surface_facing(p, region, radius, None, None)
+        self.project_surface_facing(p, region, radius, None)
     }
 
     /// [`Self::project_surface_near`] onto the faces of the input that face the same way as
     /// `normal` (a positive dot product of the normals), when `normal` is given and some such
     /// face lies within the radius: in a sheet thinner than the step (a thin wall, a flat
     /// process) the nearest input point can lie on the far wall, and a vertex projected there
-    /// turns its faces inside out across the sheet. Falls back to every face. `hint`: an input
-    /// vertex believed near `p`, whose faces seed the search (the same answer, found faster).
+    /// turns its faces inside out across the sheet. Falls back to every face.
     fn project_surface_facing(
         &self,
         p: Vec3,
         region: u32,
         radius: f64,
         normal: Option<Vec3>,
-        hint: Option<u32>,
     ) -> Option<(Vec3, u32)> {
         let r = radius + self.margin;
         let m = self.mesh;
@@ -2253,7 +2251,7 @@ impl<'a> Input<'a> {
         // `r`: a bounded best-first search, the same answer as enumerating a box of half-width
         // `r` (which holds every face within `r`) and keeping the nearest within `r`
         let within = |normal: Option<Vec3>| {
-            let score = |f: u32| {
+            self.bvh.nearest_within(p, r * r, |f| {
                 if self.region[f as usize] != region {
                     return f64::INFINITY;
                 }
@@ -2264,18 +2262,7 @@ impl<'a> Input<'a> {
                 }
                 let d = sub(closest_point_on_triangle(p, &m.triangle(f as usize)), p);
                 dot(d, d)
-            };
-            // the nearest of the faces at the hint vertex seeds the search (the same answer)
-            let seed = hint
-                .filter(|&iv| (iv as usize) < m.n_vertices())
-                .and_then(|iv| {
-                    self.vertex_faces
-                        .of(iv as usize)
-                        .iter()
-                        .map(|&f| (f, score(f)))
-                        .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
-                });
-            self.bvh.nearest_within_seeded(p, r * r, seed, score)
+            })
         };
         let hit = normal
             .and_then(|n| within(Some(n)))
@@ -3237,7 +3224,7 @@ impl State {
                 }
             }
             let n = unit(n);
-            match input.project_surface_facing(mid, self.hm.marker(f) as u32, 0.5 * len, Some(n), None) {
+            match input.project_surface_facing(mid, self.hm.marker(f) as u32, 0.5 * len, Some(n)) {
                 Some((q, face)) if dist(q, mid) < 0.5 * len && self.split_point_ok(e, q) => {
                     (q, input.mesh.faces[face as usize][0])
                 }
@@ -3857,9 +3844,7 @@ impl State {
                 let d = sub(c, p);
                 let q = add(p, sub(d, scale(n, dot(n, d))));
                 let region = self.region_of_vertex(v);
-                let hint = Some(self.anchor[v.idx()]).filter(|&a| a != NONE);
-                let (r, face) =
-                    input.project_surface_facing(q, region, dist(q, p), Some(n), hint)?;
+                let (r, face) = input.project_surface_facing(q, region, dist(q, p), Some(n))?;
                 Some((r, input.mesh.faces[face as usize][0]))
             }
         }
@@ -4027,7 +4012,7 @@ impl State {
                 let r = amount.min(shortest / 3.0) * next();
                 let q = add(p, scale(d, r));
                 input
-                    .project_surface_facing(q, this.region_of_vertex(v), r, Some(n), None)
+                    .project_surface_facing(q, this.region_of_vertex(v), r, Some(n))
                     .map(|x| x.0)
             })
             .collect();
