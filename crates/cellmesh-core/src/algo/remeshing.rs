@@ -33,6 +33,7 @@ use crate::algo::intersection_removal::{
 };
 use crate::algo::lst::vertex_normals;
 use crate::algo::marking::{edge_components, open_marker_slivers};
+use crate::algo::repair::submesh;
 use crate::algo::timing::{PhaseSeconds, Stopwatch};
 use crate::algo::validate::analyze;
 use crate::error::{Error, Result};
@@ -747,10 +748,12 @@ fn untangle_in_window(
         }
         frontier = next;
     }
-    let in_window = |f: &[u32; 3]| f.iter().all(|&v| ring[v as usize] != u32::MAX);
-    let window_faces: Vec<u32> = (0..out.n_faces() as u32)
-        .filter(|&f| in_window(&out.faces[f as usize]))
+    let inside: Vec<bool> = out
+        .faces
+        .iter()
+        .map(|f| f.iter().all(|&v| ring[v as usize] != u32::MAX))
         .collect();
+    let n_inside = inside.iter().filter(|&&x| x).count();
     let before = analyze(out).ok()?;
     let mut comp_faces = vec![0usize; before.n_components];
     for &c in &before.face_component {
@@ -759,57 +762,21 @@ fn untangle_in_window(
     let small = pairs
         .iter()
         .flatten()
-        .any(|&f| comp_faces[before.face_component[f as usize] as usize] < 4 * window_faces.len());
+        .any(|&f| comp_faces[before.face_component[f as usize] as usize] < 4 * n_inside);
     if small {
         return None;
     }
     // the window as a mesh of its own
-    let mut local = vec![NONE; nv];
-    let mut global: Vec<u32> = Vec::new();
-    let mut sub = SurfaceMesh {
-        positions: Vec::new(),
-        faces: Vec::with_capacity(window_faces.len()),
-        markers: Vec::with_capacity(window_faces.len()),
-        marker_table: out.marker_table.clone(),
-    };
-    for &f in &window_faces {
-        let face = out.faces[f as usize].map(|v| {
-            if local[v as usize] == NONE {
-                local[v as usize] = global.len() as u32;
-                global.push(v);
-                sub.positions.push(out.positions[v as usize]);
-            }
-            local[v as usize]
-        });
-        sub.faces.push(face);
-        sub.markers.push(out.markers[f as usize]);
-    }
-    // each component of the output must meet the window in one piece: the removal tells a
-    // crossing inside a component from one between components by the window's connectivity
-    let mut parent: Vec<u32> = (0..sub.n_vertices() as u32).collect();
-    fn root(p: &mut [u32], mut x: u32) -> u32 {
-        while p[x as usize] != x {
-            p[x as usize] = p[p[x as usize] as usize];
-            x = p[x as usize];
-        }
-        x
-    }
-    for f in &sub.faces {
-        for k in 1..3 {
-            let (a, b) = (root(&mut parent, f[0]), root(&mut parent, f[k]));
-            parent[a.max(b) as usize] = a.min(b);
-        }
-    }
-    let pieces = (0..sub.n_vertices() as u32)
-        .filter(|&v| root(&mut parent, v) == v)
-        .count();
-    let mut touched: Vec<u32> = window_faces
-        .iter()
-        .map(|&f| before.face_component[f as usize])
+    let sub = submesh(out, &inside, true);
+    // each component of the output must meet the window in one piece (as the removal counts
+    // components): it tells a crossing inside a component from one between components by them
+    let mut touched: Vec<u32> = (0..out.n_faces())
+        .filter(|&f| inside[f])
+        .map(|f| before.face_component[f])
         .collect();
     touched.sort_unstable();
     touched.dedup();
-    if pieces != touched.len() {
+    if analyze(&sub).ok()?.n_components != touched.len() {
         return None;
     }
     // its rim (as positions, which the untangle keeps for every vertex it keeps) must come
@@ -855,22 +822,34 @@ fn untangle_in_window(
         return None;
     }
     // put the window back: the faces outside it, then the window's faces, its rim vertices
-    // welded to the output's (their positions are unique on the rim, or no weld is made)
-    let mut rim_vertex: std::collections::HashMap<[u64; 3], u32> = Default::default();
-    for &v in &global {
-        let outside_too = vf
-            .of(v as usize)
-            .iter()
-            .any(|&f| !in_window(&out.faces[f as usize]));
-        if outside_too
-            && rim_vertex
-                .insert(position_key(&out.positions[v as usize]), v)
-                .is_some()
-        {
-            return None;
+    // (those of faces inside and outside it) welded to the output's (their positions are unique
+    // on the rim, or no weld is made)
+    let mut used_inside = vec![false; out.n_vertices()];
+    for (f, face) in out.faces.iter().enumerate() {
+        if inside[f] {
+            for &v in face {
+                used_inside[v as usize] = true;
+            }
         }
     }
-    let mut positions = out.positions.clone();
+    let mut rim_vertex: std::collections::HashMap<[u64; 3], u32> = Default::default();
+    for (f, face) in out.faces.iter().enumerate() {
+        for &v in face
+            .iter()
+            .filter(|&&v| !inside[f] && used_inside[v as usize])
+        {
+            let known = rim_vertex.insert(position_key(&out.positions[v as usize]), v);
+            if known.is_some_and(|w| w != v) {
+                return None;
+            }
+        }
+    }
+    let mut joined = SurfaceMesh {
+        positions: out.positions.clone(),
+        faces: Vec::with_capacity(out.n_faces() + shaped.n_faces()),
+        markers: Vec::with_capacity(out.n_faces() + shaped.n_faces()),
+        marker_table: out.marker_table.clone(),
+    };
     let shaped_id: Vec<u32> = shaped
         .positions
         .iter()
@@ -879,47 +858,23 @@ fn untangle_in_window(
                 .get(&position_key(p))
                 .copied()
                 .unwrap_or_else(|| {
-                    positions.push(*p);
-                    (positions.len() - 1) as u32
+                    joined.positions.push(*p);
+                    (joined.positions.len() - 1) as u32
                 })
         })
         .collect();
-    let mut faces = Vec::with_capacity(out.n_faces() + shaped.n_faces());
-    let mut markers = Vec::with_capacity(faces.capacity());
     for (f, face) in out.faces.iter().enumerate() {
-        if !in_window(face) {
-            faces.push(*face);
-            markers.push(out.markers[f]);
+        if !inside[f] {
+            joined.faces.push(*face);
+            joined.markers.push(out.markers[f]);
         }
     }
     for (f, face) in shaped.faces.iter().enumerate() {
-        faces.push(face.map(|v| shaped_id[v as usize]));
-        markers.push(shaped.markers[f]);
+        joined.faces.push(face.map(|v| shaped_id[v as usize]));
+        joined.markers.push(shaped.markers[f]);
     }
-    // drop the window's old vertices that no face uses now, keeping the order of the rest
-    let mut used = vec![false; positions.len()];
-    for face in &faces {
-        for &v in face {
-            used[v as usize] = true;
-        }
-    }
-    let mut new_id = vec![NONE; positions.len()];
-    let mut kept = Vec::with_capacity(positions.len());
-    for (v, p) in positions.into_iter().enumerate() {
-        if used[v] {
-            new_id[v] = kept.len() as u32;
-            kept.push(p);
-        }
-    }
-    for face in &mut faces {
-        *face = face.map(|v| new_id[v as usize]);
-    }
-    let spliced = SurfaceMesh {
-        positions: kept,
-        faces,
-        markers,
-        marker_table: out.marker_table.clone(),
-    };
+    // without the window's old vertices that no face uses now (the rest keep their order)
+    let spliced = submesh(&joined, &vec![true; joined.n_faces()], true);
     let after = analyze(&spliced).ok()?;
     if after.betti != before.betti
         || after.n_boundary_loops != before.n_boundary_loops

@@ -501,7 +501,7 @@ pub fn repair(mesh: &SurfaceMesh, options: &RepairOptions) -> Result<(SurfaceMes
 }
 
 /// The faces `f` with `select[f] == wanted`, in order, with the vertices they use (in order).
-fn submesh(mesh: &SurfaceMesh, select: &[bool], wanted: bool) -> SurfaceMesh {
+pub(crate) fn submesh(mesh: &SurfaceMesh, select: &[bool], wanted: bool) -> SurfaceMesh {
     let mut new_id = vec![u32::MAX; mesh.n_vertices()];
     let mut out = SurfaceMesh {
         marker_table: mesh.marker_table.clone(),
