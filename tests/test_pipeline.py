@@ -72,6 +72,38 @@ def pymeshlab_oracle(mesh: cellmesh.SurfaceMesh) -> tuple[list[int], dict]:
     return d["si"], d["topo"]
 
 
+_HAUSDORFF = r"""
+import json, sys
+import numpy as np
+import pymeshlab
+d = np.load(sys.argv[1])
+ms = pymeshlab.MeshSet()
+ms.add_mesh(pymeshlab.Mesh(vertex_matrix=d["va"], face_matrix=d["fa"]))
+ms.add_mesh(pymeshlab.Mesh(vertex_matrix=d["vb"], face_matrix=d["fb"]))
+kw = dict(samplevert=True, sampleedge=True, sampleface=True,
+          samplenum=max(100000, 4 * len(d["fa"]) + 4 * len(d["fb"])))
+ab = ms.get_hausdorff_distance(sampledmesh=0, targetmesh=1, **kw)["max"]
+ba = ms.get_hausdorff_distance(sampledmesh=1, targetmesh=0, **kw)["max"]
+print(json.dumps(max(ab, ba)))
+"""
+
+
+def pymeshlab_hausdorff_pct(reference: cellmesh.SurfaceMesh, mesh: cellmesh.SurfaceMesh) -> float:
+    """pymeshlab's two-sided Hausdorff distance (vertex, edge and face samples, about four per face,
+    as ../shared/tools/judge.py measures it) in percent of the reference's bounding-box diagonal."""
+    import subprocess
+    import sys
+
+    with tempfile.TemporaryDirectory() as scratch:
+        path = os.path.join(scratch, "pair.npz")
+        np.savez(path, va=reference.vertices, fa=reference.faces.astype(np.int32),
+                 vb=mesh.vertices, fb=mesh.faces.astype(np.int32))
+        r = subprocess.run([sys.executable, "-c", _HAUSDORFF, path], capture_output=True, text=True, check=True)
+    d = json.loads(r.stdout.strip().splitlines()[-1])
+    diag = float(np.linalg.norm(reference.vertices.max(0) - reference.vertices.min(0)))
+    return 100.0 * d / diag
+
+
 def tetgen_accepts(mesh: cellmesh.SurfaceMesh) -> int:
     import tetgen
 
@@ -114,7 +146,8 @@ def test_condition_makes_fem_ready_surfaces(rel):
 
 @pytest.mark.parametrize("rel", QUALITY_SUBSET)
 def test_condition_meets_the_quality_bar(rel):
-    out, report = cellmesh.condition(cellmesh.read(shared_path(rel)))
+    mesh = cellmesh.read(shared_path(rel))
+    out, report = cellmesh.condition(mesh)
     f = report.verification.figures
     # the acceptance bar, against the repaired input
     assert f["angle_min_checked_deg"] >= 30.0
@@ -122,6 +155,10 @@ def test_condition_meets_the_quality_bar(rel):
     if f.get("volume_change_pct") is not None:
         assert abs(f["volume_change_pct"]) <= 1.0
     assert f["hausdorff_pct"] <= 0.5 + 1e-9
+    # and the distance as the independent judge measures it (pymeshlab's denser sampling), against
+    # the same repaired input (condition's repair step, which is deterministic)
+    repaired, _ = cellmesh.repair(mesh, open_sheets="drop")
+    assert pymeshlab_hausdorff_pct(repaired, out) <= 0.5
     assert report.verification.quality_ok, [str(c) for c in report.verification.failed]
 
 

@@ -62,6 +62,8 @@ class RemeshReport:
     tolerance_met: bool = True
     #: where the largest deviation was measured (x, y, z)
     max_deviation_at: tuple = (0.0, 0.0, 0.0)
+    #: output faces, and input samples, farther than 0.97 of ``tolerance`` from the other surface
+    #: (runs aim below that margin: an independent, denser check measures up to ~2% more)
     n_output_faces_over_tolerance: int = 0
     n_input_samples_over_tolerance: int = 0
     #: shortest edge the remesher creates (target / 8)
@@ -120,8 +122,11 @@ def remesh(
     target_edge_length : float, optional
         Target edge length L (default: the input's mean edge length; with the default, a run that
         misses the tolerance, or an isotropic output of at most 50k faces whose angle standard
-        deviation exceeds 6°, is repeated with a shorter L and the best run is kept); in adaptive mode
-        the length on flat parts. With any L, a kept run whose self-intersections the last resort
+        deviation exceeds 6°, is repeated with a shorter L and the best run is kept; a kept
+        isotropic run whose angles still spread more than 6° on a surface whose thin parts hold the
+        length below 0.9 L on more than half of its area, such as a neuron of thin neurites, is
+        repeated once at the length those parts ask for on 95% of the area, so that little of the
+        mesh is graded); in adaptive mode the length on flat parts. With any L, a kept run whose self-intersections the last resort
         cannot remove is repeated at 0.95, then 0.9 of its length. The report's
         ``target_edge_length`` is the length of the kept run, its ``repair_rounds`` that run's.
     adaptive : bool

@@ -185,11 +185,12 @@ pub struct RemeshReport {
     pub tolerance_met: bool,
     /// The sample (a point of the input or the output) where `max_deviation` was measured.
     pub max_deviation_at: [f64; 3],
-    /// Output faces with a sample (centroid or edge midpoint) farther than the tolerance from
-    /// the input.
+    /// Output faces with a sample (centroid or edge midpoint) farther from the input than 0.97
+    /// of the tolerance (the runs aim below that: an independent, denser check measures up to
+    /// about 2 % more than this estimate).
     pub n_output_faces_over_tolerance: usize,
-    /// Input samples (vertices, face centroids, edge midpoints) farther than the tolerance
-    /// from the output.
+    /// Input samples (vertices, face centroids, edge midpoints) farther from the output than
+    /// 0.97 of the tolerance.
     pub n_input_samples_over_tolerance: usize,
     /// Smallest local edge length allowed (the global part of the floor, `L / 8`).
     pub min_edge_length_floor: f64,
@@ -241,6 +242,12 @@ const CAP_ROOM: f64 = 0.9;
 /// until its estimated deviation is below this fraction of the tolerance (the estimate samples
 /// less densely than an independent check).
 const RETRY_MARGIN: f64 = 0.9;
+/// A run counts as within the tolerance when its estimated deviation is at most this fraction of
+/// it: the estimate samples every face at its corners, edge midpoints and centre, and an
+/// independent check that samples more densely (pymeshlab's Hausdorff filter with about four
+/// samples per face besides the vertices and edges) measures up to about 2 % more (0.499 % of the
+/// diagonal against 0.4916 % estimated on mushroom_PM).
+const ESTIMATE_MARGIN: f64 = 0.97;
 /// Most retries with a shorter target length (see [`remesh`]); runs beyond the second happen only
 /// while the best output has at most `SMALL_RETRY_FACES` faces.
 const MAX_RETRIES: usize = 5;
@@ -281,6 +288,16 @@ const RETRY_FEATURE_ANGLE_FLAT: f64 = 35.0;
 /// like runs that miss the tolerance: curved and faceted parts take up a smaller share of a
 /// finer mesh.
 const RETRY_ANGLE_STD: f64 = 6.0;
+/// An isotropic run (no caller-given target) kept with an angle spread above
+/// [`RETRY_ANGLE_STD`] is repeated once, uniformly at a shorter length, when the thin-part bound
+/// (see `thin_part_lengths`) holds the local length below `THIN_SHORTER` × L on more than
+/// `THIN_SHARE` of the input's area: such a surface (a neuron of thin neurites) is remeshed at a
+/// length graded between L/4 and L nearly everywhere, and the grading, not the shape, spreads the
+/// angles. The retry's length is the bound's `THIN_QUANTILE` area quantile, at which little of the
+/// surface is still graded.
+const THIN_SHORTER: f64 = 0.9;
+const THIN_SHARE: f64 = 0.5;
+const THIN_QUANTILE: f64 = 0.05;
 /// The lengths (relative to the kept run's) of the runs that replace one whose
 /// self-intersections the last resort could not remove.
 const SELFINT_RETRY_LENGTHS: [f64; 2] = [0.95, 0.9];
@@ -405,7 +422,9 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     // faces: then the creases are noise, or the run too coarse to follow them (its crease
     // curves, resampled at a length longer than their turns, leave thin faces): the next
     // retries only shorten L until a run spreads its angles less than `RETRY_ANGLE_STD`, whose
-    // far samples give the creases once more; when these hurt too, creases stay off.
+    // far samples give the creases once more; when these hurt too, creases stay off. A kept
+    // isotropic run that still spreads its angles more than that on a thin-dominated input is
+    // repeated once at the thin parts' length (see `THIN_SHARE`).
     let mut target = target;
     let mut chosen: Option<(Candidate, bool, f64, Vec<bool>)> = None;
     let (mut retry_creases, mut creases_off) = (false, false);
@@ -474,7 +493,11 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             keep_last(&mut report.attempts);
         }
         // the first run is kept when it meets the tolerance; retries aim below the margin
-        let aim = if retry == 0 { 1.0 } else { RETRY_MARGIN };
+        let aim = if retry == 0 {
+            ESTIMATE_MARGIN
+        } else {
+            RETRY_MARGIN
+        };
         // (a run that reached the face cap is retried too: the cap grows as L shrinks)
         let large = chosen.as_ref().map_or(0, |c| c.0.mesh.n_faces()) > SMALL_RETRY_FACES;
         let best_dev = chosen.as_ref().map_or(dev, |c| c.0.deviation.max);
@@ -515,6 +538,40 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             retry_creases = true;
         }
         target *= (RETRY_MARGIN * tolerance / dev).sqrt().clamp(0.4, 0.8);
+    }
+    // a thin-dominated input whose kept run spreads its angles too much: once more, uniformly
+    // at the length that the thin parts ask of most of the surface
+    let thin_retry = chosen.as_ref().and_then(|(c, _, t, run_creases)| {
+        (options.target_edge_length.is_none()
+            && !options.adaptive
+            && c.angle_std > RETRY_ANGLE_STD)
+            .then(|| thin_retry_length(mesh, *t))
+            .flatten()
+            .map(|l| (l, run_creases.clone()))
+    });
+    {
+        if let Some((l, run_creases)) = thin_retry {
+            let crease_angle = report
+                .attempts
+                .iter()
+                .find(|a| a.kept)
+                .and_then(|a| a.feature_angle);
+            let (cand, cap, rounds) = attempt(
+                mesh,
+                &table,
+                options,
+                l,
+                tolerance,
+                input_had_selfint,
+                &run_creases,
+                &mut report,
+            )?;
+            report.attempts.push(cand.record(l, crease_angle, rounds));
+            if chosen.as_ref().is_some_and(|c| cand.score() < c.0.score()) {
+                chosen = Some((cand, cap, l, run_creases));
+                keep_last(&mut report.attempts);
+            }
+        }
     }
     let (mut best, mut cap_reached, mut used_target, run_creases) =
         chosen.expect("at least one run");
@@ -1367,7 +1424,7 @@ fn attempt(
         }
         // while the best output is still outside the tolerance, two more stalls are allowed:
         // the refinement around the far vertices may need more than two rounds of shrinking
-        let best_outside = best.as_ref().is_some_and(|b| b.deviation.max > tolerance);
+        let best_outside = best.as_ref().is_some_and(|b| b.deviation.max > b.tolerance);
         let max_stalls = if best_outside { 4 } else { 2 };
         if done || round == options.repair_rounds || stalls >= max_stalls || st.cap_reached {
             break;
@@ -1702,6 +1759,40 @@ fn anchor_short_loops(
             }
         }
     }
+}
+
+/// The length of a thin-part retry at target `target` (see [`THIN_SHARE`]): `None` unless the
+/// thin-part bound lies below `THIN_SHORTER` × `target` on more than `THIN_SHARE` of the area
+/// (each vertex standing for a third of its faces' area); else the bound's `THIN_QUANTILE` area
+/// quantile.
+fn thin_retry_length(mesh: &SurfaceMesh, target: f64) -> Option<f64> {
+    let bounds = thin_part_lengths(mesh, &Bvh::of_faces(mesh), &vertex_normals(mesh), target);
+    let mut area = vec![0.0f64; mesh.n_vertices()];
+    for (f, face) in mesh.faces.iter().enumerate() {
+        let t = mesh.triangle(f);
+        let a = norm(cross(sub(t[1], t[0]), sub(t[2], t[0]))) / 6.0;
+        for &v in face {
+            area[v as usize] += a;
+        }
+    }
+    let total: f64 = area.iter().sum();
+    let thin: f64 = (0..bounds.len())
+        .filter(|&v| bounds[v] < THIN_SHORTER * target)
+        .map(|v| area[v])
+        .sum();
+    if !(total > 0.0 && thin > THIN_SHARE * total) {
+        return None;
+    }
+    let mut order: Vec<usize> = (0..bounds.len()).filter(|&v| area[v] > 0.0).collect();
+    order.sort_by(|&a, &b| bounds[a].total_cmp(&bounds[b]));
+    let mut sum = 0.0;
+    order
+        .into_iter()
+        .find(|&v| {
+            sum += area[v];
+            sum >= THIN_QUANTILE * total
+        })
+        .map(|v| bounds[v])
 }
 
 fn thin_part_lengths(mesh: &SurfaceMesh, bvh: &Bvh, vn: &[Vec3], target: f64) -> Vec<f64> {
@@ -2675,6 +2766,7 @@ struct Candidate {
     pairs: Vec<[u32; 2]>,
     n_below: usize,
     angle_std: f64,
+    /// What counts as within the tolerance: [`ESTIMATE_MARGIN`] of it.
     tolerance: f64,
     n_constrained_edges: usize,
     exempt_corners: Vec<u32>,
@@ -4143,21 +4235,25 @@ impl State {
             self.hm.set_positions(&before);
         }
         watch.lap(seconds, "volume");
-        let mut deviation = deviation_of(input, &mesh, &self.anchor, 0.8 * tolerance, tolerance);
+        // what counts as beyond the tolerance (for the score, and the samples and faces that the
+        // repair rounds refine around), with the estimate's margin; the volume and the samples'
+        // threshold keep the tolerance itself
+        let within = ESTIMATE_MARGIN * tolerance;
+        let mut deviation = deviation_of(input, &mesh, &self.anchor, 0.8 * tolerance, within);
         watch.lap(seconds, "deviation");
         let mut pairs = self_intersecting_pairs(&mesh);
         watch.lap(seconds, "self_intersections");
-        if closed_any && (deviation.max > tolerance || !pairs.is_empty()) {
+        if closed_any && (deviation.max > within || !pairs.is_empty()) {
             // the shift may be what breaks the bounds: the unshifted mesh is taken when it has
             // fewer crossing pairs, or as many and is within the tolerance where the shifted
             // one is not; its deviation is measured only when that can be so
             let p0 = self_intersecting_pairs(&plain);
             watch.lap(seconds, "self_intersections");
-            let over = deviation.max > tolerance;
+            let over = deviation.max > within;
             if p0.len() < pairs.len() || (p0.len() == pairs.len() && over) {
-                let d0 = deviation_of(input, &plain, &self.anchor, 0.8 * tolerance, tolerance);
+                let d0 = deviation_of(input, &plain, &self.anchor, 0.8 * tolerance, within);
                 watch.lap(seconds, "deviation");
-                if (p0.len(), d0.max > tolerance) < (pairs.len(), over) {
+                if (p0.len(), d0.max > within) < (pairs.len(), over) {
                     mesh = plain;
                     deviation = d0;
                     pairs = p0;
@@ -4190,7 +4286,7 @@ impl State {
             pairs,
             n_below,
             angle_std,
-            tolerance,
+            tolerance: within,
             n_constrained_edges,
             exempt_corners,
             count_pairs: !input_had_selfint,
@@ -4755,6 +4851,23 @@ impl State {
 mod tests {
     use super::*;
     use crate::shapes;
+
+    #[test]
+    fn a_thin_tube_asks_for_a_uniform_retry_at_its_thin_part_length_and_a_sphere_does_not() {
+        // a tube of radius 1 at L = 4: every vertex is bounded to 0.6 of the distance to the
+        // facing wall (facing faces turned up to 60° from opposite count, so between 0.6 × 2
+        // cos 30° = 1.04 and 0.6 × 2 = 1.2), so the retry is uniform at about that length
+        let tube = shapes::torus(10.0, 1.0, 240, 24);
+        let l = thin_retry_length(&tube, 4.0).expect("a thin-dominated surface");
+        assert!((1.0..=1.2).contains(&l), "retry length {l}");
+        // the same tube at L = 1.1: the bound (1.2, clamped to L) does not shorten L
+        assert_eq!(thin_retry_length(&tube, 1.1), None);
+        // a sphere of radius 10 at L = 1 has no thin part
+        assert_eq!(thin_retry_length(&shapes::icosphere(10.0, 4), 1.0), None);
+        // nor at L = 8, whose search radius (2 L) reaches across it only at the poles' sides:
+        // the facing sheet is 20 away, beyond 16
+        assert_eq!(thin_retry_length(&shapes::icosphere(10.0, 4), 8.0), None);
+    }
 
     #[test]
     fn thin_new_faces_have_their_longest_edge_split_at_the_midpoint() {
