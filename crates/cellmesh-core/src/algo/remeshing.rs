@@ -274,6 +274,11 @@ const REFILL_ROUNDS: usize = 6;
 /// twice the removal's largest region (`max_ring` rings) and room for the refill's smoothing.
 const LOCAL_UNTANGLE_FACES: usize = 500_000;
 const UNTANGLE_WINDOW_RINGS: usize = 20;
+/// A run above `LOCAL_UNTANGLE_FACES` faces whose deviation needs no repair round leaves at most
+/// this many crossing pairs to the windowed untangle instead of repairing them in rounds: each
+/// round there measures the whole output again (golgi, 1.26M faces: one round of 14 s removed 16
+/// pairs that the window removes in 4 s).
+const WINDOW_PAIRS: usize = 64;
 
 /// Retry creases that hurt (see [`remesh`]) are suspended the first and second time and turned
 /// off for good the third: a run too coarse for its creases leaves thin faces that a shorter
@@ -1398,7 +1403,9 @@ fn attempt(
             input_had_selfint,
             &mut report.seconds,
         );
-        let done = cand.pairs.is_empty() || input_had_selfint;
+        let done = cand.pairs.is_empty()
+            || input_had_selfint
+            || (cand.mesh.n_faces() > LOCAL_UNTANGLE_FACES && cand.pairs.len() <= WINDOW_PAIRS);
         let done = done && cand.deviation.max <= 0.8 * tolerance;
         let far = cand.deviation.far_input_vertices.clone();
         let mut bad_vertices = cand.deviation.bad_vertices.clone();
