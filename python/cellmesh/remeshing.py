@@ -126,7 +126,8 @@ def remesh(
         isotropic run whose angles still spread more than 6° on a surface whose thin parts hold the
         length below 0.9 L on more than half of its area, such as a neuron of thin neurites, is
         repeated once at the length those parts ask for on 95% of the area, so that little of the
-        mesh is graded); in adaptive mode the length on flat parts. With any L, a kept run whose self-intersections the last resort
+        mesh is graded, unless that length would take more than 2M faces); in adaptive mode the
+        length on flat parts. With any L, a kept run whose self-intersections the last resort
         cannot remove is repeated at 0.95, then 0.9 of its length. The report's
         ``target_edge_length`` is the length of the kept run, its ``repair_rounds`` that run's.
     adaptive : bool

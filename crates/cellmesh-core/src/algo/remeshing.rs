@@ -303,6 +303,10 @@ const RETRY_ANGLE_STD: f64 = 6.0;
 const THIN_SHORTER: f64 = 0.9;
 const THIN_SHARE: f64 = 0.5;
 const THIN_QUANTILE: f64 = 0.05;
+/// The thin-part retry is not made when a uniform tiling of the input's area at its length would
+/// take more faces than this (the retry's length can be a quarter of L, sixteen times the faces;
+/// at 1.26M output faces the pipeline's peak memory is 1.3 GB).
+const THIN_RETRY_MAX_FACES: f64 = 2.0e6;
 /// The lengths (relative to the kept run's) of the runs that replace one whose
 /// self-intersections the last resort could not remove.
 const SELFINT_RETRY_LENGTHS: [f64; 2] = [0.95, 0.9];
@@ -550,7 +554,7 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         (options.target_edge_length.is_none()
             && !options.adaptive
             && c.angle_std > RETRY_ANGLE_STD)
-            .then(|| thin_retry_length(mesh, *t))
+            .then(|| thin_retry_length(mesh, *t, THIN_RETRY_MAX_FACES))
             .flatten()
             .map(|l| (l, run_creases.clone()))
     });
@@ -1771,8 +1775,9 @@ fn anchor_short_loops(
 /// The length of a thin-part retry at target `target` (see [`THIN_SHARE`]): `None` unless the
 /// thin-part bound lies below `THIN_SHORTER` × `target` on more than `THIN_SHARE` of the area
 /// (each vertex standing for a third of its faces' area); else the bound's `THIN_QUANTILE` area
-/// quantile.
-fn thin_retry_length(mesh: &SurfaceMesh, target: f64) -> Option<f64> {
+/// quantile, unless equilateral faces of that edge length would need more than `max_faces` to
+/// tile the area.
+fn thin_retry_length(mesh: &SurfaceMesh, target: f64, max_faces: f64) -> Option<f64> {
     let bounds = thin_part_lengths(mesh, &Bvh::of_faces(mesh), &vertex_normals(mesh), target);
     let mut area = vec![0.0f64; mesh.n_vertices()];
     for (f, face) in mesh.faces.iter().enumerate() {
@@ -1800,6 +1805,7 @@ fn thin_retry_length(mesh: &SurfaceMesh, target: f64) -> Option<f64> {
             sum >= THIN_QUANTILE * total
         })
         .map(|v| bounds[v])
+        .filter(|&l| total / (0.25 * 3f64.sqrt() * l * l) <= max_faces)
 }
 
 fn thin_part_lengths(mesh: &SurfaceMesh, bvh: &Bvh, vn: &[Vec3], target: f64) -> Vec<f64> {
@@ -4865,15 +4871,19 @@ mod tests {
         // facing wall (facing faces turned up to 60° from opposite count, so between 0.6 × 2
         // cos 30° = 1.04 and 0.6 × 2 = 1.2), so the retry is uniform at about that length
         let tube = shapes::torus(10.0, 1.0, 240, 24);
-        let l = thin_retry_length(&tube, 4.0).expect("a thin-dominated surface");
+        let l = thin_retry_length(&tube, 4.0, 1e6).expect("a thin-dominated surface");
         assert!((1.0..=1.2).contains(&l), "retry length {l}");
+        // not when a tiling at that length would exceed the face bound: the tube's area, 4π² × 10,
+        // takes about 395 / (0.433 × 1.04²) ≈ 840 faces
+        assert_eq!(thin_retry_length(&tube, 4.0, 700.0), None);
+        assert!(thin_retry_length(&tube, 4.0, 1000.0).is_some());
         // the same tube at L = 1.1: the bound (1.2, clamped to L) does not shorten L
-        assert_eq!(thin_retry_length(&tube, 1.1), None);
+        assert_eq!(thin_retry_length(&tube, 1.1, 1e6), None);
         // a sphere of radius 10 at L = 1 has no thin part
-        assert_eq!(thin_retry_length(&shapes::icosphere(10.0, 4), 1.0), None);
+        assert_eq!(thin_retry_length(&shapes::icosphere(10.0, 4), 1.0, 1e6), None);
         // nor at L = 8, whose search radius (2 L) reaches across it only at the poles' sides:
         // the facing sheet is 20 away, beyond 16
-        assert_eq!(thin_retry_length(&shapes::icosphere(10.0, 4), 8.0), None);
+        assert_eq!(thin_retry_length(&shapes::icosphere(10.0, 4), 8.0, 1e6), None);
     }
 
     #[test]
