@@ -57,18 +57,24 @@ print(json.dumps({"si": sel, "topo": {k: int(v) for k, v in topo.items()}}))
 """
 
 
-def pymeshlab_oracle(mesh: cellmesh.SurfaceMesh) -> tuple[list[int], dict]:
-    """The faces pymeshlab finds self-intersecting, and its topology, in a fresh process: its
-    floating-point self-intersection test gives different answers on near-contacts once TetGen has
-    run in the same process (seen here: 0 vs 4 faces on the same arrays)."""
+def run_in_fresh_process(script: str, **arrays: np.ndarray):
+    """Run a pymeshlab `script` in a fresh Python process on `arrays` (saved to an .npz file whose
+    path is its argument) and return the JSON its last output line holds."""
     import subprocess
     import sys
 
     with tempfile.TemporaryDirectory() as scratch:
-        path = os.path.join(scratch, "mesh.npz")
-        np.savez(path, v=mesh.vertices, f=mesh.faces.astype(np.int32))
-        r = subprocess.run([sys.executable, "-c", _ORACLE, path], capture_output=True, text=True, check=True)
-    d = json.loads(r.stdout.strip().splitlines()[-1])
+        path = os.path.join(scratch, "arrays.npz")
+        np.savez(path, **arrays)
+        r = subprocess.run([sys.executable, "-c", script, path], capture_output=True, text=True, check=True)
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def pymeshlab_oracle(mesh: cellmesh.SurfaceMesh) -> tuple[list[int], dict]:
+    """The faces pymeshlab finds self-intersecting, and its topology, in a fresh process: its
+    floating-point self-intersection test gives different answers on near-contacts once TetGen has
+    run in the same process (seen here: 0 vs 4 faces on the same arrays)."""
+    d = run_in_fresh_process(_ORACLE, v=mesh.vertices, f=mesh.faces.astype(np.int32))
     return d["si"], d["topo"]
 
 
@@ -91,15 +97,8 @@ print(json.dumps(max(ab, ba)))
 def pymeshlab_hausdorff_pct(reference: cellmesh.SurfaceMesh, mesh: cellmesh.SurfaceMesh) -> float:
     """pymeshlab's two-sided Hausdorff distance (vertex, edge and face samples, about four per face,
     as ../shared/tools/judge.py measures it) in percent of the reference's bounding-box diagonal."""
-    import subprocess
-    import sys
-
-    with tempfile.TemporaryDirectory() as scratch:
-        path = os.path.join(scratch, "pair.npz")
-        np.savez(path, va=reference.vertices, fa=reference.faces.astype(np.int32),
-                 vb=mesh.vertices, fb=mesh.faces.astype(np.int32))
-        r = subprocess.run([sys.executable, "-c", _HAUSDORFF, path], capture_output=True, text=True, check=True)
-    d = json.loads(r.stdout.strip().splitlines()[-1])
+    d = run_in_fresh_process(_HAUSDORFF, va=reference.vertices, fa=reference.faces.astype(np.int32),
+                             vb=mesh.vertices, fb=mesh.faces.astype(np.int32))
     diag = float(np.linalg.norm(reference.vertices.max(0) - reference.vertices.min(0)))
     return 100.0 * d / diag
 

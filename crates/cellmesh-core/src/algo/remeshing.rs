@@ -33,6 +33,7 @@ use crate::algo::intersection_removal::{
 };
 use crate::algo::lst::vertex_normals;
 use crate::algo::marking::{edge_components, open_marker_slivers};
+use crate::algo::quality::face_areas;
 use crate::algo::repair::submesh;
 use crate::algo::timing::{PhaseSeconds, Stopwatch};
 use crate::algo::validate::analyze;
@@ -452,17 +453,21 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     } else {
         0
     };
-    for retry in 0..=retries {
-        let (cand, cap, rounds) = attempt(
+    // one run at length `t` with the constrained creases `creases`
+    let run = |t: f64, creases: &[bool], report: &mut RemeshReport| {
+        attempt(
             mesh,
             &table,
             options,
-            target,
+            t,
             tolerance,
             input_had_selfint,
-            &creases,
-            &mut report,
-        )?;
+            creases,
+            report,
+        )
+    };
+    for retry in 0..=retries {
+        let (cand, cap, rounds) = run(target, &creases, &mut report)?;
         let dev = cand.deviation.max;
         let run_faces = cand.mesh.n_faces();
         report
@@ -558,28 +563,13 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
             .flatten()
             .map(|l| (l, run_creases.clone()))
     });
-    {
-        if let Some((l, run_creases)) = thin_retry {
-            let crease_angle = report
-                .attempts
-                .iter()
-                .find(|a| a.kept)
-                .and_then(|a| a.feature_angle);
-            let (cand, cap, rounds) = attempt(
-                mesh,
-                &table,
-                options,
-                l,
-                tolerance,
-                input_had_selfint,
-                &run_creases,
-                &mut report,
-            )?;
-            report.attempts.push(cand.record(l, crease_angle, rounds));
-            if chosen.as_ref().is_some_and(|c| cand.score() < c.0.score()) {
-                chosen = Some((cand, cap, l, run_creases));
-                keep_last(&mut report.attempts);
-            }
+    if let Some((l, run_creases)) = thin_retry {
+        let crease_angle = kept_feature_angle(&report.attempts);
+        let (cand, cap, rounds) = run(l, &run_creases, &mut report)?;
+        report.attempts.push(cand.record(l, crease_angle, rounds));
+        if chosen.as_ref().is_some_and(|c| cand.score() < c.0.score()) {
+            chosen = Some((cand, cap, l, run_creases));
+            keep_last(&mut report.attempts);
         }
     }
     let (mut best, mut cap_reached, mut used_target, run_creases) =
@@ -598,23 +588,10 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
         }
         let t = k * used_target;
         // (a run that fails leaves the kept one as it is)
-        let Ok((cand, cap, rounds)) = attempt(
-            mesh,
-            &table,
-            options,
-            t,
-            tolerance,
-            input_had_selfint,
-            &run_creases,
-            &mut report,
-        ) else {
+        let Ok((cand, cap, rounds)) = run(t, &run_creases, &mut report) else {
             break;
         };
-        let crease_angle = report
-            .attempts
-            .iter()
-            .find(|a| a.kept)
-            .and_then(|a| a.feature_angle);
+        let crease_angle = kept_feature_angle(&report.attempts);
         report.attempts.push(cand.record(t, crease_angle, rounds));
         if cand.deviation.max > tolerance.max(best.deviation.max) {
             continue;
@@ -672,6 +649,14 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     }
     watch.lap(&mut report.seconds, "summary");
     Ok((out, report))
+}
+
+/// The crease angle of the kept run of `attempts` (`None` when its creases were free).
+fn kept_feature_angle(attempts: &[RemeshAttempt]) -> Option<f64> {
+    attempts
+        .iter()
+        .find(|a| a.kept)
+        .and_then(|a| a.feature_angle)
 }
 
 /// Marks the last of `attempts` (just pushed) as the kept one.
@@ -1780,11 +1765,9 @@ fn anchor_short_loops(
 fn thin_retry_length(mesh: &SurfaceMesh, target: f64, max_faces: f64) -> Option<f64> {
     let bounds = thin_part_lengths(mesh, &Bvh::of_faces(mesh), &vertex_normals(mesh), target);
     let mut area = vec![0.0f64; mesh.n_vertices()];
-    for (f, face) in mesh.faces.iter().enumerate() {
-        let t = mesh.triangle(f);
-        let a = norm(cross(sub(t[1], t[0]), sub(t[2], t[0]))) / 6.0;
+    for (face, a) in mesh.faces.iter().zip(face_areas(mesh)) {
         for &v in face {
-            area[v as usize] += a;
+            area[v as usize] += a / 3.0;
         }
     }
     let total: f64 = area.iter().sum();
