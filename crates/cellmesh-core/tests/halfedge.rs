@@ -2,7 +2,7 @@
 //! every invariant (checked with `HalfedgeMesh::check`) and the Euler characteristic.
 
 use cellmesh_core::algo::validate::analyze;
-use cellmesh_core::mesh::{EdgeId, HalfedgeMesh, VertexId};
+use cellmesh_core::mesh::{EdgeId, FaceId, HalfedgeMesh, VertexId};
 use cellmesh_core::{shapes, Error, SurfaceMesh};
 use proptest::prelude::*;
 
@@ -371,6 +371,70 @@ fn undo_split_restores_the_mesh_exactly() {
             m.set_position(v, [mid[0] + 0.01, mid[1], mid[2]]);
             m.undo_split(checkpoint);
             assert_eq!(format!("{m:?}"), before, "edge {}", e.0);
+        }
+    }
+}
+
+#[test]
+fn renumbering_gives_the_mesh_built_from_the_renumbered_faces() {
+    let mut marked = shapes::icosphere(1.0, 2);
+    for (i, m) in marked.markers.iter_mut().enumerate() {
+        *m = (i % 3) as i32;
+    }
+    for m in [marked, shapes::torus(2.0, 0.5, 16, 8), shapes::open_cone(1.0, 1.0, 40)] {
+        let mut h = HalfedgeMesh::from_surface(&m).unwrap();
+        // edits that leave deleted elements and new ones behind: flips, splits, collapses
+        let mut n_edits = 0;
+        for e in (0..h.edge_capacity() as u32).step_by(5) {
+            let e = EdgeId(e);
+            if h.is_edge_deleted(e) {
+                continue;
+            }
+            let [a, b] = h.edge_vertices(e).map(|v| h.position(v));
+            let mid = [0.0, 1.0, 2.0].map(|k: f64| 0.5 * (a[k as usize] + b[k as usize]));
+            let done = match e.0 % 3 {
+                0 => h.flip(e).is_ok(),
+                1 => h.split_edge(e, mid).is_ok(),
+                _ => h.collapse(e.halfedge(0), mid).is_ok(),
+            };
+            n_edits += usize::from(done);
+        }
+        assert!(n_edits > 5, "{n_edits} edits");
+        h.check().unwrap();
+        // new orders: live vertices by decreasing x (ties by id), live faces from last to first
+        let mut vertex_order: Vec<u32> = (0..h.vertex_capacity() as u32)
+            .filter(|&v| !h.is_vertex_deleted(VertexId(v)))
+            .collect();
+        vertex_order.sort_by(|&a, &b| {
+            let (pa, pb) = (h.position(VertexId(a)), h.position(VertexId(b)));
+            pb[0].total_cmp(&pa[0]).then(a.cmp(&b))
+        });
+        let face_order: Vec<u32> = (0..h.face_capacity() as u32)
+            .rev()
+            .filter(|&f| !h.is_face_deleted(FaceId(f)))
+            .collect();
+        let (r, old_edge) = h.renumbered(&vertex_order, &face_order);
+        let mut map = vec![u32::MAX; h.vertex_capacity()];
+        for (k, &v) in vertex_order.iter().enumerate() {
+            map[v as usize] = k as u32;
+        }
+        let surface = SurfaceMesh {
+            positions: vertex_order.iter().map(|&v| h.position(VertexId(v))).collect(),
+            faces: face_order
+                .iter()
+                .map(|&f| h.face_vertices(FaceId(f)).map(|v| map[v.idx()]))
+                .collect(),
+            markers: face_order.iter().map(|&f| h.marker(FaceId(f))).collect(),
+            marker_table: h.marker_table().clone(),
+        };
+        assert_eq!(r, HalfedgeMesh::from_surface(&surface).unwrap());
+        assert_eq!(old_edge.len(), r.n_edges());
+        for (e, &o) in old_edge.iter().enumerate() {
+            let mut now = r.edge_vertices(EdgeId(e as u32)).map(|v| v.0);
+            let mut was = h.edge_vertices(EdgeId(o)).map(|v| map[v.idx()]);
+            now.sort_unstable();
+            was.sort_unstable();
+            assert_eq!(now, was);
         }
     }
 }

@@ -247,7 +247,7 @@ fn spread_bits(x: u64) -> u64 {
 
 /// Morton (Z-order) code of `p` quantised to 21 bits per axis inside `bounds`.
 #[inline]
-fn morton_code(p: Vec3, bounds: &Aabb) -> u64 {
+pub(crate) fn morton_code(p: Vec3, bounds: &Aabb) -> u64 {
     let mut code = 0;
     for k in 0..3 {
         let ext = bounds.max[k] - bounds.min[k];

@@ -25,7 +25,9 @@
 
 use rayon::prelude::*;
 
-use crate::algo::bvh::{closest_point_on_segment, closest_point_on_triangle, Aabb, Bvh};
+use crate::algo::bvh::{
+    closest_point_on_segment, closest_point_on_triangle, morton_code, Aabb, Bvh,
+};
 use crate::algo::coplanar::{separate_coplanar_pairs, CoplanarOptions};
 use crate::algo::intersection::self_intersecting_pairs;
 use crate::algo::intersection_removal::{
@@ -308,6 +310,9 @@ const THIN_QUANTILE: f64 = 0.05;
 /// take more faces than this (the retry's length can be a quarter of L, sixteen times the faces;
 /// at 1.26M output faces the pipeline's peak memory is 1.3 GB).
 const THIN_RETRY_MAX_FACES: f64 = 2.0e6;
+/// The smallest factor by which one trial of the angle descent's line search shrinks the step
+/// (the safeguard of its quadratic interpolation).
+const LINE_SHRINK_MIN: f64 = 0.02;
 /// The lengths (relative to the kept run's) of the runs that replace one whose
 /// self-intersections the last resort could not remove.
 const SELFINT_RETRY_LENGTHS: [f64; 2] = [0.95, 0.9];
@@ -2876,7 +2881,7 @@ impl State {
             tie_delaunay: true,
             opt_mode: true,
             main_opt: true,
-            desc_steps: 2,
+            desc_steps: 1,
             energy_flips: true,
             guard_angle: None,
             floor: Vec::new(),
@@ -3631,24 +3636,65 @@ impl State {
     /// starting one, see [`Self::valence_flip_decision`]) and decides the others again: the
     /// result is that of deciding every edge in the sweep.
     fn flip_valence(&mut self, report: &mut RemeshReport) {
+        use std::cmp::Reverse;
+        use std::collections::BinaryHeap;
         let ne = self.hm.edge_capacity();
         let (mut valence, plain) = self.valence_cache();
         let mut touched = vec![false; self.hm.vertex_capacity()];
-        for _pass in 0..2 {
-            let this = &*self;
-            let first: Vec<FlipDecision> = (0..ne as u32)
-                .into_par_iter()
-                .map(|e| {
-                    let e = EdgeId(e);
-                    if !this.free_edge(e) || !this.edge_active(e) {
-                        return FlipDecision::Keep;
-                    }
-                    this.valence_flip_decision(e, &valence, &plain)
-                })
+        let decide = |this: &Self, valence: &[u32], e: u32| {
+            let e = EdgeId(e);
+            if !this.free_edge(e) || !this.edge_active(e) {
+                return FlipDecision::Keep;
+            }
+            this.valence_flip_decision(e, valence, &plain)
+        };
+        let this = &*self;
+        let mut first: Vec<FlipDecision> = (0..ne as u32)
+            .into_par_iter()
+            .map(|e| decide(this, &valence, e))
+            .collect();
+        let mut flipped: Vec<VertexId> = Vec::new();
+        for pass in 0..2 {
+            if pass > 0 {
+                // an edge can decide otherwise than in the last pass only when its quad holds a
+                // vertex a flip of that pass touched (else its quad, the fans and valences of
+                // its vertices and their positions are as they were): decide those again
+                let mut dirty: Vec<u32> = flipped
+                    .iter()
+                    .flat_map(|&v| self.edges_at(v))
+                    .collect();
+                dirty.sort_unstable();
+                dirty.dedup();
+                let this = &*self;
+                let again: Vec<FlipDecision> = dirty
+                    .par_iter()
+                    .map(|&e| decide(this, &valence, e))
+                    .collect();
+                for (&e, d) in dirty.iter().zip(again) {
+                    first[e as usize] = d;
+                }
+                for &v in &flipped {
+                    touched[v.idx()] = false;
+                }
+                flipped.clear();
+            }
+            // the sweep in edge order: an edge acts on its first decision unless an earlier flip
+            // of the sweep touched its quad, when it is decided again; other edges keep. So it
+            // visits the edges whose first decision acts and those around the quads of its
+            // flips after them (the only edges whose quads can come to hold a touched vertex)
+            let mut queue: BinaryHeap<Reverse<u32>> = first
+                .iter()
+                .enumerate()
+                .filter(|(_, &d)| d != FlipDecision::Keep)
+                .map(|(e, _)| Reverse(e as u32))
                 .collect();
+            let mut last = None;
             let mut n = 0;
-            let mut flipped: Vec<VertexId> = Vec::new();
-            for e in 0..ne as u32 {
+            while let Some(Reverse(e)) = queue.pop() {
+                if last == Some(e) {
+                    continue;
+                }
+                last = Some(e);
                 let e = EdgeId(e);
                 if !self.free_edge(e) || !self.edge_active(e) {
                     continue;
@@ -3676,17 +3722,23 @@ impl State {
                     for v in vs {
                         touched[v.idx()] = true;
                         flipped.push(v);
+                        queue.extend(self.edges_at(v).filter(|&x| x > e.0).map(Reverse));
                     }
                 }
-            }
-            for v in flipped {
-                touched[v.idx()] = false;
             }
             report.n_flips += n;
             if n == 0 {
                 break;
             }
         }
+    }
+
+    /// The edges whose quads hold `v`: those at `v` and those opposite it in its faces.
+    fn edges_at(&self, v: VertexId) -> impl Iterator<Item = u32> + '_ {
+        self.hm.outgoing_halfedges(v).flat_map(move |h| {
+            let opposite = (!self.hm.face(h).is_none()).then(|| self.hm.next(h).edge().0);
+            std::iter::once(h.edge().0).chain(opposite)
+        })
     }
 
     /// Flip non-Delaunay edges (opposite angles summing above 180°) where the flip is
@@ -3972,12 +4024,18 @@ impl State {
             }
             e
         };
+        // backtracking by quadratic interpolation (Nocedal & Wright, Numerical Optimization,
+        // 2nd ed., section 3.5): after a trial `step` that does not lower the energy, the next
+        // is the minimum of the parabola through e0 with slope -gl and the trial's energy (below
+        // half the trial since that energy is at least e0), and at least `LINE_SHRINK_MIN` of it
         for _ in 0..6 {
             let q = add(p, scale(dir, step));
-            if energy(q) < e0 {
+            let e = energy(q);
+            if e < e0 {
                 return q;
             }
-            step *= 0.5;
+            let curvature = (e - e0 + gl * step) / (step * step);
+            step = (gl / (2.0 * curvature)).max(LINE_SHRINK_MIN * step);
         }
         p
     }
@@ -4083,53 +4141,58 @@ impl State {
         }
     }
 
-    /// Rebuild the halfedge mesh without deleted elements, carrying the attributes.
+    /// Rebuild the halfedge mesh without deleted elements, carrying the attributes, with the
+    /// vertices in the Z-order of their positions and the faces in the order of their vertices.
     fn compact(&mut self) {
         let nv = self.hm.vertex_capacity();
+        // the live vertices in the Z-order of their positions (ties by id): the rounds walk
+        // every vertex's ring, and neighbours on the surface then sit near each other in memory
+        let live: Vec<u32> = (0..nv as u32)
+            .filter(|&v| !self.hm.is_vertex_deleted(VertexId(v)))
+            .collect();
+        let bounds = Aabb::from_points(
+            &live
+                .iter()
+                .map(|&v| self.hm.position(VertexId(v)))
+                .collect::<Vec<_>>(),
+        );
+        let mut keyed: Vec<(u64, u32)> = live
+            .iter()
+            .map(|&v| (morton_code(self.hm.position(VertexId(v)), &bounds), v))
+            .collect();
+        keyed.par_sort_unstable();
+        let order: Vec<u32> = keyed.into_iter().map(|(_, v)| v).collect();
         let mut map = vec![NONE; nv];
-        let mut k = 0u32;
-        for (v, slot) in map.iter_mut().enumerate() {
-            if !self.hm.is_vertex_deleted(VertexId(v as u32)) {
-                *slot = k;
-                k += 1;
-            }
+        for (k, &v) in order.iter().enumerate() {
+            map[v as usize] = k as u32;
         }
-        let mut curves: Vec<(u32, u32, u32)> = Vec::new();
-        for e in 0..self.hm.edge_capacity() {
-            let e = EdgeId(e as u32);
-            if !self.hm.is_edge_deleted(e) && self.edge_curve[e.idx()] != NONE {
-                let [a, b] = self.hm.edge_vertices(e);
-                curves.push((map[a.idx()], map[b.idx()], self.edge_curve[e.idx()]));
-            }
+        fn keep<T: Copy>(x: &[T], order: &[u32]) -> Vec<T> {
+            order.iter().map(|&v| x[v as usize]).collect()
         }
-        let keep = |x: &Vec<f64>| -> Vec<f64> {
-            (0..nv).filter(|&v| map[v] != NONE).map(|v| x[v]).collect()
-        };
-        self.shrink = keep(&self.shrink);
-        self.size = keep(&self.size);
-        self.corner = (0..nv)
-            .filter(|&v| map[v] != NONE)
-            .map(|v| self.corner[v])
-            .collect();
-        self.exempt = (0..nv)
-            .filter(|&v| map[v] != NONE)
-            .map(|v| self.exempt[v])
-            .collect();
-        self.anchor = (0..nv)
-            .filter(|&v| map[v] != NONE)
-            .map(|v| self.anchor[v])
-            .collect();
+        self.shrink = keep(&self.shrink, &order);
+        self.size = keep(&self.size, &order);
+        self.corner = keep(&self.corner, &order);
+        self.exempt = keep(&self.exempt, &order);
+        self.anchor = keep(&self.anchor, &order);
         if let Some(a) = &self.active {
-            self.active = Some((0..nv).filter(|&v| map[v] != NONE).map(|v| a[v]).collect());
+            self.active = Some(keep(a, &order));
         }
-        let surface = self.hm.to_surface();
-        self.hm = HalfedgeMesh::from_surface(&surface).expect("a valid halfedge mesh compacts");
-        self.edge_curve = vec![NONE; self.hm.edge_capacity()];
-        for (a, b, c) in curves {
-            if let Some(e) = self.hm.find_edge(VertexId(a), VertexId(b)) {
-                self.edge_curve[e.idx()] = c;
-            }
-        }
+        // the faces by their smallest new vertex id (ties by their old id)
+        let mut faces: Vec<(u32, u32)> = (0..self.hm.face_capacity() as u32)
+            .filter(|&f| !self.hm.is_face_deleted(FaceId(f)))
+            .map(|f| {
+                let vs = self.hm.face_vertices(FaceId(f)).map(|v| map[v.idx()]);
+                (vs[0].min(vs[1]).min(vs[2]), f)
+            })
+            .collect();
+        faces.par_sort_unstable();
+        let face_order: Vec<u32> = faces.into_iter().map(|(_, f)| f).collect();
+        let (hm, old_edge) = self.hm.renumbered(&order, &face_order);
+        self.edge_curve = old_edge
+            .iter()
+            .map(|&e| self.edge_curve[e as usize])
+            .collect();
+        self.hm = hm;
     }
 
     /// Shift the vertices of every closed component along their normals by the uniform

@@ -87,7 +87,7 @@ impl EdgeId {
 const NONE: u32 = u32::MAX;
 
 /// A manifold, oriented triangle mesh with halfedge connectivity. See the module documentation.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct HalfedgeMesh {
     positions: Vec<Vec3>,
     vertex_outgoing: Vec<u32>,
@@ -308,6 +308,140 @@ impl HalfedgeMesh {
         let surface = self.to_surface();
         *self = HalfedgeMesh::from_surface(&surface)
             .expect("a valid halfedge mesh compacts to a valid surface");
+    }
+
+    /// The mesh with its live vertices renumbered in `vertex_order` (new vertex `k` is old
+    /// vertex `vertex_order[k]`) and its live faces in `face_order`; returns it and, for each
+    /// new edge, its old edge. It is the mesh [`Self::from_surface`] builds from the surface
+    /// with those vertices and faces (each face's corners listed as [`Self::face_vertices`]
+    /// lists them): edges in the order of their (smaller, larger) new end ids, each edge's first
+    /// halfedge leaving its smaller end, every face's halfedge leaving its first corner, every
+    /// vertex's outgoing halfedge its boundary one or else its smallest; but it is built in
+    /// parallel from this mesh's connectivity instead of from a face list.
+    ///
+    /// # Panics
+    /// When the orders are not permutations of the live vertices and faces (debug builds check
+    /// the result).
+    pub fn renumbered(&self, vertex_order: &[u32], face_order: &[u32]) -> (HalfedgeMesh, Vec<u32>) {
+        let mut vmap = vec![NONE; self.positions.len()];
+        for (k, &v) in vertex_order.iter().enumerate() {
+            vmap[v as usize] = k as u32;
+        }
+        let mut fmap = vec![NONE; self.face_halfedge.len()];
+        for (k, &f) in face_order.iter().enumerate() {
+            fmap[f as usize] = k as u32;
+        }
+        // live edges by their new (smaller, larger) end ids
+        let mut keyed: Vec<(u32, u32, u32)> = (0..self.edge_deleted.len() as u32)
+            .into_par_iter()
+            .filter(|&e| !self.edge_deleted[e as usize])
+            .map(|e| {
+                let a = vmap[self.halfedge_to[(2 * e) as usize] as usize];
+                let b = vmap[self.halfedge_to[(2 * e + 1) as usize] as usize];
+                (a.min(b), a.max(b), e)
+            })
+            .collect();
+        keyed.par_sort_unstable();
+        let old_edge: Vec<u32> = keyed.par_iter().map(|k| k.2).collect();
+        let ne = old_edge.len();
+        // the old halfedge of each new halfedge: new 2e' leaves the smaller end (new 2e' + 1 is
+        // its twin), and the inverse map
+        let old_of: Vec<u32> = (0..2 * ne)
+            .into_par_iter()
+            .map(|h| {
+                let h0 = 2 * old_edge[h / 2];
+                // old halfedge 2e points at halfedge_to[2e] and leaves halfedge_to[2e + 1]
+                let from = vmap[self.halfedge_to[(h0 + 1) as usize] as usize];
+                let to = vmap[self.halfedge_to[h0 as usize] as usize];
+                let first = if from < to { h0 } else { h0 ^ 1 };
+                first ^ (h as u32 & 1)
+            })
+            .collect();
+        let mut hmap = vec![NONE; self.halfedge_to.len()];
+        for (h, &o) in old_of.iter().enumerate() {
+            hmap[o as usize] = h as u32;
+        }
+        let map_h = |h: u32| if h == NONE { NONE } else { hmap[h as usize] };
+        let halfedge_to: Vec<u32> = old_of
+            .par_iter()
+            .map(|&o| vmap[self.halfedge_to[o as usize] as usize])
+            .collect();
+        let halfedge_next: Vec<u32> = old_of
+            .par_iter()
+            .map(|&o| map_h(self.halfedge_next[o as usize]))
+            .collect();
+        let halfedge_prev: Vec<u32> = old_of
+            .par_iter()
+            .map(|&o| map_h(self.halfedge_prev[o as usize]))
+            .collect();
+        let halfedge_face: Vec<u32> = old_of
+            .par_iter()
+            .map(|&o| {
+                let f = self.halfedge_face[o as usize];
+                if f == NONE {
+                    NONE
+                } else {
+                    fmap[f as usize]
+                }
+            })
+            .collect();
+        // outgoing: the boundary halfedge leaving the vertex, else the smallest one
+        let vertex_outgoing: Vec<u32> = vertex_order
+            .par_iter()
+            .map(|&v| {
+                let start = map_h(self.vertex_outgoing[v as usize]);
+                if start == NONE {
+                    return NONE;
+                }
+                let (mut h, mut best, mut boundary) = (start, start, NONE);
+                loop {
+                    best = best.min(h);
+                    if halfedge_face[h as usize] == NONE {
+                        boundary = h;
+                    }
+                    h = halfedge_prev[h as usize] ^ 1;
+                    if h == start {
+                        break;
+                    }
+                }
+                if boundary != NONE {
+                    boundary
+                } else {
+                    best
+                }
+            })
+            .collect();
+        let nv = vertex_order.len();
+        let nf = face_order.len();
+        let m = HalfedgeMesh {
+            positions: vertex_order
+                .par_iter()
+                .map(|&v| self.positions[v as usize])
+                .collect(),
+            vertex_outgoing,
+            vertex_deleted: vec![false; nv],
+            halfedge_to,
+            halfedge_next,
+            halfedge_prev,
+            halfedge_face,
+            edge_deleted: vec![false; ne],
+            face_halfedge: face_order
+                .par_iter()
+                .map(|&f| hmap[self.face_halfedge[f as usize] as usize])
+                .collect(),
+            face_marker: face_order
+                .par_iter()
+                .map(|&f| self.face_marker[f as usize])
+                .collect(),
+            face_deleted: vec![false; nf],
+            marker_table: self.marker_table.clone(),
+            n_original_vertices: nv,
+            n_deleted_vertices: 0,
+            n_deleted_edges: 0,
+            n_deleted_faces: 0,
+        };
+        debug_assert!(m.check().is_ok(), "{:?}", m.check());
+        (m, old_edge)
     }
 
     // ---- sizes -------------------------------------------------------------------------------
