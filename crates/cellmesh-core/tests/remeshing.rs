@@ -662,7 +662,9 @@ fn single_face_marker_islands_keep_their_shape() {
 }
 
 /// Output vertices whose normal (the sum of their faces' area normals) points against the
-/// normal of the nearest input face: faces turned inside out onto the far wall of a sheet.
+/// normal of the nearest input face, at more than 120° to it: faces turned inside out onto the
+/// far wall of a sheet (about 180°). A vertex on a rim between the walls has a normal across
+/// both walls' (about 90° to the nearest face's, on either side) and does not count.
 fn vertices_facing_the_wrong_wall(input: &SurfaceMesh, out: &SurfaceMesh) -> usize {
     let mut normal = vec![[0.0; 3]; out.n_vertices()];
     for f in &out.faces {
@@ -682,7 +684,8 @@ fn vertices_facing_the_wrong_wall(input: &SurfaceMesh, out: &SurfaceMesh) -> usi
                 .expect("a non-empty input")
                 .face as usize;
             let t = [0, 1, 2].map(|k| input.positions[input.faces[nearest][k] as usize]);
-            dot(normal[v], cross(sub(t[1], t[0]), sub(t[2], t[0]))) < 0.0
+            let m = cross(sub(t[1], t[0]), sub(t[2], t[0]));
+            dot(normal[v], m) < -0.5 * dot(normal[v], normal[v]).sqrt() * dot(m, m).sqrt()
         })
         .count()
 }

@@ -313,6 +313,12 @@ const THIN_RETRY_MAX_FACES: f64 = 2.0e6;
 /// The smallest factor by which one trial of the angle descent's line search shrinks the step
 /// (the safeguard of its quadratic interpolation).
 const LINE_SHRINK_MIN: f64 = 0.02;
+/// Angle-descent steps per relaxation of a vertex on a constrained curve (a free vertex takes
+/// one: with the interpolating line search one step per round does as well as two on real
+/// meshes, but a vertex sliding along a crease towards a corner needs two: with one, the
+/// crease bipyramid of tests/remeshing_sectors.rs at L = 0.35 ends with an angle spread of
+/// 13° instead of 4°).
+const CURVE_DESCENT_STEPS: usize = 2;
 /// The lengths (relative to the kept run's) of the runs that replace one whose
 /// self-intersections the last resort could not remove.
 const SELFINT_RETRY_LENGTHS: [f64; 2] = [0.95, 0.9];
@@ -2846,6 +2852,8 @@ struct State {
     tie_delaunay: bool,
     opt_mode: bool,
     main_opt: bool,
+    /// Angle-descent steps per relaxation of a free vertex (a vertex on a curve takes
+    /// `CURVE_DESCENT_STEPS`).
     desc_steps: usize,
     energy_flips: bool,
     /// During the polish rounds: a relaxation move or flip may not take a face's smallest angle
@@ -3888,7 +3896,7 @@ impl State {
                 let mut q = add(p, scale(sub(tgt, p), 0.5));
                 if self.opt_mode {
                     let t = unit(sub(pb, pa));
-                    for _ in 0..self.desc_steps {
+                    for _ in 0..CURVE_DESCENT_STEPS {
                         q = self.angle_energy_step(v, [0.0; 3], q, Some(t));
                     }
                 }
