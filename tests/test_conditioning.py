@@ -274,22 +274,24 @@ def test_thin_er_of_the_spine_is_remeshed_within_the_tolerance():
 
 def test_hemibrain_at_its_mean_edge_length_comes_out_without_self_intersections():
     # hemibrain's neuron at the repaired input's mean edge length as an explicit target: the
-    # run at that length leaves a crumpled knot of short edges at a thin part whose crossings
-    # the last resort cannot refill (its region grows too large); the remesh runs again at
-    # 0.95 of the length and keeps that run, so the output is closed and crosses nowhere
+    # run at that length used to leave a crumpled knot of short edges at a thin part whose
+    # crossings the last resort could not refill, and the remesh kept its run at 0.95 of the
+    # length; since the angle descent's interpolating line search the run at the length itself
+    # comes out clean. Either way the kept run is at most that long and the output is closed
+    # and crosses nowhere
     m = cellmesh.read(shared_path("navis/hemibrain_722817260.ply"))
     r = cellmesh.repair(m)[0]
     e = np.concatenate([r.faces[:, [0, 1]], r.faces[:, [1, 2]], r.faces[:, [2, 0]]])
     length = float(np.linalg.norm(r.vertices[e[:, 0]] - r.vertices[e[:, 1]], axis=1).mean())
     out, rep = cellmesh.condition(m, target_edge_length=length, strict=False)
-    # (its angle spread, 6.4 degrees, misses the bar of 6 at every length: the faceted input)
+    # (its angle spread may miss the bar of 6 at this length: the faceted, thin input)
     failed = {c.name for c in rep.verification.failed}
     assert failed <= {"angle_std"}, [str(c) for c in rep.verification.failed]
     assert rep.remesh.n_self_intersecting_pairs == 0
     assert len(cellmesh.self_intersecting_pairs(out)) == 0
     assert cellmesh.info(out).is_closed_oriented_manifold
     kept = [a for a in rep.remesh.attempts if a["kept"]]
-    assert len(kept) == 1 and kept[0]["target_edge_length"] < length
+    assert len(kept) == 1 and kept[0]["target_edge_length"] <= length
     assert rep.remesh.target_edge_length == kept[0]["target_edge_length"]
     assert rep.remesh.repair_rounds == kept[0]["repair_rounds"]
     assert rep.verification.figures["hausdorff_pct"] <= 0.5
