@@ -685,7 +685,7 @@ fn vertices_facing_the_wrong_wall(input: &SurfaceMesh, out: &SurfaceMesh) -> usi
                 .face as usize;
             let t = [0, 1, 2].map(|k| input.positions[input.faces[nearest][k] as usize]);
             let m = cross(sub(t[1], t[0]), sub(t[2], t[0]));
-            dot(normal[v], m) < -0.5 * dot(normal[v], normal[v]).sqrt() * dot(m, m).sqrt()
+            dot(normal[v], m) < -0.5 * norm(normal[v]) * norm(m)
         })
         .count()
 }

@@ -3638,11 +3638,12 @@ impl State {
     }
 
     /// Flip free edges whose flip lowers the valence irregularity (ties: by the angle energy or
-    /// Delaunay), in edge order, two passes. Each pass first decides every edge in parallel on
-    /// the pass's starting state; the sequential sweep then takes that decision for an edge
-    /// none of whose quad vertices an earlier flip of the sweep touched (its state is the
-    /// starting one, see [`Self::valence_flip_decision`]) and decides the others again: the
-    /// result is that of deciding every edge in the sweep.
+    /// Delaunay), in edge order, two passes. Every edge is first decided in parallel on the
+    /// starting state, and before the second pass the edges around the first pass's flips are
+    /// decided again (no other edge's state changed). The sequential sweep then takes that
+    /// decision for an edge none of whose quad vertices an earlier flip of the sweep touched
+    /// (its state is the pass's starting one, see [`Self::valence_flip_decision`]) and decides
+    /// the others again: the result is that of deciding every edge in the sweep.
     fn flip_valence(&mut self, report: &mut RemeshReport) {
         use std::cmp::Reverse;
         use std::collections::BinaryHeap;
@@ -4158,15 +4159,12 @@ impl State {
         let live: Vec<u32> = (0..nv as u32)
             .filter(|&v| !self.hm.is_vertex_deleted(VertexId(v)))
             .collect();
-        let bounds = Aabb::from_points(
-            &live
-                .iter()
-                .map(|&v| self.hm.position(VertexId(v)))
-                .collect::<Vec<_>>(),
-        );
+        let points: Vec<Vec3> = live.iter().map(|&v| self.hm.position(VertexId(v))).collect();
+        let bounds = Aabb::from_points(&points);
         let mut keyed: Vec<(u64, u32)> = live
             .iter()
-            .map(|&v| (morton_code(self.hm.position(VertexId(v)), &bounds), v))
+            .zip(&points)
+            .map(|(&v, &p)| (morton_code(p, &bounds), v))
             .collect();
         keyed.par_sort_unstable();
         let order: Vec<u32> = keyed.into_iter().map(|(_, v)| v).collect();

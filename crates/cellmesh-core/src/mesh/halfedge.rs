@@ -305,9 +305,13 @@ impl HalfedgeMesh {
         if self.n_deleted_vertices + self.n_deleted_edges + self.n_deleted_faces == 0 {
             return;
         }
-        let surface = self.to_surface();
-        *self = HalfedgeMesh::from_surface(&surface)
-            .expect("a valid halfedge mesh compacts to a valid surface");
+        let vertices: Vec<u32> = (0..self.positions.len() as u32)
+            .filter(|&v| !self.vertex_deleted[v as usize])
+            .collect();
+        let faces: Vec<u32> = (0..self.face_halfedge.len() as u32)
+            .filter(|&f| !self.face_deleted[f as usize])
+            .collect();
+        *self = self.renumbered(&vertices, &faces).0;
     }
 
     /// The mesh with its live vertices renumbered in `vertex_order` (new vertex `k` is old
