@@ -60,7 +60,7 @@ def main(argv=None) -> None:
     a = ap.parse_args(argv)
     print(f"{'mesh':30s} {'faces':>7s} {'L':>9s} | {'cellmesh s':>10s} {'min°':>5s} {'std°':>5s} | "
           f"{'pymeshlab s':>11s} {'min°':>5s} {'std°':>5s} | {'speed-up':>8s}")
-    ratios = []
+    ratios, faster, angle_ok = [], 0, 0
     for rel in MESHES:
         if a.only not in rel or not (DATA / rel).exists():
             continue
@@ -76,11 +76,15 @@ def main(argv=None) -> None:
         io, ip = cellmesh.info(out, self_intersections=False), cellmesh.info(pm, self_intersections=False)
         t0, t1 = statistics.median(ours), statistics.median(theirs)
         ratios.append(t1 / t0)
+        faster += t0 < t1
+        angle_ok += io.angle_min_deg >= ip.angle_min_deg
         print(f"{Path(rel).stem[:30]:30s} {m.n_faces:7d} {target:9.4g} | {t0:10.3f} {io.angle_min_deg:5.1f} "
               f"{io.angle_std_deg:5.2f} | {t1:11.3f} {ip.angle_min_deg:5.1f} {ip.angle_std_deg:5.2f} | "
               f"{t1 / t0:7.2f}x")
     if ratios:
         print(f"median speed-up over pymeshlab: {statistics.median(ratios):.2f}x (medians of {a.repeat} runs each)")
+        print(f"cellmesh faster on {faster} of {len(ratios)} inputs; minimum angle at least pymeshlab's on "
+              f"{angle_ok} of {len(ratios)}")
 
 
 if __name__ == "__main__":

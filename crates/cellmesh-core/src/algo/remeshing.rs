@@ -265,10 +265,13 @@ const MAX_SPREAD_RETRIES: usize = 6;
 const POLISH_ROUNDS: usize = 12;
 const POLISH_ROUNDS_LARGE: usize = 4;
 const POLISH_LARGE_FACES: usize = 2_000_000;
-/// Above this many output faces a repair round relaxes and flips only within
-/// `LOCAL_REPAIR_RINGS` rings of the vertices it repairs (where it refines), not the whole mesh
-/// (whose every round costs seconds there and changes little away from the repairs).
+/// A repair round relaxes and flips only within `LOCAL_REPAIR_RINGS` rings of the vertices it
+/// repairs (where it refines), not the whole mesh, when the candidate before it spreads its
+/// angles at most `LOCAL_REPAIR_STD`, or has more than `LOCAL_REPAIR_FACES` faces (where every
+/// whole-mesh round costs seconds and changes little away from the repairs). A whole-mesh round
+/// also smooths the rest of the mesh once more, which lowers a spread near the bar.
 const LOCAL_REPAIR_FACES: usize = 500_000;
+const LOCAL_REPAIR_STD: f64 = 5.75;
 const LOCAL_REPAIR_RINGS: usize = 8;
 /// Smoothing rounds of the last-resort untangle's refill (see `shape_refill`).
 const REFILL_ROUNDS: usize = 6;
@@ -1406,8 +1409,13 @@ fn attempt(
         let done = cand.pairs.is_empty()
             || input_had_selfint
             || (cand.mesh.n_faces() > LOCAL_UNTANGLE_FACES && cand.pairs.len() <= WINDOW_PAIRS);
-        let done = done && cand.deviation.max <= 0.8 * tolerance;
+        // (within the estimate's margin of the tolerance is done: a later round only scores
+        // better by a lower angle spread, and refines where the deviation is, which spreads
+        // the angles more)
+        let done = done && cand.deviation.max <= cand.tolerance;
         let far = cand.deviation.far_input_vertices.clone();
+        let over_ratio = cand.deviation.max / cand.tolerance;
+        let cand_std = cand.angle_std;
         let mut bad_vertices = cand.deviation.bad_vertices.clone();
         if !input_had_selfint {
             for p in &cand.pairs {
@@ -1446,8 +1454,17 @@ fn attempt(
         }
         bad_vertices.sort_unstable();
         bad_vertices.dedup();
-        st.shrink_around(&bad_vertices, 0.8);
-        if st.hm.n_faces() > LOCAL_REPAIR_FACES {
+        // the local length shrinks by 0.8 per round, or, while the candidate is beyond the
+        // tolerance by a ratio r, by 0.9 / r^(3/4), between 0.4 and 0.8: the deviation scales
+        // with the length squared on smooth bends and with the length itself at creases, and
+        // the power between the two takes one or two rounds where 0.8s took a ladder of them
+        let factor = if over_ratio > 1.0 {
+            (0.9 / over_ratio.powf(0.75)).clamp(0.4, 0.8)
+        } else {
+            0.8
+        };
+        st.shrink_around(&bad_vertices, factor);
+        if st.hm.n_faces() > LOCAL_REPAIR_FACES || cand_std <= LOCAL_REPAIR_STD {
             st.activate_around(&bad_vertices, LOCAL_REPAIR_RINGS);
         }
         for _ in 0..4 {
@@ -2448,7 +2465,12 @@ fn face_worst(
     let mut hint = hint;
     for (k, p) in points.enumerate() {
         let (u, uface) = if hint != NONE && !force {
-            near(p, hint, k == 0)
+            let x = near(p, hint, k == 0);
+            if x.0 > skip && k > 0 {
+                near(p, hint, true)
+            } else {
+                x
+            }
         } else {
             (f64::INFINITY, NONE)
         };
@@ -2796,16 +2818,19 @@ impl Candidate {
         }
     }
 
-    /// Lexicographic badness: self-intersections, deviation beyond the tolerance, faces below
-    /// the angle target, angle spread.
-    fn score(&self) -> (usize, u8, usize, f64) {
+    /// Lexicographic badness: self-intersections, deviation beyond the tolerance (and then how
+    /// far: of two candidates beyond it the nearer one is better), faces below the angle
+    /// target, angle spread.
+    fn score(&self) -> (usize, u8, f64, usize, f64) {
+        let over = self.deviation.max > self.tolerance;
         (
             if self.count_pairs {
                 self.pairs.len()
             } else {
                 0
             },
-            u8::from(self.deviation.max > self.tolerance),
+            u8::from(over),
+            if over { self.deviation.max } else { 0.0 },
             self.n_below,
             self.angle_std,
         )
@@ -4315,7 +4340,17 @@ impl State {
             let p0 = self_intersecting_pairs(&plain);
             watch.lap(seconds, "self_intersections");
             let over = deviation.max > within;
-            if p0.len() < pairs.len() || (p0.len() == pairs.len() && over) {
+            // the shift moved no vertex farther than `moved`, so the unshifted mesh is at least
+            // the shifted one's deviation less `moved` from the input at the shifted one's worst
+            // sample: when that is still beyond the tolerance, it is not measured or taken
+            let moved = plain
+                .positions
+                .iter()
+                .zip(&mesh.positions)
+                .map(|(&a, &b)| dist(a, b))
+                .fold(0.0f64, f64::max);
+            let plain_over = deviation.max - 1.001 * moved > within;
+            if p0.len() < pairs.len() || (p0.len() == pairs.len() && over && !plain_over) {
                 let d0 = deviation_of(input, &plain, &self.anchor, 0.8 * tolerance, within);
                 watch.lap(seconds, "deviation");
                 if (p0.len(), d0.max > within) < (pairs.len(), over) {
@@ -4916,6 +4951,42 @@ impl State {
 mod tests {
     use super::*;
     use crate::shapes;
+
+    fn candidate_with(max_deviation: f64, n_below: usize, angle_std: f64) -> Candidate {
+        Candidate {
+            mesh: shapes::icosphere(1.0, 0),
+            deviation: Deviation {
+                max: max_deviation,
+                input_to_output: max_deviation,
+                output_to_input: 0.0,
+                bad_vertices: Vec::new(),
+                far_input_vertices: Vec::new(),
+                far_input_faces: Vec::new(),
+                worst_at: [0.0; 3],
+                n_output_faces_over: 0,
+                n_input_samples_over: 0,
+            },
+            pairs: Vec::new(),
+            n_below,
+            angle_std,
+            tolerance: 1.0,
+            n_constrained_edges: 0,
+            exempt_corners: Vec::new(),
+            count_pairs: true,
+        }
+    }
+
+    #[test]
+    fn of_two_candidates_beyond_the_tolerance_the_nearer_scores_better() {
+        // beyond the tolerance: the deviation decides before thin faces and the angle spread
+        let (near, far) = (candidate_with(1.2, 3, 7.0), candidate_with(1.5, 0, 5.0));
+        assert!(near.score() < far.score());
+        // within it, how far within does not count: the angle spread decides
+        let (a, b) = (candidate_with(0.9, 0, 5.0), candidate_with(0.5, 0, 5.5));
+        assert!(a.score() < b.score());
+        // within beats beyond, whatever the spread
+        assert!(candidate_with(1.0, 0, 9.0).score() < candidate_with(1.01, 0, 4.0).score());
+    }
 
     #[test]
     fn a_thin_tube_asks_for_a_uniform_retry_at_its_thin_part_length_and_a_sphere_does_not() {
