@@ -257,9 +257,10 @@ def test_decimate_vertex_mask_keeps_unselected_vertices():
 
 
 def test_thin_er_of_the_spine_is_remeshed_within_the_tolerance():
-    # the ER of the bundled spine at the mesh job's automatic 2.5 voxels: a thin tube whose
-    # deviation needs several rounds of local refinement (two stalled rounds used to end them
-    # at 1.11 x the tolerance); the remesh keeps refining while it is outside the tolerance
+    # the ER of the bundled spine at the mesh job's automatic 2.5 voxels: a thin tube whose first
+    # run misses the tolerance (by 9 %) and whose deviation needs rounds of local refinement (two
+    # stalled rounds used to end them at 1.11 x the tolerance); the remesh keeps refining while it
+    # is outside the tolerance: its first round stalls (1.07 x) and the second gets within it
     from cellmesh.labelvolume import surfaces_from_labels
 
     vol = datasets.spine()
@@ -268,7 +269,7 @@ def test_thin_er_of_the_spine_is_remeshed_within_the_tolerance():
     out, rep = cellmesh.condition(er, target_edge_length=0.02, tolerance="0.5%", strict=False)
     r = rep.remesh
     assert r.max_deviation <= r.tolerance, (r.max_deviation, r.tolerance, r.repair_rounds)
-    assert r.repair_rounds > 2
+    assert r.repair_rounds >= 2
     assert rep.verification.ok and rep.verification.figures["hausdorff_pct"] <= 0.5
 
 

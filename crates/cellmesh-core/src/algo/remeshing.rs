@@ -4337,8 +4337,6 @@ impl State {
             // the shift may be what breaks the bounds: the unshifted mesh is taken when it has
             // fewer crossing pairs, or as many and is within the tolerance where the shifted
             // one is not; its deviation is measured only when that can be so
-            let p0 = self_intersecting_pairs(&plain);
-            watch.lap(seconds, "self_intersections");
             let over = deviation.max > within;
             // the shift moved no vertex farther than `moved`, so the unshifted mesh is at least
             // the shifted one's deviation less `moved` from the input at the shifted one's worst
@@ -4350,6 +4348,14 @@ impl State {
                 .map(|(&a, &b)| dist(a, b))
                 .fold(0.0f64, f64::max);
             let plain_over = deviation.max - 1.001 * moved > within;
+            // (with no crossing pair to lose, only a deviation that can come within needs the
+            // unshifted mesh's pairs)
+            let p0 = if pairs.is_empty() && plain_over {
+                Vec::new()
+            } else {
+                self_intersecting_pairs(&plain)
+            };
+            watch.lap(seconds, "self_intersections");
             if p0.len() < pairs.len() || (p0.len() == pairs.len() && over && !plain_over) {
                 let d0 = deviation_of(input, &plain, &self.anchor, 0.8 * tolerance, within);
                 watch.lap(seconds, "deviation");
