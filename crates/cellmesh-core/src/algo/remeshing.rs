@@ -2441,8 +2441,9 @@ struct Worst {
 
 /// Measure the samples `points` of one face against a surface: the first sample starts from the
 /// face `hint` (NONE: none), the others from the first one's face. A sample is searched with
-/// `search` only when its distance to the hint face (`near`: the distance and the face; for the
-/// first sample, also the faces around the hint's vertices) exceeds `skip`, or always when
+/// `search` only when its distance to the hint face and the faces around the hint's vertices
+/// (`near`: the distance and the face; after the first sample, the faces around only when the
+/// hint face alone is farther than `skip`) exceeds `skip`, or always when
 /// `force`: a sample kept at that upper bound is at most `skip` from the surface. The worst
 /// sample is the first farthest one (only among samples with a face when `needs_face`, and then
 /// only farther than 0).
