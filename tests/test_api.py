@@ -120,6 +120,27 @@ def test_face_metrics_match_numpy():
     assert np.all((rr > 0) & (rr <= 1))
 
 
+def test_hausdorff_distance_is_surface_distances_maxima():
+    """The max-only distance bounds most samples by a nearby face instead of searching them; its
+    maxima are those of measuring every sample, to the bit, both ways (a staircase voxel surface
+    against a smooth sphere, and against itself shifted), and the bounding-box diagonal is that of
+    the vertices the faces use."""
+    raw = datasets.noisy_sphere(voxel_size=0.1)
+    smooth = datasets.icosphere(1.0, 4)
+    shifted = SurfaceMesh(raw.vertices + np.array([0.013, -0.007, 0.002]), raw.faces)
+    for a, b in [(raw, smooth), (smooth, raw), (raw, shifted)]:
+        d = cellmesh.surface_distance(a, b)
+        assert cellmesh.hausdorff_distance(a, b) == (d.a_to_b_max, d.b_to_a_max)
+        assert d.a_to_b_max > 0.0 and d.b_to_a_max > 0.0
+    # shifted by a vector of length ~0.0149: no sample is farther than that, some are nearly so
+    ab, ba = cellmesh.hausdorff_distance(raw, shifted)
+    assert 0.005 < max(ab, ba) <= np.linalg.norm([0.013, -0.007, 0.002]) + 1e-12
+    extra = SurfaceMesh(np.vstack([raw.vertices, [[9.0, 9.0, 9.0]]]), raw.faces)
+    assert cellmesh.algorithms.bounding_box_diagonal(extra) == cellmesh.algorithms.bounding_box_diagonal(raw)
+    p = raw.vertices[np.unique(raw.faces)]
+    assert cellmesh.algorithms.bounding_box_diagonal(raw) == float(np.linalg.norm(p.max(0) - p.min(0)))
+
+
 def test_noisy_sphere_is_a_closed_outward_surface():
     """Like a raw segmentation mesh: closed, outward, staircase, with the ambiguous-case defects of
     marching cubes on noisy voxels (a few non-manifold edges), and the volume of the ball."""

@@ -27,6 +27,7 @@ __all__ = [
     "weld",
     "SurfaceDistance",
     "surface_distance",
+    "hausdorff_distance",
 ]
 
 
@@ -277,9 +278,19 @@ def surface_distance(a: SurfaceMesh, b: SurfaceMesh) -> SurfaceDistance:
                            bounding_box_diagonal(a))
 
 
+def hausdorff_distance(a: SurfaceMesh, b: SurfaceMesh) -> tuple[float, float]:
+    """The two one-sided maxima of :func:`surface_distance` (``a_to_b_max``, ``b_to_a_max``; the
+    same values), without the means: most samples are bounded by a nearby face instead of searched,
+    so it is several times faster on large meshes. Their larger one is the Hausdorff distance."""
+    ab, ba = _core.hausdorff_distance(a.vertices, a.faces, a.markers, b.vertices, b.faces, b.markers)
+    return float(ab), float(ba)
+
+
 def bounding_box_diagonal(mesh: SurfaceMesh) -> float:
     """Diagonal of the bounding box of the vertices faces use (0 without faces)."""
     if mesh.n_faces == 0:
         return 0.0
-    used = mesh.vertices[np.unique(mesh.faces)]
-    return float(np.linalg.norm(used.max(0) - used.min(0)))
+    used = np.zeros(mesh.n_vertices, dtype=bool)
+    used[mesh.faces.ravel()] = True
+    pts = mesh.vertices[used]
+    return float(np.linalg.norm(pts.max(0) - pts.min(0)))

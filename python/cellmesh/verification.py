@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from .algorithms import face_angles, info, surface_distance
+from .algorithms import bounding_box_diagonal, face_angles, hausdorff_distance, info
 from .exceptions import VerificationError
 from .mesh import SurfaceMesh
 
@@ -178,13 +178,19 @@ def verify(
                 figures["volume_change_pct"] = None
                 checks.append(Check("volume", True, "not applicable: the reference encloses no volume", False))
         if max_hausdorff_pct is not None and mesh.n_faces and reference.n_faces:
-            d = surface_distance(reference, mesh)
-            h = 100.0 * d.hausdorff_relative
+            h = _hausdorff_pct(reference, mesh)
             figures["hausdorff_pct"] = h
             checks.append(Check("hausdorff", h <= max_hausdorff_pct,
                                 f"largest distance to the reference {h:.3f}% of its bounding-box diagonal "
                                 f"(bar {max_hausdorff_pct:g}%)", False))
     return Verification(checks, figures)
+
+
+def _hausdorff_pct(reference: SurfaceMesh, mesh: SurfaceMesh) -> float:
+    """The Hausdorff distance between ``reference`` and ``mesh`` (sampled as
+    :func:`cellmesh.surface_distance` samples), in % of the reference's bounding-box diagonal."""
+    diag = bounding_box_diagonal(reference)
+    return 100.0 * max(hausdorff_distance(reference, mesh)) / diag if diag > 0 else 0.0
 
 
 def _angle_checks(mesh, i, figures, min_angle_deg, max_angle_std_deg, exempt_vertices) -> list[Check]:
@@ -325,8 +331,7 @@ def _verify_with_sheets(mesh, reference, *, min_angle_deg, max_angle_std_deg, ma
                 checks.append(Check("volume", True, "not applicable: the reference's closed part encloses no volume",
                                     False))
         if max_hausdorff_pct is not None and mesh.n_faces and reference.n_faces:
-            d = surface_distance(reference, mesh)
-            h = 100.0 * d.hausdorff_relative
+            h = _hausdorff_pct(reference, mesh)
             figures["hausdorff_pct"] = h
             checks.append(Check("hausdorff", h <= max_hausdorff_pct,
                                 f"largest distance to the reference {h:.3f}% of its bounding-box diagonal "

@@ -140,6 +140,26 @@ pub fn tet_metrics<'py>(
     Ok((array1(py, v), array1(py, r), array2(py, d)))
 }
 
+/// hausdorff_distance(va, fa, ma, vb, fb, mb) -> (a_to_b_max, b_to_a_max)
+///
+/// The two one-sided maxima of `surface_distance`, to the bit, without the means.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+pub fn hausdorff_distance<'py>(
+    py: Python<'py>,
+    va: PyReadonlyArray2<'py, f64>,
+    fa: PyReadonlyArray2<'py, u32>,
+    ma: PyReadonlyArray1<'py, i32>,
+    vb: PyReadonlyArray2<'py, f64>,
+    fb: PyReadonlyArray2<'py, u32>,
+    mb: PyReadonlyArray1<'py, i32>,
+) -> PyResult<(f64, f64)> {
+    let a = surface_in(py, &va, &fa, &ma)?;
+    let b = surface_in(py, &vb, &fb, &mb)?;
+    py.detach(|| cellmesh_core::algo::distance::hausdorff_distance(&a, &b))
+        .into_py_result(py)
+}
+
 /// surface_distance(va, fa, ma, vb, fb, mb) -> {"a_to_b": {...}, "b_to_a": {...}}
 ///
 /// Sampled one-sided point-to-surface distances both ways (vertices, face centroids, edge

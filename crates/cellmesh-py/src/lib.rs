@@ -31,6 +31,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(algo::self_intersecting_pairs, m)?)?;
     m.add_function(wrap_pyfunction!(algo::tet_metrics, m)?)?;
     m.add_function(wrap_pyfunction!(algo::surface_distance, m)?)?;
+    m.add_function(wrap_pyfunction!(algo::hausdorff_distance, m)?)?;
     m.add_function(wrap_pyfunction!(conditioning::refine, m)?)?;
     m.add_function(wrap_pyfunction!(conditioning::fill_holes, m)?)?;
     m.add_function(wrap_pyfunction!(conditioning::flip_edges, m)?)?;

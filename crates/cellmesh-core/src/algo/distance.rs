@@ -16,13 +16,15 @@
 //! - P. Cignoni, C. Rocchini, R. Scopigno, "Metro: measuring error on simplified surfaces",
 //!   Computer Graphics Forum 17(2), 1998.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use rayon::prelude::*;
 
-use crate::algo::bvh::Bvh;
+use crate::algo::bvh::{closest_point_on_triangle, Bvh};
 use crate::error::{Error, Result};
-use crate::geometry::{add, scale, Vec3};
+use crate::geometry::{add, dot, scale, sub, Vec3};
 use crate::mesh::topology::NO_EDGE;
-use crate::mesh::{EdgeTable, SurfaceMesh};
+use crate::mesh::{EdgeTable, SurfaceMesh, VertexFaces};
 
 /// Statistics of a one-sided distance (see the module documentation).
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
@@ -145,6 +147,153 @@ pub fn one_sided_distance(from: &SurfaceMesh, to: &SurfaceMesh) -> Result<OneSid
     out.rms = (sum2 / n).sqrt();
     out.argmax = sample_point(from, best);
     Ok(out)
+}
+
+/// Both one-sided maxima of [`surface_distance`] (`a_to_b.max`, `b_to_a.max`, the same values
+/// to the bit), without the means: most samples are not searched (see
+/// [`max_squared_distance`]), which is what a check against a bound needs.
+///
+/// # Errors
+/// As [`surface_distance`].
+///
+/// # Examples
+/// ```
+/// use cellmesh_core::algo::distance::{hausdorff_distance, surface_distance};
+/// use cellmesh_core::shapes::icosphere;
+/// let a = icosphere(1.0, 3);
+/// let b = icosphere(1.0, 2);
+/// let (ab, ba) = hausdorff_distance(&a, &b).unwrap();
+/// let d = surface_distance(&a, &b).unwrap();
+/// assert_eq!((ab, ba), (d.a_to_b.max, d.b_to_a.max));
+/// ```
+pub fn hausdorff_distance(a: &SurfaceMesh, b: &SurfaceMesh) -> Result<(f64, f64)> {
+    for (from, to) in [(a, b), (b, a)] {
+        from.check_indices()?;
+        to.check_indices()?;
+        if to.faces.is_empty() {
+            return Err(Error::InvalidArgument(
+                "distance to a mesh without faces is undefined".into(),
+            ));
+        }
+    }
+    Ok((
+        max_squared_distance(a, b).sqrt(),
+        max_squared_distance(b, a).sqrt(),
+    ))
+}
+
+/// The largest squared distance from the samples of `from` ([`sample_points`]: used vertices,
+/// face centroids, edge midpoints) to `to` (valid indices, at least one face): the square of
+/// [`one_sided_distance`]'s maximum, to the bit.
+///
+/// The faces of `from` are walked in runs of consecutive faces, each sample starting from the
+/// face of `to` nearest to the sample before it. A sample is searched (through the BVH) only when
+/// its squared distance to that face, and to each face around that face's corners, is above the
+/// largest squared distance found so far: those faces' distances (by the same formula as the
+/// search's) bound its own from above, so a sample left out cannot exceed the maximum. A sparse
+/// set of centroids, searched first, gives the maximum a start, and the runs whose centroids came
+/// nearest to it are walked first, so that it is near its end early. Which samples are searched
+/// depends on the threads' timing; the maximum does not.
+fn max_squared_distance(from: &SurfaceMesh, to: &SurfaceMesh) -> f64 {
+    const NONE: u32 = u32::MAX;
+    const RUN: usize = 256;
+    const SEED_STRIDE: usize = 64;
+    let nf = from.faces.len();
+    if nf == 0 {
+        return 0.0;
+    }
+    let bvh = Bvh::of_faces(to);
+    let around = VertexFaces::build(to.positions.len(), &to.faces);
+    let to_face = |p: Vec3, g: u32| {
+        let q = closest_point_on_triangle(p, &to.triangle(g as usize));
+        let d = sub(q, p);
+        dot(d, d)
+    };
+    let search = |p: Vec3, hint: u32| {
+        bvh.closest_point_on_mesh_from(to, p, (hint != NONE).then_some(hint))
+            .map_or((f64::INFINITY, NONE), |c| (c.squared_distance, c.face))
+    };
+    let mut first_face = vec![NONE; from.positions.len()];
+    for (f, face) in from.faces.iter().enumerate().rev() {
+        for &v in face {
+            first_face[v as usize] = f as u32;
+        }
+    }
+    let corners = |f: usize| from.faces[f].map(|v| from.positions[v as usize]);
+    let centroid = |[a, b, c]: [Vec3; 3]| scale(add(add(a, b), c), 1.0 / 3.0);
+    // (squared distances are at least 0, whose bits order as the values do)
+    let largest = AtomicU64::new(0f64.to_bits());
+    let raise = |d: f64| {
+        largest.fetch_max(d.to_bits(), Ordering::Relaxed);
+    };
+    let n_runs = nf.div_ceil(RUN);
+    let mut run_seed = vec![0.0f64; n_runs];
+    let seeds: Vec<(usize, f64)> = (0..nf.div_ceil(SEED_STRIDE))
+        .into_par_iter()
+        .map(|k| {
+            let f = k * SEED_STRIDE;
+            (f / RUN, search(centroid(corners(f)), NONE).0)
+        })
+        .collect();
+    for (run, d) in seeds {
+        run_seed[run] = run_seed[run].max(d);
+        raise(d);
+    }
+    let walk = |run: usize| {
+        let mut hint = NONE;
+        for f in run * RUN..nf.min((run + 1) * RUN) {
+            let t = corners(f);
+            let mid = |i: usize, j: usize| scale(add(t[i], t[j]), 0.5);
+            // (a vertex is sampled with its first face only)
+            let own = from.faces[f].map(|v| first_face[v as usize] == f as u32);
+            let samples = [
+                centroid(t),
+                mid(0, 1),
+                mid(1, 2),
+                mid(2, 0),
+                t[0],
+                t[1],
+                t[2],
+            ];
+            let wanted = [true, true, true, true, own[0], own[1], own[2]];
+            for (p, _) in samples.into_iter().zip(wanted).filter(|x| x.1) {
+                let bound = f64::from_bits(largest.load(Ordering::Relaxed));
+                if hint != NONE {
+                    // the hint face, else the first face around its corners, within the bound
+                    let within = if to_face(p, hint) <= bound {
+                        Some(hint)
+                    } else {
+                        to.faces[hint as usize].iter().find_map(|&v| {
+                            let (lo, hi) = (
+                                around.offsets[v as usize] as usize,
+                                around.offsets[v as usize + 1] as usize,
+                            );
+                            around.faces[lo..hi]
+                                .iter()
+                                .copied()
+                                .find(|&g| to_face(p, g) <= bound)
+                        })
+                    };
+                    if let Some(g) = within {
+                        hint = g;
+                        continue;
+                    }
+                }
+                let (d, g) = search(p, hint);
+                raise(d);
+                if g != NONE {
+                    hint = g;
+                }
+            }
+        }
+    };
+    // the runs whose centroids came within 0.8 of the largest seed distance first (squared:
+    // 0.64), then the others
+    let top = 0.64 * f64::from_bits(largest.load(Ordering::Relaxed));
+    let (first, rest): (Vec<usize>, Vec<usize>) = (0..n_runs).partition(|&r| run_seed[r] >= top);
+    first.into_par_iter().for_each(walk);
+    rest.into_par_iter().for_each(walk);
+    f64::from_bits(largest.load(Ordering::Relaxed))
 }
 
 /// Sample `i` of [`sample_points`] (`i` below their number), without building them all.
@@ -333,6 +482,38 @@ mod tests {
         let d = one_sided_distance(&a, &b).unwrap();
         assert_eq!(d.n_samples, samples.len());
         assert!(samples.contains(&d.argmax));
+    }
+
+    #[test]
+    fn the_maxima_are_those_of_measuring_every_sample() {
+        // noisy spheres of several sizes against each other, with an unreferenced vertex and a
+        // face repeating a vertex: the maxima equal surface_distance's to the bit
+        let noisy = |level: u32, amp: f64, seed: usize| {
+            let mut a = icosphere(1.0, level);
+            for (i, p) in a.positions.iter_mut().enumerate() {
+                let s = 1.0 + amp * (((i + seed) * 7919 % 101) as f64 / 101.0 - 0.5);
+                *p = p.map(|x| x * s);
+            }
+            a
+        };
+        let mut a = noisy(4, 0.03, 0);
+        a.positions.push([5.0, 5.0, 5.0]);
+        a.faces.push([0, 0, 1]);
+        a.markers.push(0);
+        for b in [noisy(2, 0.0, 0), noisy(3, 0.05, 7), noisy(5, 0.01, 3)] {
+            let (ab, ba) = hausdorff_distance(&a, &b).unwrap();
+            let d = surface_distance(&a, &b).unwrap();
+            assert_eq!(ab.to_bits(), d.a_to_b.max.to_bits());
+            assert_eq!(ba.to_bits(), d.b_to_a.max.to_bits());
+            assert!(ab > 0.0 && ba > 0.0);
+        }
+        let sphere = noisy(3, 0.02, 1);
+        let (x, y) = hausdorff_distance(&sphere, &sphere).unwrap();
+        let d = surface_distance(&sphere, &sphere).unwrap();
+        assert_eq!((x, y), (d.a_to_b.max, d.b_to_a.max));
+        assert!(x < 1e-14, "{x}");
+        let empty = SurfaceMesh::new(vec![[0.0; 3]], vec![]).unwrap();
+        assert!(hausdorff_distance(&a, &empty).is_err());
     }
 
     #[test]
