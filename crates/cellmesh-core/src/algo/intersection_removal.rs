@@ -480,7 +480,8 @@ fn pair_intersects(
 ) -> bool {
     let (bi, bj) = (&boxes[i as usize], &boxes[j as usize]);
     let (fi, fj) = (faces[i as usize], faces[j as usize]);
-    if bi.overlaps_interior(bj) && faces_intersect(positions, fi, fj) {
+    let interior = bi.overlaps_interior(bj);
+    if interior && faces_intersect(positions, fi, fj) {
         return true;
     }
     if !detector.strict {
@@ -488,12 +489,23 @@ fn pair_intersects(
     }
     let (ti, tj) = (corners(positions, fi), corners(positions, fj));
     let eps = detector.tolerance * longest_edge(&ti).max(longest_edge(&tj));
-    let shared: Vec<(usize, usize)> = (0..3)
-        .flat_map(|a| (0..3).map(move |b| (a, b)))
-        .filter(|&(a, b)| fi[a] == fj[b])
-        .collect();
+    let mut shared = [(0usize, 0usize); 9];
+    let mut n_shared = 0;
+    for a in 0..3 {
+        for b in 0..3 {
+            if fi[a] == fj[b] {
+                shared[n_shared] = (a, b);
+                n_shared += 1;
+            }
+        }
+    }
+    let shared = &shared[..n_shared];
     match shared.len() {
-        0 => (bi.overlaps(bj) && triangles_intersect(&ti, &tj)) || closer_than(&ti, &tj, eps),
+        // (with overlapping box interiors, `faces_intersect` decided `triangles_intersect`)
+        0 => {
+            (!interior && bi.overlaps(bj) && triangles_intersect(&ti, &tj))
+                || closer_than(&ti, &tj, eps)
+        }
         1 => {
             let (a, b) = shared[0];
             coplanar_fans_overlap(&ti, a, &tj, b, eps)
