@@ -226,6 +226,55 @@ pub fn triangles_intersect(t0: &[Vec3; 3], t1: &[Vec3; 3]) -> bool {
     false
 }
 
+/// [`triangles_intersect`] of two triangles whose closed boxes `b0` and `b1` (the exact boxes of
+/// their corners) overlap but only touch on some axis `k` (one box ends at `c` where the other
+/// begins), decided in the plane `x_k = c`; `None` when no axis touches.
+///
+/// Each triangle lies on one side of that plane, so they can meet only in it, and a triangle's
+/// part in it is the hull of its corners there (one, two or three of them): the answer is whether
+/// those hulls meet, an exact test in the other two coordinates (dropping `k` maps the plane onto
+/// the coordinate plane without rounding). Faces of voxel surfaces touch so along the grid
+/// planes, where the three-dimensional test falls to the slowest stage of its exact predicates.
+pub fn touching_triangles_intersect(
+    t0: &[Vec3; 3],
+    t1: &[Vec3; 3],
+    b0: &Aabb,
+    b1: &Aabb,
+) -> Option<bool> {
+    for k in 0..3 {
+        let c = if b0.max[k] == b1.min[k] {
+            b0.max[k]
+        } else if b1.max[k] == b0.min[k] {
+            b1.max[k]
+        } else {
+            continue;
+        };
+        let on_plane = |t: &[Vec3; 3]| -> Option<[P2; 3]> {
+            let mut out = [[0.0; 2]; 3];
+            let mut n = 0;
+            for p in t {
+                if p[k] == c {
+                    out[n] = project(*p, k);
+                    n += 1;
+                }
+            }
+            if n == 0 {
+                return None;
+            }
+            for i in n..3 {
+                out[i] = out[n - 1];
+            }
+            Some(out)
+        };
+        // (a box ending at `c` has a corner there; without one the boxes were not exact)
+        let (Some(h0), Some(h1)) = (on_plane(t0), on_plane(t1)) else {
+            return None;
+        };
+        return Some(triangles_intersect_2d(&h0, &h1));
+    }
+    None
+}
+
 #[inline]
 fn in_range(f: [u32; 3], n: usize) -> bool {
     f.iter().all(|&v| (v as usize) < n)
@@ -659,6 +708,47 @@ fn expansion_sign(e: &[f64]) -> i8 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn touching_boxes_decide_as_the_full_test() {
+        // triangles with corners on a coarse grid (many coplanar, collinear, repeated and
+        // touching configurations): wherever the boxes only touch, the plane test agrees with
+        // triangles_intersect, and both answers occur
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state % 5) as f64 * 0.5
+        };
+        let (mut touching, mut meeting) = (0, 0);
+        for _ in 0..200_000 {
+            let mut tri = || {
+                [
+                    [next(), next(), next()],
+                    [next(), next(), next()],
+                    [next(), next(), next()],
+                ]
+            };
+            let (t0, t1) = (tri(), tri());
+            let (b0, b1) = (Aabb::of_triangle(&t0), Aabb::of_triangle(&t1));
+            if !b0.overlaps(&b1) || b0.overlaps_interior(&b1) {
+                continue;
+            }
+            let fast = touching_triangles_intersect(&t0, &t1, &b0, &b1);
+            assert_eq!(fast, Some(triangles_intersect(&t0, &t1)), "{t0:?} {t1:?}");
+            touching += 1;
+            meeting += usize::from(fast == Some(true));
+        }
+        assert!(
+            touching > 10_000 && meeting > 1000 && meeting < touching,
+            "{touching} {meeting}"
+        );
+        let unit = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+        let far = [[5.0, 5.0, 5.0], [6.0, 5.0, 5.0], [5.0, 6.0, 5.0]];
+        let b = (Aabb::of_triangle(&unit), Aabb::of_triangle(&far));
+        assert_eq!(touching_triangles_intersect(&unit, &far, &b.0, &b.1), None);
+    }
 
     #[test]
     fn scaled_edge_orientation_matches_orient3d_when_representable() {

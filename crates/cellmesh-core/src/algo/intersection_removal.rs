@@ -64,7 +64,9 @@ use rayon::prelude::*;
 
 use crate::algo::bvh::{closest_point_on_triangle, Aabb, Bvh};
 use crate::algo::holes::{fill_holes, FillHolesOptions, FillMarker, PatchShape};
-use crate::algo::intersection::{faces_intersect, triangles_intersect};
+use crate::algo::intersection::{
+    faces_intersect, touching_triangles_intersect, triangles_intersect,
+};
 use crate::algo::timing::{PhaseSeconds, Stopwatch};
 use crate::algo::validate::analyze;
 use crate::error::{Error, Result};
@@ -503,7 +505,10 @@ fn pair_intersects(
     match shared.len() {
         // (with overlapping box interiors, `faces_intersect` decided `triangles_intersect`)
         0 => {
-            (!interior && bi.overlaps(bj) && triangles_intersect(&ti, &tj))
+            (!interior
+                && bi.overlaps(bj)
+                && touching_triangles_intersect(&ti, &tj, bi, bj)
+                    .unwrap_or_else(|| triangles_intersect(&ti, &tj)))
                 || closer_than(&ti, &tj, eps)
         }
         1 => {
