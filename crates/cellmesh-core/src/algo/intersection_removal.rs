@@ -592,7 +592,7 @@ fn closer_than(t0: &[Vec3; 3], t1: &[Vec3; 3], eps: f64) -> bool {
         if n == [0.0; 3] {
             return false;
         }
-        let h: Vec<f64> = t.iter().map(|&p| dot(n, sub(p, s[0]))).collect();
+        let h = t.map(|p| dot(n, sub(p, s[0])));
         h.iter().all(|&x| x > eps) || h.iter().all(|&x| x < -eps)
     };
     if beyond(t0, t1) || beyond(t1, t0) {
