@@ -578,11 +578,7 @@ impl Bvh {
         let n = mesh.positions.len();
         let (face, squared_distance) =
             self.nearest_from(point, hint, |f| match valid_triangle(mesh, f as usize, n) {
-                Some(t) => {
-                    let q = closest_point_on_triangle(point, &t);
-                    let d = sub(q, point);
-                    dot(d, d)
-                }
+                Some(t) => squared_distance_to_triangle(point, &t),
                 None => f64::INFINITY,
             })?;
         if !squared_distance.is_finite() {
@@ -822,6 +818,15 @@ pub struct ClosestPoint {
     pub point: Vec3,
     /// Squared distance from the query point to `point`.
     pub squared_distance: f64,
+}
+
+/// Squared distance from `p` to the closed triangle `t` (through [`closest_point_on_triangle`]):
+/// the value [`Bvh::closest_point_on_mesh`] minimises, so the value of any one face bounds its
+/// answer from above.
+#[inline]
+pub fn squared_distance_to_triangle(p: Vec3, t: &[Vec3; 3]) -> f64 {
+    let d = sub(closest_point_on_triangle(p, t), p);
+    dot(d, d)
 }
 
 /// Closest point of the closed triangle `t` to `p`.

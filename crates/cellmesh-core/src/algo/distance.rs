@@ -20,9 +20,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use rayon::prelude::*;
 
-use crate::algo::bvh::{closest_point_on_triangle, Bvh};
+use crate::algo::bvh::{squared_distance_to_triangle, Bvh};
 use crate::error::{Error, Result};
-use crate::geometry::{add, dot, scale, sub, Vec3};
+use crate::geometry::{add, scale, Vec3};
 use crate::mesh::topology::NO_EDGE;
 use crate::mesh::{EdgeTable, SurfaceMesh, VertexFaces};
 
@@ -115,13 +115,7 @@ pub fn sample_points(mesh: &SurfaceMesh) -> Vec<Vec3> {
 /// [`Error::IndexOutOfRange`] for a face referring to a missing vertex in either mesh;
 /// [`Error::InvalidArgument`] when `to` has no faces.
 pub fn one_sided_distance(from: &SurfaceMesh, to: &SurfaceMesh) -> Result<OneSidedDistance> {
-    from.check_indices()?;
-    to.check_indices()?;
-    if to.faces.is_empty() {
-        return Err(Error::InvalidArgument(
-            "distance to a mesh without faces is undefined".into(),
-        ));
-    }
+    check_distance_pair(from, to)?;
     let bvh = Bvh::of_faces(to);
     let d2 = sample_squared_distances(from, to, &bvh);
     let mut out = OneSidedDistance {
@@ -149,6 +143,19 @@ pub fn one_sided_distance(from: &SurfaceMesh, to: &SurfaceMesh) -> Result<OneSid
     Ok(out)
 }
 
+/// The errors of a distance from `from` to `to`: indices out of range in either mesh, or `to`
+/// without faces.
+fn check_distance_pair(from: &SurfaceMesh, to: &SurfaceMesh) -> Result<()> {
+    from.check_indices()?;
+    to.check_indices()?;
+    if to.faces.is_empty() {
+        return Err(Error::InvalidArgument(
+            "distance to a mesh without faces is undefined".into(),
+        ));
+    }
+    Ok(())
+}
+
 /// Both one-sided maxima of [`surface_distance`] (`a_to_b.max`, `b_to_a.max`, the same values
 /// to the bit), without the means: most samples are not searched (see
 /// [`max_squared_distance`]), which is what a check against a bound needs.
@@ -167,15 +174,8 @@ pub fn one_sided_distance(from: &SurfaceMesh, to: &SurfaceMesh) -> Result<OneSid
 /// assert_eq!((ab, ba), (d.a_to_b.max, d.b_to_a.max));
 /// ```
 pub fn hausdorff_distance(a: &SurfaceMesh, b: &SurfaceMesh) -> Result<(f64, f64)> {
-    for (from, to) in [(a, b), (b, a)] {
-        from.check_indices()?;
-        to.check_indices()?;
-        if to.faces.is_empty() {
-            return Err(Error::InvalidArgument(
-                "distance to a mesh without faces is undefined".into(),
-            ));
-        }
-    }
+    check_distance_pair(a, b)?;
+    check_distance_pair(b, a)?;
     Ok((
         max_squared_distance(a, b).sqrt(),
         max_squared_distance(b, a).sqrt(),
@@ -189,8 +189,8 @@ pub fn hausdorff_distance(a: &SurfaceMesh, b: &SurfaceMesh) -> Result<(f64, f64)
 /// The faces of `from` are walked in runs of consecutive faces, each sample starting from the
 /// face of `to` nearest to the sample before it. A sample is searched (through the BVH) only when
 /// its squared distance to that face, and to each face around that face's corners, is above the
-/// largest squared distance found so far: those faces' distances (by the same formula as the
-/// search's) bound its own from above, so a sample left out cannot exceed the maximum. A sparse
+/// largest squared distance found so far: those faces' distances
+/// ([`squared_distance_to_triangle`], which the search minimises) bound its own from above, so a sample left out cannot exceed the maximum. A sparse
 /// set of centroids, searched first, gives the maximum a start, and the runs whose centroids came
 /// nearest to it are walked first, so that it is near its end early. Which samples are searched
 /// depends on the threads' timing; the maximum does not.
@@ -204,11 +204,7 @@ fn max_squared_distance(from: &SurfaceMesh, to: &SurfaceMesh) -> f64 {
     }
     let bvh = Bvh::of_faces(to);
     let around = VertexFaces::build(to.positions.len(), &to.faces);
-    let to_face = |p: Vec3, g: u32| {
-        let q = closest_point_on_triangle(p, &to.triangle(g as usize));
-        let d = sub(q, p);
-        dot(d, d)
-    };
+    let to_face = |p: Vec3, g: u32| squared_distance_to_triangle(p, &to.triangle(g as usize));
     let search = |p: Vec3, hint: u32| {
         bvh.closest_point_on_mesh_from(to, p, (hint != NONE).then_some(hint))
             .map_or((f64::INFINITY, NONE), |c| (c.squared_distance, c.face))
@@ -264,11 +260,8 @@ fn max_squared_distance(from: &SurfaceMesh, to: &SurfaceMesh) -> f64 {
                         Some(hint)
                     } else {
                         to.faces[hint as usize].iter().find_map(|&v| {
-                            let (lo, hi) = (
-                                around.offsets[v as usize] as usize,
-                                around.offsets[v as usize + 1] as usize,
-                            );
-                            around.faces[lo..hi]
+                            around
+                                .of(v as usize)
                                 .iter()
                                 .copied()
                                 .find(|&g| to_face(p, g) <= bound)
