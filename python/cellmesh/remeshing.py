@@ -136,8 +136,9 @@ def remesh(
     tolerance : float, optional
         Largest two-sided distance to the input, in mesh units (default 0.5% of the bounding-box diagonal).
     iterations, smoothing_iterations, repair_rounds : int, optional
-        Main split/collapse/flip/relax rounds (default 10), relaxation-only rounds (default 8), local
-        refinement rounds where the deviation or a self-intersection needs it (default 8).
+        Main split/collapse/flip/relax rounds (default 10, or 8 for an input of more than 500k faces),
+        relaxation-only rounds (default 8), local refinement rounds where the deviation or a
+        self-intersection needs it (default 8).
     min_angle : float, optional
         Target of the final angle pass, degrees (default 30).
     feature_angle : float, optional

@@ -30,7 +30,7 @@ fn main() {
                 i += 1;
             }
             "--iterations" => {
-                options.iterations = value() as usize;
+                options.iterations = Some(value() as usize);
                 i += 1;
             }
             "--feature-angle" => {

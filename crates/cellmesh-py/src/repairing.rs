@@ -130,7 +130,7 @@ surface_fn! {
             target_edge_length,
             adaptive,
             tolerance,
-            iterations: iterations.unwrap_or(d.iterations),
+            iterations: iterations.or(d.iterations),
             min_angle: min_angle.unwrap_or(d.min_angle),
             feature_angle: feature_angle.or(d.feature_angle),
             adaptive_min_ratio: adaptive_min_ratio.unwrap_or(d.adaptive_min_ratio),

@@ -58,8 +58,9 @@ pub struct RemeshOptions {
     /// Absolute bound on the two-sided Hausdorff distance to the input. Default `None`:
     /// 0.005 × the diagonal of the input's bounding box.
     pub tolerance: Option<f64>,
-    /// Main split / collapse / flip / relax rounds. Default 10.
-    pub iterations: usize,
+    /// Main split / collapse / flip / relax rounds. Default `None`: 10, or 8 for an input of
+    /// more than 500k faces (see `MAIN_ROUNDS_LARGE`).
+    pub iterations: Option<usize>,
     /// Target of the final angle-improvement pass, degrees. Default 30.
     pub min_angle: f64,
     /// Dihedral angle (degrees between face normals) above which an input edge is a sharp
@@ -89,7 +90,7 @@ impl Default for RemeshOptions {
             target_edge_length: None,
             adaptive: false,
             tolerance: None,
-            iterations: 10,
+            iterations: None,
             min_angle: 30.0,
             feature_angle: None,
             adaptive_min_ratio: 0.2,
@@ -260,6 +261,13 @@ const SMALL_RETRY_FACES: usize = 50_000;
 /// corners of polyhedral inputs (a box's 90° corners take 45° and 90° angles whatever the
 /// mesh) weigh less as the faces around them become a smaller share of the mesh.
 const MAX_SPREAD_RETRIES: usize = 6;
+/// Main rounds by default, and for inputs of more than `MAIN_ROUNDS_LARGE_FACES` faces. The
+/// last main rounds split and collapse well under 1 % of the faces each and mostly smooth, which
+/// the smoothing and polish rounds do for less; on a large input two fewer main rounds take a
+/// tenth off the remesh (the 1M-face Golgi: angle spread 5.91° → 5.95°, 30° minimum kept).
+const MAIN_ROUNDS: usize = 10;
+const MAIN_ROUNDS_LARGE: usize = 8;
+const MAIN_ROUNDS_LARGE_FACES: usize = 500_000;
 /// Guarded relaxation rounds after each angle pass (see `State::polish`): 12 up to
 /// `POLISH_LARGE_FACES` faces, 4 above (where each round costs seconds).
 const POLISH_ROUNDS: usize = 12;
@@ -1375,7 +1383,7 @@ fn attempt(
 
     st.jitter(&input, 0.3 * target);
     watch.lap(&mut report.seconds, "input");
-    for _ in 0..options.iterations {
+    for _ in 0..main_rounds(options, mesh.n_faces()) {
         st.round(&input, report, true);
         st.update_sizes(&input, options.adaptive, target, min_len);
     }
@@ -1479,6 +1487,17 @@ fn attempt(
     }
     let best = best.expect("at least one candidate");
     Ok((best, cap_in_main || st.cap_reached, rounds_made))
+}
+
+/// The number of main rounds for an input of `n_faces` faces: the caller's, else
+/// `MAIN_ROUNDS`, or `MAIN_ROUNDS_LARGE` above `MAIN_ROUNDS_LARGE_FACES`.
+fn main_rounds(options: &RemeshOptions, n_faces: usize) -> usize {
+    let default = if n_faces > MAIN_ROUNDS_LARGE_FACES {
+        MAIN_ROUNDS_LARGE
+    } else {
+        MAIN_ROUNDS
+    };
+    options.iterations.unwrap_or(default)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -5092,6 +5111,20 @@ mod tests {
         let places: Vec<Vec3> = inactive.iter().map(|&v| st.hm.position(v)).collect();
         assert_eq!(places, places0);
         assert!(inactive.iter().all(|&v| !st.hm.is_vertex_deleted(v)));
+    }
+
+    #[test]
+    fn large_inputs_take_two_main_rounds_fewer_unless_the_caller_says() {
+        let d = RemeshOptions::default();
+        assert_eq!(main_rounds(&d, 1000), 10);
+        assert_eq!(main_rounds(&d, 500_000), 10);
+        assert_eq!(main_rounds(&d, 500_001), 8);
+        let mine = RemeshOptions {
+            iterations: Some(12),
+            ..RemeshOptions::default()
+        };
+        assert_eq!(main_rounds(&mine, 2_000_000), 12);
+        assert_eq!(main_rounds(&mine, 10), 12);
     }
 
     #[test]
