@@ -190,10 +190,11 @@ pub fn hausdorff_distance(a: &SurfaceMesh, b: &SurfaceMesh) -> Result<(f64, f64)
 /// face of `to` nearest to the sample before it. A sample is searched (through the BVH) only when
 /// its squared distance to that face, and to each face around that face's corners, is above the
 /// largest squared distance found so far: those faces' distances
-/// ([`squared_distance_to_triangle`], which the search minimises) bound its own from above, so a sample left out cannot exceed the maximum. A sparse
-/// set of centroids, searched first, gives the maximum a start, and the runs whose centroids came
-/// nearest to it are walked first, so that it is near its end early. Which samples are searched
-/// depends on the threads' timing; the maximum does not.
+/// ([`squared_distance_to_triangle`], which the search minimises) bound its own from above, so a
+/// sample left out cannot exceed the maximum. A sparse set of centroids, searched first, gives the
+/// maximum a start, and the runs whose centroids came nearest to it are walked first, so that it
+/// is near its end early. Which samples are searched depends on the threads' timing; the maximum
+/// does not.
 fn max_squared_distance(from: &SurfaceMesh, to: &SurfaceMesh) -> f64 {
     const NONE: u32 = u32::MAX;
     const RUN: usize = 256;
