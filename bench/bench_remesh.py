@@ -3,10 +3,13 @@ same target edge length, in the same run.
 
 For each input the target edge length is the input's mean edge length (cellmesh's default), given to
 both. pymeshlab runs its defaults otherwise (10 iterations, feature angle 30°, surface-distance check at
-1% of the diagonal, reprojection). Prints wall times (median of --repeat runs), the speed ratio, and
-both results' minimum angle and angle standard deviation, measured the same way (cellmesh.info).
+1% of the diagonal, reprojection), and cellmesh its own (deviation bounded by 0.5% of the diagonal).
+With --tolerance-pct P both get the same distance bound: cellmesh's tolerance and pymeshlab's
+maxsurfdist are P% of the diagonal. Prints wall times (median of --repeat runs), the speed ratio,
+both results' minimum angle and angle standard deviation, measured the same way (cellmesh.info),
+and both results' Hausdorff distance to the input (cellmesh.hausdorff_distance, % of the diagonal).
 
-    python bench/bench_remesh.py [--repeat 3] [--only SUBSTRING]
+    python bench/bench_remesh.py [--repeat 3] [--only SUBSTRING] [--tolerance-pct P]
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 import cellmesh
+from cellmesh.algorithms import bounding_box_diagonal
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 MESHES = [
@@ -41,13 +45,15 @@ def mean_edge_length(m: cellmesh.SurfaceMesh) -> float:
     return float(np.linalg.norm(m.vertices[e[:, 0]] - m.vertices[e[:, 1]], axis=1).mean())
 
 
-def run_pymeshlab(m: cellmesh.SurfaceMesh, target: float) -> tuple[float, cellmesh.SurfaceMesh]:
+def run_pymeshlab(m: cellmesh.SurfaceMesh, target: float,
+                  maxsurfdist_pct: float | None = None) -> tuple[float, cellmesh.SurfaceMesh]:
     import pymeshlab
 
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=m.vertices, face_matrix=m.faces.astype(np.int32)))
+    kw = {} if maxsurfdist_pct is None else {"maxsurfdist": pymeshlab.PercentageValue(maxsurfdist_pct)}
     t = time.perf_counter()
-    ms.meshing_isotropic_explicit_remeshing(targetlen=pymeshlab.PureValue(target))
+    ms.meshing_isotropic_explicit_remeshing(targetlen=pymeshlab.PureValue(target), **kw)
     dt = time.perf_counter() - t
     c = ms.current_mesh()
     return dt, cellmesh.SurfaceMesh(c.vertex_matrix(), c.face_matrix())
@@ -57,30 +63,35 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--only", default="")
+    ap.add_argument("--tolerance-pct", type=float, default=None,
+                    help="the same distance bound for both, in %% of the diagonal (default: each tool's own)")
     a = ap.parse_args(argv)
-    print(f"{'mesh':30s} {'faces':>7s} {'L':>9s} | {'cellmesh s':>10s} {'min°':>5s} {'std°':>5s} | "
-          f"{'pymeshlab s':>11s} {'min°':>5s} {'std°':>5s} | {'speed-up':>8s}")
+    print(f"{'mesh':30s} {'faces':>7s} {'L':>9s} | {'cellmesh s':>10s} {'min°':>5s} {'std°':>5s} {'haus%':>6s} | "
+          f"{'pymeshlab s':>11s} {'min°':>5s} {'std°':>5s} {'haus%':>6s} | {'speed-up':>8s}")
     ratios, faster, angle_ok = [], 0, 0
     for rel in MESHES:
         if a.only not in rel or not (DATA / rel).exists():
             continue
         m, _ = cellmesh.orient(cellmesh.read(DATA / rel))
         target = mean_edge_length(m)
+        diag = bounding_box_diagonal(m)
+        tolerance = None if a.tolerance_pct is None else a.tolerance_pct / 100 * diag
         ours, theirs = [], []
         for _ in range(a.repeat):
             t = time.perf_counter()
-            out, _rep = cellmesh.remesh(m, target_edge_length=target)
+            out, _rep = cellmesh.remesh(m, target_edge_length=target, tolerance=tolerance)
             ours.append(time.perf_counter() - t)
-            dt, pm = run_pymeshlab(m, target)
+            dt, pm = run_pymeshlab(m, target, a.tolerance_pct)
             theirs.append(dt)
         io, ip = cellmesh.info(out, self_intersections=False), cellmesh.info(pm, self_intersections=False)
+        ho, hp = (100 * max(cellmesh.hausdorff_distance(m, x)) / diag for x in (out, pm))
         t0, t1 = statistics.median(ours), statistics.median(theirs)
         ratios.append(t1 / t0)
         faster += t0 < t1
         angle_ok += io.angle_min_deg >= ip.angle_min_deg
         print(f"{Path(rel).stem[:30]:30s} {m.n_faces:7d} {target:9.4g} | {t0:10.3f} {io.angle_min_deg:5.1f} "
-              f"{io.angle_std_deg:5.2f} | {t1:11.3f} {ip.angle_min_deg:5.1f} {ip.angle_std_deg:5.2f} | "
-              f"{t1 / t0:7.2f}x")
+              f"{io.angle_std_deg:5.2f} {ho:6.3f} | {t1:11.3f} {ip.angle_min_deg:5.1f} {ip.angle_std_deg:5.2f} "
+              f"{hp:6.3f} | {t1 / t0:7.2f}x")
     if ratios:
         print(f"median speed-up over pymeshlab: {statistics.median(ratios):.2f}x (medians of {a.repeat} runs each)")
         print(f"cellmesh faster on {faster} of {len(ratios)} inputs; minimum angle at least pymeshlab's on "

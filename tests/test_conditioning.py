@@ -182,6 +182,27 @@ def test_gamer_recipe_on_mushroom_spine_beats_pygamer_figures(tmp_path, capsys):
     assert cellmesh.validate(cellmesh.read(tmp_path / "d.ply")).ok
 
 
+def test_remesh_keeps_the_cut_base_rim_of_the_mushroom_spine_from_its_first_run():
+    """The spine's flat cut base meets the neck at a 90° rim that a smooth output at the mean edge
+    length would round off by 2.6 times the tolerance; the rim is kept as a constrained curve from
+    the first run, so no repair round is needed, and the two-sided distance stays within it."""
+    m, _ = cellmesh.orient(cellmesh.read(shared_path("rangamani_StochasticSpineSimulations/mushroom_PM_idealized.stl")))
+    e = np.unique(np.sort(np.concatenate([m.faces[:, [0, 1]], m.faces[:, [1, 2]], m.faces[:, [2, 0]]]), axis=1), axis=0)
+    L = float(np.linalg.norm(m.vertices[e[:, 0]] - m.vertices[e[:, 1]], axis=1).mean())
+    out, rep = cellmesh.remesh(m, target_edge_length=L)
+    assert rep.rim_crease_edges == 13  # the base's rim: a 13-gon at z = 0.5
+    assert rep.repair_rounds == 0 and rep.tolerance_met
+    assert len(rep.attempts) == 1 and rep.attempts[0]["feature_angle"] == 60.0  # one run, creases at 60°
+    d_in_out, d_out_in = cellmesh.hausdorff_distance(m, out)
+    assert max(d_in_out, d_out_in) <= rep.tolerance
+    info = cellmesh.info(out)
+    assert info.angle_min_deg >= 30.0 and info.angle_std_deg <= 6.0
+    assert info.betti == cellmesh.info(m).betti and info.n_self_intersecting_faces == 0
+    # a feature angle given by the caller replaces the prediction
+    _, rep2 = cellmesh.remesh(m, target_edge_length=L, feature_angle=179.0)
+    assert rep2.rim_crease_edges == 0
+
+
 def test_recipe_output_is_byte_identical_for_1_and_2_threads(tmp_path):
     """Determinism: same input and options → the same bytes for any thread count."""
     import os

@@ -2,10 +2,10 @@
 
 :func:`remesh` rebuilds the triangulation of an oriented 2-manifold with edges near a target length
 (split, collapse with the link condition, valence flips, tangential relaxation, projection back onto
-the input surface), keeps marker boundaries and open boundaries (and, optionally, sharp creases) as
-constrained curves, keeps the two-sided distance to the input within ``tolerance``, and finally raises
-the smallest angles with local operations that stay inside the tolerance (Hu et al. 2017).
-"""
+the input surface), keeps marker boundaries and open boundaries (and the rims it would round off
+beyond the tolerance, and optionally all sharp creases) as constrained curves, keeps the two-sided
+distance to the input within ``tolerance``, and finally raises the smallest angles with local
+operations that stay inside the tolerance (Hu et al. 2017)."""
 
 from __future__ import annotations
 
@@ -92,6 +92,9 @@ class RemeshReport:
     #: decide those at random) and the vertices moved off it by a millionth of an edge
     coplanar_pairs_separated: int = 0
     coplanar_vertices_moved: int = 0
+    #: input edges kept as constrained curves from the first run on (no ``feature_angle`` given):
+    #: rims of a clean input that the output would round off by more than ``tolerance``
+    rim_crease_edges: int = 0
     marker_regions_before: dict = field(default_factory=dict)  #: {id: RegionStats} of the input
     marker_regions_after: dict = field(default_factory=dict)  #: {id: RegionStats} of the output
 
@@ -143,7 +146,12 @@ def remesh(
         Target of the final angle pass, degrees (default 30).
     feature_angle : float, optional
         Edges whose faces' normals differ by more than this (degrees) are kept as sharp creases
-        (default: none; marker boundaries and open boundaries are always kept).
+        (default: none, except the rims of a clean input that a smooth output at L would round off
+        by more than the tolerance, such as the 90° rim of a spine's cut base: chains of edges
+        sharper than 60° that stand out of the local surface by more than 0.6 × tolerance, kept
+        from the first run on and counted in the report's ``rim_crease_edges``; none when such
+        chains are under half of the input's sharp edges, as on raw or contour-tiled meshes. Marker
+        boundaries and open boundaries are always kept). A given angle replaces the prediction.
     min_marker_width : float, optional
         Parts of marker regions narrower than this times L (slivers, specks and spurs of a voxel
         labelling, which no mesh at length L follows with well-shaped faces) take the marker of their

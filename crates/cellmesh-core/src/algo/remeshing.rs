@@ -3,8 +3,9 @@
 //!
 //! [`remesh`] rebuilds the triangulation of an oriented, edge-manifold surface with edges of a
 //! target length, keeping the surface within a distance tolerance of the input, its topology,
-//! its markers and its constrained curves (marker interfaces, open boundaries, optional sharp
-//! creases), then raises the smallest angles with local operations.
+//! its markers and its constrained curves (marker interfaces, open boundaries, the rims that the
+//! output would otherwise round off beyond the tolerance, optional sharp creases), then raises
+//! the smallest angles with local operations.
 //!
 //! # Conventions
 //! - Lengths and the tolerance are in the unit of the mesh coordinates; angles in degrees.
@@ -64,9 +65,12 @@ pub struct RemeshOptions {
     /// Target of the final angle-improvement pass, degrees. Default 30.
     pub min_angle: f64,
     /// Dihedral angle (degrees between face normals) above which an input edge is a sharp
-    /// feature kept as a constrained curve. Default `None`: no crease is constrained, so the 90°
-    /// staircases of voxel and marching-cubes meshes are smoothed away within the tolerance;
-    /// marker interfaces and open boundaries are always constrained.
+    /// feature kept as a constrained curve. Default `None`: creases are not constrained, so the
+    /// 90° staircases of voxel and marching-cubes meshes are smoothed away within the tolerance,
+    /// except the rims of a clean input that the output would round off by more than the
+    /// tolerance (see `predicted_rims`; the report's `rim_crease_edges`) and, in the retries of a
+    /// default-length run that misses the tolerance, the creases around its far samples; marker
+    /// interfaces and open boundaries are always constrained. A given angle replaces both.
     pub feature_angle: Option<f64>,
     /// Smallest local length relative to L in adaptive mode. Default 0.2.
     pub adaptive_min_ratio: f64,
@@ -167,6 +171,10 @@ pub struct RemeshReport {
     pub volume_change: f64,
     /// Constrained edges in the output.
     pub n_constrained_edges: usize,
+    /// Input edges kept as constrained curves from the first run on because they are rims that
+    /// the output would round off by more than the tolerance (see `predicted_rims`; only when no
+    /// `feature_angle` is given).
+    pub rim_crease_edges: usize,
     /// Output vertices at corners of constrained curves whose input angle between curve edges
     /// is below `min_angle`: faces there are exempt from the angle target.
     pub exempt_corners: Vec<u32>,
@@ -298,6 +306,13 @@ const WINDOW_PAIRS: usize = 64;
 /// off for good the third: a run too coarse for its creases leaves thin faces that a shorter
 /// length, two shortenings on, no longer does (the cut ends of a neurite).
 const MAX_CREASE_HURTS: usize = 3;
+/// Predicted rims (see `predicted_rims`): the height above the local mean plane, as a share of
+/// the tolerance, the largest turn of a chain (degrees), its shortest length (× L), and the
+/// smallest share of the input's sharp edges that the rims must make up.
+const RIM_HEIGHT: f64 = 0.6;
+const RIM_MAX_TURN: f64 = 45.0;
+const RIM_MIN_LENGTH: f64 = 2.0;
+const RIM_MIN_SHARE_OF_SHARP: f64 = 0.5;
 /// Feature angle (degrees) of the retries when the first run rounded off sharp input edges.
 const RETRY_FEATURE_ANGLE: f64 = 60.0;
 /// Crease angle of the later far retries (an icosahedron's edges turn by 41.8°).
@@ -468,6 +483,18 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     let mut creases: Vec<bool> = Vec::new();
     // the crease angle of the next run's constrained creases (for the report's attempts)
     let mut run_crease_angle = options.feature_angle;
+    // the rims of a clean input that the output at L would round off by more than the
+    // tolerance are constrained curves from the first run on (see `predicted_rims`)
+    if options.feature_angle.is_none() {
+        creases = predicted_rims(mesh, &table, options.min_angle, target, tolerance);
+        report.rim_crease_edges = creases.iter().filter(|&&c| c).count();
+        if report.rim_crease_edges > 0 {
+            run_crease_angle = Some(RETRY_FEATURE_ANGLE);
+            retry_creases = true;
+        } else {
+            creases.clear();
+        }
+    }
     // small inputs (whose runs are cheap) get up to MAX_RETRIES retries (plus the spread-only
     // ones), large ones two
     let retries = if options.target_edge_length.is_none() {
@@ -992,6 +1019,213 @@ fn creases_near_far_samples(
     for &(v, _) in &deviation.far_input_vertices {
         near[v as usize] = true;
     }
+    crease_curves(mesh, table, near, angle, min_angle, target)
+}
+
+/// The rims of a clean input that an output at length `target` would round off by more than the
+/// tolerance (the 90° rim where a spine's cut base meets its neck), as crease edges indexed like
+/// `table`, for the first run to keep as constrained curves instead of refining around them in
+/// repair rounds. A rim is a chain of input edges turned by more than `RETRY_FEATURE_ANGLE`
+/// around vertices that stand farther than `RIM_HEIGHT` × `tolerance` from the mean plane of the
+/// input within `target` of them (a rounded-off rim misses the input by about 1.6 times that
+/// height), filtered as the retries' creases are, that is a simple curve at least `RIM_MIN_LENGTH`
+/// × `target` long turning by at most `RIM_MAX_TURN` at each vertex. None when these rims are
+/// fewer than `RIM_MIN_SHARE_OF_SHARP` of the input's sharp edges: then the sharp edges are a raw
+/// mesh's noise or the steps of a contour tiling (a001_axon_healed: 108 of 567), and the few
+/// chains among them that pass are steps too; keeping them leaves thin faces and more repair
+/// rounds.
+fn predicted_rims(
+    mesh: &SurfaceMesh,
+    table: &EdgeTable,
+    min_angle: f64,
+    target: f64,
+    tolerance: f64,
+) -> Vec<bool> {
+    let sharp = sharp_edges(mesh, table, RETRY_FEATURE_ANGLE);
+    let n_sharp = sharp.iter().filter(|&&s| s).count();
+    if n_sharp == 0 {
+        return Vec::new();
+    }
+    let near = predicted_rim_vertices(mesh, table, &sharp, target, RIM_HEIGHT * tolerance);
+    if !near.iter().any(|&n| n) {
+        return Vec::new();
+    }
+    let creases = crease_curves(mesh, table, near, RETRY_FEATURE_ANGLE, min_angle, target);
+    let rims = smooth_chains(mesh, table, &creases, RIM_MAX_TURN, RIM_MIN_LENGTH * target);
+    let n_rims = rims.iter().filter(|&&r| r).count();
+    if (n_rims as f64) < RIM_MIN_SHARE_OF_SHARP * n_sharp as f64 {
+        return Vec::new();
+    }
+    rims
+}
+
+/// Interior edges of `table` whose faces' normals differ by more than `angle` degrees.
+fn sharp_edges(mesh: &SurfaceMesh, table: &EdgeTable, angle: f64) -> Vec<bool> {
+    let cos_angle = angle.to_radians().cos();
+    let normal = |f: u32| {
+        let t = mesh.triangle(f as usize);
+        unit(cross(sub(t[1], t[0]), sub(t[2], t[0])))
+    };
+    // (an edge of a face without area has no turn)
+    (0..table.n_edges())
+        .map(|e| {
+            let fs = table.faces_of(e);
+            fs.len() == 2 && {
+                let (a, b) = (normal(fs[0]), normal(fs[1]));
+                norm(a) > 0.0 && norm(b) > 0.0 && dot(a, b) < cos_angle
+            }
+        })
+        .collect()
+}
+
+/// Input vertices on a `sharp_edge` that lie farther than `height` from the mean plane
+/// (area-weighted centroid and normal) of the input faces whose centroids lie within `target` of
+/// them (the faces reached from the vertex through such faces).
+fn predicted_rim_vertices(
+    mesh: &SurfaceMesh,
+    table: &EdgeTable,
+    sharp_edge: &[bool],
+    target: f64,
+    height: f64,
+) -> Vec<bool> {
+    let nv = mesh.n_vertices();
+    let normal = |f: u32| {
+        let t = mesh.triangle(f as usize);
+        cross(sub(t[1], t[0]), sub(t[2], t[0]))
+    };
+    let mut sharp = vec![false; nv];
+    for e in (0..table.n_edges()).filter(|&e| sharp_edge[e]) {
+        for v in table.edges[e] {
+            sharp[v as usize] = true;
+        }
+    }
+    let vf = VertexFaces::build(nv, &mesh.faces);
+    let faces_of =
+        |v: u32| &vf.faces[vf.offsets[v as usize] as usize..vf.offsets[v as usize + 1] as usize];
+    let mut near = vec![false; nv];
+    let mut seen: Vec<u32> = Vec::new();
+    let mut stack: Vec<u32> = Vec::new();
+    let mut mark = vec![false; mesh.n_faces()];
+    for v in (0..nv as u32).filter(|&v| sharp[v as usize]) {
+        let p = mesh.positions[v as usize];
+        let (mut c, mut n, mut w) = ([0.0; 3], [0.0; 3], 0.0);
+        stack.extend_from_slice(faces_of(v));
+        while let Some(f) = stack.pop() {
+            if mark[f as usize] {
+                continue;
+            }
+            mark[f as usize] = true;
+            seen.push(f);
+            let t = mesh.triangle(f as usize);
+            let g = centroid(&t);
+            if dist(g, p) > target {
+                continue;
+            }
+            let an = normal(f);
+            let a = 0.5 * norm(an);
+            c = add(c, scale(g, a));
+            n = add(n, an);
+            w += a;
+            for &u in &mesh.faces[f as usize] {
+                stack.extend(faces_of(u).iter().filter(|&&h| !mark[h as usize]));
+            }
+        }
+        for f in seen.drain(..) {
+            mark[f as usize] = false;
+        }
+        if w > 0.0 && norm(n) > 0.0 {
+            let c = scale(c, 1.0 / w);
+            near[v as usize] = dot(sub(p, c), unit(n)).abs() > height;
+        }
+    }
+    near
+}
+
+/// Keep of `crease` only the chains (connected sets of crease edges) that are simple curves
+/// (no vertex on more than two of their edges) at least `min_length` long whose edges turn by
+/// at most `max_turn` degrees at each vertex: the rims of clean inputs, not a raw mesh's noise.
+fn smooth_chains(
+    mesh: &SurfaceMesh,
+    table: &EdgeTable,
+    crease: &[bool],
+    max_turn: f64,
+    min_length: f64,
+) -> Vec<bool> {
+    let nv = mesh.n_vertices();
+    let mut at: Vec<Vec<u32>> = vec![Vec::new(); nv];
+    for e in (0..table.n_edges()).filter(|&e| crease[e]) {
+        for v in table.edges[e] {
+            at[v as usize].push(e as u32);
+        }
+    }
+    let other = |e: u32, v: u32| {
+        let [a, b] = table.edges[e as usize];
+        if a == v {
+            b
+        } else {
+            a
+        }
+    };
+    let cos_turn = max_turn.to_radians().cos();
+    let mut out = vec![false; table.n_edges()];
+    let mut done = vec![false; table.n_edges()];
+    for e0 in (0..table.n_edges()).filter(|&e| crease[e]) {
+        if done[e0] {
+            continue;
+        }
+        // the chain of e0, by a walk over crease edges
+        let mut chain = vec![e0 as u32];
+        done[e0] = true;
+        let mut i = 0;
+        let mut ok = true;
+        let mut length = 0.0;
+        while i < chain.len() {
+            let e = chain[i];
+            i += 1;
+            let [a, b] = table.edges[e as usize];
+            length += dist(mesh.positions[a as usize], mesh.positions[b as usize]);
+            for v in [a, b] {
+                let es = &at[v as usize];
+                if es.len() > 2 {
+                    ok = false;
+                }
+                if es.len() == 2 {
+                    let (x, y) = (other(es[0], v), other(es[1], v));
+                    let p = mesh.positions[v as usize];
+                    let (u, w) = (
+                        sub(p, mesh.positions[x as usize]),
+                        sub(mesh.positions[y as usize], p),
+                    );
+                    if dot(unit(u), unit(w)) < cos_turn {
+                        ok = false;
+                    }
+                }
+                for &g in es {
+                    if !done[g as usize] {
+                        done[g as usize] = true;
+                        chain.push(g);
+                    }
+                }
+            }
+        }
+        if ok && length >= min_length {
+            for e in chain {
+                out[e as usize] = true;
+            }
+        }
+    }
+    out
+}
+
+/// The creases of [`creases_near_far_samples`] around the vertices `near`.
+fn crease_curves(
+    mesh: &SurfaceMesh,
+    table: &EdgeTable,
+    mut near: Vec<bool>,
+    angle: f64,
+    min_angle: f64,
+    target: f64,
+) -> Vec<bool> {
     let seeds = near.clone();
     for &[a, b] in &table.edges {
         if seeds[a as usize] || seeds[b as usize] {
@@ -5012,6 +5246,157 @@ mod tests {
         assert!(a.score() < b.score());
         // within beats beyond, whatever the spread
         assert!(candidate_with(1.0, 0, 9.0).score() < candidate_with(1.01, 0, 4.0).score());
+    }
+
+    /// A closed cylinder of radius 1 from z = 0 to z = 2: `n` vertices around, wall rings every
+    /// 0.25 (radially jittered by up to `jitter`, a seeded LCG, except on the rims), and flat caps
+    /// of rings at radii 0.75, 0.5, 0.25 around a centre vertex.
+    fn capped_cylinder(n: u32, jitter: f64) -> SurfaceMesh {
+        let mut positions: Vec<Vec3> = Vec::new();
+        let mut faces: Vec<[u32; 3]> = Vec::new();
+        let mut seed = 12345u64;
+        let mut rand = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let ring = |positions: &mut Vec<Vec3>, r: f64, z: f64, j: &mut dyn FnMut() -> f64| {
+            let start = positions.len() as u32;
+            for i in 0..n {
+                let a = std::f64::consts::TAU * i as f64 / n as f64;
+                let r = r * (1.0 + j());
+                positions.push([r * a.cos(), r * a.sin(), z]);
+            }
+            start
+        };
+        // two rings of n vertices, `lo` below `hi` in winding order: quads split in two
+        let band = |faces: &mut Vec<[u32; 3]>, lo: u32, hi: u32| {
+            for i in 0..n {
+                let (a, b) = (lo + i, lo + (i + 1) % n);
+                let (c, d) = (hi + (i + 1) % n, hi + i);
+                faces.push([a, b, c]);
+                faces.push([a, c, d]);
+            }
+        };
+        let mut rings = Vec::new();
+        for k in 0..=8 {
+            let z = 0.25 * k as f64;
+            let rim = k == 0 || k == 8;
+            let mut j = || {
+                if rim {
+                    0.0
+                } else {
+                    jitter * (2.0 * rand() - 1.0)
+                }
+            };
+            rings.push(ring(&mut positions, 1.0, z, &mut j));
+        }
+        for k in 0..8 {
+            band(&mut faces, rings[k], rings[k + 1]);
+        }
+        for (z, outer, up) in [(2.0, rings[8], true), (0.0, rings[0], false)] {
+            let mut prev = outer;
+            for r in [0.75, 0.5, 0.25] {
+                let inner = ring(&mut positions, r, z, &mut || 0.0);
+                if up {
+                    band(&mut faces, prev, inner);
+                } else {
+                    band(&mut faces, inner, prev);
+                }
+                prev = inner;
+            }
+            let c = positions.len() as u32;
+            positions.push([0.0, 0.0, z]);
+            for i in 0..n {
+                let (a, b) = (prev + i, prev + (i + 1) % n);
+                faces.push(if up { [a, b, c] } else { [b, a, c] });
+            }
+        }
+        SurfaceMesh::new(positions, faces).expect("a valid mesh")
+    }
+
+    #[test]
+    fn the_rims_of_a_capped_cylinder_are_predicted_and_kept_and_noise_or_slack_predicts_none() {
+        let cyl = capped_cylinder(48, 0.0);
+        let table = EdgeTable::of(&cyl);
+        // L = 0.3, tolerance 0.5 % of the diagonal (2 √3 ≈ 3.46): rounding a 90° rim off at L
+        // misses it by about L / 2, nine times the tolerance (the wall's facets turn by 7.5°,
+        // which the output rounds off within it); the rims are the two cap circles
+        let (l, tol) = (0.3, 0.005 * 12f64.sqrt());
+        let rims = predicted_rims(&cyl, &table, 30.0, l, tol);
+        let n_rims = rims.iter().filter(|&&r| r).count();
+        assert_eq!(n_rims, 96);
+        for e in (0..table.n_edges()).filter(|&e| rims[e]) {
+            let [a, b] = table.edges[e];
+            for v in [a, b] {
+                let p = cyl.positions[v as usize];
+                let r = (p[0] * p[0] + p[1] * p[1]).sqrt();
+                assert!(
+                    (r - 1.0).abs() < 1e-12 && (p[2] == 0.0 || p[2] == 2.0),
+                    "{p:?}"
+                );
+            }
+        }
+        // a tolerance the rounded rims stay within asks for none
+        assert!(!predicted_rims(&cyl, &table, 30.0, l, 0.5).contains(&true));
+        // nor a surface without sharp edges
+        let sphere = shapes::icosphere(1.0, 3);
+        assert!(!predicted_rims(&sphere, &EdgeTable::of(&sphere), 30.0, 0.2, 0.01).contains(&true));
+        // nor a wall so rough that the rims are fewer than half the sharp edges
+        let rough = capped_cylinder(48, 0.2);
+        let rough_table = EdgeTable::of(&rough);
+        let n_sharp = sharp_edges(&rough, &rough_table, RETRY_FEATURE_ANGLE)
+            .iter()
+            .filter(|&&s| s)
+            .count();
+        assert!(n_sharp > 192, "{n_sharp} sharp edges");
+        assert!(!predicted_rims(&rough, &rough_table, 30.0, l, tol).contains(&true));
+        // the remesh keeps the rims from its first run: no repair round, within the tolerance
+        let options = RemeshOptions {
+            target_edge_length: Some(l),
+            ..RemeshOptions::default()
+        };
+        let (out, report) = remesh(&cyl, &options).expect("remeshed");
+        assert_eq!(report.rim_crease_edges, 96);
+        assert_eq!(report.repair_rounds, 0);
+        assert!(
+            report.tolerance_met,
+            "{} > {}",
+            report.max_deviation, report.tolerance
+        );
+        assert!(report.min_angle_after >= 30.0, "{}", report.min_angle_after);
+        // the output keeps vertices on the rims (on a cap's plane and on the wall) about every
+        // L: at least 2π / L on each, within a quarter of the tolerance (the volume's
+        // restoration moves them off by a few thousandths); a rounded-off rim stays about
+        // L / 2 away
+        let to_wall = |p: &Vec3| {
+            (0..48)
+                .map(|i| {
+                    let a = |k: u32| std::f64::consts::TAU * (k % 48) as f64 / 48.0;
+                    let (q0, q1) = ([a(i).cos(), a(i).sin()], [a(i + 1).cos(), a(i + 1).sin()]);
+                    let d = [q1[0] - q0[0], q1[1] - q0[1]];
+                    let t = (((p[0] - q0[0]) * d[0] + (p[1] - q0[1]) * d[1])
+                        / (d[0] * d[0] + d[1] * d[1]))
+                        .clamp(0.0, 1.0);
+                    (p[0] - q0[0] - t * d[0]).hypot(p[1] - q0[1] - t * d[1])
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let on_rim = out
+            .positions
+            .iter()
+            .filter(|p| p[2].abs().min((p[2] - 2.0).abs()).max(to_wall(p)) < 0.25 * tol)
+            .count();
+        assert!(
+            on_rim >= 2 * (std::f64::consts::TAU / l) as usize,
+            "{on_rim} rim vertices"
+        );
+        assert!(
+            report.n_constrained_edges >= on_rim,
+            "{}",
+            report.n_constrained_edges
+        );
     }
 
     #[test]
