@@ -1059,13 +1059,16 @@ fn predicted_rims(
     rims
 }
 
+/// The normal of face `f` of `mesh` scaled by twice its area (zero for a face without area).
+fn area_normal(mesh: &SurfaceMesh, f: u32) -> Vec3 {
+    let t = mesh.triangle(f as usize);
+    cross(sub(t[1], t[0]), sub(t[2], t[0]))
+}
+
 /// Interior edges of `table` whose faces' normals differ by more than `angle` degrees.
 fn sharp_edges(mesh: &SurfaceMesh, table: &EdgeTable, angle: f64) -> Vec<bool> {
     let cos_angle = angle.to_radians().cos();
-    let normal = |f: u32| {
-        let t = mesh.triangle(f as usize);
-        unit(cross(sub(t[1], t[0]), sub(t[2], t[0])))
-    };
+    let normal = |f: u32| unit(area_normal(mesh, f));
     // (an edge of a face without area has no turn)
     (0..table.n_edges())
         .map(|e| {
@@ -1089,10 +1092,6 @@ fn predicted_rim_vertices(
     height: f64,
 ) -> Vec<bool> {
     let nv = mesh.n_vertices();
-    let normal = |f: u32| {
-        let t = mesh.triangle(f as usize);
-        cross(sub(t[1], t[0]), sub(t[2], t[0]))
-    };
     let mut sharp = vec![false; nv];
     for e in (0..table.n_edges()).filter(|&e| sharp_edge[e]) {
         for v in table.edges[e] {
@@ -1121,7 +1120,7 @@ fn predicted_rim_vertices(
             if dist(g, p) > target {
                 continue;
             }
-            let an = normal(f);
+            let an = area_normal(mesh, f);
             let a = 0.5 * norm(an);
             c = add(c, scale(g, a));
             n = add(n, an);
@@ -1234,10 +1233,7 @@ fn crease_curves(
         }
     }
     let cos_angle = angle.to_radians().cos();
-    let normal = |f: u32| {
-        let t = mesh.triangle(f as usize);
-        unit(cross(sub(t[1], t[0]), sub(t[2], t[0])))
-    };
+    let normal = |f: u32| unit(area_normal(mesh, f));
     // the cosine between the face normals of every interior edge near the far samples (2,
     // above any cosine, for the others)
     let cosine: Vec<f64> = (0..table.n_edges())
