@@ -486,13 +486,12 @@ pub fn remesh(mesh: &SurfaceMesh, options: &RemeshOptions) -> Result<(SurfaceMes
     // the rims of a clean input that the output at L would round off by more than the
     // tolerance are constrained curves from the first run on (see `predicted_rims`)
     if options.feature_angle.is_none() {
+        // (empty when there is none)
         creases = predicted_rims(mesh, &table, options.min_angle, target, tolerance);
         report.rim_crease_edges = creases.iter().filter(|&&c| c).count();
         if report.rim_crease_edges > 0 {
             run_crease_angle = Some(RETRY_FEATURE_ANGLE);
             retry_creases = true;
-        } else {
-            creases.clear();
         }
     }
     // small inputs (whose runs are cheap) get up to MAX_RETRIES retries (plus the spread-only
@@ -1033,7 +1032,7 @@ fn creases_near_far_samples(
 /// fewer than `RIM_MIN_SHARE_OF_SHARP` of the input's sharp edges: then the sharp edges are a raw
 /// mesh's noise or the steps of a contour tiling (a001_axon_healed: 108 of 567), and the few
 /// chains among them that pass are steps too; keeping them leaves thin faces and more repair
-/// rounds.
+/// rounds. Empty when there is none.
 fn predicted_rims(
     mesh: &SurfaceMesh,
     table: &EdgeTable,
@@ -1099,8 +1098,6 @@ fn predicted_rim_vertices(
         }
     }
     let vf = VertexFaces::build(nv, &mesh.faces);
-    let faces_of =
-        |v: u32| &vf.faces[vf.offsets[v as usize] as usize..vf.offsets[v as usize + 1] as usize];
     let mut near = vec![false; nv];
     let mut seen: Vec<u32> = Vec::new();
     let mut stack: Vec<u32> = Vec::new();
@@ -1108,7 +1105,7 @@ fn predicted_rim_vertices(
     for v in (0..nv as u32).filter(|&v| sharp[v as usize]) {
         let p = mesh.positions[v as usize];
         let (mut c, mut n, mut w) = ([0.0; 3], [0.0; 3], 0.0);
-        stack.extend_from_slice(faces_of(v));
+        stack.extend_from_slice(vf.of(v as usize));
         while let Some(f) = stack.pop() {
             if mark[f as usize] {
                 continue;
@@ -1126,7 +1123,7 @@ fn predicted_rim_vertices(
             n = add(n, an);
             w += a;
             for &u in &mesh.faces[f as usize] {
-                stack.extend(faces_of(u).iter().filter(|&&h| !mark[h as usize]));
+                stack.extend(vf.of(u as usize).iter().filter(|&&h| !mark[h as usize]));
             }
         }
         for f in seen.drain(..) {
